@@ -1,0 +1,184 @@
+"""The built-in plant FMUs, described once: every variable's name, value reference, causality,
+unit, start value and the C field that holds it.
+
+`fmus.build` turns each `PlantModel` into the FMI 2.0 and FMI 3.0 modelDescription.xml and into a
+generated `config.h` for the shared C glue, so the XML and the binary can never disagree.
+Start values of the hull and jet parameters come from `contracts.vessel` (thesis Appendix A), the
+same values the controller's model uses.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from contracts.vessel import ODIN_FRIGG, VesselParameters
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One FMU variable (all Real/Float64). `c_field` names the member of `ModelData` in model.h."""
+
+    name: str
+    causality: str  # parameter | input | output
+    c_field: str
+    description: str
+    unit: str | None = None
+    start: float | None = None
+    variability: str = "continuous"  # parameters are "fixed"
+
+
+@dataclass(frozen=True)
+class PlantModel:
+    """A plant FMU: identifier (C symbol-safe), built-in name (used in scenarios), variables."""
+
+    name: str
+    identifier: str
+    description: str
+    variables: tuple[Variable, ...] = field(default_factory=tuple)
+
+    def value_reference(self, name: str) -> int:
+        """Value references are the 1-based position in `variables` (0 is FMI 3's `time`)."""
+        for i, var in enumerate(self.variables):
+            if var.name == name:
+                return i + 1
+        raise KeyError(name)
+
+
+# Units used anywhere; each maps to SI base-unit exponents and a factor for the UnitDefinitions.
+UNITS: dict[str, dict[str, float]] = {
+    "m": {"m": 1},
+    "s": {"s": 1},
+    "rad": {"rad": 1},
+    "m/s": {"m": 1, "s": -1},
+    "rad/s": {"rad": 1, "s": -1},
+    "1": {},
+    "rpm": {"s": -1, "factor": 1.0 / 60.0},
+    "rpm/s": {"s": -2, "factor": 1.0 / 60.0},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "kg": {"kg": 1},
+    "kg.m2": {"kg": 1, "m": 2},
+    "kg/s": {"kg": 1, "s": -1},
+    "kg/m": {"kg": 1, "m": -1},
+    "kg.m/s": {"kg": 1, "m": 1, "s": -1},
+    "kg.m2/s": {"kg": 1, "m": 2, "s": -1},
+    "kg.s/m2": {"kg": 1, "s": 1, "m": -2},
+    "kg.s": {"kg": 1, "s": 1},
+    "kg.m2.s": {"kg": 1, "m": 2, "s": 1},
+    "N/(rpm)": {"kg": 1, "m": 1, "s": -1, "factor": 60.0},
+    "N/(rpm2)": {"kg": 1, "m": 1, "factor": 3600.0},
+    "1/kn": {"m": -1, "s": 1, "factor": 3600.0 / 1852.0},
+    "1/kn2": {"m": -2, "s": 2, "factor": (3600.0 / 1852.0) ** 2},
+}
+
+
+def _param(name: str, c_field: str, start: float, unit: str | None, description: str) -> Variable:
+    return Variable(name, "parameter", c_field, description, unit, start, "fixed")
+
+
+def _hull_and_jets(p: VesselParameters) -> list[Variable]:
+    """Parameters of eqs. 3.3-3.19 with the Appendix A values as start values."""
+    return [
+        _param("m", "mass", p.mass_kg, "kg", "Rigid-body mass m (Appendix A)"),
+        _param("I_z", "inertia_z", p.inertia_z_kgm2, "kg.m2", "Yaw moment of inertia I_z"),
+        _param("X_u", "X_u", p.X_u, "kg/s", "Linear surge damping X_u"),
+        _param("Y_v", "Y_v", p.Y_v, "kg/s", "Linear sway damping Y_v"),
+        _param("Y_r", "Y_r", p.Y_r, "kg.m/s", "Linear sway-yaw damping Y_r"),
+        _param("N_v", "N_v", p.N_v, "kg.m/s", "Linear yaw-sway damping N_v"),
+        _param("N_r", "N_r", p.N_r, "kg.m2/s",
+               "Linear yaw damping N_r (Appendix A prints 1281; Fossen sign convention: -1281)"),
+        _param("X_uu", "X_uu", p.X_uu, "kg/m", "Quadratic surge damping X_{|u|u}"),
+        _param("Y_vv", "Y_vv", p.Y_vv, "kg/m", "Quadratic sway damping Y_{|v|v}"),
+        _param("N_rr", "N_rr", p.N_rr, "kg.m2", "Quadratic yaw damping N_{|r|r}"),
+        _param("X_uuu", "X_uuu", p.X_uuu, "kg.s/m2", "Cubic surge damping X_{uuu}"),
+        _param("Y_vvv", "Y_vvv", p.Y_vvv, "kg.s/m2", "Cubic sway damping Y_{vvv}"),
+        _param("N_rrr", "N_rrr", p.N_rrr, "kg.m2.s", "Cubic yaw damping N_{rrr}"),
+        _param("l_x", "l_x", p.lever_x_m, "m", "Jet lever arm along x (both jets), eq. 3.18"),
+        _param("l_y", "l_y", p.lever_y_m, "m", "Jet lever arm |y| (starboard +, port -)"),
+        _param("a0", "a0", p.a0, "1", "Thrust speed polynomial a0, eq. 3.13"),
+        _param("a1", "a1", p.a1, "1/kn", "Thrust speed polynomial a1, eq. 3.13"),
+        _param("a2", "a2", p.a2, "1/kn2", "Thrust speed polynomial a2, eq. 3.13"),
+        _param("b0", "b0", p.b0, "N", "Thrust RPM polynomial b0, eq. 3.14"),
+        _param("b1", "b1", p.b1, "N/(rpm)", "Thrust RPM polynomial b1, eq. 3.14"),
+        _param("b2", "b2", p.b2, "N/(rpm2)", "Thrust RPM polynomial b2, eq. 3.14"),
+        _param("rpm_min", "rpm_min", p.rpm_min, "rpm", "Minimum shaft speed, eq. 3.11"),
+        _param("rpm_max", "rpm_max", p.rpm_max, "rpm", "Maximum shaft speed, eq. 3.11"),
+        _param("rpm_rate", "rpm_rate", p.rpm_rate_per_s, "rpm/s", "Shaft speed rate limit, eq. 3.12"),
+        _param("nozzle_max", "nozzle_max", p.nozzle_max_rad, "rad", "Nozzle angle limit, eq. 3.15"),
+        _param("nozzle_rate", "nozzle_rate", p.nozzle_rate_rps, "rad/s",
+               "Nozzle angle rate limit, eq. 3.16"),
+        _param("internal_step", "internal_step", 0.01, "s",
+               "Fixed internal RK4 step (<= 0.01 s); doStep takes any communication step"),
+    ]
+
+
+def _initial_state() -> list[Variable]:
+    return [
+        _param("north_0", "north_0", 0.0, "m", "Initial north position x"),
+        _param("east_0", "east_0", 0.0, "m", "Initial east position y"),
+        _param("heading_0", "heading_0", 0.0, "rad", "Initial heading psi"),
+        _param("surge_0", "surge_0", 0.0, "m/s", "Initial surge u (over ground, body frame)"),
+        _param("sway_0", "sway_0", 0.0, "m/s", "Initial sway v (over ground, body frame)"),
+        _param("yaw_rate_0", "yaw_rate_0", 0.0, "rad/s", "Initial yaw rate r"),
+        _param("rpm_0", "rpm_0", ODIN_FRIGG.rpm_min, "rpm", "Initial shaft speed"),
+        _param("nozzle_angle_0", "nozzle_angle_0", 0.0, "rad", "Initial nozzle angle"),
+    ]
+
+
+def _io() -> list[Variable]:
+    return [
+        Variable("throttle", "input", "throttle", "Throttle demand u_throttle in [0, 1] (eq. 3.11)",
+                 "1", 0.0),
+        Variable("nozzle", "input", "nozzle", "Nozzle demand u_nozzle in [0, 1], 0.5 centred "
+                 "(eq. 3.15); > 0.5 gives a positive nozzle angle and a negative yaw moment", "1", 0.5),
+        Variable("north", "output", "north", "North position x (NED)", "m"),
+        Variable("east", "output", "east", "East position y (NED)", "m"),
+        Variable("heading", "output", "heading", "Heading psi, wrapped to (-pi, pi]", "rad"),
+        Variable("surge", "output", "surge", "Surge speed u over ground (body frame)", "m/s"),
+        Variable("sway", "output", "sway", "Sway speed v over ground (body frame)", "m/s"),
+        Variable("yaw_rate", "output", "yaw_rate", "Yaw rate r", "rad/s"),
+        Variable("rpm", "output", "rpm", "Shaft speed omega after the rate limit (eq. 3.12)", "rpm"),
+        Variable("nozzle_angle", "output", "delta", "Nozzle angle delta after the rate limit "
+                 "(eq. 3.16)", "rad"),
+        Variable("thrust", "output", "thrust", "Thrust T of one jet (eq. 3.13)", "N"),
+        Variable("tau_u", "output", "tau_u", "Surge force tau_u = 2T cos(delta) (eq. 3.17a)", "N"),
+        Variable("tau_v", "output", "tau_v", "Sway force tau_v = 2T sin(delta) (eq. 3.17b)", "N"),
+        Variable("tau_r", "output", "tau_r", "Yaw moment tau_r = l_x tau_v (eq. 3.18)", "N.m"),
+    ]
+
+
+def _current_and_added_mass() -> list[Variable]:
+    return [
+        _param("current_speed", "current_speed", 0.0, "m/s", "Ocean current speed V_c (NED, constant)"),
+        _param("current_direction", "current_direction", 0.0, "rad",
+               "Direction the current flows towards, beta_c (0 = north)"),
+        _param("X_udot", "X_udot", 0.0, "kg", "Added mass X_{udot} (Fossen sign: <= 0)"),
+        _param("Y_vdot", "Y_vdot", 0.0, "kg", "Added mass Y_{vdot} (Fossen sign: <= 0)"),
+        _param("N_rdot", "N_rdot", 0.0, "kg.m2", "Added inertia N_{rdot} (Fossen sign: <= 0)"),
+        Variable("surge_rel", "output", "u_r", "Surge speed relative to the water u_r", "m/s"),
+        Variable("sway_rel", "output", "v_r", "Sway speed relative to the water v_r", "m/s"),
+    ]
+
+
+BASE = PlantModel(
+    name="odin-frigg-3dof",
+    identifier="odin_frigg_3dof",
+    description="Odin/Frigg 10.5 m USV: Fossen 3-DOF hull with linked twin water jets "
+    "(thesis ch. 3, Appendix A)",
+    variables=tuple(_io() + _initial_state() + _hull_and_jets(ODIN_FRIGG)),
+)
+
+CURRENT = PlantModel(
+    name="odin-frigg-3dof-current",
+    identifier="odin_frigg_3dof_current",
+    description="Odin/Frigg hull in a constant irrotational ocean current, damping on the "
+    "water-relative velocity (Fossen 2011 ch. 10), optional added mass",
+    variables=tuple(_io() + _initial_state() + _hull_and_jets(ODIN_FRIGG)
+                    + _current_and_added_mass()),
+)
+
+MODELS: dict[str, PlantModel] = {m.name: m for m in (BASE, CURRENT)}
+
+assert all(v.unit is None or v.unit in UNITS for m in MODELS.values() for v in m.variables)
+assert math.isfinite(sum(v.start or 0.0 for v in BASE.variables))

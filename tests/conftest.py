@@ -1,0 +1,24 @@
+"""Shared fixtures: the built-in FMUs, built from source once per test session."""
+
+from __future__ import annotations
+
+import pytest
+
+from fmus.build import ensure_built
+from fmus.models import MODELS
+
+
+@pytest.fixture(scope="session")
+def fmu_paths() -> dict[tuple[str, int], str]:
+    """{(built-in name, FMI version): path} for every built-in plant FMU."""
+    return {(name, v): str(ensure_built(name, v)) for name in MODELS for v in (2, 3)}
+
+
+@pytest.fixture(scope="session")
+def base_fmu(fmu_paths) -> str:
+    return fmu_paths[("odin-frigg-3dof", 2)]
+
+
+@pytest.fixture(scope="session")
+def current_fmu(fmu_paths) -> str:
+    return fmu_paths[("odin-frigg-3dof-current", 2)]

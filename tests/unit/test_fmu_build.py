@@ -1,0 +1,82 @@
+"""The built FMUs are valid FMI 2.0 / 3.0 archives that carry their sources and meet the plant
+interface; a broken FMU is rejected naming every bad variable."""
+
+from __future__ import annotations
+
+import re
+import zipfile
+
+import pytest
+from fmpy.validation import validate_fmu
+
+from contracts.plant import PLANT_INTERFACE, PlantInterfaceError, check_plant_fmu
+from fmus.build import build_fmu, config_header
+from fmus.models import BASE, MODELS
+
+
+def test_fmpy_validate_passes_for_every_built_fmu(fmu_paths):
+    assert len(fmu_paths) == 2 * len(MODELS)
+    for path in fmu_paths.values():
+        assert validate_fmu(path) == [], path
+
+
+def test_every_fmu_carries_its_sources_and_binary(fmu_paths):
+    for (_name, version), path in fmu_paths.items():
+        names = zipfile.ZipFile(path).namelist()
+        assert "sources/model.c" in names and "sources/config.h" in names
+        assert f"sources/fmi{version}_glue.c" in names
+        assert any(n.startswith("binaries/") and n.endswith(".so") for n in names)
+        if version == 3:
+            assert "sources/buildDescription.xml" in names
+
+
+def test_every_fmu_meets_the_plant_interface(fmu_paths):
+    for (_, version), path in fmu_paths.items():
+        info = check_plant_fmu(path)
+        assert info.fmi_version == f"{version}.0"
+        assert set(info.optional_outputs) == {"rpm", "nozzle_angle", "thrust", "tau_u", "tau_v", "tau_r"}
+
+
+def test_generated_table_matches_model_description():
+    header = config_header(BASE)
+    rows = re.findall(r'\{(\d+), offsetof\(ModelData, (\w+)\), \w+, "(\w+)"\}', header)
+    assert [(int(vr), name) for vr, _, name in rows] == [
+        (i + 1, v.name) for i, v in enumerate(BASE.variables)]
+
+
+def test_broken_fmu_names_every_missing_or_wrong_variable(base_fmu, tmp_path):
+    broken = tmp_path / "broken.fmu"
+    with zipfile.ZipFile(base_fmu) as src, zipfile.ZipFile(broken, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                xml = data.decode()
+                xml = re.sub(r'<ScalarVariable name="yaw_rate".*?</ScalarVariable>', "", xml)
+                xml = xml.replace('name="throttle" valueReference="1" causality="input"',
+                                  'name="throttle" valueReference="1" causality="output"')
+                data = xml.encode()
+            dst.writestr(item, data)
+    with pytest.raises(PlantInterfaceError) as err:
+        check_plant_fmu(broken)
+    text = str(err.value)
+    assert "missing variable 'yaw_rate' (causality=output, type=Real)" in text
+    assert "variable 'throttle': causality=output, expected input" in text
+    assert len(err.value.problems) == 2
+
+
+def test_missing_fmu_file_is_a_clear_error(tmp_path):
+    with pytest.raises(FileNotFoundError, match="plant FMU not found"):
+        check_plant_fmu(tmp_path / "nope.fmu")
+
+
+def test_rebuild_is_skipped_when_inputs_are_unchanged(tmp_path):
+    first = build_fmu(BASE, 2, tmp_path)
+    mtime = first.stat().st_mtime_ns
+    assert build_fmu(BASE, 2, tmp_path).stat().st_mtime_ns == mtime
+    assert build_fmu(BASE, 2, tmp_path, force=True).exists()
+
+
+def test_interface_lists_the_required_names():
+    names = {v.name for v in PLANT_INTERFACE}
+    assert {"throttle", "nozzle", "north", "east", "heading", "surge", "sway", "yaw_rate",
+            "north_0", "east_0", "heading_0", "surge_0", "sway_0", "yaw_rate_0"} == names
