@@ -1,0 +1,195 @@
+"""Every message on the bus: pydantic v2 models, strict, versioned.
+
+Each message carries a `Header`: who sent it, its sequence number, the step it is stamped with
+(the step whose simulation time it describes, see docs/ARCHITECTURE.md) and the wall-clock send
+time in ns (for link latency telemetry). Encoding is JSON (`encode`/`decode`), so non-Python
+clients can rely on the JSON Schemas exported into contracts/schemas/.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, ClassVar, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+SCHEMA_VERSION = 1
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=False, allow_inf_nan=False)
+
+
+class Header(Strict):
+    """Common header of every bus message."""
+
+    version: Literal[1] = SCHEMA_VERSION
+    run_id: str
+    source: str = Field(description="Service instance that sent it, e.g. 'controller@odin'")
+    seq: int = Field(ge=0, description="Per-publisher sequence number")
+    step: int = Field(ge=0, description="Step index the content is valid at")
+    sim_time_s: Finite = Field(ge=0.0)
+    sent_ns: int = Field(ge=0, description="Wall-clock send time, time.time_ns()")
+
+
+class Message(Strict):
+    """Base of every bus message; `topic` is the last key segment it travels on."""
+
+    topic: ClassVar[str]
+    header: Header
+
+
+class VesselState(Message):
+    """Plant output for one vessel at t_k (eqs. 3.1, 3.8): NED pose and body velocities."""
+
+    topic: ClassVar[str] = "state"
+    vessel: str
+    north_m: Finite
+    east_m: Finite
+    heading_rad: Finite
+    surge_mps: Finite
+    sway_mps: Finite
+    yaw_rate_rps: Finite
+    rpm: Finite | None = None
+    nozzle_angle_rad: Finite | None = None
+    thrust_n: Finite | None = None
+    tau_u_n: Finite | None = None
+    tau_v_n: Finite | None = None
+    tau_r_nm: Finite | None = None
+
+
+class AutopilotTelemetry(Strict):
+    """The autopilot's internal references at t_k (thesis ch. 4), for tracking plots."""
+
+    surge_setpoint_mps: Finite
+    surge_ref_mps: Finite  # u_d after the reference model (4.9-4.14)
+    heading_setpoint_rad: Finite
+    heading_ref_rad: Finite  # psi_d after the reference model (4.15)
+    yaw_rate_ref_rps: Finite  # r_d after (4.6)-(4.7) and the reference model
+    tau_u_n: Finite  # (4.1a)/(4.4a)
+    tau_r_nm: Finite  # (4.1b)/(4.4b)
+
+
+class ActuatorCommand(Message):
+    """Controller output for one vessel, held over [t_k, t_k+1): both jets' demands (4.16-4.17)."""
+
+    topic: ClassVar[str] = "command"
+    vessel: str
+    throttle: Finite = Field(ge=0.0, le=1.0)
+    nozzle: Finite = Field(ge=0.0, le=1.0)
+    autopilot: AutopilotTelemetry | None = None
+
+
+class GuidanceReference(Message):
+    """Desired surge and heading for one vessel (from the plan, later from formation guidance)."""
+
+    topic: ClassVar[str] = "guidance"
+    vessel: str
+    surge_mps: Finite
+    heading_rad: Finite
+
+
+class ObstacleTrack(Strict):
+    """One obstacle as sensed (course over ground, not heading; Assumption 5.1)."""
+
+    name: str
+    north_m: Finite
+    east_m: Finite
+    course_rad: Finite
+    speed_mps: Finite = Field(ge=0.0)
+    radius_m: Finite = Field(gt=0.0)
+
+
+class ObstacleTracks(Message):
+    """All obstacles at t_k (ground truth or sensed tracks)."""
+
+    topic: ClassVar[str] = "tracks"
+    ground_truth: bool
+    tracks: list[ObstacleTrack]
+
+
+class ColavStatus(Message):
+    """COLAV state for the formation (or one vessel) at t_k (thesis ch. 5)."""
+
+    topic: ClassVar[str] = "colav"
+    vessel: str
+    ca_mode: bool
+    critical_mode: bool
+    obstacle: str | None = None
+    colregs: Literal["head-on", "give-way", "stand-on", "overtaking", "overtaken", "static"] | None = None
+    turn: Literal["starboard", "port", "none"] = "none"
+    avoidance_course_rad: Finite | None = None
+
+
+class ClockTick(Message):
+    """Master clock: step k may be computed (lockstep) / is due now (realtime)."""
+
+    topic: ClassVar[str] = "tick"
+    mode: Literal["lockstep", "realtime"]
+    final_step: int = Field(ge=0, description="Index of the last step of the run")
+
+
+class StepDone(Message):
+    """A service has published everything it produces for step k."""
+
+    topic: ClassVar[str] = "done"
+    service: str
+    compute_ns: int = Field(ge=0)
+
+
+class ServiceStatus(Message):
+    """Life-cycle and counters of one service instance."""
+
+    topic: ClassVar[str] = "status"
+    service: str
+    pid: int
+    state: Literal["ready", "running", "stopped", "failed"]
+    steps: int = Field(ge=0)
+    errors: int = Field(ge=0)
+    dropped_messages: int = Field(ge=0)
+    detail: str = ""
+    stats: dict[str, Any] = Field(default_factory=dict)
+
+
+class RunControl(Message):
+    """Runner to services: stop now (end of run, failure or Ctrl-C)."""
+
+    topic: ClassVar[str] = "control"
+    command: Literal["stop"]
+    reason: str = ""
+
+
+class RunSummary(Message):
+    """The run's outcome, written by the recorder as summary.json."""
+
+    topic: ClassVar[str] = "summary"
+    summary: dict[str, Any]
+
+
+MESSAGE_TYPES: dict[str, type[Message]] = {
+    m.topic: m
+    for m in (VesselState, ActuatorCommand, GuidanceReference, ObstacleTracks, ColavStatus, ClockTick,
+              StepDone, ServiceStatus, RunControl, RunSummary)
+}
+
+
+class MalformedMessage(ValueError):
+    """Payload that is not valid JSON or does not meet the schema of its topic."""
+
+
+def encode(msg: Message) -> bytes:
+    return msg.__pydantic_serializer__.to_json(msg)
+
+
+def decode(topic: str, payload: bytes) -> Message:
+    """Decode a payload by its topic; raises MalformedMessage naming the first problem."""
+    cls = MESSAGE_TYPES.get(topic)
+    if cls is None:
+        raise MalformedMessage(f"no message type for topic {topic!r}")
+    try:
+        return cls.model_validate_json(payload, strict=False)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first["loc"]) or "<root>"
+        raise MalformedMessage(f"{cls.__name__}: {where}: {first['msg']}") from exc

@@ -1,0 +1,228 @@
+"""The scenario file (TOML): a contract validated before anything starts.
+
+A wrong key or value fails with `ScenarioError`, naming the key path (`vessels[0].plan[1].at_s`)
+and the reason. `--set key.path=value` overrides are applied to the raw document first, so they are
+validated exactly like the file. Defaults are the thesis ch. 8 values where the thesis gives them.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from contracts.topics import check_segment
+
+
+class ScenarioError(ValueError):
+    """The scenario is invalid; `problems` holds one 'key.path: reason' line per problem."""
+
+    def __init__(self, source: str, problems: list[str]):
+        self.problems = problems
+        super().__init__(f"invalid scenario {source}:\n  " + "\n  ".join(problems))
+
+
+class Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_default=True)
+
+
+class Simulation(Section):
+    duration_s: float = Field(120.0, gt=0.0)
+    step_s: float = Field(0.1, gt=0.0, le=1.0, description="Communication step")
+    mode: Literal["lockstep", "realtime"] = "lockstep"
+    real_time_factor: float = Field(1.0, gt=0.0, description="Wall-clock pacing: sim seconds per second")
+    seed: int = Field(0, ge=0)
+    barrier_timeout_s: float = Field(10.0, gt=0.0, description="Lockstep: a service silent this long fails")
+    startup_timeout_s: float = Field(60.0, gt=0.0)
+
+    @property
+    def steps(self) -> int:
+        return int(round(self.duration_s / self.step_s))
+
+
+class Plant(Section):
+    fmu: str = Field("odin-frigg-3dof", description="Built-in name or path to a .fmu")
+    fmi_version: Literal[2, 3] = Field(2, description="Which build of a built-in FMU")
+    parameters: dict[str, float] = Field(default_factory=dict, description="Extra FMU parameters")
+
+    @field_validator("parameters")
+    @classmethod
+    def _finite(cls, v: dict[str, float]) -> dict[str, float]:
+        bad = [k for k, x in v.items() if not math.isfinite(x)]
+        if bad:
+            raise ValueError(f"non-finite parameter value(s): {', '.join(bad)}")
+        return v
+
+
+class ReferenceModel(Section):
+    """Second-order reference model (4.9)/(4.15): natural frequency and relative damping."""
+
+    omega_rps: float = Field(gt=0.0)
+    zeta: float = Field(1.0, gt=0.0)
+
+
+class Autopilot(Section):
+    """Gains of the thesis ch. 4 autopilot."""
+
+    k_p_surge: float = Field(0.5, gt=0.0, description="k_p,u (4.1a)")
+    k_i_surge: float = Field(0.0, ge=0.0, description="k_i,u (4.4a); 0 = no integral action")
+    k_p_yaw_rate: float = Field(2.0, gt=0.0, description="k_p,r (4.1b)")
+    k_i_yaw_rate: float = Field(0.0, ge=0.0, description="k_i,r (4.4b)")
+    k_heading: float = Field(0.15, gt=0.0, description="k_f (4.6)")
+    yaw_rate_limit_rps: float = Field(0.08, gt=0.0, description="r_fp (4.7); Assumption 4.1: <= k_f pi")
+    surge_ref: ReferenceModel = ReferenceModel(omega_rps=0.2, zeta=1.0)
+    yaw_rate_ref: ReferenceModel = ReferenceModel(omega_rps=2.0, zeta=1.0)
+    heading_ref: ReferenceModel = ReferenceModel(omega_rps=0.25, zeta=1.0)
+    crab_compensation: bool = Field(True, description="psi_d = chi_d - atan(v/u), eq. 4.5")
+
+    @model_validator(mode="after")
+    def _assumption_4_1(self) -> Autopilot:
+        if self.yaw_rate_limit_rps > self.k_heading * math.pi:
+            raise ValueError("yaw_rate_limit_rps must be <= k_heading * pi (Assumption 4.1, eq. 4.8)")
+        return self
+
+
+class SetPoint(Section):
+    at_s: float = Field(ge=0.0)
+    heading_deg: float
+    speed_mps: float = Field(ge=0.0, le=15.0)
+
+
+class Vessel(Section):
+    name: str
+    north_m: float = 0.0
+    east_m: float = 0.0
+    heading_deg: float = 0.0
+    surge_mps: float = Field(0.0, ge=0.0)
+    plan: list[SetPoint] = Field(default_factory=list)
+
+    @field_validator("name")
+    @classmethod
+    def _name(cls, v: str) -> str:
+        return check_segment(v, "vessel name")
+
+    @field_validator("plan")
+    @classmethod
+    def _sorted(cls, v: list[SetPoint]) -> list[SetPoint]:
+        times = [p.at_s for p in v]
+        if times != sorted(times):
+            raise ValueError("plan set-points must be in increasing at_s order")
+        return v
+
+
+class Output(Section):
+    plots: bool = True
+    mcap: bool = True
+
+
+class Scenario(Section):
+    name: str = "scenario"
+    description: str = ""
+    simulation: Simulation = Simulation()
+    plant: Plant = Plant()
+    controller: Autopilot = Autopilot()
+    vessels: list[Vessel] = Field(min_length=1)
+    output: Output = Output()
+    source_dir: str = Field(".", exclude=True, description="Folder of the scenario file (for paths)")
+
+    @field_validator("vessels")
+    @classmethod
+    def _unique(cls, v: list[Vessel]) -> list[Vessel]:
+        names = [x.name for x in v]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ValueError(f"duplicate vessel name(s): {', '.join(dup)}")
+        return v
+
+    def fmu_is_builtin(self) -> bool:
+        from fmus.models import MODELS
+
+        return self.plant.fmu in MODELS
+
+    def fmu_path(self) -> Path:
+        """The plant FMU file (built-in names resolve to fmus/build/, built there if missing)."""
+        if self.fmu_is_builtin():
+            from fmus.build import ensure_built
+
+            return ensure_built(self.plant.fmu, self.plant.fmi_version)
+        p = Path(self.plant.fmu).expanduser()
+        return p if p.is_absolute() else (Path(self.source_dir) / p).resolve()
+
+
+def _loc(loc: tuple[Any, ...]) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += ("." if out else "") + str(part)
+    return out or "<root>"
+
+
+def _parse_path(path: str) -> list[str | int]:
+    parts: list[str | int] = []
+    for chunk in path.split("."):
+        name, *idx = chunk.replace("]", "").split("[")
+        if name:
+            parts.append(name)
+        parts.extend(int(i) for i in idx)
+    return parts
+
+
+def apply_override(doc: dict[str, Any], assignment: str) -> None:
+    """Apply one `key.path[i].name=value` override in place; the value is parsed as TOML."""
+    if "=" not in assignment:
+        raise ScenarioError("--set", [f"{assignment!r}: expected key=value"])
+    path, raw = assignment.split("=", 1)
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    parts = _parse_path(path.strip())
+    node: Any = doc
+    for i, part in enumerate(parts[:-1]):
+        nxt = parts[i + 1]
+        try:
+            if isinstance(part, int):
+                node = node[part]
+            else:
+                node = node.setdefault(part, [] if isinstance(nxt, int) else {})
+        except (IndexError, KeyError, TypeError, AttributeError):
+            raise ScenarioError("--set", [f"{path}: no such key path in the scenario"]) from None
+    last = parts[-1]
+    try:
+        node[last] = value
+    except (IndexError, TypeError):
+        raise ScenarioError("--set", [f"{path}: no such key path in the scenario"]) from None
+
+
+def validate_scenario(doc: dict[str, Any], source: str = "<scenario>", source_dir: str = ".") -> Scenario:
+    try:
+        return Scenario.model_validate({**doc, "source_dir": source_dir})
+    except ValidationError as exc:
+        problems = [f"{_loc(e['loc'])}: {e['msg']}" for e in exc.errors()]
+        raise ScenarioError(source, problems) from None
+
+
+def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scenario:
+    """Read, override and validate a scenario file; ScenarioError names every problem."""
+    path = Path(path)
+    if not path.exists():
+        raise ScenarioError(str(path), ["file not found"])
+    try:
+        doc = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(str(path), [f"not valid TOML: {exc}"]) from None
+    if "source_dir" in doc:
+        raise ScenarioError(str(path), ["source_dir: Extra inputs are not permitted"])
+    for item in overrides or []:
+        apply_override(doc, item)
+    return validate_scenario(doc, str(path), str(path.resolve().parent))
+
+
+def scenario_document(scenario: Scenario) -> dict[str, Any]:
+    """The fully-defaulted scenario as a plain dict (recorded in summary.json and MCAP metadata)."""
+    return scenario.model_dump(mode="json")

@@ -1,0 +1,139 @@
+"""The key-expression scheme; the only place key strings are built or parsed.
+
+    usvcosim/<run>/<service>/<vessel>/<topic>
+
+`<service>` is the service kind (plant, controller, colav, traffic, recorder, clock, runner),
+`<vessel>` a vessel name or `_` where the message is not per vessel, `<topic>` the message's topic
+(contracts.messages.MESSAGE_TYPES). Liveliness tokens live at usvcosim/<run>/<instance>/_/alive,
+where the instance name replaces '@' by '.' (`controller@odin` -> `controller.odin`).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+PREFIX = "usvcosim"
+NONE = "_"
+_SEGMENT = re.compile(r"^[A-Za-z0-9_\-]+$")
+
+
+def check_segment(value: str, what: str) -> str:
+    """A name usable as one key segment (no '/', '*', '$', '@', '.', spaces)."""
+    if not _SEGMENT.match(value):
+        raise ValueError(f"{what} {value!r} may only contain letters, digits, '_' and '-'")
+    return value
+
+
+@dataclass(frozen=True)
+class Key:
+    run: str
+    service: str
+    vessel: str
+    topic: str
+
+    def __str__(self) -> str:
+        return f"{PREFIX}/{self.run}/{self.service}/{self.vessel}/{self.topic}"
+
+
+def key(run: str, service: str, topic: str, vessel: str | None = None) -> str:
+    return str(Key(run, service, vessel or NONE, topic))
+
+
+def parse(key_expr: str) -> Key:
+    parts = str(key_expr).split("/")
+    if len(parts) != 5 or parts[0] != PREFIX:
+        raise ValueError(f"not a usvcosim key: {key_expr!r}")
+    return Key(*parts[1:])
+
+
+def state(run: str, vessel: str) -> str:
+    return key(run, "plant", "state", vessel)
+
+
+def command(run: str, vessel: str) -> str:
+    return key(run, "controller", "command", vessel)
+
+
+def guidance(run: str, vessel: str) -> str:
+    return key(run, "controller", "guidance", vessel)
+
+
+def tracks(run: str, ground_truth: bool = False) -> str:
+    return key(run, "traffic", "tracks", "truth" if ground_truth else NONE)
+
+
+def colav(run: str, vessel: str | None = None) -> str:
+    return key(run, "colav", "colav", vessel)
+
+
+def tick(run: str) -> str:
+    return key(run, "clock", "tick")
+
+
+def done(run: str, instance: str) -> str:
+    return key(run, instance_segment(instance), "done")
+
+
+def status(run: str, instance: str) -> str:
+    return key(run, instance_segment(instance), "status")
+
+
+def control(run: str) -> str:
+    return key(run, "runner", "control")
+
+
+def summary(run: str) -> str:
+    return key(run, "runner", "summary")
+
+
+def instance_segment(instance: str) -> str:
+    return instance.replace("@", ".")
+
+
+def instance_from_segment(segment: str) -> str:
+    return segment.replace(".", "@", 1)
+
+
+def alive(run: str, instance: str) -> str:
+    return key(run, instance_segment(instance), "alive")
+
+
+def alive_pattern(run: str) -> str:
+    return f"{PREFIX}/{run}/*/{NONE}/alive"
+
+
+def all_pattern(run: str) -> str:
+    """Every message of a run (the recorder's subscription)."""
+    return f"{PREFIX}/{run}/**"
+
+
+def states_pattern(run: str) -> str:
+    return key(run, "plant", "state", "*")
+
+
+def commands_pattern(run: str) -> str:
+    return key(run, "controller", "command", "*")
+
+
+def done_pattern(run: str) -> str:
+    return f"{PREFIX}/{run}/*/{NONE}/done"
+
+
+def status_pattern(run: str) -> str:
+    return f"{PREFIX}/{run}/*/{NONE}/status"
+
+
+def matches(pattern: str, key_expr: str) -> bool:
+    """Whether a key matches a key expression with `*` (one chunk) and `**` (any chunks)."""
+    return _match(pattern.split("/"), str(key_expr).split("/"))
+
+
+def _match(pat: list[str], parts: list[str]) -> bool:
+    if not pat:
+        return not parts
+    if pat[0] == "**":
+        return any(_match(pat[1:], parts[i:]) for i in range(len(parts) + 1))
+    if not parts:
+        return False
+    return (pat[0] == "*" or pat[0] == parts[0]) and _match(pat[1:], parts[1:])

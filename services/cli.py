@@ -1,0 +1,175 @@
+"""The `usvcosim` command.
+
+    usvcosim run SCENARIO.toml --out DIR [--mode lockstep|realtime] [--in-process] [--set key=value ...]
+    usvcosim validate SCENARIO.toml [--set ...]      check a scenario without running it
+    usvcosim validate-fmu PATH                      check an FMU against the plant interface
+    usvcosim build-fmus [--force]                   build the built-in plant FMUs (FMI 2.0 and 3.0)
+    usvcosim export-schemas [--check]               write / check contracts/schemas/*.json
+    usvcosim service NAME --connect EP --run ID --scenario FILE --out DIR   one service, by hand
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+DEFAULT_SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "default.toml"
+
+
+def _progress_printer(stream=sys.stderr):
+    state = {"t0": time.perf_counter(), "last": 0.0}
+
+    def show(k: int, n: int) -> None:
+        now = time.perf_counter()
+        if k < n and now - state["last"] < 0.5:
+            return
+        state["last"] = now
+        rate = k / max(now - state["t0"], 1e-9)
+        end = "\n" if k >= n else ""
+        stream.write(f"\r  step {k}/{n} ({100.0 * k / n:5.1f} %), {rate:8.0f} steps/s{end}")
+        stream.flush()
+
+    return show
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from contracts.plant import PlantInterfaceError
+    from contracts.scenario import ScenarioError, load_scenario
+    from fmus.build import BuildError
+    from services.runtime.runner import run_scenario
+
+    overrides = list(args.set or [])
+    if args.mode:
+        overrides.append(f'simulation.mode="{args.mode}"')
+    try:
+        scenario = load_scenario(args.scenario, overrides)
+        out = Path(args.out) if args.out else Path("runs") / scenario.name
+        mode = "in-process lockstep" if args.in_process else scenario.simulation.mode
+        print(f"usvcosim: {scenario.name}: {scenario.simulation.steps} steps of {scenario.simulation.step_s} s, "
+              f"{mode}, output in {out}", file=sys.stderr)
+        result = run_scenario(scenario, out, in_process=args.in_process,
+                              progress=None if args.quiet else _progress_printer(),
+                              plots=False if args.no_plots else None)
+    except (ScenarioError, PlantInterfaceError, FileNotFoundError, BuildError, ValueError) as exc:
+        print(f"usvcosim: error: {exc}", file=sys.stderr)
+        return 2
+    s = result.summary
+    if s["completed"]:
+        t = s["timing"]
+        print(f"usvcosim: completed {s['steps']} steps ({s['sim_time_s']} s simulated) in {s['wall_time_s']} s "
+              f"wall, {t['steps_per_s']} steps/s; {out / 'summary.json'}", file=sys.stderr)
+    else:
+        f = s.get("failure", {})
+        print(f"usvcosim: run stopped after {s['steps']} steps: service {f.get('service')} failed: "
+              f"{f.get('reason')}", file=sys.stderr)
+    return result.exit_code
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    from contracts.scenario import ScenarioError, load_scenario
+
+    try:
+        sc = load_scenario(args.scenario, args.set or [])
+    except ScenarioError as exc:
+        print(f"usvcosim: error: {exc}", file=sys.stderr)
+        return 2
+    print(f"{args.scenario}: valid ({len(sc.vessels)} vessels, {sc.simulation.steps} steps)")
+    return 0
+
+
+def cmd_validate_fmu(args: argparse.Namespace) -> int:
+    from contracts.plant import PlantInterfaceError, check_plant_fmu
+
+    try:
+        info = check_plant_fmu(args.path)
+    except (PlantInterfaceError, FileNotFoundError) as exc:
+        print(f"usvcosim: error: {exc}", file=sys.stderr)
+        return 1
+    print(f"{args.path}: meets the plant interface (FMI {info.fmi_version}, model {info.model_name}, "
+          f"optional outputs: {', '.join(info.optional_outputs) or 'none'})")
+    return 0
+
+
+def cmd_build_fmus(args: argparse.Namespace) -> int:
+    from fmus.build import main as build_main
+
+    return build_main(["--force"] if args.force else [])
+
+
+def cmd_export_schemas(args: argparse.Namespace) -> int:
+    from contracts.schemas_export import check_schemas, export_schemas
+
+    if args.check:
+        stale = check_schemas()
+        if stale:
+            print("out of date: " + ", ".join(stale) + " (run: usvcosim export-schemas)", file=sys.stderr)
+            return 1
+        print("schemas up to date")
+        return 0
+    for p in export_schemas():
+        print(p)
+    return 0
+
+
+def cmd_service(args: argparse.Namespace) -> int:
+    from contracts.scenario import load_scenario, validate_scenario
+    from services.runtime.adapter import serve
+    from services.runtime.factory import build_core
+
+    path = Path(args.scenario)
+    if path.suffix == ".json":
+        scenario = validate_scenario(json.loads(path.read_text()), str(path), str(path.resolve().parent))
+    else:
+        scenario = load_scenario(path)
+    out = Path(args.out)
+    return serve(args.name, args.connect, args.run, lambda: build_core(args.name, scenario, args.run, out))
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="usvcosim", description="Co-simulation of formation-driving USVs with COLAV")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    r = sub.add_parser("run", help="run a scenario")
+    r.add_argument("scenario", nargs="?", default=str(DEFAULT_SCENARIO), help="scenario TOML (default: built-in)")
+    r.add_argument("--out", help="output folder (default runs/<scenario name>)")
+    r.add_argument("--mode", choices=["lockstep", "realtime"], help="override simulation.mode")
+    r.add_argument("--in-process", action="store_true", help="all cores in one process, no Zenoh (lockstep)")
+    r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario value")
+    r.add_argument("--no-plots", action="store_true")
+    r.add_argument("--quiet", action="store_true", help="no progress line")
+    r.set_defaults(func=cmd_run)
+
+    v = sub.add_parser("validate", help="check a scenario file")
+    v.add_argument("scenario")
+    v.add_argument("--set", action="append", metavar="KEY=VALUE")
+    v.set_defaults(func=cmd_validate)
+
+    f = sub.add_parser("validate-fmu", help="check an FMU against the plant interface")
+    f.add_argument("path")
+    f.set_defaults(func=cmd_validate_fmu)
+
+    b = sub.add_parser("build-fmus", help="build the built-in plant FMUs")
+    b.add_argument("--force", action="store_true")
+    b.set_defaults(func=cmd_build_fmus)
+
+    e = sub.add_parser("export-schemas", help="write the JSON Schemas of every contract")
+    e.add_argument("--check", action="store_true", help="fail if the checked-in schemas are stale")
+    e.set_defaults(func=cmd_export_schemas)
+
+    s = sub.add_parser("service", help="run one service (as the runner does, or by hand)")
+    s.add_argument("name", help="plant | controller@VESSEL | recorder")
+    s.add_argument("--connect", required=True, help="Zenoh router endpoint, e.g. tcp/127.0.0.1:7447")
+    s.add_argument("--run", required=True, help="run id")
+    s.add_argument("--scenario", required=True, help="scenario file (.toml or the runner's scenario.json)")
+    s.add_argument("--out", default=".", help="output folder (the recorder writes here)")
+    s.set_defaults(func=cmd_service)
+
+    args = p.parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

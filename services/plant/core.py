@@ -1,0 +1,84 @@
+"""Plant core: one FMU instance per vessel; step k applies command u_k over [t_k, t_k+1).
+
+Reads `command` stamped k for every vessel, publishes `state` stamped k+1. The initial state
+(stamp 0) comes from the scenario's initial conditions through the FMU's *_0 parameters.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+from contracts import topics
+from contracts.messages import ActuatorCommand, Message, VesselState
+from contracts.scenario import Scenario
+from services.plant.fmu import PlantFmu, UnzippedFmu, initial_parameters
+from services.runtime.core import Core, Need
+
+#: FMU output -> VesselState field, for the optional outputs a plant may offer.
+OPTIONAL_FIELDS = {"rpm": "rpm", "nozzle_angle": "nozzle_angle_rad", "thrust": "thrust_n",
+                   "tau_u": "tau_u_n", "tau_v": "tau_v_n", "tau_r": "tau_r_nm"}
+
+NEUTRAL_COMMAND = (0.0, 0.5)  # idle throttle, centred nozzle: used before the first command (realtime)
+
+
+class PlantCore(Core):
+    kind = "plant"
+
+    def __init__(self, scenario: Scenario, run_id: str, fmu_path: str, instance: str = "plant"):
+        super().__init__(instance, run_id, scenario.simulation.step_s)
+        self.vessels = [v.name for v in scenario.vessels]
+        self.fmu = UnzippedFmu.open(fmu_path)
+        self.fmi_version = self.fmu.info.fmi_version
+        self.instances: dict[str, PlantFmu] = {}
+        try:
+            for v in scenario.vessels:
+                params = initial_parameters(v.north_m, v.east_m, math.radians(v.heading_deg), v.surge_mps,
+                                            extra=scenario.plant.parameters)
+                self.instances[v.name] = PlantFmu(self.fmu, v.name, params)
+        except Exception:
+            self.finish()
+            raise
+        self._state_keys = {v: topics.state(run_id, v) for v in self.vessels}
+        self._command_keys = {v: topics.command(run_id, v) for v in self.vessels}
+        self._last_command = {v: NEUTRAL_COMMAND for v in self.vessels}
+        names = self.instances[self.vessels[0]].output_names
+        self._optional = [(i, OPTIONAL_FIELDS[n]) for i, n in enumerate(names) if n in OPTIONAL_FIELDS]
+
+    def subscriptions(self) -> list[str]:
+        return list(self._command_keys.values())
+
+    def publications(self) -> list[str]:
+        return list(self._state_keys.values())
+
+    def needs(self, k: int) -> list[Need]:
+        return [Need(key, k) for key in self._command_keys.values()]
+
+    def _state(self, vessel: str, stamp: int) -> tuple[str, Message]:
+        out = self.instances[vessel].outputs
+        key = self._state_keys[vessel]
+        extra = {f: out[i] for i, f in self._optional}
+        return key, VesselState(header=self.header(key, stamp), vessel=vessel, north_m=out[0],
+                                east_m=out[1], heading_rad=out[2], surge_mps=out[3], sway_mps=out[4],
+                                yaw_rate_rps=out[5], **extra)
+
+    def initial_outputs(self) -> list[tuple[str, Message]]:
+        return [self._state(v, 0) for v in self.vessels]
+
+    def step(self, k: int, inputs: Mapping[str, Message | None]) -> list[tuple[str, Message]]:
+        outputs = []
+        for v in self.vessels:
+            cmd = inputs.get(self._command_keys[v])
+            if isinstance(cmd, ActuatorCommand):
+                self._last_command[v] = (cmd.throttle, cmd.nozzle)
+            throttle, nozzle = self._last_command[v]
+            self.instances[v].step(throttle, nozzle, self.step_s)
+            outputs.append(self._state(v, self.stamp(k)))
+        self.counters.steps += 1
+        return outputs
+
+    def finish(self) -> None:
+        for inst in self.instances.values():
+            inst.close()
+        self.instances = {}
+        self.fmu.close()

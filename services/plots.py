@@ -1,0 +1,121 @@
+"""Plots of a run from its timeseries.csv: trajectories with the hulls drawn at intervals, and the
+autopilot tracking plots of thesis figs. 8.2-8.4 (surge, yaw rate and heading vs their references,
+throttle and nozzle demands)."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+
+from contracts.scenario import Scenario
+
+HULL_LENGTH_M = 10.5
+HULL_BEAM_M = 3.5
+
+
+def read_timeseries(path: str | Path) -> dict[str, np.ndarray]:
+    with open(path, newline="") as f:
+        reader = csv.reader(f)
+        header = next(reader)
+        rows = list(reader)
+    data: dict[str, np.ndarray] = {}
+    for i, name in enumerate(header):
+        data[name] = np.array([float(r[i]) if r[i] != "" else np.nan for r in rows])
+    return data
+
+
+def _hull_outline(north: float, east: float, heading: float, scale: float) -> np.ndarray:
+    """Pentagon hull in (east, north) plot coordinates."""
+    L, B = HULL_LENGTH_M * scale, HULL_BEAM_M * scale
+    body = np.array([[0.5 * L, 0.0], [0.2 * L, 0.5 * B], [-0.5 * L, 0.5 * B], [-0.5 * L, -0.5 * B],
+                     [0.2 * L, -0.5 * B], [0.5 * L, 0.0]])
+    c, s = math.cos(heading), math.sin(heading)
+    n = north + c * body[:, 0] - s * body[:, 1]
+    e = east + s * body[:, 0] + c * body[:, 1]
+    return np.c_[e, n]
+
+
+def make_plots(out_dir: str | Path, scenario: Scenario) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    d = read_timeseries(out / "timeseries.csv")
+    plots = out / "plots"
+    plots.mkdir(exist_ok=True)
+    t = d["t_s"]
+    vessels = [v.name for v in scenario.vessels]
+    written: list[Path] = []
+    if len(t) == 0:
+        return written
+
+    # trajectories, hulls every ~10 % of the run (enlarged so they are visible at route scale)
+    fig, ax = plt.subplots(figsize=(7, 7))
+    span = max(np.nanmax(np.abs(np.r_[[d[f"{v}_north_m"] for v in vessels]])),
+               np.nanmax(np.abs(np.r_[[d[f"{v}_east_m"] for v in vessels]])), 50.0)
+    scale = max(1.0, span / 400.0)
+    for i, v in enumerate(vessels):
+        color = f"C{i}"
+        n, e, psi = d[f"{v}_north_m"], d[f"{v}_east_m"], d[f"{v}_heading_rad"]
+        ax.plot(e, n, color=color, label=v)
+        for k in np.linspace(0, len(t) - 1, 11).astype(int):
+            if np.isfinite(n[k]):
+                hull = _hull_outline(n[k], e[k], psi[k], scale)
+                ax.fill(hull[:, 0], hull[:, 1], color=color, alpha=0.5)
+    ax.set_xlabel("east [m]")
+    ax.set_ylabel("north [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    ax.set_title(f"{scenario.name}: trajectories (hulls x{scale:.0f} every {t[-1] / 10:.0f} s)")
+    written.append(_save(fig, plots / "trajectory.png"))
+
+    panels = [
+        ("surge", [("surge_mps", "u"), ("surge_ref_mps", "u_d (filtered)"), ("surge_setpoint_mps", "set-point")],
+         "surge [m/s]", ("throttle", "throttle demand")),
+        ("yaw_rate", [("yaw_rate_rps", "r"), ("yaw_rate_ref_rps", "r_d")], "yaw rate [rad/s]",
+         ("nozzle", "nozzle demand")),
+        ("heading", [("heading_rad", "psi"), ("heading_ref_rad", "psi_d (filtered)"),
+                     ("heading_setpoint_rad", "set-point")], "heading [deg]", None),
+    ]
+    for name, series, ylabel, demand in panels:
+        rows = 2 if demand else 1
+        fig, axes = plt.subplots(rows, len(vessels), figsize=(5 * len(vessels), 3.2 * rows), squeeze=False,
+                                 sharex=True)
+        for j, v in enumerate(vessels):
+            ax = axes[0][j]
+            for col, label in series:
+                y = d.get(f"{v}_{col}")
+                if y is None:
+                    continue
+                if name == "heading":
+                    y = np.degrees(np.unwrap(y) if col == "heading_rad" else y)
+                ax.plot(t, y, label=label, linestyle="--" if "set" in label else "-")
+            ax.set_title(v)
+            ax.set_ylabel(ylabel)
+            ax.grid(True, alpha=0.3)
+            ax.legend(fontsize=8)
+            if demand:
+                col, label = demand
+                axes[1][j].plot(t, d[f"{v}_{col}"], color="C3", label=label)
+                axes[1][j].set_ylabel(label)
+                axes[1][j].set_ylim(-0.05, 1.05)
+                axes[1][j].grid(True, alpha=0.3)
+            axes[-1][j].set_xlabel("t [s]")
+        fig.suptitle(f"{scenario.name}: {name} tracking")
+        written.append(_save(fig, plots / f"{name}.png"))
+    return written
+
+
+def _save(fig, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

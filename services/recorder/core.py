@@ -1,0 +1,90 @@
+"""Recorder core: one `timeseries.csv` row per step, every bus message into the recording.
+
+Row k holds the vessels' states stamped k (the state at t_k) and the commands stamped k (held by
+the plant over [t_k, t_k+1)). Floats are written with repr(), the shortest text that round-trips,
+so the same inputs give a byte-identical file in every mode.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from typing import Protocol
+
+from contracts import topics
+from contracts.messages import ActuatorCommand, Message, VesselState
+from contracts.scenario import Scenario
+from services.runtime.core import Core, Need
+
+#: (column suffix, getter on VesselState)
+STATE_COLUMNS: tuple[tuple[str, Callable[[VesselState], float | None]], ...] = (
+    ("north_m", lambda s: s.north_m),
+    ("east_m", lambda s: s.east_m),
+    ("heading_rad", lambda s: s.heading_rad),
+    ("surge_mps", lambda s: s.surge_mps),
+    ("sway_mps", lambda s: s.sway_mps),
+    ("yaw_rate_rps", lambda s: s.yaw_rate_rps),
+    ("rpm", lambda s: s.rpm),
+    ("nozzle_angle_rad", lambda s: s.nozzle_angle_rad),
+)
+COMMAND_COLUMNS: tuple[tuple[str, Callable[[ActuatorCommand], float | None]], ...] = (
+    ("throttle", lambda c: c.throttle),
+    ("nozzle", lambda c: c.nozzle),
+    ("surge_setpoint_mps", lambda c: c.autopilot.surge_setpoint_mps if c.autopilot else None),
+    ("surge_ref_mps", lambda c: c.autopilot.surge_ref_mps if c.autopilot else None),
+    ("heading_setpoint_rad", lambda c: c.autopilot.heading_setpoint_rad if c.autopilot else None),
+    ("heading_ref_rad", lambda c: c.autopilot.heading_ref_rad if c.autopilot else None),
+    ("yaw_rate_ref_rps", lambda c: c.autopilot.yaw_rate_ref_rps if c.autopilot else None),
+)
+
+
+def fmt(x: float | None) -> str:
+    return "" if x is None else repr(float(x))
+
+
+class RecordingSink(Protocol):
+    def row(self, values: list[str]) -> None: ...
+    def message(self, key: str, message: Message, payload: bytes) -> None: ...
+
+
+class RecorderCore(Core):
+    kind = "recorder"
+
+    def __init__(self, scenario: Scenario, run_id: str, sink: RecordingSink, instance: str = "recorder"):
+        super().__init__(instance, run_id, scenario.simulation.step_s)
+        self.sink = sink
+        self.vessels = [v.name for v in scenario.vessels]
+        self._state_keys = [topics.state(run_id, v) for v in self.vessels]
+        self._command_keys = [topics.command(run_id, v) for v in self.vessels]
+        self.rows_written = 0
+        self.messages_seen = 0
+
+    def columns(self) -> list[str]:
+        cols = ["t_s"]
+        for v in self.vessels:
+            cols += [f"{v}_{name}" for name, _ in STATE_COLUMNS]
+            cols += [f"{v}_{name}" for name, _ in COMMAND_COLUMNS]
+        return cols
+
+    def subscriptions(self) -> list[str]:
+        return [topics.all_pattern(self.run_id)]
+
+    def publications(self) -> list[str]:
+        return []
+
+    def needs(self, k: int) -> list[Need]:
+        return [Need(key, k) for key in (*self._state_keys, *self._command_keys)]
+
+    def step(self, k: int, inputs: Mapping[str, Message | None]) -> list[tuple[str, Message]]:
+        values = [fmt(round(k * self.step_s, 9))]
+        for skey, ckey in zip(self._state_keys, self._command_keys, strict=True):
+            state, cmd = inputs.get(skey), inputs.get(ckey)
+            values += [fmt(get(state)) if isinstance(state, VesselState) else "" for _, get in STATE_COLUMNS]
+            values += [fmt(get(cmd)) if isinstance(cmd, ActuatorCommand) else "" for _, get in COMMAND_COLUMNS]
+        self.sink.row(values)
+        self.rows_written += 1
+        self.counters.steps += 1
+        return []
+
+    def observe(self, key: str, message: Message, payload: bytes) -> None:
+        self.messages_seen += 1
+        self.sink.message(key, message, payload)

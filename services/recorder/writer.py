@@ -1,0 +1,71 @@
+"""Files of a run: timeseries.csv (flushed every row), recording.mcap (every bus message, JSON
+channels with their JSON Schema, opens in Foxglove) and summary.json."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from contracts.messages import Message
+
+
+class RecordingWriter:
+    def __init__(self, out_dir: str | Path, columns: list[str], metadata: dict[str, str] | None = None,
+                 mcap: bool = True):
+        self.out = Path(out_dir)
+        self.out.mkdir(parents=True, exist_ok=True)
+        self._csv = open(self.out / "timeseries.csv", "w", newline="")  # noqa: SIM115 (closed in close)
+        self._csv.write(",".join(columns) + "\n")
+        self._csv.flush()
+        self._mcap_file = None
+        self._writer = None
+        self._schemas: dict[type, int] = {}
+        self._channels: dict[str, int] = {}
+        if mcap:
+            from mcap.writer import Writer
+
+            self._mcap_file = open(self.out / "recording.mcap", "wb")  # noqa: SIM115
+            self._writer = Writer(self._mcap_file, chunk_size=256 * 1024)
+            self._writer.start(profile="", library="usvcosim")
+            if metadata:
+                self._writer.add_metadata("usvcosim", metadata)
+
+    def row(self, values: list[str]) -> None:
+        self._csv.write(",".join(values) + "\n")
+        self._csv.flush()
+
+    def message(self, key: str, message: Message, payload: bytes) -> None:
+        if self._writer is None:
+            return
+        cls = type(message)
+        schema_id = self._schemas.get(cls)
+        if schema_id is None:
+            schema = json.dumps(cls.model_json_schema()).encode()
+            schema_id = self._writer.register_schema(name=cls.__name__, encoding="jsonschema", data=schema)
+            self._schemas[cls] = schema_id
+        channel_id = self._channels.get(key)
+        if channel_id is None:
+            channel_id = self._writer.register_channel(topic=key, message_encoding="json", schema_id=schema_id)
+            self._channels[key] = channel_id
+        h = message.header
+        self._writer.add_message(channel_id=channel_id, log_time=int(round(h.sim_time_s * 1e9)),
+                                 publish_time=h.sent_ns, data=payload, sequence=h.seq % (1 << 32))
+
+    def close(self) -> None:
+        if self._writer is not None:
+            self._writer.finish()
+            self._writer = None
+        if self._mcap_file is not None:
+            self._mcap_file.close()
+            self._mcap_file = None
+        if not self._csv.closed:
+            self._csv.close()
+
+
+def write_summary(out_dir: str | Path, summary: dict[str, Any]) -> Path:
+    path = Path(out_dir) / "summary.json"
+    tmp = path.with_suffix(".json.part")
+    tmp.write_text(json.dumps(summary, indent=2, sort_keys=False) + "\n")
+    tmp.replace(path)
+    return path

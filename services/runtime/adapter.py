@@ -1,0 +1,223 @@
+"""The thin Zenoh adapter around a core: decode inputs, call the core, encode outputs.
+
+Lockstep: on tick k, wait until every message in `core.needs(k)` has arrived (by stamp, whatever
+the arrival order), step, publish the outputs, then `done`. Realtime: on tick k step at once with
+the latest message per key. A malformed or schema-invalid message is dropped, counted and logged;
+the service goes on.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import queue
+import signal
+import time
+
+import zenoh
+
+from contracts import topics
+from contracts.messages import (
+    ClockTick,
+    MalformedMessage,
+    Message,
+    RunControl,
+    ServiceStatus,
+    StepDone,
+    decode,
+    encode,
+)
+from services.runtime.core import Core
+from services.runtime.zenoh_session import publisher
+
+log = logging.getLogger("usvcosim.service")
+
+
+class ServiceFailed(RuntimeError):
+    pass
+
+
+class ServiceAdapter:
+    def __init__(self, session: zenoh.Session, core: Core, run_id: str, idle_timeout_s: float = 120.0):
+        self.session = session
+        self.core = core
+        self.run_id = run_id
+        self.idle_timeout_s = idle_timeout_s
+        self.q: queue.SimpleQueue = queue.SimpleQueue()
+        self.inbox: dict[tuple[str, int], Message] = {}
+        self.latest: dict[str, Message] = {}
+        self.last_tick: ClockTick | None = None
+        self.next_step = 0
+        self.stopped = False
+        self.state = "ready"
+        self.detail = ""
+        self._initial_sent = False
+        self._key_info: dict[str, tuple[str, bool]] = {}
+        self._data_patterns = core.subscriptions()
+        push = self.q.put
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            push((str(sample.key_expr), sample.payload.to_bytes()))
+
+        patterns = list(self._data_patterns)
+        for extra in (topics.tick(run_id), topics.control(run_id)):
+            if not any(topics.matches(p, extra) for p in patterns):
+                patterns.append(extra)
+        self._subscribers = [session.declare_subscriber(p, on_sample) for p in patterns]
+        self._runner_watch = session.liveliness().declare_subscriber(
+            topics.alive(run_id, "runner"), lambda s: push(("__runner__", s.kind)))
+        self._pubs = {k: publisher(session, k) for k in core.publications()}
+        self._done_key = topics.done(run_id, core.instance)
+        self._done_pub = publisher(session, self._done_key)
+        self._status_key = topics.status(run_id, core.instance)
+        self._status_pub = publisher(session, self._status_key)
+        self._seq_done = 0
+        # declared last: the runner counts this service as up only once it can hear and speak
+        self._token = session.liveliness().declare_token(topics.alive(run_id, core.instance))
+
+    # --- publishing --------------------------------------------------------------------------------
+    def _publish(self, outputs: list[tuple[str, Message]]) -> None:
+        for key, msg in outputs:
+            pub = self._pubs.get(key)
+            if pub is None:
+                raise ServiceFailed(f"{self.core.instance} published on undeclared key {key}")
+            pub.put(encode(msg))
+
+    def _done(self, k: int, compute_ns: int) -> None:
+        h = self.core.header(self._done_key, k)
+        self._done_pub.put(encode(StepDone(header=h, service=self.core.instance, compute_ns=compute_ns)))
+
+    def status(self, state: str, detail: str = "") -> None:
+        c = self.core.counters
+        h = self.core.header(self._status_key, c.steps)
+        msg = ServiceStatus(header=h, service=self.core.instance, pid=os.getpid(), state=state,
+                            steps=c.steps, errors=c.errors, dropped_messages=c.dropped_messages,
+                            detail=detail, stats=c.extra)
+        self._status_pub.put(encode(msg))
+
+    # --- receiving ---------------------------------------------------------------------------------
+    def _classify(self, key: str) -> tuple[str, bool]:
+        info = self._key_info.get(key)
+        if info is None:
+            try:
+                topic = topics.parse(key).topic
+            except ValueError:
+                topic = ""
+            observed = any(topics.matches(p, key) for p in self._data_patterns)
+            info = self._key_info[key] = (topic, observed)
+        return info
+
+    def _handle(self, key: str, payload) -> None:
+        if key == "__runner__":
+            if payload == zenoh.SampleKind.DELETE:
+                raise ServiceFailed("the runner went away")
+            return
+        topic, observed = self._classify(key)
+        try:
+            msg = decode(topic, payload)
+        except MalformedMessage as exc:
+            self.core.counters.dropped_messages += 1
+            log.warning("%s: dropped malformed message on %s: %s", self.core.instance, key, exc)
+            return
+        if msg.header.run_id != self.run_id:
+            self.core.counters.dropped_messages += 1
+            log.warning("%s: dropped message of another run on %s", self.core.instance, key)
+            return
+        if observed:
+            self.core.observe(key, msg, payload)
+        if isinstance(msg, ClockTick):
+            if self.last_tick is None or msg.header.step > self.last_tick.header.step:
+                self.last_tick = msg
+        elif isinstance(msg, RunControl):
+            self.stopped = True
+            self.detail = msg.reason
+        else:
+            self.inbox[(key, msg.header.step)] = msg
+            self.latest[key] = msg
+
+    def _try_step(self) -> None:
+        """Run every step that may run now.
+
+        Lockstep: step k runs once its inputs (by stamp) are all here and tick k-1 has been issued
+        (tick 0 for step 0): a service whose inputs are complete does not wait for tick k itself, so
+        the plant -> controller -> plant loop takes two hops per step while the clock's barrier trails
+        at most one step behind. The computed values are the same stamped inputs either way.
+        Realtime: step k runs on tick k with the latest message per key.
+        """
+        if self.last_tick is None:
+            return
+        if not self._initial_sent:
+            self._publish(self.core.initial_outputs())
+            self._initial_sent = True
+        while True:
+            k = self.next_step
+            if self.last_tick.mode == "lockstep":
+                if k > self.last_tick.final_step or k > self.last_tick.header.step + 1:
+                    return
+                needs = self.core.needs(k)
+                if any((n.key, n.stamp) not in self.inbox for n in needs):
+                    return
+                inputs = {n.key: self.inbox[(n.key, n.stamp)] for n in needs}
+            else:
+                if k > self.last_tick.header.step:
+                    return
+                k = self.next_step = self.last_tick.header.step  # skip ticks we were too slow for
+                inputs = {n.key: self.latest.get(n.key) for n in self.core.needs(k)}
+            t0 = time.perf_counter_ns()
+            outputs = self.core.step(k, inputs)
+            self._publish(outputs)
+            self._done(k, time.perf_counter_ns() - t0)
+            self.next_step = k + 1
+            for ks in [ks for ks in self.inbox if ks[1] < k - 1]:
+                del self.inbox[ks]
+
+    def run(self) -> None:
+        """Serve until the runner says stop (or goes away)."""
+        self.status("ready")
+        self.state = "running"
+        while not self.stopped:
+            try:
+                key, payload = self.q.get(timeout=self.idle_timeout_s)
+            except queue.Empty:
+                raise ServiceFailed(f"{self.core.instance}: nothing received for {self.idle_timeout_s} s") from None
+            self._handle(key, payload)
+            if not self.stopped:
+                self._try_step()
+
+    def close(self, state: str, detail: str = "") -> None:
+        try:
+            self.status(state, detail)
+        finally:
+            self._token.undeclare()
+            for s in self._subscribers:
+                s.undeclare()
+            self._runner_watch.undeclare()
+
+
+def serve(instance: str, connect: str, run_id: str, build) -> int:
+    """Open a peer session, build the core with `build()`, serve; the exit code says how it ended."""
+    from services.runtime.zenoh_session import peer_config
+
+    def _term(signum, frame):  # noqa: ARG001
+        raise SystemExit(143)
+
+    signal.signal(signal.SIGTERM, _term)
+    logging.basicConfig(level=logging.INFO, format=f"%(asctime)s {instance} %(levelname)s %(message)s")
+    core = build()
+    code = 0
+    with zenoh.open(peer_config(connect)) as session:
+        adapter = ServiceAdapter(session, core, run_id)
+        state, detail = "stopped", ""
+        try:
+            adapter.run()
+        except BaseException as exc:  # report, then exit non-zero: the runner names us
+            state, detail = "failed", f"{type(exc).__name__}: {exc}"
+            code = exc.code if isinstance(exc, SystemExit) and isinstance(exc.code, int) else 1
+            log.error("%s failed: %s", instance, detail)
+        finally:
+            try:
+                core.finish()
+            except Exception as exc:  # noqa: BLE001 (still close the session)
+                state, detail, code = "failed", f"finish: {exc}", 1
+            adapter.close(state, detail)
+    return code

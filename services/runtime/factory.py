@@ -1,0 +1,46 @@
+"""Which service instances a scenario has, and how each core is built: one definition used by the
+service processes, the runner and --in-process."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from contracts.scenario import Scenario
+from services.runtime.core import Core
+
+
+def service_instances(scenario: Scenario) -> list[str]:
+    """Instance names in start order: the plant, one controller per vessel, the recorder."""
+    return ["plant", *(f"controller@{v.name}" for v in scenario.vessels), "recorder"]
+
+
+def split_instance(instance: str) -> tuple[str, str | None]:
+    kind, _, vessel = instance.partition("@")
+    return kind, vessel or None
+
+
+def build_core(instance: str, scenario: Scenario, run_id: str, out_dir: str | Path,
+               fmu_path: str | None = None) -> Core:
+    """The core of one service instance. The recorder's files are opened here, in `out_dir`."""
+    kind, vessel = split_instance(instance)
+    if kind == "plant":
+        from services.plant.core import PlantCore
+
+        return PlantCore(scenario, run_id, str(fmu_path or scenario.fmu_path()), instance)
+    if kind == "controller":
+        from services.controller.core import ControllerCore
+
+        if vessel is None or vessel not in {v.name for v in scenario.vessels}:
+            raise ValueError(f"{instance}: controller needs a vessel of the scenario (controller@NAME)")
+        return ControllerCore(scenario, run_id, vessel)
+    if kind == "recorder":
+        from services.recorder.core import RecorderCore
+        from services.recorder.writer import RecordingWriter
+
+        probe = RecorderCore(scenario, run_id, sink=None)  # type: ignore[arg-type]
+        writer = RecordingWriter(out_dir, probe.columns(), {"run_id": run_id, "scenario": scenario.name},
+                                 mcap=scenario.output.mcap)
+        core = RecorderCore(scenario, run_id, writer, instance)
+        core.finish = writer.close  # type: ignore[method-assign]
+        return core
+    raise ValueError(f"unknown service {instance!r} (known: plant, controller@VESSEL, recorder)")

@@ -1,0 +1,64 @@
+"""Run every core in one process without Zenoh, under the lockstep semantics of
+services.runtime.core (same needs, same STEP_ORDER): the reference the distributed run must equal."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from contracts import topics
+from contracts.messages import Message, encode
+from contracts.scenario import Scenario
+from services.runtime.core import Core, check_schedule, sort_cores
+from services.runtime.factory import build_core, service_instances
+
+
+class InProcessRun:
+    def __init__(self, scenario: Scenario, run_id: str, out_dir: str | Path, fmu_path: str | None = None):
+        self.scenario = scenario
+        self.run_id = run_id
+        self.cores: list[Core] = []
+        try:
+            for inst in service_instances(scenario):
+                self.cores.append(build_core(inst, scenario, run_id, out_dir, fmu_path))
+        except Exception:
+            self.finish()
+            raise
+        self.cores = sort_cores(self.cores)
+        check_schedule(self.cores)
+        self._subs = [(c, c.subscriptions()) for c in self.cores]
+        self._store: dict[tuple[str, int], Message] = {}
+        self.step_wall_ns: list[int] = []
+
+    def _publish(self, key: str, msg: Message) -> None:
+        self._store[(key, msg.header.step)] = msg
+        payload = None
+        for core, subs in self._subs:
+            if any(topics.matches(p, key) for p in subs):
+                payload = payload or encode(msg)
+                core.observe(key, msg, payload)
+
+    def run(self, steps: int, progress: Callable[[int], None] | None = None) -> int:
+        for core in self.cores:
+            for key, msg in core.initial_outputs():
+                self._publish(key, msg)
+        done = 0
+        for k in range(steps):
+            t0 = time.perf_counter_ns()
+            for core in self.cores:
+                inputs = {n.key: self._store[(n.key, n.stamp)] for n in core.needs(k)}
+                for key, msg in core.step(k, inputs):
+                    self._publish(key, msg)
+            # keep two steps of history: needs reach back at most one step here
+            for key_stamp in [ks for ks in self._store if ks[1] < k - 1]:
+                del self._store[key_stamp]
+            self.step_wall_ns.append(time.perf_counter_ns() - t0)
+            done = k + 1
+            if progress:
+                progress(done)
+        return done
+
+    def finish(self) -> None:
+        for core in self.cores:
+            core.finish()

@@ -1,0 +1,429 @@
+"""The runner: checks the scenario and FMU, hosts the Zenoh router and the master clock, starts
+every service as its own process, watches their liveliness, and writes summary.json.
+
+Lockstep: the clock issues tick k only when every service has reported `done` for k-1; a service
+that dies (liveliness lost, process exit, `failed` status) or stays silent for barrier_timeout_s
+ends the run with its name. Realtime: ticks are paced to the wall clock x real_time_factor; tick
+jitter and deadline misses (a service not done with step k when tick k+1 is due) are measured.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import queue
+import sys
+import time
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from contracts import topics
+from contracts.messages import (
+    ClockTick,
+    Header,
+    MalformedMessage,
+    RunControl,
+    RunSummary,
+    ServiceStatus,
+    StepDone,
+    decode,
+    encode,
+)
+from contracts.plant import PlantFmuInfo, check_plant_fmu
+from contracts.scenario import Scenario, scenario_document
+from services.recorder.writer import write_summary
+from services.runtime import launcher
+from services.runtime.factory import service_instances
+from services.runtime.zenoh_session import configure_runtime, free_port, publisher, router_config
+
+
+class RunFailed(RuntimeError):
+    def __init__(self, service: str, reason: str):
+        self.service = service
+        self.reason = reason
+        super().__init__(f"service {service} failed: {reason}")
+
+
+@dataclass
+class RunResult:
+    summary: dict[str, Any]
+    out_dir: Path
+
+    @property
+    def exit_code(self) -> int:
+        if self.summary["completed"]:
+            return 0
+        return 130 if self.summary.get("failure", {}).get("service") == "runner" else 1
+
+
+@dataclass
+class ClockStats:
+    step_wall_ns: list[int] = field(default_factory=list)
+    tick_jitter_ns: list[int] = field(default_factory=list)
+    deadline_misses: int = 0
+
+
+def make_run_id(name: str) -> str:
+    safe = "".join(c if c.isalnum() or c in "-_" else "-" for c in name)[:40] or "run"
+    return f"{safe}-{uuid.uuid4().hex[:8]}"
+
+
+def percentile_ms(values_ns: list[int], q: float) -> float | None:
+    if not values_ns:
+        return None
+    s = sorted(values_ns)
+    idx = min(len(s) - 1, max(0, math.ceil(q / 100.0 * len(s)) - 1))
+    return round(s[idx] / 1e6, 4)
+
+
+def prepare_plant(scenario: Scenario) -> tuple[Path, PlantFmuInfo]:
+    """Resolve (building a built-in if missing) and check the plant FMU before anything starts."""
+    path = scenario.fmu_path()
+    return path, check_plant_fmu(path)
+
+
+def _summary(scenario: Scenario, run_id: str, mode: str, info: PlantFmuInfo, steps: int, wall_s: float,
+             stats: ClockStats, services: dict[str, dict[str, Any]], failure: RunFailed | None,
+             in_process: bool) -> dict[str, Any]:
+    sim_time = round(steps * scenario.simulation.step_s, 9)
+    timing: dict[str, Any] = {
+        "step_wall_p50_ms": percentile_ms(stats.step_wall_ns, 50),
+        "step_wall_p99_ms": percentile_ms(stats.step_wall_ns, 99),
+        "deadline_misses": stats.deadline_misses,
+        "steps_per_s": round(steps / wall_s, 1) if wall_s > 0 else None,
+    }
+    if mode == "realtime":
+        timing["tick_jitter_p50_ms"] = percentile_ms([abs(j) for j in stats.tick_jitter_ns], 50)
+        timing["tick_jitter_p99_ms"] = percentile_ms([abs(j) for j in stats.tick_jitter_ns], 99)
+    out: dict[str, Any] = {
+        "scenario": scenario.name,
+        "run_id": run_id,
+        "completed": failure is None and steps == scenario.simulation.steps,
+        "mode": mode,
+        "in_process": in_process,
+        "steps": steps,
+        "sim_time_s": sim_time,
+        "wall_time_s": round(wall_s, 4),
+        "real_time_factor": round(sim_time / wall_s, 3) if wall_s > 0 else None,
+        "requested_real_time_factor": scenario.simulation.real_time_factor if mode == "realtime" else None,
+        "plant": {"fmu": scenario.plant.fmu, "path": info.path, "fmi_version": info.fmi_version,
+                  "model_name": info.model_name},
+        "services": services,
+        "timing": timing,
+    }
+    if failure is not None:
+        out["failure"] = {"service": failure.service, "reason": failure.reason}
+    return out
+
+
+# --- in-process ------------------------------------------------------------------------------------
+
+def run_in_process(scenario: Scenario, out_dir: Path, progress: Callable[[int, int], None] | None = None
+                   ) -> RunResult:
+    from services.runtime.inprocess import InProcessRun
+
+    fmu_path, info = prepare_plant(scenario)
+    run_id = make_run_id(scenario.name)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "scenario.json").write_text(json.dumps(scenario_document(scenario), indent=2))
+    n = scenario.simulation.steps
+    run = InProcessRun(scenario, run_id, out_dir, str(fmu_path))
+    failure = None
+    steps = 0
+    t0 = time.perf_counter()
+    try:
+        steps = run.run(n, (lambda k: progress(k, n)) if progress else None)
+    except KeyboardInterrupt:
+        failure = RunFailed("runner", "interrupted")
+        steps = len(run.step_wall_ns)
+    except Exception as exc:  # a core raised: name it
+        failure = RunFailed("in-process", f"{type(exc).__name__}: {exc}")
+        steps = len(run.step_wall_ns)
+    finally:
+        run.finish()
+    wall = time.perf_counter() - t0
+    services = {c.instance: {"pid": None, "steps": c.counters.steps, "errors": c.counters.errors,
+                             "dropped_messages": c.counters.dropped_messages} for c in run.cores}
+    stats = ClockStats(step_wall_ns=run.step_wall_ns)
+    summary = _summary(scenario, run_id, "lockstep", info, steps, wall, stats, services, failure, True)
+    write_summary(out_dir, summary)
+    return RunResult(summary, out_dir)
+
+
+# --- distributed -----------------------------------------------------------------------------------
+
+class _Clock:
+    """Master clock and supervisor inside the runner's router session."""
+
+    def __init__(self, session: zenoh.Session, scenario: Scenario, run_id: str, instances: list[str],
+                 procs: list[launcher.ServiceProcess]):
+        self.session = session
+        self.scenario = scenario
+        self.run_id = run_id
+        self.instances = instances
+        self.procs = {p.instance: p for p in procs}
+        self.events: queue.SimpleQueue = queue.SimpleQueue()
+        self.alive: set[str] = set()
+        self.statuses: dict[str, ServiceStatus] = {}
+        self.stats = ClockStats()
+        self.steps_done = 0
+        put = self.events.put
+        self._subs = [
+            session.liveliness().declare_subscriber(
+                topics.alive_pattern(run_id), lambda s: put(("alive", str(s.key_expr), s.kind)), history=True),
+            session.declare_subscriber(topics.done_pattern(run_id),
+                                       lambda s: put(("done", str(s.key_expr), s.payload.to_bytes()))),
+            session.declare_subscriber(topics.status_pattern(run_id),
+                                       lambda s: put(("status", str(s.key_expr), s.payload.to_bytes()))),
+        ]
+        self.tick_pub = publisher(session, topics.tick(run_id))
+        self.control_pub = publisher(session, topics.control(run_id))
+        self.summary_pub = publisher(session, topics.summary(run_id))
+        self._seq = 0
+        self._last_proc_check = 0.0
+
+    def _header(self, step: int) -> Header:
+        self._seq += 1
+        return Header(run_id=self.run_id, source="clock", seq=self._seq, step=step,
+                      sim_time_s=round(step * self.scenario.simulation.step_s, 9), sent_ns=time.time_ns())
+
+    def _instance_of(self, key: str) -> str:
+        return topics.instance_from_segment(topics.parse(key).service)
+
+    def _check_processes(self) -> None:
+        now = time.monotonic()
+        if now - self._last_proc_check < 0.25:
+            return
+        self._last_proc_check = now
+        for name, p in self.procs.items():
+            code = p.exited()
+            if code is not None and name not in self.statuses:
+                tail = p.log_tail()
+                raise RunFailed(name, f"process exited with code {code}" + (f"; log:\n{tail}" if tail else ""))
+
+    def handle(self, ev: tuple) -> StepDone | None:
+        kind, key, data = ev
+        if kind == "alive":
+            inst = self._instance_of(key)
+            if data == zenoh.SampleKind.PUT:
+                self.alive.add(inst)
+            elif inst in self.instances and self.steps_done < self.scenario.simulation.steps:
+                status = self.statuses.get(inst)
+                detail = status.detail if status and status.detail else "liveliness lost (process died?)"
+                raise RunFailed(inst, detail)
+            return None
+        try:
+            msg = decode(topics.parse(key).topic, data)
+        except (MalformedMessage, ValueError):
+            return None
+        if isinstance(msg, ServiceStatus):
+            self.statuses[msg.service] = msg
+            if msg.state == "failed":
+                raise RunFailed(msg.service, msg.detail or "reported failure")
+            return None
+        return msg if isinstance(msg, StepDone) else None
+
+    def wait_up(self, timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        while set(self.instances) - self.alive:
+            self._check_processes()
+            try:
+                self.handle(self.events.get(timeout=0.1))
+            except queue.Empty:
+                pass
+            if time.monotonic() > deadline:
+                missing = sorted(set(self.instances) - self.alive)
+                raise RunFailed(missing[0], f"not up within {timeout_s} s (waiting for {', '.join(missing)})")
+
+    def tick(self, k: int, mode: str, final: int) -> None:
+        self.tick_pub.put(encode(ClockTick(header=self._header(k), mode=mode, final_step=final)))
+
+    def lockstep(self, progress: Callable[[int, int], None] | None) -> None:
+        n = self.scenario.simulation.steps
+        timeout = self.scenario.simulation.barrier_timeout_s
+        early: dict[int, set[str]] = {}  # done for a step whose tick is not out yet (see adapter)
+        for k in range(n):
+            t0 = time.perf_counter_ns()
+            self.tick(k, "lockstep", n - 1)
+            waiting = set(self.instances) - early.pop(k, set())
+            deadline = time.monotonic() + timeout
+            while waiting:
+                try:
+                    ev = self.events.get(timeout=0.5)
+                except queue.Empty:
+                    self._check_processes()
+                    if time.monotonic() > deadline:
+                        raise RunFailed(sorted(waiting)[0], f"no answer to step {k} within {timeout} s "
+                                        "(lockstep barrier timeout)") from None
+                    continue
+                done = self.handle(ev)
+                if done is not None:
+                    if done.header.step == k:
+                        waiting.discard(done.service)
+                    elif done.header.step > k:
+                        early.setdefault(done.header.step, set()).add(done.service)
+            self.stats.step_wall_ns.append(time.perf_counter_ns() - t0)
+            self.steps_done = k + 1
+            if progress:
+                progress(k + 1, n)
+
+    def realtime(self, progress: Callable[[int, int], None] | None) -> None:
+        sim = self.scenario.simulation
+        n = sim.steps
+        period = sim.step_s / sim.real_time_factor
+        outstanding: dict[int, set[str]] = {}
+        sent_at: dict[int, int] = {}
+        start = time.perf_counter() + 0.05
+
+        def drain(until: float) -> None:
+            while True:
+                remaining = until - time.perf_counter()
+                if remaining <= 0:
+                    return
+                try:
+                    ev = self.events.get(timeout=min(remaining, 0.5))
+                except queue.Empty:
+                    self._check_processes()
+                    continue
+                done = self.handle(ev)
+                if done is not None and done.header.step in outstanding:
+                    waiting = outstanding[done.header.step]
+                    waiting.discard(done.service)
+                    if not waiting:
+                        s = done.header.step
+                        self.stats.step_wall_ns.append(time.perf_counter_ns() - sent_at[s])
+                        del outstanding[s]
+
+        for k in range(n):
+            target = start + k * period
+            drain(target - 0.0005)
+            while time.perf_counter() < target:  # spin the last half millisecond
+                pass
+            now = time.perf_counter()
+            self.stats.tick_jitter_ns.append(int((now - target) * 1e9))
+            for s in [s for s in outstanding if s < k]:
+                self.stats.deadline_misses += len(outstanding.pop(s))
+            sent_at[k] = time.perf_counter_ns()
+            self.tick(k, "realtime", n - 1)
+            outstanding[k] = set(self.instances)
+            self.steps_done = k + 1
+            if progress:
+                progress(k + 1, n)
+        end = start + n * period
+        drain(end)
+        self.realtime_wall_s = time.perf_counter() - start
+        drain(time.perf_counter() + 0.5)
+        self.stats.deadline_misses += sum(len(w) for w in outstanding.values())
+
+    def stop(self, reason: str, grace_s: float = 10.0) -> None:
+        """Tell every service to stop and collect the final statuses of those still alive."""
+        time.sleep(0.2)  # let the final step's messages reach the recorder first
+        self.control_pub.put(encode(RunControl(header=self._header(self.steps_done), command="stop",
+                                               reason=reason)))
+        deadline = time.monotonic() + grace_s
+        expecting = {i for i in self.instances if self.procs[i].exited() is None}
+
+        def settled() -> bool:
+            return all(i in self.statuses and self.statuses[i].state in ("stopped", "failed")
+                       or self.procs[i].exited() is not None for i in expecting)
+
+        while not settled() and time.monotonic() < deadline:
+            try:
+                self.handle(self.events.get(timeout=0.1))
+            except (queue.Empty, RunFailed):
+                pass
+
+    def close(self) -> None:
+        for s in self._subs:
+            s.undeclare()
+
+
+def run_distributed(scenario: Scenario, out_dir: Path, progress: Callable[[int, int], None] | None = None
+                    ) -> RunResult:
+    fmu_path, info = prepare_plant(scenario)
+    mode = scenario.simulation.mode
+    run_id = make_run_id(scenario.name)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    scenario_json = out_dir / "scenario.json"
+    doc = scenario_document(scenario)
+    doc["plant"]["fmu"] = str(fmu_path)  # services load the checked file, never rebuild it
+    scenario_json.write_text(json.dumps(doc, indent=2))
+    (out_dir / "logs").mkdir(exist_ok=True)
+    configure_runtime()  # inherited by the services too
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    instances = service_instances(scenario)
+    failure: RunFailed | None = None
+    procs: list[launcher.ServiceProcess] = []
+    t0 = time.perf_counter()
+    wall = 0.0
+    with zenoh.open(router_config(endpoint)) as session:
+        token = session.liveliness().declare_token(topics.alive(run_id, "runner"))
+        clock = _Clock(session, scenario, run_id, instances, procs)
+        try:
+            for inst in instances:
+                procs.append(launcher.start(inst, endpoint, run_id, scenario_json, out_dir))
+            clock.procs = {p.instance: p for p in procs}
+            clock.wait_up(scenario.simulation.startup_timeout_s)
+            (out_dir / "run.json").write_text(json.dumps(
+                {"run_id": run_id, "endpoint": endpoint, "services": instances, "mode": mode}, indent=2))
+            t0 = time.perf_counter()
+            if mode == "lockstep":
+                clock.lockstep(progress)
+                wall = time.perf_counter() - t0
+            else:
+                clock.realtime(progress)
+                wall = clock.realtime_wall_s
+        except RunFailed as exc:
+            failure = exc
+            wall = time.perf_counter() - t0
+        except KeyboardInterrupt:
+            failure = RunFailed("runner", "interrupted")
+            wall = time.perf_counter() - t0
+        finally:
+            clock.stop(reason="end of run" if failure is None else str(failure))
+            launcher.stop_all(procs)
+            services: dict[str, dict[str, Any]] = {}
+            for p in procs:
+                st = clock.statuses.get(p.instance)
+                services[p.instance] = {
+                    "pid": p.pid, "exit_code": p.proc.returncode,
+                    "state": st.state if st else "unknown",
+                    "steps": st.steps if st else None, "errors": st.errors if st else None,
+                    "dropped_messages": st.dropped_messages if st else None,
+                }
+                if st and st.detail and st.state == "failed":
+                    services[p.instance]["detail"] = st.detail
+            summary = _summary(scenario, run_id, mode, info, clock.steps_done, wall, clock.stats, services,
+                               failure, False)
+            summary_msg = RunSummary(header=clock._header(clock.steps_done), summary=summary)
+            clock.summary_pub.put(encode(summary_msg))
+            write_summary(out_dir, summary)
+            clock.close()
+            token.undeclare()
+    return RunResult(summary, out_dir)
+
+
+def run_scenario(scenario: Scenario, out_dir: str | Path, in_process: bool = False,
+                 progress: Callable[[int, int], None] | None = None, plots: bool | None = None) -> RunResult:
+    """Run a validated scenario; writes timeseries.csv, recording.mcap, summary.json, plots/."""
+    out = Path(out_dir)
+    if in_process:
+        if scenario.simulation.mode != "lockstep":
+            raise ValueError("--in-process runs lockstep only (realtime needs real transport)")
+        result = run_in_process(scenario, out, progress)
+    else:
+        result = run_distributed(scenario, out, progress)
+    if (scenario.output.plots if plots is None else plots) and (out / "timeseries.csv").exists():
+        from services.plots import make_plots
+
+        try:
+            result.summary["plots"] = [str(p.relative_to(out)) for p in make_plots(out, scenario)]
+        except Exception as exc:  # noqa: BLE001 (a plot must never lose a run)
+            print(f"warning: plotting failed: {exc}", file=sys.stderr)
+        write_summary(out, result.summary)
+    return result

@@ -1,0 +1,126 @@
+"""The thesis ch. 4 autopilot against closed forms and against the plant's own force model."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from contracts.scenario import Autopilot as Gains
+from contracts.scenario import ReferenceModel
+from contracts.vessel import ODIN_FRIGG as P
+from services.controller.autopilot import (
+    Autopilot,
+    SecondOrderFilter,
+    course_to_heading,
+    saturate,
+    wrap_pi,
+)
+
+
+def test_wrap_pi_range():
+    for a in np.linspace(-20, 20, 401):
+        w = wrap_pi(a)
+        assert -math.pi < w <= math.pi
+        assert math.isclose(math.cos(w), math.cos(a), abs_tol=1e-9)
+    assert wrap_pi(math.pi) == math.pi and wrap_pi(-math.pi) == math.pi
+
+
+def test_reference_model_matches_the_critically_damped_closed_form():
+    """(4.9) with zeta = 1: y(t) = r (1 - (1 + w t) e^{-w t}); forward Euler (4.14) is O(h)."""
+    w, h, r = 0.5, 0.001, 5.0
+    f = SecondOrderFilter(ReferenceModel(omega_rps=w, zeta=1.0))
+    for n in range(int(10.0 / h)):
+        y, yd, _ = f.step(r, h)
+        t = n * h
+        if n % 1000 == 0:
+            assert y == pytest.approx(r * (1 - (1 + w * t) * math.exp(-w * t)), abs=2e-3)
+            assert yd == pytest.approx(r * w * w * t * math.exp(-w * t), abs=2e-3)
+
+
+def test_heading_reference_takes_the_short_way_round():
+    f = SecondOrderFilter(ReferenceModel(omega_rps=0.3, zeta=1.0), y0=math.radians(170), angle=True)
+    for _ in range(2000):
+        f.step(math.radians(-170), 0.1)
+    assert f.y == pytest.approx(math.radians(190), abs=1e-6)  # +20 deg, not -340 deg
+
+
+def test_course_to_heading_removes_the_crab_angle():
+    assert course_to_heading(0.5, 5.0, 0.0) == 0.5
+    assert course_to_heading(0.0, 5.0, 5.0) == pytest.approx(-math.pi / 4)
+
+
+def test_saturation_eq_4_7():
+    assert saturate(0.3, 0.1) == 0.1 and saturate(-0.3, 0.1) == -0.1 and saturate(0.05, 0.1) == 0.05
+
+
+def plant_forces(throttle: float, nozzle: float, u: float) -> tuple[float, float]:
+    """The FMU's force model (3.11, 3.13-3.18) without rate limits: an independent oracle."""
+    rpm = P.rpm_min + throttle * (P.rpm_max - P.rpm_min)
+    delta = -P.nozzle_max_rad + nozzle * 2 * P.nozzle_max_rad
+    t = P.thrust_per_jet(rpm, u)
+    tau_u, tau_v = 2 * t * math.cos(delta), 2 * t * math.sin(delta)
+    return tau_u, P.lever_x_m * tau_v
+
+
+@pytest.mark.parametrize("tau_u, tau_r, u", [(3000.0, 0.0, 4.0), (4000.0, 1500.0, 5.0),
+                                              (2500.0, -2000.0, 3.0), (6000.0, 800.0, 6.0)])
+def test_allocation_inverts_the_plant_force_model(tau_u, tau_r, u):
+    ap = Autopilot(Gains(), P, 0.1, 0.0, 0.0)
+    throttle, nozzle, _, _, saturated = ap.allocate(tau_u, tau_r, u)
+    assert not saturated
+    got_u, got_r = plant_forces(throttle, nozzle, u)
+    assert got_u == pytest.approx(tau_u, rel=1e-9)
+    assert got_r == pytest.approx(tau_r, rel=1e-9, abs=1e-6)
+
+
+def test_allocation_sign_positive_moment_needs_negative_nozzle():
+    ap = Autopilot(Gains(), P, 0.1, 0.0, 0.0)
+    _, nozzle, *_ = ap.allocate(3000.0, 1000.0, 5.0)
+    assert nozzle < 0.5  # tau_r = l_x tau_v with l_x < 0
+    _, nozzle, *_ = ap.allocate(3000.0, -1000.0, 5.0)
+    assert nozzle > 0.5
+
+
+def test_allocation_saturates_instead_of_exceeding_limits():
+    ap = Autopilot(Gains(), P, 0.1, 0.0, 0.0)
+    throttle, nozzle, _, delta, saturated = ap.allocate(100.0, 50000.0, 5.0)
+    assert saturated and 0.0 <= nozzle <= 1.0 and abs(delta) == pytest.approx(P.nozzle_max_rad)
+    throttle, *_ = ap.allocate(-5000.0, 0.0, 5.0)  # the jets cannot pull: idle
+    assert throttle == 0.0
+
+
+def test_heading_controller_turns_towards_the_reference_and_saturates():
+    g = Gains()
+    ap = Autopilot(g, P, 0.1, 5.0, 0.0)
+    ap.heading_ref.y = math.radians(60)  # reference far to starboard
+    for _ in range(3):  # the yaw-rate reference model lags the heading controller by design (4.9)
+        out = ap.step(5.0, math.radians(60), 0.0, 5.0, 0.0, 0.0)
+    assert out.yaw_rate_ref_rps > 0 and out.nozzle < 0.5  # starboard turn: negative nozzle angle
+    for _ in range(100):
+        out = ap.step(5.0, math.radians(60), 0.0, 5.0, 0.0, 0.0)
+    assert out.yaw_rate_ref_rps == pytest.approx(g.yaw_rate_limit_rps, rel=1e-3)  # (4.7)
+
+
+def test_surge_controller_feedforward_cancels_the_damping():
+    """At u = u_d and steady reference, tau_u = -m F_u = drag (4.1a)."""
+    ap = Autopilot(Gains(), P, 0.1, 5.0, 0.0)
+    out = ap.step(5.0, 0.0, 0.0, 5.0, 0.0, 0.0)
+    assert out.tau_u_n == pytest.approx(P.surge_drag(5.0), rel=1e-12)
+    assert out.tau_r_nm == pytest.approx(0.0, abs=1e-9)
+
+
+def test_integral_action_removes_a_steady_offset():
+    """With a model error (a constant extra drag the controller does not know), (4.4a) with k_i > 0
+    brings the steady surge error to zero, (4.1a) leaves an offset."""
+    def simulate(k_i: float) -> float:
+        ap = Autopilot(Gains(k_i_surge=k_i), P, 0.1, 5.0, 0.0)
+        u = 5.0
+        for _ in range(6000):
+            out = ap.step(5.0, 0.0, 0.0, u, 0.0, 0.0)
+            u_dot = (out.tau_u_n - P.surge_drag(u) - 300.0) / P.mass_kg
+            u += 0.1 * u_dot
+        return u
+    assert abs(simulate(0.0) - 5.0) > 0.05
+    assert simulate(0.05) == pytest.approx(5.0, abs=1e-3)

@@ -1,0 +1,141 @@
+"""Service cores without Zenoh: step order, the in-process executor, closed-loop autopilot tracking."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import pytest
+
+from contracts import topics
+from contracts.messages import ActuatorCommand, VesselState
+from contracts.scenario import load_scenario
+from services.plots import read_timeseries
+from services.runtime.core import Core, Need, check_schedule
+from services.runtime.factory import build_core, service_instances
+from services.runtime.inprocess import InProcessRun
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENARIO = ROOT / "scenarios" / "autopilot-step.toml"
+
+
+def test_service_instances_of_a_two_vessel_scenario():
+    sc = load_scenario(SCENARIO)
+    assert service_instances(sc) == ["plant", "controller@odin", "controller@frigg", "recorder"]
+
+
+def test_real_cores_pass_the_schedule_check(tmp_path):
+    sc = load_scenario(SCENARIO)
+    cores = [build_core(i, sc, "r", tmp_path) for i in service_instances(sc)]
+    try:
+        check_schedule(cores)
+    finally:
+        for c in cores:
+            c.finish()
+
+
+class _Greedy(Core):
+    """A controller that wants the plant's state of the step it is computing: impossible."""
+
+    kind = "controller"
+
+    def subscriptions(self):
+        return []
+
+    def publications(self):
+        return [topics.command("r", "odin"), topics.command("r", "frigg")]
+
+    def needs(self, k):
+        return [Need(topics.state("r", "odin"), k + 1)]
+
+    def step(self, k, inputs):
+        return []
+
+
+def test_schedule_check_rejects_a_deadlocking_need(tmp_path):
+    sc = load_scenario(SCENARIO)
+    plant = build_core("plant", sc, "r", tmp_path)
+    try:
+        with pytest.raises(ValueError, match="produces it in step"):
+            check_schedule([plant, _Greedy("controller@odin", "r", 0.1)])
+        with pytest.raises(ValueError, match="which no service publishes"):
+            check_schedule([plant])
+    finally:
+        plant.finish()
+
+
+def test_plant_core_applies_command_k_and_stamps_state_k_plus_1(tmp_path):
+    sc = load_scenario(SCENARIO)
+    plant = build_core("plant", sc, "r", tmp_path)
+    try:
+        (k0, s0), _ = plant.initial_outputs()
+        assert s0.header.step == 0 and s0.east_m == -20.0
+        cmd_key = topics.command("r", "odin")
+        h = plant.header(cmd_key, 0)
+        inputs = {cmd_key: ActuatorCommand(header=h, vessel="odin", throttle=1.0, nozzle=0.5),
+                  topics.command("r", "frigg"): ActuatorCommand(header=h, vessel="frigg", throttle=0.0,
+                                                                nozzle=0.5)}
+        out = dict(plant.step(0, inputs))
+        odin, frigg = out[topics.state("r", "odin")], out[topics.state("r", "frigg")]
+        assert isinstance(odin, VesselState) and odin.header.step == 1
+        assert odin.rpm > frigg.rpm  # the commands went to the right instances
+    finally:
+        plant.finish()
+
+
+def run_in_process(tmp_path, overrides=()):
+    sc = load_scenario(SCENARIO, list(overrides))
+    run = InProcessRun(sc, "r", tmp_path)
+    try:
+        run.run(sc.simulation.steps)
+    finally:
+        run.finish()
+    return read_timeseries(tmp_path / "timeseries.csv")
+
+
+def test_in_process_autopilot_tracks_speed_and_heading_steps(tmp_path):
+    d = run_in_process(tmp_path)
+    t = d["t_s"]
+    assert len(t) == 1200 and t[1] == 0.1
+    for v in ("odin", "frigg"):
+        at = lambda s: int(round(s / 0.1))  # noqa: E731
+        # speed step 0 -> 5 m/s: within 0.05 m/s after 35 s, no overshoot beyond 2 %
+        assert d[f"{v}_surge_mps"][at(39.9)] == pytest.approx(5.0, abs=0.05)
+        assert d[f"{v}_surge_mps"][: at(40)].max() < 5.1
+        # heading step 0 -> 45 deg at t = 40 s: within 1 deg after 25 s, overshoot < 5 deg
+        psi = [math.degrees(x) for x in d[f"{v}_heading_rad"]]
+        assert psi[at(70)] == pytest.approx(45.0, abs=1.0)
+        assert max(psi[at(40): at(80)]) < 50.0
+        # back to 0 deg and 4 m/s at t = 80 s
+        assert psi[at(119.9)] == pytest.approx(0.0, abs=1.0)
+        assert d[f"{v}_surge_mps"][at(119.9)] == pytest.approx(4.0, abs=0.05)
+        # actuator demands stay inside their ranges with margin (thesis fig. 8.2: throttle < 75 %)
+        assert d[f"{v}_throttle"].max() < 0.75 and 0.0 <= d[f"{v}_nozzle"].min()
+        # the turn to starboard (positive heading change) needs a negative nozzle angle
+        assert min(d[f"{v}_nozzle"][at(40): at(50)]) < 0.5
+
+
+def test_in_process_is_deterministic(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    run_in_process(a, ["simulation.duration_s=20"])
+    run_in_process(b, ["simulation.duration_s=20"])
+    assert (a / "timeseries.csv").read_bytes() == (b / "timeseries.csv").read_bytes()
+
+
+def test_recording_is_readable_and_complete(tmp_path):
+    from mcap.reader import make_reader
+
+    run_in_process(tmp_path, ["simulation.duration_s=5"])
+    with open(tmp_path / "recording.mcap", "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        topics_seen = {c.topic for c in summary.channels.values()}
+        schemas = {s.name: s.encoding for s in summary.schemas.values()}
+        count = sum(1 for _ in reader.iter_messages())
+    assert topics.state("r", "odin") in topics_seen and topics.command("r", "frigg") in topics_seen
+    assert schemas == {"VesselState": "jsonschema", "ActuatorCommand": "jsonschema"}
+    assert count == 2 * 51 + 2 * 50  # states 0..50, commands 0..49
+    with open(tmp_path / "timeseries.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 50 and rows[0]["odin_east_m"] == "-20.0"
