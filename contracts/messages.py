@@ -158,6 +158,8 @@ class RunControl(Message):
     topic: ClassVar[str] = "control"
     command: Literal["stop"]
     reason: str = ""
+    completed_steps: int = Field(0, ge=0, description="Steps every barrier member finished; observers "
+                                 "(the recorder) drain their inputs up to here before stopping")
 
 
 class RunSummary(Message):

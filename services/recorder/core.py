@@ -48,6 +48,7 @@ class RecordingSink(Protocol):
 
 class RecorderCore(Core):
     kind = "recorder"
+    in_barrier = False
 
     def __init__(self, scenario: Scenario, run_id: str, sink: RecordingSink, instance: str = "recorder"):
         super().__init__(instance, run_id, scenario.simulation.step_s)

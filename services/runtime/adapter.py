@@ -47,6 +47,7 @@ class ServiceAdapter:
         self.inbox: dict[tuple[str, int], Message] = {}
         self.latest: dict[str, Message] = {}
         self.last_tick: ClockTick | None = None
+        self.stop_steps = 0
         self.next_step = 0
         self.stopped = False
         self.state = "ready"
@@ -131,6 +132,7 @@ class ServiceAdapter:
         elif isinstance(msg, RunControl):
             self.stopped = True
             self.detail = msg.reason
+            self.stop_steps = msg.completed_steps
         else:
             self.inbox[(key, msg.header.step)] = msg
             self.latest[key] = msg
@@ -166,7 +168,8 @@ class ServiceAdapter:
             t0 = time.perf_counter_ns()
             outputs = self.core.step(k, inputs)
             self._publish(outputs)
-            self._done(k, time.perf_counter_ns() - t0)
+            if self.core.in_barrier:
+                self._done(k, time.perf_counter_ns() - t0)
             self.next_step = k + 1
             for ks in [ks for ks in self.inbox if ks[1] < k - 1]:
                 del self.inbox[ks]
@@ -183,6 +186,22 @@ class ServiceAdapter:
             self._handle(key, payload)
             if not self.stopped:
                 self._try_step()
+        self._drain_after_stop()
+
+    def _drain_after_stop(self, timeout_s: float = 5.0) -> None:
+        """An observer may get the stop before the last messages of other links: finish those steps."""
+        if self.core.in_barrier:
+            return
+        deadline = time.monotonic() + timeout_s
+        self.stopped = False
+        while self.core.counters.steps < self.stop_steps and time.monotonic() < deadline:
+            try:
+                key, payload = self.q.get(timeout=max(0.0, deadline - time.monotonic()))
+            except queue.Empty:
+                break
+            self._handle(key, payload)
+            self._try_step()
+        self.stopped = True
 
     def close(self, state: str, detail: str = "") -> None:
         try:
@@ -209,7 +228,14 @@ def serve(instance: str, connect: str, run_id: str, build) -> int:
         adapter = ServiceAdapter(session, core, run_id)
         state, detail = "stopped", ""
         try:
-            adapter.run()
+            profile_dir = os.environ.get("USVCOSIM_PROFILE")  # developer aid: cProfile every service
+            if profile_dir:
+                import cProfile
+
+                cProfile.runctx("adapter.run()", globals(), {"adapter": adapter},
+                                f"{profile_dir}/{instance.replace('@', '.')}.prof")
+            else:
+                adapter.run()
         except BaseException as exc:  # report, then exit non-zero: the runner names us
             state, detail = "failed", f"{type(exc).__name__}: {exc}"
             code = exc.code if isinstance(exc, SystemExit) and isinstance(exc.code, int) else 1

@@ -52,6 +52,8 @@ class Core(ABC):
     """Base of every service core."""
 
     kind: str = ""
+    #: False for pure observers (the recorder): they send no per-step `done` (see factory.OBSERVERS)
+    in_barrier: bool = True
 
     def __init__(self, instance: str, run_id: str, step_s: float):
         self.instance = instance

@@ -14,6 +14,15 @@ def service_instances(scenario: Scenario) -> list[str]:
     return ["plant", *(f"controller@{v.name}" for v in scenario.vessels), "recorder"]
 
 
+#: Kinds that only observe: they are not part of the lockstep barrier (no per-step `done`), so the
+#: plant/controller loop never waits for file writing; the runner waits for them once, at the end.
+OBSERVERS = frozenset({"recorder"})
+
+
+def barrier_instances(scenario: Scenario) -> list[str]:
+    return [i for i in service_instances(scenario) if split_instance(i)[0] not in OBSERVERS]
+
+
 def split_instance(instance: str) -> tuple[str, str | None]:
     kind, _, vessel = instance.partition("@")
     return kind, vessel or None

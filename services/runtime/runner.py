@@ -38,7 +38,7 @@ from contracts.plant import PlantFmuInfo, check_plant_fmu
 from contracts.scenario import Scenario, scenario_document
 from services.recorder.writer import write_summary
 from services.runtime import launcher
-from services.runtime.factory import service_instances
+from services.runtime.factory import barrier_instances, service_instances
 from services.runtime.zenoh_session import configure_runtime, free_port, publisher, router_config
 
 
@@ -166,6 +166,7 @@ class _Clock:
         self.scenario = scenario
         self.run_id = run_id
         self.instances = instances
+        self.barrier = barrier_instances(scenario)
         self.procs = {p.instance: p for p in procs}
         self.events: queue.SimpleQueue = queue.SimpleQueue()
         self.alive: set[str] = set()
@@ -250,7 +251,7 @@ class _Clock:
         for k in range(n):
             t0 = time.perf_counter_ns()
             self.tick(k, "lockstep", n - 1)
-            waiting = set(self.instances) - early.pop(k, set())
+            waiting = set(self.barrier) - early.pop(k, set())
             deadline = time.monotonic() + timeout
             while waiting:
                 try:
@@ -310,7 +311,7 @@ class _Clock:
                 self.stats.deadline_misses += len(outstanding.pop(s))
             sent_at[k] = time.perf_counter_ns()
             self.tick(k, "realtime", n - 1)
-            outstanding[k] = set(self.instances)
+            outstanding[k] = set(self.barrier)
             self.steps_done = k + 1
             if progress:
                 progress(k + 1, n)
@@ -320,11 +321,14 @@ class _Clock:
         drain(time.perf_counter() + 0.5)
         self.stats.deadline_misses += sum(len(w) for w in outstanding.values())
 
-    def stop(self, reason: str, grace_s: float = 10.0) -> None:
-        """Tell every service to stop and collect the final statuses of those still alive."""
-        time.sleep(0.2)  # let the final step's messages reach the recorder first
+    def stop(self, reason: str, grace_s: float = 30.0) -> None:
+        """Tell every service to stop and collect the final statuses of those still alive.
+
+        Observers (the recorder) work through their queue first: the stop reaches them after every
+        message of the run, so they have written the last step when they report `stopped`."""
+        time.sleep(0.05)
         self.control_pub.put(encode(RunControl(header=self._header(self.steps_done), command="stop",
-                                               reason=reason)))
+                                               reason=reason, completed_steps=self.steps_done)))
         deadline = time.monotonic() + grace_s
         expecting = {i for i in self.instances if self.procs[i].exited() is None}
 

@@ -1,0 +1,259 @@
+"""The real multi-process system on loopback: runner + router + clock, plant, two controllers,
+recorder, each service its own process talking over Zenoh."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from services.plots import read_timeseries
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENARIO = ROOT / "scenarios" / "autopilot-step.toml"
+RUN_TIMEOUT_S = 180
+
+
+def usvcosim(*args: str, timeout: float = RUN_TIMEOUT_S) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "services.cli", *args], capture_output=True, text=True,
+                          timeout=timeout, cwd=ROOT)
+
+
+def run(out: Path, *extra: str) -> subprocess.CompletedProcess:
+    return usvcosim("run", str(SCENARIO), "--out", str(out), "--quiet", *extra)
+
+
+def summary(out: Path) -> dict:
+    return json.loads((out / "summary.json").read_text())
+
+
+def no_service_left(run_id: str) -> bool:
+    return not [p for p in service_pids(run_id)]
+
+
+def service_pids(run_id: str, instance: str | None = None) -> list[int]:
+    pids = []
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            cmd = (proc / "cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        words = [w.decode(errors="replace") for w in cmd]
+        if "service" in words and run_id in words and (instance is None or instance in words):
+            pids.append(int(proc.name))
+    return pids
+
+
+@pytest.fixture(scope="module")
+def distributed(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("distributed")
+    proc = run(out)
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+@pytest.fixture(scope="module")
+def in_process(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("inprocess")
+    proc = run(out, "--in-process", "--no-plots")
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def test_distributed_run_tracks_speed_and_heading_steps(distributed):
+    d = read_timeseries(distributed / "timeseries.csv")
+    at = lambda s: int(round(s / 0.1))  # noqa: E731
+    assert len(d["t_s"]) == 1200
+    for v in ("odin", "frigg"):
+        assert d[f"{v}_surge_mps"][at(39.9)] == pytest.approx(5.0, abs=0.05)
+        assert math.degrees(d[f"{v}_heading_rad"][at(70)]) == pytest.approx(45.0, abs=1.0)
+        assert math.degrees(d[f"{v}_heading_rad"][at(119.9)]) == pytest.approx(0.0, abs=1.0)
+        assert d[f"{v}_surge_mps"][at(119.9)] == pytest.approx(4.0, abs=0.05)
+    # the formation keeps its 40 m spacing: both run the same plan from +-20 m
+    gap = ((d["odin_north_m"] - d["frigg_north_m"]) ** 2 + (d["odin_east_m"] - d["frigg_east_m"]) ** 2) ** 0.5
+    assert gap.min() == pytest.approx(40.0, abs=1e-6) and gap.max() == pytest.approx(40.0, abs=1e-6)
+
+
+def test_distributed_equals_in_process_byte_for_byte(distributed, in_process):
+    assert (distributed / "timeseries.csv").read_bytes() == (in_process / "timeseries.csv").read_bytes()
+
+
+def test_two_distributed_runs_are_byte_identical(distributed, tmp_path):
+    proc = run(tmp_path, "--no-plots")
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "timeseries.csv").read_bytes() == (distributed / "timeseries.csv").read_bytes()
+
+
+def test_summary_recording_and_plots(distributed):
+    s = summary(distributed)
+    assert s["completed"] is True and s["mode"] == "lockstep" and s["steps"] == 1200
+    assert s["sim_time_s"] == 120.0 and s["plant"]["fmi_version"] == "2.0"
+    assert set(s["services"]) == {"plant", "controller@odin", "controller@frigg", "recorder"}
+    for name, svc in s["services"].items():
+        assert svc["steps"] == 1200 and svc["errors"] == 0 and svc["dropped_messages"] == 0, name
+        assert svc["state"] == "stopped" and svc["exit_code"] == 0 and svc["pid"] > 0
+    t = s["timing"]
+    assert t["step_wall_p50_ms"] > 0 and t["step_wall_p99_ms"] >= t["step_wall_p50_ms"]
+    assert t["deadline_misses"] == 0
+    for plot in ("trajectory", "surge", "yaw_rate", "heading"):
+        assert (distributed / "plots" / f"{plot}.png").stat().st_size > 10_000
+    from mcap.reader import make_reader
+
+    with open(distributed / "recording.mcap", "rb") as f:
+        reader = make_reader(f)
+        channels = {c.topic for c in reader.get_summary().channels.values()}
+        n = sum(1 for _ in reader.iter_messages())
+    kinds = {c.rsplit("/", 1)[-1] for c in channels}
+    assert {"state", "command", "tick", "done"} <= kinds
+    assert n >= 1200 * (2 + 2 + 1 + 3)  # states, commands, ticks, dones (plant, controllers) of every step
+    assert no_service_left(s["run_id"])
+
+
+def test_fmi3_build_gives_the_same_run(in_process, tmp_path):
+    proc = run(tmp_path, "--in-process", "--no-plots", "--set", "plant.fmi_version=3")
+    assert proc.returncode == 0, proc.stderr
+    assert summary(tmp_path)["plant"]["fmi_version"] == "3.0"
+    assert (tmp_path / "timeseries.csv").read_bytes() == (in_process / "timeseries.csv").read_bytes()
+
+
+def test_invalid_fmu_fails_before_any_process_starts(base_fmu, tmp_path):
+    broken = tmp_path / "broken.fmu"
+    with zipfile.ZipFile(base_fmu) as src, zipfile.ZipFile(broken, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                data = data.replace(b'name="heading"', b'name="psi"')
+            dst.writestr(item, data)
+    out = tmp_path / "out"
+    proc = run(out, "--set", f'plant.fmu="{broken}"')
+    assert proc.returncode == 2
+    assert "missing variable 'heading' (causality=output, type=Real)" in proc.stderr
+    assert not (out / "logs").exists()
+
+
+def test_bad_scenario_fails_naming_the_key(tmp_path):
+    proc = run(tmp_path / "out", "--set", "vessels[1].plan[0].speed_mps=-3")
+    assert proc.returncode == 2
+    assert "vessels[1].plan[0].speed_mps: Input should be greater than or equal to 0" in proc.stderr
+    proc = usvcosim("validate", str(SCENARIO), "--set", "simulation.sped=1")
+    assert proc.returncode == 2 and "simulation.sped: Extra inputs are not permitted" in proc.stderr
+
+
+def test_validate_fmu_command(base_fmu):
+    proc = usvcosim("validate-fmu", base_fmu)
+    assert proc.returncode == 0 and "meets the plant interface" in proc.stdout
+
+
+def _start_long_run(out: Path, *extra: str) -> tuple[subprocess.Popen, dict]:
+    proc = subprocess.Popen([sys.executable, "-m", "services.cli", "run", str(SCENARIO), "--out", str(out),
+                             "--quiet", "--no-plots", "--set", "simulation.duration_s=100000", *extra],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not (out / "run.json").exists():
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "run did not start"
+        time.sleep(0.05)
+    return proc, json.loads((out / "run.json").read_text())
+
+
+def _csv_rows(out: Path) -> int:
+    try:
+        return max(0, len((out / "timeseries.csv").read_text().splitlines()) - 1)
+    except OSError:
+        return 0
+
+
+def test_killing_a_service_ends_the_run_with_its_name(tmp_path):
+    out = tmp_path / "out"
+    proc, info = _start_long_run(out)
+    try:
+        deadline = time.monotonic() + 60
+        while _csv_rows(out) < 200:
+            assert time.monotonic() < deadline and proc.poll() is None
+            time.sleep(0.05)
+        [pid] = service_pids(info["run_id"], "controller@odin")
+        os.kill(pid, signal.SIGKILL)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1
+    assert "controller@odin" in err
+    s = summary(out)
+    assert s["completed"] is False and s["failure"]["service"] == "controller@odin"
+    assert 200 <= s["steps"] < 1_000_000
+    d = read_timeseries(out / "timeseries.csv")  # readable up to the failure
+    assert len(d["t_s"]) >= 200
+    from mcap.reader import make_reader
+
+    with open(out / "recording.mcap", "rb") as f:
+        assert sum(1 for _ in make_reader(f).iter_messages()) > 200
+    assert no_service_left(info["run_id"])
+
+
+def test_a_service_that_fails_at_start_is_named(tmp_path):
+    proc = run(tmp_path, "--set", "plant.parameters.internal_step=0.05")
+    assert proc.returncode == 1
+    s = summary(tmp_path)
+    assert s["failure"]["service"] == "plant" and "internal_step must be in" in s["failure"]["reason"]
+
+
+def test_malformed_messages_are_dropped_counted_and_harmless(tmp_path, in_process):
+    """Garbage on the plant's command key is dropped and counted by every subscriber (plant,
+    recorder); the run goes on unperturbed, and Ctrl-C then ends it cleanly (exit 130)."""
+    import zenoh
+
+    from contracts import topics
+    from services.runtime.zenoh_session import peer_config
+
+    out = tmp_path / "out"
+    proc, info = _start_long_run(out)
+    try:
+        with zenoh.open(peer_config(info["endpoint"])) as session:
+            pub = session.declare_publisher(topics.command(info["run_id"], "odin"))
+            time.sleep(0.3)
+            for payload in (b"garbage", b'{"header": {}}', b'{"vessel": "odin", "throttle": 2}'):
+                pub.put(payload)
+            time.sleep(0.5)
+            pub.undeclare()
+        deadline = time.monotonic() + 60
+        while _csv_rows(out) < 1300:
+            assert time.monotonic() < deadline and proc.poll() is None
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    s = summary(out)
+    assert s["completed"] is False and s["failure"] == {"service": "runner", "reason": "interrupted"}
+    assert s["services"]["plant"]["dropped_messages"] == 3
+    assert s["services"]["recorder"]["dropped_messages"] == 3
+    assert s["services"]["controller@odin"]["dropped_messages"] == 0  # not subscribed to commands
+    ours = (out / "timeseries.csv").read_text().splitlines()[:1201]
+    assert ours == (in_process / "timeseries.csv").read_text().splitlines()
+    assert no_service_left(info["run_id"])
+
+
+def test_realtime_run_is_paced_and_measured(tmp_path):
+    proc = run(tmp_path, "--mode", "realtime", "--no-plots", "--set", "simulation.real_time_factor=10",
+               "--set", "simulation.duration_s=20")
+    assert proc.returncode == 0, proc.stderr
+    s = summary(tmp_path)
+    assert s["mode"] == "realtime" and s["completed"] and s["steps"] == 200
+    assert 7.0 < s["real_time_factor"] < 10.5  # paced, not free-running (lockstep here is ~40x)
+    t = s["timing"]
+    assert t["tick_jitter_p99_ms"] is not None and t["deadline_misses"] >= 0
+    d = read_timeseries(tmp_path / "timeseries.csv")
+    assert len(d["t_s"]) == 200 and d["odin_surge_mps"][-1] > 3.0
