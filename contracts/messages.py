@@ -90,6 +90,29 @@ class GuidanceReference(Message):
     heading_rad: Finite
 
 
+class FormationStatus(Message):
+    """Formation guidance state of one controller instance at t_k (thesis ch. 6)."""
+
+    topic: ClassVar[str] = "formation"
+    vessel: str = Field(description="The controller's vessel, or '_' for the central controller")
+    theta: Finite
+    segment: Literal["line", "arc"]
+    path_north_m: Finite
+    path_east_m: Finite
+    path_angle_rad: Finite
+    barycenter_north_m: Finite
+    barycenter_east_m: Finite
+    along_track_error_m: Finite
+    cross_track_error_m: Finite
+    los_course_rad: Finite
+    formation_along_m: Finite
+    formation_cross_m: Finite
+    inter_vessel_distance_m: Finite
+    collision_task_active: bool
+    waypoints_reached: int = Field(ge=0)
+    route_finished: bool
+
+
 class ObstacleTrack(Strict):
     """One obstacle as sensed (course over ground, not heading; Assumption 5.1)."""
 
@@ -171,7 +194,7 @@ class RunSummary(Message):
 
 MESSAGE_TYPES: dict[str, type[Message]] = {
     m.topic: m
-    for m in (VesselState, ActuatorCommand, GuidanceReference, ObstacleTracks, ColavStatus, ClockTick,
+    for m in (VesselState, ActuatorCommand, GuidanceReference, FormationStatus, ObstacleTracks, ColavStatus, ClockTick,
               StepDone, ServiceStatus, RunControl, RunSummary)
 }
 

@@ -75,7 +75,7 @@ class Autopilot(Section):
     yaw_rate_limit_rps: float = Field(0.08, gt=0.0, description="r_fp (4.7); Assumption 4.1: <= k_f pi")
     surge_ref: ReferenceModel = ReferenceModel(omega_rps=0.2, zeta=1.0)
     yaw_rate_ref: ReferenceModel = ReferenceModel(omega_rps=2.0, zeta=1.0)
-    heading_ref: ReferenceModel = ReferenceModel(omega_rps=0.25, zeta=1.0)
+    heading_ref: ReferenceModel = ReferenceModel(omega_rps=0.5, zeta=1.0)
     crab_compensation: bool = Field(True, description="psi_d = chi_d - atan(v/u), eq. 4.5")
 
     @model_validator(mode="after")
@@ -113,6 +113,51 @@ class Vessel(Section):
         return v
 
 
+class Mission(Section):
+    """Barycenter route (6.51) and along-track speed U_d (6.32); thesis ch. 8 defaults."""
+
+    waypoints: list[tuple[float, float]] = Field(default_factory=lambda: [(0.0, 0.0), (1500.0, 1500.0)],
+                                                 min_length=2, description="[north_m, east_m] each")
+    speed_mps: float = Field(5.0, gt=0.0, le=15.0)
+
+    @field_validator("waypoints")
+    @classmethod
+    def _distinct(cls, v: list[tuple[float, float]]) -> list[tuple[float, float]]:
+        for i, (a, b) in enumerate(zip(v, v[1:], strict=False)):
+            if math.hypot(b[0] - a[0], b[1] - a[1]) < 1.0:
+                raise ValueError(f"waypoints {i} and {i + 1} coincide")
+        return v
+
+
+class Formation(Section):
+    """NSB tasks 1-2 (6.12-6.21) and where the controller runs (thesis 8.1 central, 8.2 per vessel)."""
+
+    cross_track_offset_m: float = Field(20.0, ge=0.0, description="d_f: each vessel +-d_f from the barycenter")
+    gains_path_frame: tuple[float, float] = Field((0.01, 0.1), description="Lambda_f^p (along, cross)")
+    inter_vessel_min_m: float = Field(20.0, gt=0.0, description="d_o (6.13)")
+    inter_vessel_gain: float = Field(0.1, gt=0.0, description="Lambda_o (6.14)")
+    placement: Literal["per-vessel", "central"] = "per-vessel"
+    rotation_feedforward: bool = Field(True, description="Feed the rotation of the desired offsets on arcs "
+                                       "forward (CLIK sigma_dot_d of 6.4); the thesis uses 0")
+
+    @field_validator("gains_path_frame")
+    @classmethod
+    def _positive(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if min(v) <= 0:
+            raise ValueError("gains must be > 0 (positive definite Lambda_f^p)")
+        return v
+
+
+class Guidance(Section):
+    lookahead_mu: float = Field(10000.0, gt=0.0, description="mu in (6.34): lookahead >= sqrt(mu)")
+    k_theta: float = Field(1.0, gt=0.0, description="k_theta in (6.29)")
+
+
+class Trajectory(Section):
+    inscribed_radius_m: float = Field(125.0, gt=0.0, description="R_c (6.58)")
+    circle_frequency: float = Field(0.01, gt=0.0, description="f_c (6.59b)")
+
+
 class Output(Section):
     plots: bool = True
     mcap: bool = True
@@ -125,6 +170,10 @@ class Scenario(Section):
     plant: Plant = Plant()
     controller: Autopilot = Autopilot()
     vessels: list[Vessel] = Field(min_length=1)
+    mission: Mission | None = Field(None, description="A barycenter route: enables formation guidance (ch. 6)")
+    formation: Formation = Formation()
+    guidance: Guidance = Guidance()
+    trajectory: Trajectory = Trajectory()
     output: Output = Output()
     source_dir: str = Field(".", exclude=True, description="Folder of the scenario file (for paths)")
 
@@ -136,6 +185,17 @@ class Scenario(Section):
         if dup:
             raise ValueError(f"duplicate vessel name(s): {', '.join(dup)}")
         return v
+
+    @model_validator(mode="after")
+    def _mission_needs_a_formation(self) -> Scenario:
+        if self.mission is not None:
+            if len(self.vessels) < 2:
+                raise ValueError("mission: formation guidance needs at least two vessels")
+            planned = [v.name for v in self.vessels if v.plan]
+            if planned:
+                raise ValueError(f"vessels with a plan ({', '.join(planned)}) cannot also follow the mission "
+                                 "route: remove [[vessels.plan]] or [mission]")
+        return self
 
     def fmu_is_builtin(self) -> bool:
         from fmus.models import MODELS

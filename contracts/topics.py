@@ -59,6 +59,11 @@ def guidance(run: str, vessel: str) -> str:
     return key(run, "controller", "guidance", vessel)
 
 
+def formation(run: str, vessel: str | None = None) -> str:
+    """FormationStatus of controller@vessel, or of the central controller (vessel None)."""
+    return key(run, "controller", "formation", vessel)
+
+
 def tracks(run: str, ground_truth: bool = False) -> str:
     return key(run, "traffic", "tracks", "truth" if ground_truth else NONE)
 

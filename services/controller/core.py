@@ -1,7 +1,12 @@
-"""Controller core for one vessel: set-point plan -> autopilot (thesis ch. 4) -> jet demands.
+"""Controller core: guidance -> autopilot (thesis ch. 4) -> jet demands, for one vessel
+(`controller@VESSEL`, the way Odin and Frigg run it, thesis 8.2) or for all (`controller`, central,
+thesis 8.1).
 
-Step k reads the vessel's own `state` stamped k and publishes the `command` stamped k, which the
-plant holds over [t_k, t_k+1) (zero-order hold, no extra delay in lockstep).
+Guidance is either a per-vessel plan of heading / speed set-points, or, when the scenario has a
+[mission], formation guidance (NSB, ch. 6). A per-vessel instance computes NSB from its own state
+and the other vessels' states as received (over the `radio` link), and commands its own vessel
+only. Step k reads the states stamped k and publishes the commands stamped k, held by the plant
+over [t_k, t_k+1).
 """
 
 from __future__ import annotations
@@ -10,10 +15,11 @@ import math
 from collections.abc import Mapping
 
 from contracts import topics
-from contracts.messages import ActuatorCommand, AutopilotTelemetry, Message, VesselState
+from contracts.messages import ActuatorCommand, AutopilotTelemetry, FormationStatus, Message, VesselState
 from contracts.scenario import Scenario, SetPoint
 from contracts.vessel import ODIN_FRIGG
 from services.controller.autopilot import Autopilot
+from services.controller.formation import FormationGuidance, Kinematics, default_offsets
 from services.runtime.core import Core, Need
 
 
@@ -36,40 +42,77 @@ class Plan:
         return active.speed_mps, math.radians(active.heading_deg)
 
 
+def make_formation_guidance(scenario: Scenario) -> FormationGuidance:
+    m, f, g, tr = scenario.mission, scenario.formation, scenario.guidance, scenario.trajectory
+    assert m is not None
+    return FormationGuidance(
+        waypoints=m.waypoints, speed_mps=m.speed_mps,
+        offsets=default_offsets(len(scenario.vessels), f.cross_track_offset_m),
+        gains_path_frame=f.gains_path_frame, inter_vessel_min_m=f.inter_vessel_min_m,
+        inter_vessel_gain=f.inter_vessel_gain, lookahead_mu=g.lookahead_mu, k_theta=g.k_theta,
+        inscribed_radius_m=tr.inscribed_radius_m, circle_frequency=tr.circle_frequency,
+        step_s=scenario.simulation.step_s, rotation_feedforward=f.rotation_feedforward)
+
+
+def state_kinematics(s: VesselState) -> Kinematics:
+    return Kinematics(s.north_m, s.east_m, s.heading_rad, s.surge_mps, s.sway_mps)
+
+
 class ControllerCore(Core):
     kind = "controller"
 
-    def __init__(self, scenario: Scenario, run_id: str, vessel: str):
-        super().__init__(f"controller@{vessel}", run_id, scenario.simulation.step_s)
-        spec = next(v for v in scenario.vessels if v.name == vessel)
+    def __init__(self, scenario: Scenario, run_id: str, vessel: str | None = None):
+        """vessel=None: the central controller for every vessel."""
+        super().__init__(f"controller@{vessel}" if vessel else "controller", run_id, scenario.simulation.step_s)
+        self.all_vessels = [v.name for v in scenario.vessels]
+        self.controlled = [vessel] if vessel else list(self.all_vessels)
+        specs = {v.name: v for v in scenario.vessels}
         self.vessel = vessel
-        self.plan = Plan(spec.plan, spec.heading_deg, spec.surge_mps)
-        self.autopilot = Autopilot(scenario.controller, ODIN_FRIGG, self.step_s, spec.surge_mps,
-                                   math.radians(spec.heading_deg))
-        self._state_key = topics.state(run_id, vessel)
-        self._command_key = topics.command(run_id, vessel)
+        self.guidance = make_formation_guidance(scenario) if scenario.mission else None
+        self.plans = {v: Plan(specs[v].plan, specs[v].heading_deg, specs[v].surge_mps) for v in self.controlled}
+        self.autopilots = {v: Autopilot(scenario.controller, ODIN_FRIGG, self.step_s, specs[v].surge_mps,
+                                        math.radians(specs[v].heading_deg)) for v in self.controlled}
+        read = self.all_vessels if self.guidance else self.controlled
+        self._state_keys = {v: topics.state(run_id, v) for v in read}
+        self._command_keys = {v: topics.command(run_id, v) for v in self.controlled}
+        self._formation_key = topics.formation(run_id, vessel)
 
     def subscriptions(self) -> list[str]:
-        return [self._state_key]
+        return list(self._state_keys.values())
 
     def publications(self) -> list[str]:
-        return [self._command_key]
+        return list(self._command_keys.values()) + ([self._formation_key] if self.guidance else [])
 
     def needs(self, k: int) -> list[Need]:
-        return [Need(self._state_key, k)]
+        return [Need(key, k) for key in self._state_keys.values()]
 
     def step(self, k: int, inputs: Mapping[str, Message | None]) -> list[tuple[str, Message]]:
-        state = inputs.get(self._state_key)
-        if not isinstance(state, VesselState):
-            return []  # realtime, before the first state arrived: nothing to act on
-        speed, heading = self.plan.at(k * self.step_s)
-        out = self.autopilot.step(speed, heading, state.heading_rad, state.surge_mps, state.sway_mps,
-                                  state.yaw_rate_rps)
-        telemetry = AutopilotTelemetry(
-            surge_setpoint_mps=speed, surge_ref_mps=out.surge_ref_mps, heading_setpoint_rad=heading,
-            heading_ref_rad=out.heading_ref_rad, yaw_rate_ref_rps=out.yaw_rate_ref_rps,
-            tau_u_n=out.tau_u_n, tau_r_nm=out.tau_r_nm)
+        states = {v: inputs.get(key) for v, key in self._state_keys.items()}
+        if any(not isinstance(s, VesselState) for s in states.values()):
+            return []  # realtime, before every state it needs has arrived: nothing to act on
+        t = k * self.step_s
+        status: list[tuple[str, Message]] = []
+        if self.guidance is not None:
+            kin = [state_kinematics(states[v]) for v in self.all_vessels]  # type: ignore[arg-type]
+            refs, tel = self.guidance.step(t, kin)
+            setpoints = {v: (r.surge_mps, r.heading_rad) for v, r in zip(self.all_vessels, refs, strict=True)}
+            fields = {f: getattr(tel, f) for f in FormationStatus.model_fields if hasattr(tel, f)}
+            status.append((self._formation_key, FormationStatus(
+                header=self.header(self._formation_key, self.stamp(k)), vessel=self.vessel or topics.NONE,
+                **fields)))
+        else:
+            setpoints = {v: self.plans[v].at(t) for v in self.controlled}
+        out: list[tuple[str, Message]] = []
+        for v in self.controlled:
+            s = states[v]
+            speed, heading = setpoints[v]
+            ap = self.autopilots[v].step(speed, heading, s.heading_rad, s.surge_mps, s.sway_mps, s.yaw_rate_rps)
+            key = self._command_keys[v]
+            telemetry = AutopilotTelemetry(
+                surge_setpoint_mps=speed, surge_ref_mps=ap.surge_ref_mps, heading_setpoint_rad=heading,
+                heading_ref_rad=ap.heading_ref_rad, yaw_rate_ref_rps=ap.yaw_rate_ref_rps, tau_u_n=ap.tau_u_n,
+                tau_r_nm=ap.tau_r_nm)
+            out.append((key, ActuatorCommand(header=self.header(key, self.stamp(k)), vessel=v,
+                                             throttle=ap.throttle, nozzle=ap.nozzle, autopilot=telemetry)))
         self.counters.steps += 1
-        return [(self._command_key, ActuatorCommand(
-            header=self.header(self._command_key, self.stamp(k)), vessel=self.vessel,
-            throttle=out.throttle, nozzle=out.nozzle, autopilot=telemetry))]
+        return out + status

@@ -7,11 +7,12 @@ so the same inputs give a byte-identical file in every mode.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from typing import Protocol
 
 from contracts import topics
-from contracts.messages import ActuatorCommand, Message, VesselState
+from contracts.messages import ActuatorCommand, FormationStatus, Message, VesselState
 from contracts.scenario import Scenario
 from services.runtime.core import Core, Need
 
@@ -37,6 +38,27 @@ COMMAND_COLUMNS: tuple[tuple[str, Callable[[ActuatorCommand], float | None]], ..
 )
 
 
+#: Formation columns (thesis fig. 8.5), from the true states and the path the (primary) controller follows.
+FORMATION_COLUMNS = ("barycenter_north_m", "barycenter_east_m", "path_north_m", "path_east_m", "path_angle_rad",
+                     "along_track_error_m", "cross_track_error_m", "formation_along_m", "formation_cross_m",
+                     "inter_vessel_distance_m", "theta", "waypoints_reached", "collision_task_active")
+
+
+def formation_values(states: list[VesselState], f: FormationStatus) -> list[float]:
+    """Path-following (6.23) and formation errors of the true states against the controller's path."""
+    n = len(states)
+    bn = sum(s.north_m for s in states) / n
+    be = sum(s.east_m for s in states) / n
+    c, sn = math.cos(f.path_angle_rad), math.sin(f.path_angle_rad)
+    dn, de = bn - f.path_north_m, be - f.path_east_m
+    sep_n, sep_e = states[-1].north_m - states[0].north_m, states[-1].east_m - states[0].east_m
+    dmin = min(math.hypot(a.north_m - b.north_m, a.east_m - b.east_m)
+               for i, a in enumerate(states) for b in states[i + 1:])
+    return [bn, be, f.path_north_m, f.path_east_m, f.path_angle_rad, c * dn + sn * de, -sn * dn + c * de,
+            c * sep_n + sn * sep_e, -sn * sep_n + c * sep_e, dmin, f.theta, float(f.waypoints_reached),
+            float(f.collision_task_active)]
+
+
 def fmt(x: float | None) -> str:
     return "" if x is None else repr(float(x))
 
@@ -56,6 +78,11 @@ class RecorderCore(Core):
         self.vessels = [v.name for v in scenario.vessels]
         self._state_keys = [topics.state(run_id, v) for v in self.vessels]
         self._command_keys = [topics.command(run_id, v) for v in self.vessels]
+        self._formation_key = None
+        if scenario.mission is not None:
+            from services.runtime.factory import primary_controller
+
+            self._formation_key = topics.formation(run_id, primary_controller(scenario))
         self.rows_written = 0
         self.messages_seen = 0
 
@@ -64,6 +91,8 @@ class RecorderCore(Core):
         for v in self.vessels:
             cols += [f"{v}_{name}" for name, _ in STATE_COLUMNS]
             cols += [f"{v}_{name}" for name, _ in COMMAND_COLUMNS]
+        if self._formation_key:
+            cols += list(FORMATION_COLUMNS)
         return cols
 
     def subscriptions(self) -> list[str]:
@@ -73,7 +102,8 @@ class RecorderCore(Core):
         return []
 
     def needs(self, k: int) -> list[Need]:
-        return [Need(key, k) for key in (*self._state_keys, *self._command_keys)]
+        keys = [*self._state_keys, *self._command_keys] + ([self._formation_key] if self._formation_key else [])
+        return [Need(key, k) for key in keys]
 
     def step(self, k: int, inputs: Mapping[str, Message | None]) -> list[tuple[str, Message]]:
         values = [fmt(round(k * self.step_s, 9))]
@@ -81,6 +111,13 @@ class RecorderCore(Core):
             state, cmd = inputs.get(skey), inputs.get(ckey)
             values += [fmt(get(state)) if isinstance(state, VesselState) else "" for _, get in STATE_COLUMNS]
             values += [fmt(get(cmd)) if isinstance(cmd, ActuatorCommand) else "" for _, get in COMMAND_COLUMNS]
+        if self._formation_key:
+            states = [inputs.get(key) for key in self._state_keys]
+            f = inputs.get(self._formation_key)
+            if isinstance(f, FormationStatus) and all(isinstance(x, VesselState) for x in states):
+                values += [fmt(x) for x in formation_values(states, f)]  # type: ignore[arg-type]
+            else:
+                values += [""] * len(FORMATION_COLUMNS)
         self.sink.row(values)
         self.rows_written += 1
         self.counters.steps += 1

@@ -9,9 +9,21 @@ from contracts.scenario import Scenario
 from services.runtime.core import Core
 
 
+def controller_instances(scenario: Scenario) -> list[str]:
+    """One controller per vessel (thesis 8.2), or one central controller (8.1)."""
+    if scenario.formation.placement == "central":
+        return ["controller"]
+    return [f"controller@{v.name}" for v in scenario.vessels]
+
+
+def primary_controller(scenario: Scenario) -> str | None:
+    """The controller instance whose FormationStatus goes into timeseries.csv (vessel or None)."""
+    return None if scenario.formation.placement == "central" else scenario.vessels[0].name
+
+
 def service_instances(scenario: Scenario) -> list[str]:
-    """Instance names in start order: the plant, one controller per vessel, the recorder."""
-    return ["plant", *(f"controller@{v.name}" for v in scenario.vessels), "recorder"]
+    """Instance names in start order: the plant, the controller(s), the recorder."""
+    return ["plant", *controller_instances(scenario), "recorder"]
 
 
 #: Kinds that only observe: they are not part of the lockstep barrier (no per-step `done`), so the
@@ -39,8 +51,8 @@ def build_core(instance: str, scenario: Scenario, run_id: str, out_dir: str | Pa
     if kind == "controller":
         from services.controller.core import ControllerCore
 
-        if vessel is None or vessel not in {v.name for v in scenario.vessels}:
-            raise ValueError(f"{instance}: controller needs a vessel of the scenario (controller@NAME)")
+        if vessel is not None and vessel not in {v.name for v in scenario.vessels}:
+            raise ValueError(f"{instance}: no vessel {vessel!r} in the scenario")
         return ControllerCore(scenario, run_id, vessel)
     if kind == "recorder":
         from services.recorder.core import RecorderCore
@@ -52,4 +64,4 @@ def build_core(instance: str, scenario: Scenario, run_id: str, out_dir: str | Pa
         core = RecorderCore(scenario, run_id, writer, instance)
         core.finish = writer.close  # type: ignore[method-assign]
         return core
-    raise ValueError(f"unknown service {instance!r} (known: plant, controller@VESSEL, recorder)")
+    raise ValueError(f"unknown service {instance!r} (known: plant, controller, controller@VESSEL, recorder)")

@@ -1,0 +1,128 @@
+"""Formation guidance: barycenter LOS path following + formation keeping through NSB, turned into
+surge and heading references for each vessel's autopilot (thesis 6.1.2-6.3). Pure numerics.
+
+One step: barycenter and path errors (6.23-6.24) -> LOS course (6.33-6.34) and barycenter velocity
+(6.32) -> NSB composition (6.9) -> per-vessel course and speed (6.10) -> surge reduced ahead of
+large turns and crab-angle compensated heading (6.11) -> path parameter update (6.29-6.30).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from services.controller.autopilot import wrap_pi
+from services.controller.nsb import NullSpaceController, rot
+from services.controller.path import PathGenerator
+
+
+@dataclass(frozen=True)
+class Kinematics:
+    """What guidance needs of one vessel: NED position, heading, body velocities."""
+
+    north_m: float
+    east_m: float
+    heading_rad: float
+    surge_mps: float
+    sway_mps: float
+
+    def velocity_ned(self) -> np.ndarray:
+        c, s = math.cos(self.heading_rad), math.sin(self.heading_rad)
+        return np.array([self.surge_mps * c - self.sway_mps * s, self.surge_mps * s + self.sway_mps * c])  # (3.8)
+
+    def course(self) -> float:
+        v = self.velocity_ned()
+        return math.atan2(v[1], v[0]) if float(np.hypot(*v)) > 0.1 else self.heading_rad
+
+
+@dataclass
+class Reference:
+    surge_mps: float
+    heading_rad: float
+    course_rad: float  # chi_i,NSB
+    speed_mps: float  # U_i,NSB
+
+
+@dataclass
+class FormationTelemetry:
+    theta: float
+    path_north_m: float
+    path_east_m: float
+    path_angle_rad: float
+    segment: str
+    barycenter_north_m: float
+    barycenter_east_m: float
+    along_track_error_m: float
+    cross_track_error_m: float
+    los_course_rad: float
+    formation_along_m: float  # (p_last - p_first) in the path frame: along-track separation
+    formation_cross_m: float  # ... cross-track separation (2 d_f wanted for two vessels)
+    inter_vessel_distance_m: float  # smallest pairwise distance
+    collision_task_active: bool
+    waypoints_reached: int
+    route_finished: bool
+
+
+def default_offsets(n: int, cross_track_offset_m: float) -> np.ndarray:
+    """Vessels side by side across the path, in scenario order from port (-) to starboard (+);
+    for two vessels (6.17a): [0, -d_f] and [0, +d_f]."""
+    cross = np.linspace(-cross_track_offset_m, cross_track_offset_m, n) if n > 1 else np.zeros(1)
+    return np.c_[np.zeros(n), cross]
+
+
+class FormationGuidance:
+    def __init__(self, waypoints: Sequence[Sequence[float]], speed_mps: float, offsets: np.ndarray,
+                 gains_path_frame: tuple[float, float], inter_vessel_min_m: float, inter_vessel_gain: float,
+                 lookahead_mu: float, k_theta: float, inscribed_radius_m: float, circle_frequency: float,
+                 step_s: float, rotation_feedforward: bool = True):
+        self.path = PathGenerator([tuple(w) for w in waypoints], inscribed_radius_m, circle_frequency)
+        self.nsb = NullSpaceController(offsets, gains_path_frame, inter_vessel_min_m, inter_vessel_gain)
+        self.speed = speed_mps
+        self.mu = lookahead_mu
+        self.k_theta = k_theta
+        self.h = step_s
+        self.rotation_feedforward = rotation_feedforward
+        self._last_theta_dot = 0.0
+        self.last_telemetry: FormationTelemetry | None = None
+
+    def step(self, t_s: float, vessels: Sequence[Kinematics]) -> tuple[list[Reference], FormationTelemetry]:
+        n = len(vessels)
+        p = np.array([c for v in vessels for c in (v.north_m, v.east_m)])
+        pb = p.reshape(n, 2).mean(axis=0)  # (6.24)
+        sample = self.path.sample()
+        gamma = sample.angle
+        x_pb, y_pb = rot(gamma).T @ (pb - np.array(sample.point))  # (6.23)
+        delta = math.sqrt(self.mu + x_pb * x_pb + y_pb * y_pb)  # (6.34)
+        chi_bd = gamma - math.atan(y_pb / delta)  # (6.33)
+        v_bd = self.speed * np.array([math.cos(chi_bd), math.sin(chi_bd)])  # (6.32)
+        # gamma_dot = kappa * (path speed): for the optional formation-rotation feed-forward
+        turn_rate = sample.curvature * self._last_theta_dot if self.rotation_feedforward else 0.0
+        out = self.nsb.step(p, gamma, v_bd, turn_rate)
+        refs = []
+        for i, v in enumerate(vessels):
+            vi = out.velocity[2 * i: 2 * i + 2]
+            U = float(np.hypot(*vi))  # (6.10a)
+            chi = math.atan2(vi[1], vi[0])  # (6.10b)
+            u_d = U * (1.0 + math.cos(wrap_pi(chi - v.course()))) / 2.0  # (6.11a)
+            psi_d = chi - math.atan2(v.sway_mps, max(u_d, 0.1))  # (6.11b)
+            refs.append(Reference(u_d, wrap_pi(psi_d), chi, U))
+        # path parameter update (6.29)-(6.30), then segment switching
+        along = sum(math.hypot(*v.velocity_ned()) * math.cos(v.course() - gamma) for v in vessels) / n
+        theta_dot = along + self.k_theta * x_pb / math.sqrt(1.0 + x_pb * x_pb)
+        self._last_theta_dot = theta_dot
+        sep = rot(gamma).T @ (p[-2:] - p[:2])
+        pairs = [float(np.hypot(*(p[2 * i: 2 * i + 2] - p[2 * j: 2 * j + 2])))
+                 for i in range(n) for j in range(i + 1, n)]
+        tel = FormationTelemetry(
+            theta=self.path.theta, path_north_m=sample.point[0], path_east_m=sample.point[1], path_angle_rad=gamma,
+            segment=sample.kind, barycenter_north_m=float(pb[0]), barycenter_east_m=float(pb[1]),
+            along_track_error_m=float(x_pb), cross_track_error_m=float(y_pb), los_course_rad=wrap_pi(chi_bd),
+            formation_along_m=float(sep[0]), formation_cross_m=float(sep[1]), inter_vessel_distance_m=min(pairs),
+            collision_task_active=out.collision_active, waypoints_reached=len(self.path.reached) - 1,
+            route_finished=self.path.finished)
+        self.path.advance(theta_dot, self.h, t_s, (float(pb[0]), float(pb[1])))
+        self.last_telemetry = tel
+        return refs, tel
