@@ -67,11 +67,17 @@ def make_plots(out_dir: str | Path, scenario: Scenario) -> list[Path]:
             if np.isfinite(n[k]):
                 hull = _hull_outline(n[k], e[k], psi[k], scale)
                 ax.fill(hull[:, 0], hull[:, 1], color=color, alpha=0.5)
+    if "path_north_m" in d:
+        ax.plot(d["path_east_m"], d["path_north_m"], "k--", lw=0.8, label="path (barycenter reference)")
+        ax.plot(d["barycenter_east_m"], d["barycenter_north_m"], color="0.4", lw=0.8, label="barycenter")
+    if scenario.mission is not None:
+        wp = np.array(scenario.mission.waypoints)
+        ax.plot(wp[:, 1], wp[:, 0], "kx", ms=8, label="waypoints")
     ax.set_xlabel("east [m]")
     ax.set_ylabel("north [m]")
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(True, alpha=0.3)
-    ax.legend()
+    ax.legend(fontsize=8)
     ax.set_title(f"{scenario.name}: trajectories (hulls x{scale:.0f} every {t[-1] / 10:.0f} s)")
     written.append(_save(fig, plots / "trajectory.png"))
 
@@ -109,7 +115,34 @@ def make_plots(out_dir: str | Path, scenario: Scenario) -> list[Path]:
             axes[-1][j].set_xlabel("t [s]")
         fig.suptitle(f"{scenario.name}: {name} tracking")
         written.append(_save(fig, plots / f"{name}.png"))
+    if "cross_track_error_m" in d:
+        written.append(_nsb_plot(t, d, scenario, plots / "nsb.png"))
     return written
+
+
+def _nsb_plot(t: np.ndarray, d: dict[str, np.ndarray], scenario: Scenario, path: Path) -> Path:
+    """NSB performance like thesis fig. 8.5: path-following errors and formation distances."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    axes[0].plot(t, d["along_track_error_m"], label="along-track error x_pb")
+    axes[0].plot(t, d["cross_track_error_m"], label="cross-track error y_pb")
+    axes[0].set_ylabel("path error [m]")
+    wanted = 2.0 * scenario.formation.cross_track_offset_m
+    axes[1].plot(t, d["formation_along_m"], label="along-track separation")
+    axes[1].plot(t, d["formation_cross_m"], label="cross-track separation")
+    axes[1].axhline(wanted, color="k", ls=":", lw=0.8, label=f"desired {wanted:.0f} m")
+    axes[1].axhline(0.0, color="k", ls=":", lw=0.8)
+    axes[1].set_ylabel("formation [m]")
+    axes[2].plot(t, d["inter_vessel_distance_m"], label="inter-vessel distance")
+    axes[2].axhline(scenario.formation.inter_vessel_min_m, color="r", ls="--", lw=0.8, label="d_o")
+    axes[2].set_ylabel("distance [m]")
+    axes[2].set_xlabel("t [s]")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(f"{scenario.name}: NSB performance (thesis fig. 8.5)")
+    return _save(fig, path)
 
 
 def _save(fig, path: Path) -> Path:

@@ -422,6 +422,10 @@ def run_scenario(scenario: Scenario, out_dir: str | Path, in_process: bool = Fal
         result = run_in_process(scenario, out, progress)
     else:
         result = run_distributed(scenario, out, progress)
+    from services.metrics import run_metrics
+
+    result.summary.update(run_metrics(out, scenario))
+    write_summary(out, result.summary)
     if (scenario.output.plots if plots is None else plots) and (out / "timeseries.csv").exists():
         from services.plots import make_plots
 

@@ -1,0 +1,81 @@
+"""Formation guidance over the real multi-process runtime, per-vessel and central placement."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from services.plots import read_timeseries
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def run(scenario: str, out: Path, *extra: str) -> tuple[dict, dict[str, np.ndarray]]:
+    proc = subprocess.run([sys.executable, "-m", "services.cli", "run", str(ROOT / "scenarios" / scenario),
+                           "--out", str(out), "--quiet", *extra], capture_output=True, text=True, timeout=300,
+                          cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads((out / "summary.json").read_text()), read_timeseries(out / "timeseries.csv")
+
+
+@pytest.fixture(scope="module")
+def routes(tmp_path_factory):
+    """The four-leg route, distributed, once per placement."""
+    out = {}
+    for placement in ("per-vessel", "central"):
+        folder = tmp_path_factory.mktemp(f"route-{placement}")
+        s, d = run("formation-route.toml", folder, "--set", f'formation.placement="{placement}"')
+        out[placement] = (folder, s, d)
+    return out
+
+
+def test_thesis_8_1_ideal_route_is_followed_exactly(tmp_path):
+    s, d = run("thesis-8.1-ideal.toml", tmp_path, "--no-plots", "--set", 'formation.placement="per-vessel"')
+    assert s["completed"] and set(s["services"]) == {"plant", "controller@odin", "controller@frigg", "recorder"}
+    assert s["path"]["max_cross_track_error_m"] < 0.05 and s["path"]["waypoints_reached"] == 1
+    assert abs(s["formation"]["min_inter_vessel_distance_m"] - 40.0) < 0.1
+    assert abs(s["formation"]["max_inter_vessel_distance_m"] - 40.0) < 0.1
+    bary_end = (d["barycenter_north_m"][-1], d["barycenter_east_m"][-1])
+    assert math.hypot(bary_end[0] - bary_end[1], 0) < 0.5  # still on the north-east diagonal, past it
+    assert bary_end[0] > 1500.0
+
+
+@pytest.mark.parametrize("placement", ["per-vessel", "central"])
+def test_route_is_followed_in_formation(routes, placement):
+    out, s, d = routes[placement]
+    expected = {"per-vessel": {"controller@odin", "controller@frigg"}, "central": {"controller"}}[placement]
+    assert expected <= set(s["services"])
+    assert s["path"]["waypoints_reached"] == s["path"]["waypoints_total"] == 4
+    # waypoints reached in order, each once
+    wp = d["waypoints_reached"]
+    assert np.all(np.diff(wp) >= 0) and sorted(set(wp.astype(int))) == [0, 1, 2, 3, 4]
+    # errors converge to zero on the straight segments: at the end of every leg and of the run
+    switch_steps = np.nonzero(np.diff(wp))[0]
+    for k in switch_steps[1:]:  # the end of legs 2..4 (leg 1 starts with zero errors anyway)
+        assert abs(d["cross_track_error_m"][k - 10]) < 1.0
+    assert s["path"]["final_cross_track_error_m"] < 0.05
+    assert s["path"]["max_cross_track_error_m"] < 20.0  # bounded in the 90-degree turns
+    # the formation holds: the distance stays within a few metres of 40 m
+    assert 37.0 < s["formation"]["min_inter_vessel_distance_m"] and s["formation"]["max_inter_vessel_distance_m"] < 43.0
+    assert s["formation"]["final_formation_error_m"] < 1.0
+    # the heading references are continuous through the turns (inscribed circles): no step of the
+    # turn's size; what remains is the curvature step at the ends of an arc (< 3 deg in the set-point
+    # of 6.11b, smoothed to < 0.5 deg per step by the reference model 4.15)
+    for v in ("odin", "frigg"):
+        steps = np.abs(np.diff(np.unwrap(d[f"{v}_heading_setpoint_rad"])))
+        assert np.degrees(steps.max()) < 3.0
+        assert np.degrees(np.abs(np.diff(np.unwrap(d[f"{v}_heading_ref_rad"]))).max()) < 0.5
+        assert np.degrees(np.abs(d[f"{v}_yaw_rate_rps"]).max()) < 6.0
+    assert (out / "plots" / "nsb.png").stat().st_size > 10_000
+
+
+def test_per_vessel_and_central_distributed_runs_are_identical(routes):
+    """No radio delay in lockstep: each per-vessel NSB sees the same fresh states as the central one."""
+    per, central = routes["per-vessel"][0], routes["central"][0]
+    assert (per / "timeseries.csv").read_bytes() == (central / "timeseries.csv").read_bytes()

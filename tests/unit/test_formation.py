@@ -1,0 +1,212 @@
+"""NSB tasks, LOS guidance and the path generator against hand-derived cases (thesis ch. 6)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from contracts.scenario import load_scenario
+from services.controller.formation import FormationGuidance, Kinematics, default_offsets
+from services.controller.nsb import (
+    NullSpaceController,
+    barycenter_jacobian,
+    formation_jacobian,
+    inter_vessel_tasks,
+    pinv_full_row_rank,
+)
+from services.controller.path import Arc, Line, PathGenerator
+from services.runtime.inprocess import InProcessRun
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_formation_jacobian_is_6_21_and_JJt_is_half_identity():
+    J = formation_jacobian(2)
+    np.testing.assert_array_equal(J, 0.5 * np.array([[1, 0, -1, 0], [0, 1, 0, -1]]))
+    np.testing.assert_allclose(J @ J.T, 0.5 * np.eye(2))  # (6.22)
+    assert np.linalg.matrix_rank(formation_jacobian(4)) == 6  # full row rank for N = 4 too
+
+
+def test_formation_and_barycenter_tasks_are_orthogonal():
+    for n in (2, 3, 5):
+        J_f, J_b = formation_jacobian(n), barycenter_jacobian(n)
+        np.testing.assert_allclose(J_f @ pinv_full_row_rank(J_b), 0.0, atol=1e-15)  # (6.50)
+        np.testing.assert_allclose(J_b @ pinv_full_row_rank(J_f), 0.0, atol=1e-15)
+
+
+def test_null_space_projection_removes_the_conflicting_component():
+    nsb = NullSpaceController(default_offsets(2, 20.0), (0.01, 0.1), 20.0, 0.1)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        v = rng.normal(size=4)
+        np.testing.assert_allclose(nsb.J_f @ (nsb.N_f @ v), 0.0, atol=1e-12)
+        # what survives the projection is pure barycenter motion: both vessels move alike
+        w = nsb.N_f @ v
+        np.testing.assert_allclose(w[:2], w[2:], atol=1e-12)
+
+
+def test_highest_priority_task_is_met_exactly_when_vessels_are_too_close():
+    nsb = NullSpaceController(default_offsets(2, 20.0), (0.01, 0.1), 20.0, 0.1)
+    p = np.array([0.0, -5.0, 0.0, 5.0])  # 10 m apart, d_o = 20 m
+    out = nsb.step(p, 0.0, np.array([5.0, 0.0]))
+    assert out.collision_active
+    J_o, e_o = inter_vessel_tasks(p, 20.0)
+    # perfect tracking of v_d fulfils task 1 whatever the lower tasks ask: J_o v_d = Lambda_o (d_o - sigma)
+    np.testing.assert_allclose(J_o @ out.velocity, 0.1 * e_o, atol=1e-12)
+    assert out.velocity[1] < 0 < out.velocity[3]  # they move apart across the path
+    far = nsb.step(np.array([0.0, -20.0, 0.0, 20.0]), 0.0, np.array([5.0, 0.0]))
+    assert not far.collision_active
+    np.testing.assert_allclose(far.velocity, [5.0, 0.0, 5.0, 0.0], atol=1e-12)  # in formation: v_b only
+
+
+def test_formation_task_corrects_in_the_path_frame():
+    """Odin 2 m too far to port on a north-east path: the correction is across the path with gain
+    Lambda_f^p[1] = 0.1 (6.18-6.19), opposite for Frigg, nothing along the path."""
+    nsb = NullSpaceController(default_offsets(2, 20.0), (0.01, 0.1), 20.0, 0.1)
+    g = math.pi / 4
+    right = np.array([-math.sin(g), math.cos(g)])
+    p = np.r_[-22.0 * right, 20.0 * right]
+    v, err = nsb.formation_task(p, g)
+    # sigma_f = 1/2 (p1 - p2) = -21 right; desired -20 right -> error +1 across (in the path frame)
+    np.testing.assert_allclose(err, [0.0, 1.0], atol=1e-12)
+    np.testing.assert_allclose(v[:2], 0.1 * right, atol=1e-12)  # J_f^+ = 2 J_f^T: v_1 = R Lambda e
+    np.testing.assert_allclose(v[2:], -v[:2], atol=1e-12)
+
+
+def make_guidance(waypoints, **kw):
+    args = dict(speed_mps=5.0, offsets=default_offsets(2, 20.0), gains_path_frame=(0.01, 0.1),
+                inter_vessel_min_m=20.0, inter_vessel_gain=0.1, lookahead_mu=10000.0, k_theta=1.0,
+                inscribed_radius_m=125.0, circle_frequency=0.01, step_s=0.1)
+    args.update(kw)
+    return FormationGuidance(waypoints, **args)
+
+
+def test_los_course_uses_the_lookahead_of_6_34():
+    g = make_guidance([(0.0, 0.0), (1000.0, 0.0)])
+    # barycenter 100 m east (to the right) of a northbound path: Delta = sqrt(1e4 + 1e4)
+    vessels = [Kinematics(0.0, 80.0, 0.0, 5.0, 0.0), Kinematics(0.0, 120.0, 0.0, 5.0, 0.0)]
+    _, tel = g.step(0.0, vessels)
+    assert tel.cross_track_error_m == pytest.approx(100.0)
+    assert tel.los_course_rad == pytest.approx(-math.atan(100.0 / math.sqrt(20000.0)))  # (6.33)
+
+
+def test_surge_is_reduced_ahead_of_large_turns_6_11a():
+    g = make_guidance([(0.0, 0.0), (0.0, 1000.0)])  # path due east, vessels heading north
+    vessels = [Kinematics(0.0, -20.0, 0.0, 5.0, 0.0), Kinematics(0.0, 20.0, 0.0, 5.0, 0.0)]
+    refs, _ = g.step(0.0, vessels)
+    for r in refs:
+        assert r.surge_mps == pytest.approx(r.speed_mps * (1 + math.cos(r.course_rad - 0.0)) / 2)
+        assert r.surge_mps < 0.75 * r.speed_mps
+
+
+def test_theta_update_cancels_the_along_track_term_6_31():
+    """On a line (kappa = 0), with the update law (6.29) the along-track error obeys
+    x_dot = -k_theta x / sqrt(1 + x^2), whatever the vessels' speed along the path."""
+    g = make_guidance([(0.0, 0.0), (5000.0, 0.0)], k_theta=0.5)
+    h = 0.1
+    vessels = [Kinematics(30.0, -20.0, 0.0, 4.0, 0.0), Kinematics(30.0, 20.0, 0.0, 4.0, 0.0)]
+    _, tel0 = g.step(0.0, vessels)
+    x0 = tel0.along_track_error_m
+    moved = [Kinematics(v.north_m + 4.0 * h, v.east_m, 0.0, 4.0, 0.0) for v in vessels]
+    _, tel1 = g.step(h, moved)
+    x_dot = (tel1.along_track_error_m - x0) / h
+    assert x_dot == pytest.approx(-0.5 * x0 / math.sqrt(1 + x0 * x0), rel=1e-9)
+
+
+def test_waypoint_switching_by_along_track_distance_despite_a_cross_track_error():
+    """(6.55): a barycenter 80 m beside the leg still switches, where a circle of acceptance of
+    R_c would never have been entered."""
+    path = PathGenerator([(0.0, 0.0), (500.0, 0.0), (500.0, 500.0)], radius=125.0, frequency=0.01)
+    for k in range(1000):
+        bary = (path.sample().point[0], 80.0)
+        path.advance(5.0, 0.1, k * 0.1, bary)
+        if path.reached == [0, 1]:
+            break
+    assert path.reached == [0, 1] and isinstance(path.segment, Arc)
+    # the turn starts R_c tan(45 deg) = 125 m before the waypoint
+    assert path.segment.entrance[0] == pytest.approx(375.0, abs=1.0)  # one 0.5 m step of resolution
+
+
+def test_inscribed_circle_is_continuous_and_ends_on_the_new_course():
+    path = PathGenerator([(0.0, 0.0), (500.0, 0.0), (500.0, 500.0), (1000.0, 500.0)], 125.0, 0.01)
+    last_point, last_angle = path.sample().point, path.sample().angle
+    kinds, reached_order = [], []
+    for k in range(6000):
+        s = path.sample()
+        step = math.hypot(s.point[0] - last_point[0], s.point[1] - last_point[1])
+        assert step < 0.6  # 5 m/s * 0.1 s, plus the k_theta term: no jumps in the path point
+        assert abs(math.remainder(s.angle - last_angle, 2 * math.pi)) < math.radians(1.0)  # <= epsilon_c (6.60)
+        last_point, last_angle = s.point, s.angle
+        kinds.append(s.kind)
+        path.advance(5.0, 0.1, k * 0.1, s.point)  # barycenter on the path
+        reached_order = list(path.reached)
+        if path.finished:
+            break
+    assert path.finished and reached_order == [0, 1, 2, 3]
+    assert "arc" in kinds and kinds[-1] == "line"
+    assert path.segment.angle == pytest.approx(0.0, abs=math.radians(1.0))  # last leg due north
+
+
+def test_arc_geometry_6_58_6_59():
+    arc = Arc((0.0, 0.0), 0.0, +1.0, 100.0, 0.01)  # heading north, turning starboard
+    assert arc.centre == pytest.approx((0.0, 100.0))
+    assert arc.point(0.0) == pytest.approx((0.0, 0.0), abs=1e-12)
+    quarter = math.pi / 2 / 0.01
+    assert arc.point(quarter) == pytest.approx((100.0, 100.0), abs=1e-9)
+    assert arc.tangent_angle(quarter) == pytest.approx(math.pi / 2)
+    assert arc.speed() == pytest.approx(1.0)
+
+
+def test_avoidance_hooks_suggestions_1_and_2():
+    path = PathGenerator([(0.0, 0.0), (2000.0, 0.0), (2000.0, 1000.0)], 125.0, 0.01)
+    for k in range(200):
+        path.advance(5.0, 0.1, k * 0.1, path.sample().point)
+    here = path.sample().point
+    path.avoid(math.radians(30), "continue", here)  # suggestion 2: through an inscribed circle
+    assert isinstance(path.segment, Arc) and path.segment.entrance == pytest.approx(here)
+    for k in range(2000):
+        path.advance(5.0, 0.1, 0.0, path.sample().point)
+        if isinstance(path.segment, Line):
+            break
+    assert isinstance(path.segment, Line) and path.segment.angle == pytest.approx(math.radians(30), abs=0.01)
+    assert path.segment.target is None
+    path.resume("continue", path.sample().point)  # back towards waypoint 1 through a circle
+    assert isinstance(path.segment, Arc) and path.segment.direction < 0
+    bary = (100.0, 40.0)
+    path.avoid(math.radians(-20), "restart", bary)  # suggestion 1 (6.56): a line from the barycenter
+    assert isinstance(path.segment, Line) and path.segment.origin == bary and path.theta == 0.0
+    path.resume("restart", (300.0, 50.0))
+    assert path.segment.origin == (0.0, 0.0) and path.theta == pytest.approx(300.0)
+
+
+def _run(tmp_path: Path, overrides: list[str]) -> bytes:
+    sc = load_scenario(ROOT / "scenarios" / "formation-route.toml", overrides)
+    run = InProcessRun(sc, "r", tmp_path)
+    try:
+        run.run(sc.simulation.steps)
+    finally:
+        run.finish()
+    return (tmp_path / "timeseries.csv").read_bytes()
+
+
+def test_per_vessel_and_central_placement_compute_the_same_run_without_link_delay(tmp_path):
+    """With every state fresh (lockstep, no radio delay) the two per-vessel NSB instances and the
+    central one compute the same references: the recorded run is byte-identical."""
+    per = _run(tmp_path / "per", ["simulation.duration_s=250", 'formation.placement="per-vessel"'])
+    central = _run(tmp_path / "central", ["simulation.duration_s=250", 'formation.placement="central"'])
+    assert per == central
+
+
+def test_rotation_feedforward_keeps_the_formation_through_turns(tmp_path):
+    from services.plots import read_timeseries
+
+    def spread(flag: str, sub: str) -> float:
+        _run(tmp_path / sub, ["simulation.duration_s=400", f"formation.rotation_feedforward={flag}"])
+        d = read_timeseries(tmp_path / sub / "timeseries.csv")["inter_vessel_distance_m"]
+        return float(np.max(np.abs(d - 40.0)))
+
+    assert spread("true", "ff") < 2.0
+    assert spread("false", "thesis") > 5.0  # the thesis's sigma_dot_d = 0 lets the formation shear
