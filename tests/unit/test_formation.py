@@ -167,7 +167,7 @@ def test_avoidance_hooks_suggestions_1_and_2():
     here = path.sample().point
     path.avoid(math.radians(30), "continue", here)  # suggestion 2: through an inscribed circle
     assert isinstance(path.segment, Arc) and path.segment.entrance == pytest.approx(here)
-    for k in range(2000):
+    for _ in range(2000):
         path.advance(5.0, 0.1, 0.0, path.sample().point)
         if isinstance(path.segment, Line):
             break
