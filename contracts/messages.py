@@ -110,7 +110,9 @@ class FormationStatus(Message):
     inter_vessel_distance_m: Finite
     collision_task_active: bool
     waypoints_reached: int = Field(ge=0)
+    next_waypoint: int = Field(ge=0)
     route_finished: bool
+    avoiding: bool = False
 
 
 class ObstacleTrack(Strict):
@@ -133,16 +135,21 @@ class ObstacleTracks(Message):
 
 
 class ColavStatus(Message):
-    """COLAV state for the formation (or one vessel) at t_k (thesis ch. 5)."""
+    """COLAV decision for the formation at t_k (thesis ch. 5), from the central COLAV or one vessel's."""
 
     topic: ClassVar[str] = "colav"
-    vessel: str
+    vessel: str = Field(description="The COLAV instance's vessel, or '_' for the central one")
     ca_mode: bool
     critical_mode: bool
     obstacle: str | None = None
     colregs: Literal["head-on", "give-way", "stand-on", "overtaking", "overtaken", "static"] | None = None
     turn: Literal["starboard", "port", "none"] = "none"
-    avoidance_course_rad: Finite | None = None
+    avoidance_course_rad: Finite | None = Field(None, description="Course of the replacement segment; None: "
+                                                "keep to the route (or, in ca_mode, keep course and speed)")
+    path_update: Literal["continue", "restart"] = "continue"
+    safety_angle_rad: Finite | None = None
+    distance_m: Finite | None = None
+    t_cpa_s: Finite | None = None
 
 
 class ClockTick(Message):

@@ -158,6 +158,65 @@ class Trajectory(Section):
     circle_frequency: float = Field(0.01, gt=0.0, description="f_c (6.59b)")
 
 
+class Colav(Section):
+    """Constant avoidance angle with COLREGs (thesis ch. 5); defaults are the thesis 8.2 values."""
+
+    d_ca_m: float = Field(345.0, gt=0.0, description="d_ca (5.12): 300 m + 40 m formation + 5 m hull")
+    d_critical_m: float = Field(195.0, gt=0.0, description="d_critical (5.26)")
+    alpha_o_deg: float = Field(22.5, gt=0.0, lt=90.0, description="alpha_o, pi/8")
+    alpha_critical_deg: float = Field(52.5, gt=0.0, lt=90.0, description="critical safety angle, 7 pi/24")
+    min_distance_m: float = Field(0.0, ge=0.0, description="delta; > 0 sets alpha_o from it (5.28-5.31)")
+    min_distance_method: Literal["tangent", "cpa"] = Field(
+        "tangent", description="'cpa': alpha_o = atan(delta / d_CPA) (5.31); 'tangent': exact tangent to delta + R_o")
+    epsilon_overtake_deg: float = Field(0.0, ge=0.0, description="epsilon_overtake (5.25)")
+    tie_band_deg: float = Field(2.0, ge=0.0, description="nearest-edge ties within this band turn starboard")
+    static_speed_mps: float = Field(0.2, ge=0.0, description="obstacles slower than this are static")
+    critical_extra_hysteresis_s: float = Field(10.0, ge=0.0, description="extra time in CA after critical mode")
+    hull_radius_m: float = Field(5.0, ge=0.0, description="added to half the inter-vessel distance")
+    path_update: Literal["continue", "restart"] = Field("continue", description="suggestion 2 (6.57) or 1 (6.56)")
+    placement: Literal["central", "per-vessel"] = "central"
+
+    @model_validator(mode="after")
+    def _critical_inside(self) -> Colav:
+        if self.d_critical_m >= self.d_ca_m:
+            raise ValueError("d_critical_m must be smaller than d_ca_m (5.26)")
+        return self
+
+
+class Manoeuvre(Section):
+    at_s: float = Field(ge=0.0)
+    course_deg: float | None = None
+    speed_mps: float | None = Field(None, ge=0.0)
+
+
+class Obstacle(Section):
+    """An obstacle with the kinematics of (3.20); speed 0 = static."""
+
+    name: str
+    north_m: float
+    east_m: float
+    course_deg: float = 0.0
+    speed_mps: float = Field(0.0, ge=0.0)
+    radius_m: float = Field(5.0, gt=0.0)
+    manoeuvres: list[Manoeuvre] = Field(default_factory=list)
+
+    @field_validator("name")
+    @classmethod
+    def _name(cls, v: str) -> str:
+        return check_segment(v, "obstacle name")
+
+
+class Traffic(Section):
+    """Obstacle motion limits (Assumption 3.4) and what the vessels' sensors see (Assumption 5.1)."""
+
+    max_turn_rate_deg_s: float = Field(3.0, gt=0.0, description="r_o,max (3.21)")
+    max_acceleration_mps2: float = Field(0.2, gt=0.0, description="a_o,max (3.22)")
+    position_noise_m: float = Field(0.0, ge=0.0)
+    course_noise_deg: float = Field(0.0, ge=0.0)
+    speed_noise_mps: float = Field(0.0, ge=0.0)
+    update_rate_hz: float | None = Field(None, gt=0.0, description="sensor update rate; None = every step")
+
+
 class Output(Section):
     plots: bool = True
     mcap: bool = True
@@ -174,6 +233,9 @@ class Scenario(Section):
     formation: Formation = Formation()
     guidance: Guidance = Guidance()
     trajectory: Trajectory = Trajectory()
+    colav: Colav = Colav()
+    obstacles: list[Obstacle] = Field(default_factory=list)
+    traffic: Traffic = Traffic()
     output: Output = Output()
     source_dir: str = Field(".", exclude=True, description="Folder of the scenario file (for paths)")
 
@@ -185,6 +247,16 @@ class Scenario(Section):
         if dup:
             raise ValueError(f"duplicate vessel name(s): {', '.join(dup)}")
         return v
+
+    @model_validator(mode="after")
+    def _names_and_placements(self) -> Scenario:
+        names = [o.name for o in self.obstacles]
+        dup = sorted({n for n in names if names.count(n) > 1} | (set(names) & {v.name for v in self.vessels}))
+        if dup:
+            raise ValueError(f"obstacle names must be unique and differ from vessel names: {', '.join(dup)}")
+        if self.colav.placement == "per-vessel" and self.formation.placement == "central":
+            raise ValueError("colav.placement 'per-vessel' needs formation.placement 'per-vessel'")
+        return self
 
     @model_validator(mode="after")
     def _mission_needs_a_formation(self) -> Scenario:

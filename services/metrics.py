@@ -46,11 +46,47 @@ def formation_metrics(d: dict[str, np.ndarray], scenario: Scenario) -> dict[str,
     }
 
 
-def run_metrics(out_dir: str | Path, scenario: Scenario) -> dict[str, Any]:
+def colav_metrics(d: dict[str, np.ndarray], scenario: Scenario, summary: dict[str, Any]) -> dict[str, Any]:
+    """`collision` and `obstacles` blocks: distances centre to centre from the true states, COLREGs
+    role / turn / critical mode / CA intervals from the (first) COLAV instance's encounter log."""
+    if not scenario.obstacles or len(d["t_s"]) == 0:
+        return {}
+    from services.runtime.factory import colav_instances
+
+    names = colav_instances(scenario)
+    log = []
+    if names:
+        log = summary.get("services", {}).get(names[0], {}).get("stats", {}).get("encounters", [])
+    end_t = float(d["t_s"][-1])
+    hull = scenario.colav.hull_radius_m
+    vessels = [v.name for v in scenario.vessels]
+    collision = False
+    out: dict[str, Any] = {}
+    for o in scenario.obstacles:
+        on, oe = d[f"{o.name}_north_m"], d[f"{o.name}_east_m"]
+        per_vessel = [np.hypot(d[f"{v}_north_m"] - on, d[f"{v}_east_m"] - oe) for v in vessels]
+        d_vessel = float(np.nanmin([np.nanmin(x) for x in per_vessel]))
+        collision = collision or d_vessel <= hull + o.radius_m
+        bn = np.mean([d[f"{v}_north_m"] for v in vessels], axis=0)
+        be = np.mean([d[f"{v}_east_m"] for v in vessels], axis=0)
+        mine = [e for e in log if e["obstacle"] == o.name]
+        out[o.name] = {
+            "min_distance_barycenter_m": _r(np.nanmin(np.hypot(bn - on, be - oe))),
+            "min_distance_vessel_m": _r(d_vessel),
+            "colregs": mine[0]["colregs"] if mine else None,
+            "turn": mine[0]["turn"] if mine else "none",
+            "critical_mode": any(e["critical_mode"] for e in mine),
+            "ca_intervals_s": [[e["t_in"], e["t_out"] if e["t_out"] is not None else end_t] for e in mine],
+        }
+    return {"collision": bool(collision), "obstacles": out}
+
+
+def run_metrics(out_dir: str | Path, scenario: Scenario, summary: dict[str, Any] | None = None) -> dict[str, Any]:
     path = Path(out_dir) / "timeseries.csv"
     if not path.exists():
         return {}
     d = read_timeseries(path)
     metrics: dict[str, Any] = {}
     metrics.update(formation_metrics(d, scenario))
+    metrics.update(colav_metrics(d, scenario, summary or {}))
     return {k: v for k, v in metrics.items() if not (isinstance(v, float) and math.isnan(v))}

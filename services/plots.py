@@ -117,7 +117,78 @@ def make_plots(out_dir: str | Path, scenario: Scenario) -> list[Path]:
         written.append(_save(fig, plots / f"{name}.png"))
     if "cross_track_error_m" in d:
         written.append(_nsb_plot(t, d, scenario, plots / "nsb.png"))
+    for o in scenario.obstacles:
+        if f"{o.name}_north_m" in d:
+            written.append(_encounter_plot(t, d, scenario, o.name, o.radius_m, plots / f"encounter_{o.name}.png"))
+            written.append(_distance_plot(t, d, scenario, o.name, plots / f"distance_{o.name}.png"))
     return written
+
+
+def _obstacle_distance(d: dict[str, np.ndarray], scenario: Scenario, name: str) -> np.ndarray:
+    vessels = [v.name for v in scenario.vessels]
+    bn = np.mean([d[f"{v}_north_m"] for v in vessels], axis=0)
+    be = np.mean([d[f"{v}_east_m"] for v in vessels], axis=0)
+    return np.hypot(bn - d[f"{name}_north_m"], be - d[f"{name}_east_m"])
+
+
+def _encounter_plot(t, d, scenario: Scenario, name: str, radius: float, path: Path) -> Path:
+    """Time-series snapshots like thesis figs. 8.12/8.15/8.17/8.19: before CA mode, after entering it,
+    closest to the barycenter, after the encounter."""
+    import matplotlib.pyplot as plt
+
+    dist = _obstacle_distance(d, scenario, name)
+    ca = d.get("ca_mode", np.zeros_like(t))
+    ca = np.nan_to_num(ca)
+    entries = np.nonzero(np.diff(ca) > 0)[0]
+    k_in = int(entries[0]) + 1 if len(entries) else int(np.nanargmin(dist)) // 2
+    k_close = int(np.nanargmin(dist))
+    snaps = [("before collision avoidance mode", max(0, k_in - 50)), ("after entering it", min(len(t) - 1, k_in + 150)),
+             ("closest to the barycenter", k_close), ("after the encounter", len(t) - 1)]
+    fig, axes = plt.subplots(2, 2, figsize=(10, 10))
+    vessels = [v.name for v in scenario.vessels]
+    for ax, (title, k) in zip(axes.flat, snaps, strict=True):
+        for i, v in enumerate(vessels):
+            ax.plot(d[f"{v}_east_m"][: k + 1], d[f"{v}_north_m"][: k + 1], color=f"C{i}", lw=1, label=v)
+            hull = _hull_outline(d[f"{v}_north_m"][k], d[f"{v}_east_m"][k], d[f"{v}_heading_rad"][k], 3.0)
+            ax.fill(hull[:, 0], hull[:, 1], color=f"C{i}")
+        on, oe = d[f"{name}_north_m"], d[f"{name}_east_m"]
+        ax.plot(oe[: k + 1], on[: k + 1], color="C3", lw=1, ls="--", label=name)
+        ax.add_patch(plt.Circle((oe[k], on[k]), max(radius, 5.0), color="C3"))
+        ax.add_patch(plt.Circle((oe[k], on[k]), scenario.colav.d_ca_m, color="C3", fill=False, ls=":", lw=0.8))
+        if "path_east_m" in d:
+            ax.plot(d["path_east_m"][: k + 1], d["path_north_m"][: k + 1], "k:", lw=0.8, label="path")
+        ax.set_title(f"t = {t[k]:.0f} s: {title} (d = {dist[k]:.0f} m)", fontsize=9)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(True, alpha=0.3)
+        ax.set_xlabel("east [m]")
+        ax.set_ylabel("north [m]")
+    axes[0][0].legend(fontsize=8)
+    fig.suptitle(f"{scenario.name}: encounter with {name}")
+    return _save(fig, path)
+
+
+def _distance_plot(t, d, scenario: Scenario, name: str, path: Path) -> Path:
+    """Distance from the obstacle to the barycenter, CA mode shaded (figs. 8.14, 8.16, 8.18, 8.20)."""
+    import matplotlib.pyplot as plt
+
+    dist = _obstacle_distance(d, scenario, name)
+    fig, ax = plt.subplots(figsize=(9, 4))
+    ax.plot(t, dist, label=f"barycenter to {name}")
+    if "ca_mode" in d:
+        ax.fill_between(t, 0, dist.max() * 1.05, where=np.nan_to_num(d["ca_mode"]) > 0, color="C1", alpha=0.15,
+                        label="collision avoidance mode")
+    if "critical_mode" in d and np.nansum(d["critical_mode"]) > 0:
+        ax.fill_between(t, 0, dist.max() * 1.05, where=np.nan_to_num(d["critical_mode"]) > 0, color="C3",
+                        alpha=0.2, label="critical mode")
+    k = int(np.nanargmin(dist))
+    ax.annotate(f"min {dist[k]:.1f} m at {t[k]:.0f} s", (t[k], dist[k]), textcoords="offset points", xytext=(10, 10))
+    ax.axhline(scenario.colav.d_ca_m, color="k", ls=":", lw=0.8, label="d_ca")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("distance [m]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"{scenario.name}: distance from {name} to the barycenter")
+    return _save(fig, path)
 
 
 def _nsb_plot(t: np.ndarray, d: dict[str, np.ndarray], scenario: Scenario, path: Path) -> Path:

@@ -15,7 +15,14 @@ import math
 from collections.abc import Mapping
 
 from contracts import topics
-from contracts.messages import ActuatorCommand, AutopilotTelemetry, FormationStatus, Message, VesselState
+from contracts.messages import (
+    ActuatorCommand,
+    AutopilotTelemetry,
+    ColavStatus,
+    FormationStatus,
+    Message,
+    VesselState,
+)
 from contracts.scenario import Scenario, SetPoint
 from contracts.vessel import ODIN_FRIGG
 from services.controller.autopilot import Autopilot
@@ -76,15 +83,22 @@ class ControllerCore(Core):
         self._state_keys = {v: topics.state(run_id, v) for v in read}
         self._command_keys = {v: topics.command(run_id, v) for v in self.controlled}
         self._formation_key = topics.formation(run_id, vessel)
+        self._colav_key = None
+        if self.guidance is not None:
+            from services.runtime.factory import colav_enabled, colav_for
+
+            if colav_enabled(scenario):
+                self._colav_key = topics.colav(run_id, colav_for(scenario, vessel))
 
     def subscriptions(self) -> list[str]:
-        return list(self._state_keys.values())
+        return list(self._state_keys.values()) + ([self._colav_key] if self._colav_key else [])
 
     def publications(self) -> list[str]:
         return list(self._command_keys.values()) + ([self._formation_key] if self.guidance else [])
 
     def needs(self, k: int) -> list[Need]:
-        return [Need(key, k) for key in self._state_keys.values()]
+        needs = [Need(key, k) for key in self._state_keys.values()]
+        return needs + ([Need(self._colav_key, k)] if self._colav_key else [])
 
     def step(self, k: int, inputs: Mapping[str, Message | None]) -> list[tuple[str, Message]]:
         states = {v: inputs.get(key) for v, key in self._state_keys.items()}
@@ -94,6 +108,10 @@ class ControllerCore(Core):
         status: list[tuple[str, Message]] = []
         if self.guidance is not None:
             kin = [state_kinematics(states[v]) for v in self.all_vessels]  # type: ignore[arg-type]
+            colav = inputs.get(self._colav_key) if self._colav_key else None
+            if isinstance(colav, ColavStatus):
+                self.guidance.apply_colav(colav.ca_mode, colav.avoidance_course_rad, colav.path_update, kin,
+                                          (colav.obstacle, colav.turn, colav.critical_mode))
             refs, tel = self.guidance.step(t, kin)
             setpoints = {v: (r.surge_mps, r.heading_rad) for v, r in zip(self.all_vessels, refs, strict=True)}
             fields = {f: getattr(tel, f) for f in FormationStatus.model_fields if hasattr(tel, f)}

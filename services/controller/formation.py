@@ -63,7 +63,9 @@ class FormationTelemetry:
     inter_vessel_distance_m: float  # smallest pairwise distance
     collision_task_active: bool
     waypoints_reached: int
+    next_waypoint: int
     route_finished: bool
+    avoiding: bool
 
 
 def default_offsets(n: int, cross_track_offset_m: float) -> np.ndarray:
@@ -86,7 +88,30 @@ class FormationGuidance:
         self.h = step_s
         self.rotation_feedforward = rotation_feedforward
         self._last_theta_dot = 0.0
+        self.avoiding = False
+        self._episode: tuple = ()
         self.last_telemetry: FormationTelemetry | None = None
+
+    def apply_colav(self, ca_mode: bool, course: float | None, mode: str, vessels: Sequence[Kinematics],
+                    episode: tuple = ()) -> None:
+        """Path update from COLAV (6.3.2): a replacement segment at `course` while in CA mode, entered and
+        left through inscribed circles with suggestion 2, then the route again.
+
+        The avoidance course is a constant angle once the entry circle is done; during the circle the
+        target angle follows it (6.60, "updated while turning"). A new `episode` (another obstacle,
+        turning direction or critical mode) starts a new turn."""
+        bary = (sum(v.north_m for v in vessels) / len(vessels), sum(v.east_m for v in vessels) / len(vessels))
+        if ca_mode and course is not None:
+            if not self.avoiding or episode != self._episode:
+                self.path.avoid(course, mode, bary)
+                self.avoiding = True
+                self._episode = episode
+                return
+            self.path.avoidance_angle = course  # only an arc still turning reads it
+        elif self.avoiding and not ca_mode:
+            self.path.resume(mode, bary)
+            self.avoiding = False
+            self._episode = ()
 
     def step(self, t_s: float, vessels: Sequence[Kinematics]) -> tuple[list[Reference], FormationTelemetry]:
         n = len(vessels)
@@ -122,7 +147,7 @@ class FormationGuidance:
             along_track_error_m=float(x_pb), cross_track_error_m=float(y_pb), los_course_rad=wrap_pi(chi_bd),
             formation_along_m=float(sep[0]), formation_cross_m=float(sep[1]), inter_vessel_distance_m=min(pairs),
             collision_task_active=out.collision_active, waypoints_reached=len(self.path.reached) - 1,
-            route_finished=self.path.finished)
+            next_waypoint=self.path.next_waypoint, route_finished=self.path.finished, avoiding=self.avoiding)
         self.path.advance(theta_dot, self.h, t_s, (float(pb[0]), float(pb[1])))
         self.last_telemetry = tel
         return refs, tel

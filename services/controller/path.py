@@ -190,8 +190,6 @@ class PathGenerator:
             self._turn_target = None
             self._start_line(barycenter, angle, None)
             return
-        if isinstance(self.segment, Arc) and self._turn_target is None:
-            return  # already turning onto an avoidance course: the target is updated in place
         here = self.segment.point(self.theta)
         self._begin_turn(here, self.segment.tangent_angle(self.theta), None)
 

@@ -12,7 +12,7 @@ from collections.abc import Callable, Mapping
 from typing import Protocol
 
 from contracts import topics
-from contracts.messages import ActuatorCommand, FormationStatus, Message, VesselState
+from contracts.messages import ActuatorCommand, ColavStatus, FormationStatus, Message, ObstacleTracks, VesselState
 from contracts.scenario import Scenario
 from services.runtime.core import Core, Need
 
@@ -42,6 +42,9 @@ COMMAND_COLUMNS: tuple[tuple[str, Callable[[ActuatorCommand], float | None]], ..
 FORMATION_COLUMNS = ("barycenter_north_m", "barycenter_east_m", "path_north_m", "path_east_m", "path_angle_rad",
                      "along_track_error_m", "cross_track_error_m", "formation_along_m", "formation_cross_m",
                      "inter_vessel_distance_m", "theta", "waypoints_reached", "collision_task_active")
+
+
+COLAV_COLUMNS = ("ca_mode", "critical_mode", "avoidance_course_rad", "safety_angle_rad")
 
 
 def formation_values(states: list[VesselState], f: FormationStatus) -> list[float]:
@@ -83,6 +86,13 @@ class RecorderCore(Core):
             from services.runtime.factory import primary_controller
 
             self._formation_key = topics.formation(run_id, primary_controller(scenario))
+        self.obstacles = [o.name for o in scenario.obstacles]
+        self._truth_key = topics.tracks(run_id, ground_truth=True) if self.obstacles else None
+        self._colav_key = None
+        from services.runtime.factory import colav_enabled, colav_for, primary_controller
+
+        if colav_enabled(scenario):
+            self._colav_key = topics.colav(run_id, colav_for(scenario, primary_controller(scenario)))
         self.rows_written = 0
         self.messages_seen = 0
 
@@ -93,6 +103,10 @@ class RecorderCore(Core):
             cols += [f"{v}_{name}" for name, _ in COMMAND_COLUMNS]
         if self._formation_key:
             cols += list(FORMATION_COLUMNS)
+        for o in self.obstacles:
+            cols += [f"{o}_north_m", f"{o}_east_m", f"{o}_course_rad", f"{o}_speed_mps"]
+        if self._colav_key:
+            cols += list(COLAV_COLUMNS)
         return cols
 
     def subscriptions(self) -> list[str]:
@@ -102,7 +116,8 @@ class RecorderCore(Core):
         return []
 
     def needs(self, k: int) -> list[Need]:
-        keys = [*self._state_keys, *self._command_keys] + ([self._formation_key] if self._formation_key else [])
+        keys = [*self._state_keys, *self._command_keys]
+        keys += [key for key in (self._formation_key, self._truth_key, self._colav_key) if key]
         return [Need(key, k) for key in keys]
 
     def step(self, k: int, inputs: Mapping[str, Message | None]) -> list[tuple[str, Message]]:
@@ -118,6 +133,19 @@ class RecorderCore(Core):
                 values += [fmt(x) for x in formation_values(states, f)]  # type: ignore[arg-type]
             else:
                 values += [""] * len(FORMATION_COLUMNS)
+        if self._truth_key:
+            tracks = inputs.get(self._truth_key)
+            by_name = {t.name: t for t in tracks.tracks} if isinstance(tracks, ObstacleTracks) else {}
+            for o in self.obstacles:
+                t = by_name.get(o)
+                values += [fmt(t.north_m), fmt(t.east_m), fmt(t.course_rad), fmt(t.speed_mps)] if t else [""] * 4
+        if self._colav_key:
+            c = inputs.get(self._colav_key)
+            if isinstance(c, ColavStatus):
+                values += [str(int(c.ca_mode)), str(int(c.critical_mode)), fmt(c.avoidance_course_rad),
+                           fmt(c.safety_angle_rad)]
+            else:
+                values += [""] * len(COLAV_COLUMNS)
         self.sink.row(values)
         self.rows_written += 1
         self.counters.steps += 1

@@ -21,9 +21,27 @@ def primary_controller(scenario: Scenario) -> str | None:
     return None if scenario.formation.placement == "central" else scenario.vessels[0].name
 
 
+def colav_enabled(scenario: Scenario) -> bool:
+    return scenario.mission is not None and bool(scenario.obstacles)
+
+
+def colav_instances(scenario: Scenario) -> list[str]:
+    if not colav_enabled(scenario):
+        return []
+    if scenario.colav.placement == "per-vessel":
+        return [f"colav@{v.name}" for v in scenario.vessels]
+    return ["colav"]
+
+
+def colav_for(scenario: Scenario, controller_vessel: str | None) -> str | None:
+    """The vessel segment of the COLAV status a controller reads (None = the central COLAV)."""
+    return controller_vessel if scenario.colav.placement == "per-vessel" else None
+
+
 def service_instances(scenario: Scenario) -> list[str]:
-    """Instance names in start order: the plant, the controller(s), the recorder."""
-    return ["plant", *controller_instances(scenario), "recorder"]
+    """Instance names in start order: plant, traffic, COLAV, controller(s), recorder."""
+    traffic = ["traffic"] if scenario.obstacles else []
+    return ["plant", *traffic, *colav_instances(scenario), *controller_instances(scenario), "recorder"]
 
 
 #: Kinds that only observe: they are not part of the lockstep barrier (no per-step `done`), so the
@@ -54,6 +72,16 @@ def build_core(instance: str, scenario: Scenario, run_id: str, out_dir: str | Pa
         if vessel is not None and vessel not in {v.name for v in scenario.vessels}:
             raise ValueError(f"{instance}: no vessel {vessel!r} in the scenario")
         return ControllerCore(scenario, run_id, vessel)
+    if kind == "traffic":
+        from services.traffic.core import TrafficCore
+
+        return TrafficCore(scenario, run_id, instance)
+    if kind == "colav":
+        from services.colav.core import ColavCore
+
+        if vessel is not None and vessel not in {v.name for v in scenario.vessels}:
+            raise ValueError(f"{instance}: no vessel {vessel!r} in the scenario")
+        return ColavCore(scenario, run_id, vessel)
     if kind == "recorder":
         from services.recorder.core import RecorderCore
         from services.recorder.writer import RecordingWriter
@@ -64,4 +92,5 @@ def build_core(instance: str, scenario: Scenario, run_id: str, out_dir: str | Pa
         core = RecorderCore(scenario, run_id, writer, instance)
         core.finish = writer.close  # type: ignore[method-assign]
         return core
-    raise ValueError(f"unknown service {instance!r} (known: plant, controller, controller@VESSEL, recorder)")
+    known = "plant, traffic, colav[@VESSEL], controller[@VESSEL], recorder"
+    raise ValueError(f"unknown service {instance!r} (known: {known})")

@@ -148,7 +148,8 @@ def run_in_process(scenario: Scenario, out_dir: Path, progress: Callable[[int, i
         run.finish()
     wall = time.perf_counter() - t0
     services = {c.instance: {"pid": None, "steps": c.counters.steps, "errors": c.counters.errors,
-                             "dropped_messages": c.counters.dropped_messages} for c in run.cores}
+                             "dropped_messages": c.counters.dropped_messages,
+                             **({"stats": c.counters.extra} if c.counters.extra else {})} for c in run.cores}
     stats = ClockStats(step_wall_ns=run.step_wall_ns)
     summary = _summary(scenario, run_id, "lockstep", info, steps, wall, stats, services, failure, True)
     write_summary(out_dir, summary)
@@ -402,6 +403,8 @@ def run_distributed(scenario: Scenario, out_dir: Path, progress: Callable[[int, 
                 }
                 if st and st.detail and st.state == "failed":
                     services[p.instance]["detail"] = st.detail
+                if st and st.stats:
+                    services[p.instance]["stats"] = st.stats
             summary = _summary(scenario, run_id, mode, info, clock.steps_done, wall, clock.stats, services,
                                failure, False)
             summary_msg = RunSummary(header=clock._header(clock.steps_done), summary=summary)
@@ -424,7 +427,7 @@ def run_scenario(scenario: Scenario, out_dir: str | Path, in_process: bool = Fal
         result = run_distributed(scenario, out, progress)
     from services.metrics import run_metrics
 
-    result.summary.update(run_metrics(out, scenario))
+    result.summary.update(run_metrics(out, scenario, result.summary))
     write_summary(out, result.summary)
     if (scenario.output.plots if plots is None else plots) and (out / "timeseries.csv").exists():
         from services.plots import make_plots

@@ -1,0 +1,205 @@
+"""Constant avoidance angle geometry and COLREGs rules (thesis ch. 5). Pure numerics, no I/O.
+
+The formation is one system (6.2.3.3): centre = barycenter, velocity = mean vessel velocity; the
+obstacle circle is inflated by the system radius (half the inter-vessel distance + hull radius), so
+a cone that clears the inflated circle clears both hulls.
+
+Edges of the extended vision cone (5.11): j = 1 is the port edge (a counter-clockwise turn), j = 2
+the starboard edge (clockwise). The tangent angle from the centre to the circle of radius R at
+distance d is asin(R / d) (7.6); the perpendicular-point construction of (5.11d) is its small-R/d
+approximation, and Lemma 7.1 holds for the exact tangent, so that is what we use.
+
+Obstacle-velocity compensation (5.1-5.10) with the sign logic of (5.7): gamma_vo from (5.9) in
+[0, 2 pi); the triangle's interior angle has sine |sin(gamma_vo)|, and sgn(pi - gamma_vo) gives
+gamma_ca its sign, which makes the relative velocity v_ca - v_o run exactly along the edge (the
+overtaking case turns the wrong way without it).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+TWO_PI = 2.0 * math.pi
+
+
+def wrap(a: float) -> float:
+    """To (-pi, pi] (5.15, 5.17)."""
+    w = math.fmod(a + math.pi, TWO_PI)
+    if w <= 0.0:
+        w += TWO_PI
+    return w - math.pi
+
+
+@dataclass(frozen=True)
+class Body:
+    """A circle moving with constant velocity: the formation system or an obstacle (3.20)."""
+
+    north_m: float
+    east_m: float
+    velocity_north: float
+    velocity_east: float
+    radius_m: float
+
+    @property
+    def speed(self) -> float:
+        return math.hypot(self.velocity_north, self.velocity_east)
+
+    @property
+    def course(self) -> float:
+        return math.atan2(self.velocity_east, self.velocity_north)
+
+
+@dataclass(frozen=True)
+class Cone:
+    """The obstacle-velocity compensated extended vision cone V_c: edges chi_dca^(1), chi_dca^(2)."""
+
+    port: float  # chi_dca^(1) (5.10), j = 1
+    starboard: float  # chi_dca^(2), j = 2
+    bearing: float  # gamma_o (5.11a)
+    distance_m: float  # centre to centre
+    safety_angle: float  # alpha_o used
+
+    def contains(self, course: float) -> bool:
+        """course in V_c: on the starboard side of the port edge and the port side of the starboard edge."""
+        return wrap(course - self.port) >= 0.0 and wrap(course - self.starboard) <= 0.0
+
+    def edge(self, j: int) -> float:
+        return self.port if j == 1 else self.starboard
+
+    def outside_on_side(self, course: float, j: int) -> bool:
+        """(5.13)-(5.15): leaving is allowed once the desired course lies outside the cone on the side
+        the manoeuvre went round, so that turning back does not cross the cone."""
+        if j == 2:
+            return wrap(course - self.starboard) >= 0.0
+        return wrap(course - self.port) <= 0.0
+
+
+def tangent_angle(distance_m: float, radius_m: float) -> float:
+    """gamma_t = asin(R / d) (7.6); pi/2 inside the circle."""
+    return math.asin(min(1.0, radius_m / max(distance_m, 1e-9)))
+
+
+def compensate(edge_angle: float, obstacle: Body, system_speed: float) -> float:
+    """chi_dca = psi_alpha_o + gamma_ca (5.7)-(5.10) for one edge direction psi_alpha_o."""
+    u_o = obstacle.speed
+    if u_o < 1e-9:
+        return edge_angle
+    gamma_vo = math.fmod(math.pi - (obstacle.course - edge_angle), TWO_PI)  # (5.9)
+    if gamma_vo < 0.0:
+        gamma_vo += TWO_PI
+    ratio = min(1.0, u_o * abs(math.sin(gamma_vo)) / max(system_speed, 1e-6))  # Assumption 5.1 (5.5)
+    sign = 1.0 if gamma_vo < math.pi else (-1.0 if gamma_vo > math.pi else 0.0)
+    return wrap(edge_angle + sign * math.asin(ratio))  # (5.7), (5.10)
+
+
+def vision_cone(system: Body, obstacle: Body, safety_angle: float, system_speed: float) -> Cone:
+    """Extended vision cone (5.11) with velocity compensation (5.10) to the inflated obstacle circle."""
+    dn, de = obstacle.north_m - system.north_m, obstacle.east_m - system.east_m
+    d = math.hypot(dn, de)
+    gamma_o = math.atan2(de, dn)  # (5.11a)
+    half = tangent_angle(d, obstacle.radius_m + system.radius_m) + safety_angle  # (5.11c)
+    port = compensate(wrap(gamma_o - half), obstacle, system_speed)
+    starboard = compensate(wrap(gamma_o + half), obstacle, system_speed)
+    return Cone(port, starboard, gamma_o, d, safety_angle)
+
+
+def cpa(system: Body, obstacle: Body, eps: float = 1e-6) -> tuple[float, float]:
+    """(t_CPA, d_CPA) under constant velocities (5.29)-(5.30); t_CPA >= 0."""
+    pn, pe = obstacle.north_m - system.north_m, obstacle.east_m - system.east_m
+    vn, ve = obstacle.velocity_north - system.velocity_north, obstacle.velocity_east - system.velocity_east
+    v2 = vn * vn + ve * ve
+    t = 0.0 if v2 < eps * eps else max(0.0, -(pn * vn + pe * ve) / v2)
+    return t, math.hypot(pn + t * vn, pe + t * ve)
+
+
+def min_distance_safety_angle(delta_m: float, system: Body, obstacle: Body, method: str) -> float:
+    """alpha_o from a wanted minimum centre distance (5.28)-(5.31).
+
+    "cpa": the thesis's alpha_o = atan(delta / d_CPA) (5.31) (atan(delta / d) for a static obstacle).
+    "tangent": the exact angle at which the relative motion along the edge is tangent to the circle
+    of radius delta + R_o around the obstacle: asin((delta + R_o) / d) - asin(R / d)."""
+    d = math.hypot(obstacle.north_m - system.north_m, obstacle.east_m - system.east_m)
+    if method == "tangent":
+        wanted = math.asin(min(1.0, (delta_m + obstacle.radius_m) / max(d, 1e-9)))
+        return max(0.0, wanted - tangent_angle(d, obstacle.radius_m + system.radius_m))
+    _, d_cpa = cpa(system, obstacle)
+    return math.atan(delta_m / max(d_cpa if obstacle.speed > 1e-6 else d, 1e-6))
+
+
+# --- COLREGs (5.17)-(5.25) --------------------------------------------------------------------------
+
+HEAD_ON = 29.0 * math.pi / 30.0
+ABAFT = 3.0 * math.pi / 8.0
+
+
+def classify(system: Body, obstacle: Body, static_speed_mps: float) -> str:
+    """'static' | 'head-on' | 'give-way' | 'stand-on' | 'overtaking' | 'overtaken' by course difference."""
+    if obstacle.speed < static_speed_mps:
+        return "static"
+    dchi = wrap(system.course - obstacle.course)  # (5.17)
+    if abs(dchi) >= HEAD_ON:
+        return "head-on"  # (5.18)
+    if ABAFT <= dchi:
+        return "give-way"  # (5.20)
+    if dchi <= -ABAFT:
+        return "stand-on"  # (5.22)
+    return "overtaking" if system.speed > obstacle.speed else "overtaken"  # (5.24)
+
+
+def nearest_edge(cone: Cone, course: float, tie_band_rad: float) -> int:
+    """(5.16)/(5.27): the edge closest to the current course; starboard inside the tie band, so that
+    two vessels computing it apart with slightly different inputs agree."""
+    to_port = abs(wrap(cone.port - course))
+    to_starboard = abs(wrap(cone.starboard - course))
+    return 2 if to_starboard <= to_port + tie_band_rad else 1
+
+
+def turning_edge(role: str, cone: Cone, course: float, tie_band_rad: float, epsilon_overtake: float) -> int | None:
+    """The edge j to follow for a role, None where the rules say keep course and speed."""
+    if role in ("head-on", "give-way"):
+        return 2  # (5.19), (5.21)
+    if role == "overtaking":
+        return 2 if wrap(cone.starboard - course) < epsilon_overtake else 1  # (5.25)
+    if role == "static":
+        return nearest_edge(cone, course, tie_band_rad)  # (5.16)
+    return None  # stand-on (5.23), overtaken
+
+
+# --- several obstacles (section 5.6) -----------------------------------------------------------------
+
+@dataclass(frozen=True)
+class MergedCone:
+    port: float
+    starboard: float
+    members: tuple[int, ...]  # indices of the obstacles in it
+
+
+def merge_cones(cones: list[Cone], reference: float, system_radius_m: float) -> list[MergedCone]:
+    """Merge overlapping cones, and cones whose gap is narrower than the formation (a passage the
+    system cannot fit through: gap angle * distance < 2 * system radius). Angles are handled as
+    offsets from `reference` (the desired course) so wrap-around cannot split a cone."""
+    spans = []
+    for i, c in enumerate(cones):
+        lo = wrap(c.port - reference)
+        hi = lo + (wrap(c.starboard - c.port) % TWO_PI)
+        spans.append([lo, hi, [i], c.distance_m])
+    spans.sort(key=lambda s: s[0])
+    merged: list[list] = []
+    for s in spans:
+        if merged:
+            last = merged[-1]
+            gap = s[0] - last[1]
+            passage = gap * min(last[3], s[3])
+            if gap <= 0.0 or passage < 2.0 * system_radius_m:
+                last[1] = max(last[1], s[1])
+                last[2] = last[2] + s[2]
+                last[3] = min(last[3], s[3])
+                continue
+        merged.append(list(s))
+    return [MergedCone(wrap(lo + reference), wrap(hi + reference), tuple(members))
+            for lo, hi, members, _ in merged]
+
+
+#: Which role's action wins when obstacles of one merged cone disagree (document: README, COLAV).
+ROLE_PRIORITY = ("head-on", "give-way", "overtaking", "static", "stand-on", "overtaken")

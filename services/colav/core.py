@@ -1,0 +1,107 @@
+"""COLAV core: the formation as one system (6.2.3.3) -> constant avoidance angle + COLREGs ->
+a path update for formation guidance (thesis ch. 5, 6.3.2).
+
+Central (`colav`) or per vessel (`colav@VESSEL`, from that vessel's view of the others). Step k
+reads every vessel's state stamped k, the sensed obstacle tracks stamped k and its controller's
+FormationStatus stamped k-1 (the route's LOS course and next waypoint, from the step before: the
+controller computes after COLAV in STEP_ORDER), and publishes a ColavStatus stamped k.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+from contracts import topics
+from contracts.messages import ColavStatus, FormationStatus, Message, ObstacleTracks, VesselState
+from contracts.scenario import Scenario
+from services.colav.caa import Body
+from services.colav.logic import Colav, ColavParameters, course_to
+from services.runtime.core import Core, Need
+
+
+def parameters(scenario: Scenario) -> ColavParameters:
+    c = scenario.colav
+    return ColavParameters(
+        d_ca_m=c.d_ca_m, d_critical_m=c.d_critical_m, alpha_o_rad=math.radians(c.alpha_o_deg),
+        alpha_critical_rad=math.radians(c.alpha_critical_deg), min_distance_m=c.min_distance_m,
+        min_distance_method=c.min_distance_method, epsilon_overtake_rad=math.radians(c.epsilon_overtake_deg),
+        tie_band_rad=math.radians(c.tie_band_deg), static_speed_mps=c.static_speed_mps,
+        critical_extra_hysteresis_s=c.critical_extra_hysteresis_s)
+
+
+def formation_body(states: list[VesselState], hull_radius_m: float) -> Body:
+    """Centre = barycenter, velocity = mean velocity, radius = farthest vessel + hull radius."""
+    n = len(states)
+    bn = sum(s.north_m for s in states) / n
+    be = sum(s.east_m for s in states) / n
+    vn = sum(s.surge_mps * math.cos(s.heading_rad) - s.sway_mps * math.sin(s.heading_rad) for s in states) / n
+    ve = sum(s.surge_mps * math.sin(s.heading_rad) + s.sway_mps * math.cos(s.heading_rad) for s in states) / n
+    radius = max(math.hypot(s.north_m - bn, s.east_m - be) for s in states) + hull_radius_m
+    return Body(bn, be, vn, ve, radius)
+
+
+def track_body(t) -> Body:
+    return Body(t.north_m, t.east_m, t.speed_mps * math.cos(t.course_rad), t.speed_mps * math.sin(t.course_rad),
+                t.radius_m)
+
+
+class ColavCore(Core):
+    kind = "colav"
+
+    def __init__(self, scenario: Scenario, run_id: str, vessel: str | None = None):
+        super().__init__(f"colav@{vessel}" if vessel else "colav", run_id, scenario.simulation.step_s)
+        if scenario.mission is None:
+            raise ValueError("COLAV needs a [mission]: it updates the formation's route")
+        from services.runtime.factory import primary_controller
+
+        self.vessel = vessel
+        self.logic = Colav(parameters(scenario))
+        self.hull_radius = scenario.colav.hull_radius_m
+        self.path_update = scenario.colav.path_update
+        self.waypoints = [tuple(w) for w in scenario.mission.waypoints]
+        self._state_keys = [topics.state(run_id, v.name) for v in scenario.vessels]
+        self._tracks_key = topics.tracks(run_id)
+        controller_vessel = vessel if vessel else primary_controller(scenario)
+        self._formation_key = topics.formation(run_id, controller_vessel)
+        self._key = topics.colav(run_id, vessel)
+        self._first_leg = course_to(Body(*self.waypoints[0], 0.0, 0.0, 0.0), self.waypoints[1])
+
+    def subscriptions(self) -> list[str]:
+        return [*self._state_keys, self._tracks_key, self._formation_key]
+
+    def publications(self) -> list[str]:
+        return [self._key]
+
+    def needs(self, k: int) -> list[Need]:
+        needs = [Need(key, k) for key in self._state_keys] + [Need(self._tracks_key, k)]
+        if k >= 1:
+            needs.append(Need(self._formation_key, k - 1))
+        return needs
+
+    def desired_course(self, system: Body, formation: FormationStatus | None) -> float:
+        """chi_d of (5.12)-(5.14): the route's LOS course; while avoiding, the course back towards the
+        next waypoint (what the formation would steer on leaving CA mode)."""
+        if formation is None:
+            return self._first_leg
+        if formation.avoiding and not formation.route_finished:
+            return course_to(system, self.waypoints[min(formation.next_waypoint, len(self.waypoints) - 1)])
+        return formation.los_course_rad
+
+    def step(self, k: int, inputs: Mapping[str, Message | None]) -> list[tuple[str, Message]]:
+        states = [inputs.get(key) for key in self._state_keys]
+        tracks = inputs.get(self._tracks_key)
+        if not all(isinstance(s, VesselState) for s in states) or not isinstance(tracks, ObstacleTracks):
+            return []
+        formation = inputs.get(self._formation_key)
+        system = formation_body(states, self.hull_radius)  # type: ignore[arg-type]
+        chi_d = self.desired_course(system, formation if isinstance(formation, FormationStatus) else None)
+        obstacles = {t.name: track_body(t) for t in tracks.tracks}
+        d = self.logic.step(k * self.step_s, system, chi_d, obstacles)
+        self.counters.steps += 1
+        self.counters.extra["encounters"] = [e.as_dict() for e in self.logic.log]
+        return [(self._key, ColavStatus(
+            header=self.header(self._key, k), vessel=self.vessel or topics.NONE, ca_mode=d.ca_mode,
+            critical_mode=d.critical_mode, obstacle=d.obstacle, colregs=d.colregs, turn=d.turn,  # type: ignore[arg-type]
+            avoidance_course_rad=d.avoidance_course, path_update=self.path_update,  # type: ignore[arg-type]
+            safety_angle_rad=d.safety_angle, distance_m=d.distance_m, t_cpa_s=d.t_cpa_s))]
