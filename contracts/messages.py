@@ -158,6 +158,8 @@ class ClockTick(Message):
     topic: ClassVar[str] = "tick"
     mode: Literal["lockstep", "realtime"]
     final_step: int = Field(ge=0, description="Index of the last step of the run")
+    resend: bool = Field(False, description="Lockstep stall: re-publish what you produced for this step and "
+                         "the one before (a message lost while routes were still forming is recovered)")
 
 
 class StepDone(Message):

@@ -73,6 +73,12 @@ def make_plots(out_dir: str | Path, scenario: Scenario) -> list[Path]:
     if scenario.mission is not None:
         wp = np.array(scenario.mission.waypoints)
         ax.plot(wp[:, 1], wp[:, 0], "kx", ms=8, label="waypoints")
+    for j, o in enumerate(scenario.obstacles):
+        if f"{o.name}_north_m" in d:
+            on, oe = d[f"{o.name}_north_m"], d[f"{o.name}_east_m"]
+            ax.plot(oe, on, color=f"C{3 + j}", ls="--", lw=1, label=f"{o.name} ({o.speed_mps:g} m/s)")
+            ax.plot(oe[-1], on[-1], "o", color=f"C{3 + j}")
+            ax.plot(oe[0], on[0], "s", color=f"C{3 + j}", ms=4)
     ax.set_xlabel("east [m]")
     ax.set_ylabel("north [m]")
     ax.set_aspect("equal", adjustable="datalim")

@@ -73,20 +73,37 @@ class ServiceAdapter:
         self._status_key = topics.status(run_id, core.instance)
         self._status_pub = publisher(session, self._status_key)
         self._seq_done = 0
+        self._sent: dict[int, list] = {}  # step -> (publisher, payload) sent for it (-1: initial outputs)
         # declared last: the runner counts this service as up only once it can hear and speak
         self._token = session.liveliness().declare_token(topics.alive(run_id, core.instance))
 
     # --- publishing --------------------------------------------------------------------------------
-    def _publish(self, outputs: list[tuple[str, Message]]) -> None:
+    def _publish(self, outputs: list[tuple[str, Message]], step: int) -> None:
+        cache = self._sent.setdefault(step, [])
+        # fault injection for tests: lose this service's initial outputs on the wire (the barrier's
+        # resend must recover them)
+        lose = step == -1 and os.environ.get("USVCOSIM_LOSE_INITIAL_OUTPUTS") == self.core.instance
         for key, msg in outputs:
             pub = self._pubs.get(key)
             if pub is None:
                 raise ServiceFailed(f"{self.core.instance} published on undeclared key {key}")
-            pub.put(encode(msg))
+            payload = encode(msg)
+            if not lose:
+                pub.put(payload)
+            cache.append((pub, payload))
 
     def _done(self, k: int, compute_ns: int) -> None:
         h = self.core.header(self._done_key, k)
-        self._done_pub.put(encode(StepDone(header=h, service=self.core.instance, compute_ns=compute_ns)))
+        payload = encode(StepDone(header=h, service=self.core.instance, compute_ns=compute_ns))
+        self._done_pub.put(payload)
+        self._sent.setdefault(k, []).append((self._done_pub, payload))
+
+    def _resend(self, k: int) -> None:
+        """Answer a stalled barrier: publish again what this service produced for steps k-1 and k."""
+        for step in (-1, k - 1, k):
+            for pub, payload in self._sent.get(step, []):
+                pub.put(payload)
+        self.core.counters.extra["resends"] = self.core.counters.extra.get("resends", 0) + 1
 
     def status(self, state: str, detail: str = "") -> None:
         c = self.core.counters
@@ -129,6 +146,8 @@ class ServiceAdapter:
         if isinstance(msg, ClockTick):
             if self.last_tick is None or msg.header.step > self.last_tick.header.step:
                 self.last_tick = msg
+            if msg.resend:
+                self._resend(msg.header.step)
         elif isinstance(msg, RunControl):
             self.stopped = True
             self.detail = msg.reason
@@ -149,7 +168,7 @@ class ServiceAdapter:
         if self.last_tick is None:
             return
         if not self._initial_sent:
-            self._publish(self.core.initial_outputs())
+            self._publish(self.core.initial_outputs(), -1)
             self._initial_sent = True
         while True:
             k = self.next_step
@@ -167,12 +186,14 @@ class ServiceAdapter:
                 inputs = {n.key: self.latest.get(n.key) for n in self.core.needs(k)}
             t0 = time.perf_counter_ns()
             outputs = self.core.step(k, inputs)
-            self._publish(outputs)
+            self._publish(outputs, k)
             if self.core.in_barrier:
                 self._done(k, time.perf_counter_ns() - t0)
             self.next_step = k + 1
             for ks in [ks for ks in self.inbox if ks[1] < k - 1]:
                 del self.inbox[ks]
+            for old in [s for s in self._sent if 0 <= s < k - 2]:
+                del self._sent[old]
 
     def run(self) -> None:
         """Serve until the runner says stop (or goes away)."""

@@ -66,6 +66,7 @@ class ClockStats:
     step_wall_ns: list[int] = field(default_factory=list)
     tick_jitter_ns: list[int] = field(default_factory=list)
     deadline_misses: int = 0
+    resends: int = 0
 
 
 def make_run_id(name: str) -> str:
@@ -95,6 +96,7 @@ def _summary(scenario: Scenario, run_id: str, mode: str, info: PlantFmuInfo, ste
         "step_wall_p50_ms": percentile_ms(stats.step_wall_ns, 50),
         "step_wall_p99_ms": percentile_ms(stats.step_wall_ns, 99),
         "deadline_misses": stats.deadline_misses,
+        "barrier_resends": stats.resends,
         "steps_per_s": round(steps / wall_s, 1) if wall_s > 0 else None,
     }
     if mode == "realtime":
@@ -174,6 +176,7 @@ class _Clock:
         self.statuses: dict[str, ServiceStatus] = {}
         self.stats = ClockStats()
         self.steps_done = 0
+        self.resends = 0
         put = self.events.put
         self._subs = [
             session.liveliness().declare_subscriber(
@@ -242,8 +245,8 @@ class _Clock:
                 missing = sorted(set(self.instances) - self.alive)
                 raise RunFailed(missing[0], f"not up within {timeout_s} s (waiting for {', '.join(missing)})")
 
-    def tick(self, k: int, mode: str, final: int) -> None:
-        self.tick_pub.put(encode(ClockTick(header=self._header(k), mode=mode, final_step=final)))
+    def tick(self, k: int, mode: str, final: int, resend: bool = False) -> None:
+        self.tick_pub.put(encode(ClockTick(header=self._header(k), mode=mode, final_step=final, resend=resend)))
 
     def lockstep(self, progress: Callable[[int, int], None] | None) -> None:
         n = self.scenario.simulation.steps
@@ -259,6 +262,10 @@ class _Clock:
                     ev = self.events.get(timeout=0.5)
                 except queue.Empty:
                     self._check_processes()
+                    # a stall: a message may have been lost while peer routes were still forming;
+                    # ask everyone to publish step k (and k-1) again, receivers keep one per stamp
+                    self.tick(k, "lockstep", n - 1, resend=True)
+                    self.resends += 1
                     if time.monotonic() > deadline:
                         raise RunFailed(sorted(waiting)[0], f"no answer to step {k} within {timeout} s "
                                         "(lockstep barrier timeout)") from None
@@ -405,6 +412,7 @@ def run_distributed(scenario: Scenario, out_dir: Path, progress: Callable[[int, 
                     services[p.instance]["detail"] = st.detail
                 if st and st.stats:
                     services[p.instance]["stats"] = st.stats
+            clock.stats.resends = clock.resends
             summary = _summary(scenario, run_id, mode, info, clock.steps_done, wall, clock.stats, services,
                                failure, False)
             summary_msg = RunSummary(header=clock._header(clock.steps_done), summary=summary)

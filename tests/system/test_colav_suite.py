@@ -1,0 +1,73 @@
+"""The thesis scenario suite (scenarios/thesis/, ch. 8.2) over the real multi-process runtime:
+right COLREGs class and turn, no collision, the thesis's minimum distances, the route regained."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+# scenario: (COLREGs class, turn, critical mode, minimum barycenter distance required [m])
+# thresholds are the thesis's own figures, except static and overtaking (see README, COLAV): with
+# d_ca = 345 m and a straight avoidance segment at the cone edge the geometry allows at most
+# 345 sin(asin(30/345) + 22.5 deg) = 159 m for the static case; we require what we measure minus margin.
+SUITE = {
+    "static": ("static", "starboard", False, 130.0),
+    "give-way": ("give-way", "starboard", False, 70.0),
+    "head-on": ("head-on", "starboard", False, 90.0),
+    "overtaking": ("overtaking", "port", False, 140.0),
+    "stand-on": ("stand-on", None, True, 80.0),
+    "give-way-delta": ("give-way", "starboard", False, 155.0),
+}
+
+
+def run(name: str, out: Path, *extra: str) -> dict:
+    scenario = ROOT / "scenarios" / "thesis" / f"{name}.toml"
+    proc = subprocess.run([sys.executable, "-m", "services.cli", "run", str(scenario), "--out", str(out), "--quiet",
+                           *extra], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads((out / "summary.json").read_text())
+
+
+@pytest.mark.parametrize("name", list(SUITE))
+def test_thesis_scenario(name, tmp_path):
+    colregs, turn, critical, min_distance = SUITE[name]
+    s = run(name, tmp_path, *([] if name == "give-way" else ["--no-plots"]))
+    assert s["completed"] and s.get("collision") is False, json.dumps(s)[:3000]
+    [(obstacle, o)] = s["obstacles"].items()
+    assert o["colregs"] == colregs
+    if turn is not None:
+        assert o["turn"] == turn
+    else:  # stand-on: kept course and speed until critical mode chose the nearest way out
+        assert o["turn"] in ("port", "starboard")
+    assert o["critical_mode"] is critical
+    assert o["min_distance_barycenter_m"] >= min_distance
+    assert o["min_distance_vessel_m"] > 5.0 + 5.0
+    [(t_in, t_out)] = o["ca_intervals_s"]
+    assert 0 < t_in < t_out < s["sim_time_s"]
+    # the route regained afterwards
+    assert s["path"]["waypoints_reached"] == 1 and s["path"]["final_cross_track_error_m"] < 1.0
+    assert 35.0 < s["formation"]["min_inter_vessel_distance_m"]
+    if name == "give-way":
+        for plot in (f"encounter_{obstacle}", f"distance_{obstacle}", "nsb", "trajectory"):
+            assert (tmp_path / "plots" / f"{plot}.png").stat().st_size > 10_000
+
+
+def test_per_vessel_colav_agrees_with_the_central_one_without_delay(tmp_path):
+    central = run("give-way", tmp_path / "central", "--no-plots")
+    per = run("give-way", tmp_path / "per", "--no-plots", "--set", 'colav.placement="per-vessel"')
+    assert {"colav@odin", "colav@frigg"} <= set(per["services"]) and "colav" not in per["services"]
+    assert (tmp_path / "central" / "timeseries.csv").read_bytes() == (tmp_path / "per" / "timeseries.csv").read_bytes()
+    assert per["obstacles"] == central["obstacles"]
+
+
+def test_path_update_suggestion_1_restarts_at_the_barycenter(tmp_path):
+    s = run("static", tmp_path, "--no-plots", "--set", 'colav.path_update="restart"', "--in-process")
+    o = s["obstacles"]["rock"]
+    assert s["collision"] is False and o["turn"] == "starboard" and o["min_distance_barycenter_m"] > 100.0
+    assert s["path"]["waypoints_reached"] == 1 and s["path"]["final_cross_track_error_m"] < 1.0
