@@ -217,6 +217,19 @@ class Traffic(Section):
     update_rate_hz: float | None = Field(None, gt=0.0, description="sensor update rate; None = every step")
 
 
+class Link(Section):
+    """Emulated network link (lockstep: simulated time quantised to the step; realtime: wall clock)."""
+
+    delay_s: float = Field(0.0, ge=0.0)
+    jitter_s: float = Field(0.0, ge=0.0)
+    jitter_distribution: Literal["uniform", "normal", "exponential"] = "uniform"
+    loss: float = Field(0.0, ge=0.0, lt=1.0, description="probability a message is lost")
+    loss_model: Literal["bernoulli", "gilbert"] = "bernoulli"
+    burst_length: float = Field(1.0, ge=1.0, description="mean loss burst length (gilbert)")
+    rate_hz: float | None = Field(None, gt=0.0, description="send at most this often")
+    reorder: bool = Field(False, description="let jitter reorder messages")
+
+
 class Output(Section):
     plots: bool = True
     mcap: bool = True
@@ -236,6 +249,7 @@ class Scenario(Section):
     colav: Colav = Colav()
     obstacles: list[Obstacle] = Field(default_factory=list)
     traffic: Traffic = Traffic()
+    links: dict[str, Link] = Field(default_factory=dict, description="nav, radio, actuator, sensor, colav")
     output: Output = Output()
     source_dir: str = Field(".", exclude=True, description="Folder of the scenario file (for paths)")
 
@@ -246,6 +260,15 @@ class Scenario(Section):
         dup = sorted({n for n in names if names.count(n) > 1})
         if dup:
             raise ValueError(f"duplicate vessel name(s): {', '.join(dup)}")
+        return v
+
+    @field_validator("links")
+    @classmethod
+    def _link_names(cls, v: dict[str, Link]) -> dict[str, Link]:
+        known = ("nav", "radio", "actuator", "sensor", "colav")
+        bad = sorted(set(v) - set(known))
+        if bad:
+            raise ValueError(f"unknown link(s) {', '.join(bad)}; links are {', '.join(known)}")
         return v
 
     @model_validator(mode="after")

@@ -50,9 +50,13 @@ def cmd_run(args: argparse.Namespace) -> int:
         mode = "in-process lockstep" if args.in_process else scenario.simulation.mode
         print(f"usvcosim: {scenario.name}: {scenario.simulation.steps} steps of {scenario.simulation.step_s} s, "
               f"{mode}, output in {out}", file=sys.stderr)
+        if args.in_process and (args.external or args.connect):
+            raise ValueError("--in-process cannot have --external services or --connect")
+        external = [x for item in (args.external or []) for x in item.split(",") if x]
         result = run_scenario(scenario, out, in_process=args.in_process,
                               progress=None if args.quiet else _progress_printer(),
-                              plots=False if args.no_plots else None)
+                              plots=False if args.no_plots else None, external=external, connect=args.connect,
+                              run_id=args.run_id)
     except (ScenarioError, PlantInterfaceError, FileNotFoundError, BuildError, ValueError) as exc:
         print(f"usvcosim: error: {exc}", file=sys.stderr)
         return 2
@@ -114,6 +118,26 @@ def cmd_export_schemas(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_study(args: argparse.Namespace) -> int:
+    from contracts.scenario import ScenarioError, load_scenario
+    from services.study import latency_study
+
+    try:
+        load_scenario(args.scenario)
+        delays = [float(x) for x in args.delays.split(",") if x.strip()]
+    except (ScenarioError, ValueError) as exc:
+        print(f"usvcosim: error: {exc}", file=sys.stderr)
+        return 2
+    rows = latency_study(args.scenario, args.link, delays, Path(args.out), jitter=args.jitter, loss=args.loss,
+                         repeat=args.repeat, distributed=args.distributed, seed=args.seed)
+    for r in rows:
+        print(f"delay {r['delay_s']:6.2f} s  repeat {r['repeat']}  min obstacle {r['min_obstacle_distance_m']} m  "
+              f"formation {r['max_formation_error_m']} m  cross-track {r['max_cross_track_error_m']} m  "
+              f"same turn {r['same_turn']}")
+    print(f"{Path(args.out) / 'study.csv'}, {Path(args.out) / 'study.png'}")
+    return 0 if all(r["completed"] for r in rows) else 1
+
+
 def cmd_service(args: argparse.Namespace) -> int:
     from contracts.scenario import load_scenario, validate_scenario
     from services.runtime.adapter import serve
@@ -125,7 +149,7 @@ def cmd_service(args: argparse.Namespace) -> int:
     else:
         scenario = load_scenario(path)
     out = Path(args.out)
-    return serve(args.name, args.connect, args.run, lambda: build_core(args.name, scenario, args.run, out))
+    return serve(args.name, args.connect, args.run, lambda: build_core(args.name, scenario, args.run, out), scenario)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -139,6 +163,10 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--in-process", action="store_true", help="all cores in one process, no Zenoh (lockstep)")
     r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario value")
     r.add_argument("--no-plots", action="store_true")
+    r.add_argument("--external", action="append", metavar="SERVICE",
+                   help="do not start SERVICE (e.g. controller@odin, comma lists, or 'all'): wait for it to join")
+    r.add_argument("--connect", metavar="ENDPOINT", help="use the Zenoh router at ENDPOINT instead of hosting one")
+    r.add_argument("--run-id", help="run id (default: <scenario>-<random>); external services need it")
     r.add_argument("--quiet", action="store_true", help="no progress line")
     r.set_defaults(func=cmd_run)
 
@@ -158,6 +186,20 @@ def main(argv: list[str] | None = None) -> int:
     e = sub.add_parser("export-schemas", help="write the JSON Schemas of every contract")
     e.add_argument("--check", action="store_true", help="fail if the checked-in schemas are stale")
     e.set_defaults(func=cmd_export_schemas)
+
+    st = sub.add_parser("study", help="parameter studies")
+    st_sub = st.add_subparsers(dest="study", required=True)
+    lat = st_sub.add_parser("latency", help="sweep one link's delay")
+    lat.add_argument("scenario")
+    lat.add_argument("--link", default="radio", choices=["nav", "radio", "actuator", "sensor", "colav"])
+    lat.add_argument("--delays", default="0,0.25,0.5,1,2", help="comma-separated delays in seconds")
+    lat.add_argument("--jitter", type=float, default=0.0, help="jitter in seconds (uniform)")
+    lat.add_argument("--loss", type=float, default=0.0, help="loss probability")
+    lat.add_argument("--repeat", type=int, default=1, help="runs per delay (seeds seed..seed+N-1)")
+    lat.add_argument("--seed", type=int, default=0)
+    lat.add_argument("--distributed", action="store_true", help="every run multi-process (default in-process)")
+    lat.add_argument("--out", required=True)
+    lat.set_defaults(func=cmd_study)
 
     s = sub.add_parser("service", help="run one service (as the runner does, or by hand)")
     s.add_argument("name", help="plant | controller@VESSEL | recorder")

@@ -81,6 +81,37 @@ def colav_metrics(d: dict[str, np.ndarray], scenario: Scenario, summary: dict[st
     return {"collision": bool(collision), "obstacles": out}
 
 
+def _pct(values: list[float], q: float) -> float | None:
+    return _r(np.percentile(values, q)) if values else None
+
+
+def link_metrics(summary: dict[str, Any]) -> dict[str, Any]:
+    """`links` block: per logical link, messages and drops summed over receivers, latency percentiles
+    (lockstep: the age of what a step used, in simulated ms; realtime: measured delivery latency,
+    with the transport's own latency before emulation as `transport_*`). The raw samples are removed
+    from the per-service stats."""
+    acc: dict[str, dict[str, Any]] = {}
+    for svc in summary.get("services", {}).values():
+        stats = svc.get("stats") or {}
+        for name, st in (stats.pop("links", None) or {}).items():
+            a = acc.setdefault(name, {"messages": 0, "dropped": 0, "lat": [], "tr": []})
+            a["messages"] += st["messages"]
+            a["dropped"] += st["dropped"]
+            a["lat"] += st["latencies_ms"]
+            a["tr"] += st["transport_ms"]
+        if "stats" in svc and not svc["stats"]:
+            del svc["stats"]
+    out = {}
+    for name, a in sorted(acc.items()):
+        out[name] = {"messages": a["messages"], "dropped": a["dropped"],
+                     "loss_ratio": _r(a["dropped"] / a["messages"]) if a["messages"] else None,
+                     "latency_p50_ms": _pct(a["lat"], 50), "latency_p99_ms": _pct(a["lat"], 99),
+                     "latency_max_ms": _r(max(a["lat"])) if a["lat"] else None}
+        if a["tr"]:
+            out[name].update(transport_p50_ms=_pct(a["tr"], 50), transport_p99_ms=_pct(a["tr"], 99))
+    return {"links": out} if out else {}
+
+
 def run_metrics(out_dir: str | Path, scenario: Scenario, summary: dict[str, Any] | None = None) -> dict[str, Any]:
     path = Path(out_dir) / "timeseries.csv"
     if not path.exists():
@@ -89,4 +120,5 @@ def run_metrics(out_dir: str | Path, scenario: Scenario, summary: dict[str, Any]
     metrics: dict[str, Any] = {}
     metrics.update(formation_metrics(d, scenario))
     metrics.update(colav_metrics(d, scenario, summary or {}))
+    metrics.update(link_metrics(summary or {}))
     return {k: v for k, v in metrics.items() if not (isinstance(v, float) and math.isnan(v))}

@@ -8,6 +8,7 @@ the service goes on.
 
 from __future__ import annotations
 
+import heapq
 import logging
 import os
 import queue
@@ -28,6 +29,7 @@ from contracts.messages import (
     encode,
 )
 from services.runtime.core import Core
+from services.runtime.links import LinkPolicy, history_window
 from services.runtime.zenoh_session import publisher
 
 log = logging.getLogger("usvcosim.service")
@@ -38,7 +40,8 @@ class ServiceFailed(RuntimeError):
 
 
 class ServiceAdapter:
-    def __init__(self, session: zenoh.Session, core: Core, run_id: str, idle_timeout_s: float = 120.0):
+    def __init__(self, session: zenoh.Session, core: Core, run_id: str, idle_timeout_s: float = 120.0,
+                 links: LinkPolicy | None = None, window: int = 1):
         self.session = session
         self.core = core
         self.run_id = run_id
@@ -48,6 +51,11 @@ class ServiceAdapter:
         self.latest: dict[str, Message] = {}
         self.last_tick: ClockTick | None = None
         self.stop_steps = 0
+        self.links = links
+        self.window = window
+        self._held: list[tuple[int, int, str, Message]] = []  # realtime link emulation: (release_ns, n, key, msg)
+        self._held_n = 0
+        self._last_release: dict[str, int] = {}
         self.next_step = 0
         self.stopped = False
         self.state = "ready"
@@ -143,6 +151,12 @@ class ServiceAdapter:
             return
         if observed:
             self.core.observe(key, msg, payload)
+        if (self.links is not None and self.last_tick is not None and self.last_tick.mode == "realtime"
+                and not isinstance(msg, (ClockTick, RunControl))):
+            ch = self.links.channel(key)
+            if ch is not None:
+                self._hold(key, msg, ch)
+                return
         if isinstance(msg, ClockTick):
             if self.last_tick is None or msg.header.step > self.last_tick.header.step:
                 self.last_tick = msg
@@ -155,6 +169,29 @@ class ServiceAdapter:
         else:
             self.inbox[(key, msg.header.step)] = msg
             self.latest[key] = msg
+
+    def _hold(self, key: str, msg: Message, ch) -> None:
+        """Realtime link emulation: keep a message until its emulated delay has passed (or drop it)."""
+        now = time.time_ns()
+        ch.stats.transport_ms.append(round((now - msg.header.sent_ns) / 1e6, 4))
+        delay = ch.realtime(msg.header.step)
+        if delay is None:
+            return
+        release = now + int(delay * 1e9)
+        if not ch.reorder:
+            release = max(release, self._last_release.get(key, 0))
+            self._last_release[key] = release
+        self._held_n += 1
+        heapq.heappush(self._held, (release, self._held_n, key, msg))
+
+    def _release_due(self) -> None:
+        now = time.time_ns()
+        while self._held and self._held[0][0] <= now:
+            _, _, key, msg = heapq.heappop(self._held)
+            self.latest[key] = msg
+            ch = self.links.channel(key) if self.links else None
+            if ch is not None:
+                ch.stats.latencies_ms.append(round((now - msg.header.sent_ns) / 1e6, 4))
 
     def _try_step(self) -> None:
         """Run every step that may run now.
@@ -176,9 +213,16 @@ class ServiceAdapter:
                 if k > self.last_tick.final_step or k > self.last_tick.header.step + 1:
                     return
                 needs = self.core.needs(k)
-                if any((n.key, n.stamp) not in self.inbox for n in needs):
+                if self.links is not None:
+                    resolved = [(n.key, n.stamp, self.links.stamp(n.key, n.stamp)) for n in needs]
+                else:
+                    resolved = [(n.key, n.stamp, n.stamp) for n in needs]
+                if any((key, used) not in self.inbox for key, _, used in resolved):
                     return
-                inputs = {n.key: self.inbox[(n.key, n.stamp)] for n in needs}
+                inputs = {key: self.inbox[(key, used)] for key, _, used in resolved}
+                if self.links is not None:
+                    for key, wanted, used in resolved:
+                        self.links.record(key, wanted, used)
             else:
                 if k > self.last_tick.header.step:
                     return
@@ -190,7 +234,7 @@ class ServiceAdapter:
             if self.core.in_barrier:
                 self._done(k, time.perf_counter_ns() - t0)
             self.next_step = k + 1
-            for ks in [ks for ks in self.inbox if ks[1] < k - 1]:
+            for ks in [ks for ks in self.inbox if 0 < ks[1] < k - self.window]:
                 del self.inbox[ks]
             for old in [s for s in self._sent if 0 <= s < k - 2]:
                 del self._sent[old]
@@ -199,12 +243,20 @@ class ServiceAdapter:
         """Serve until the runner says stop (or goes away)."""
         self.status("ready")
         self.state = "running"
+        idle_since = time.monotonic()
         while not self.stopped:
+            timeout = self.idle_timeout_s
+            if self._held:
+                timeout = max(0.0, min(timeout, (self._held[0][0] - time.time_ns()) / 1e9))
             try:
-                key, payload = self.q.get(timeout=self.idle_timeout_s)
+                key, payload = self.q.get(timeout=timeout)
+                idle_since = time.monotonic()
+                self._handle(key, payload)
             except queue.Empty:
-                raise ServiceFailed(f"{self.core.instance}: nothing received for {self.idle_timeout_s} s") from None
-            self._handle(key, payload)
+                if not self._held and time.monotonic() - idle_since >= self.idle_timeout_s:
+                    raise ServiceFailed(f"{self.core.instance}: nothing received for {self.idle_timeout_s} s") from None
+            if self._held:
+                self._release_due()
             if not self.stopped:
                 self._try_step()
         self._drain_after_stop()
@@ -225,6 +277,8 @@ class ServiceAdapter:
         self.stopped = True
 
     def close(self, state: str, detail: str = "") -> None:
+        if self.links is not None:
+            self.core.counters.extra["links"] = self.links.stats()
         try:
             self.status(state, detail)
         finally:
@@ -234,7 +288,7 @@ class ServiceAdapter:
             self._runner_watch.undeclare()
 
 
-def serve(instance: str, connect: str, run_id: str, build) -> int:
+def serve(instance: str, connect: str, run_id: str, build, scenario=None) -> int:
     """Open a peer session, build the core with `build()`, serve; the exit code says how it ended."""
     from services.runtime.zenoh_session import peer_config
 
@@ -246,7 +300,9 @@ def serve(instance: str, connect: str, run_id: str, build) -> int:
     core = build()
     code = 0
     with zenoh.open(peer_config(connect)) as session:
-        adapter = ServiceAdapter(session, core, run_id)
+        links = LinkPolicy(scenario, instance) if scenario is not None and scenario.links else None
+        window = history_window(scenario) if scenario is not None else 1
+        adapter = ServiceAdapter(session, core, run_id, links=links, window=window)
         state, detail = "stopped", ""
         try:
             profile_dir = os.environ.get("USVCOSIM_PROFILE")  # developer aid: cProfile every service

@@ -12,6 +12,7 @@ from contracts.messages import Message, encode
 from contracts.scenario import Scenario
 from services.runtime.core import Core, check_schedule, sort_cores
 from services.runtime.factory import build_core, service_instances
+from services.runtime.links import LinkPolicy, history_window
 
 
 class InProcessRun:
@@ -30,6 +31,8 @@ class InProcessRun:
         self._subs = [(c, c.subscriptions()) for c in self.cores]
         self._store: dict[tuple[str, int], Message] = {}
         self.step_wall_ns: list[int] = []
+        self._links = {c.instance: LinkPolicy(scenario, c.instance) for c in self.cores} if scenario.links else {}
+        self._window = history_window(scenario)
 
     def _publish(self, key: str, msg: Message) -> None:
         self._store[(key, msg.header.step)] = msg
@@ -47,11 +50,19 @@ class InProcessRun:
         for k in range(steps):
             t0 = time.perf_counter_ns()
             for core in self.cores:
-                inputs = {n.key: self._store[(n.key, n.stamp)] for n in core.needs(k)}
+                policy = self._links.get(core.instance)
+                if policy is None:
+                    inputs = {n.key: self._store[(n.key, n.stamp)] for n in core.needs(k)}
+                else:
+                    inputs = {}
+                    for n in core.needs(k):
+                        used = policy.stamp(n.key, n.stamp)
+                        inputs[n.key] = self._store[(n.key, used)]
+                        policy.record(n.key, n.stamp, used)
                 for key, msg in core.step(k, inputs):
                     self._publish(key, msg)
-            # keep two steps of history: needs reach back at most one step here
-            for key_stamp in [ks for ks in self._store if ks[1] < k - 1]:
+            # history: needs reach back one step, or as far as the links delay (and stamp 0 stays)
+            for key_stamp in [ks for ks in self._store if 0 < ks[1] < k - self._window]:
                 del self._store[key_stamp]
             self.step_wall_ns.append(time.perf_counter_ns() - t0)
             done = k + 1
@@ -61,4 +72,6 @@ class InProcessRun:
 
     def finish(self) -> None:
         for core in self.cores:
+            if core.instance in self._links:
+                core.counters.extra["links"] = self._links[core.instance].stats()
             core.finish()

@@ -39,7 +39,7 @@ from contracts.scenario import Scenario, scenario_document
 from services.recorder.writer import write_summary
 from services.runtime import launcher
 from services.runtime.factory import barrier_instances, service_instances
-from services.runtime.zenoh_session import configure_runtime, free_port, publisher, router_config
+from services.runtime.zenoh_session import configure_runtime, free_port, peer_config, publisher, router_config
 
 
 class RunFailed(RuntimeError):
@@ -338,11 +338,12 @@ class _Clock:
         self.control_pub.put(encode(RunControl(header=self._header(self.steps_done), command="stop",
                                                reason=reason, completed_steps=self.steps_done)))
         deadline = time.monotonic() + grace_s
-        expecting = {i for i in self.instances if self.procs[i].exited() is None}
+        expecting = {i for i in self.instances if i not in self.procs or self.procs[i].exited() is None}
+        expecting = {i for i in expecting if i in self.alive}
 
         def settled() -> bool:
             return all(i in self.statuses and self.statuses[i].state in ("stopped", "failed")
-                       or self.procs[i].exited() is not None for i in expecting)
+                       or (i in self.procs and self.procs[i].exited() is not None) for i in expecting)
 
         while not settled() and time.monotonic() < deadline:
             try:
@@ -355,11 +356,15 @@ class _Clock:
             s.undeclare()
 
 
-def run_distributed(scenario: Scenario, out_dir: Path, progress: Callable[[int, int], None] | None = None
+def run_distributed(scenario: Scenario, out_dir: Path, progress: Callable[[int, int], None] | None = None,
+                    external: list[str] | None = None, connect: str | None = None, run_id: str | None = None
                     ) -> RunResult:
+    """All services as processes, except `external` ones, which must join by themselves (a HIL rig,
+    another host, a program in another language); `connect` uses an existing Zenoh router instead
+    of hosting one."""
     fmu_path, info = prepare_plant(scenario)
     mode = scenario.simulation.mode
-    run_id = make_run_id(scenario.name)
+    run_id = run_id or make_run_id(scenario.name)
     out_dir.mkdir(parents=True, exist_ok=True)
     scenario_json = out_dir / "scenario.json"
     doc = scenario_document(scenario)
@@ -367,22 +372,40 @@ def run_distributed(scenario: Scenario, out_dir: Path, progress: Callable[[int, 
     scenario_json.write_text(json.dumps(doc, indent=2))
     (out_dir / "logs").mkdir(exist_ok=True)
     configure_runtime()  # inherited by the services too
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    endpoint = connect or f"tcp/127.0.0.1:{free_port()}"
     instances = service_instances(scenario)
+    external = sorted(set(instances) if external and "all" in external else set(external or []))
+    unknown = sorted(set(external) - set(instances))
+    if unknown:
+        raise ValueError(f"--external {', '.join(unknown)}: not a service of this scenario "
+                         f"({', '.join(instances)})")
     failure: RunFailed | None = None
     procs: list[launcher.ServiceProcess] = []
     t0 = time.perf_counter()
     wall = 0.0
-    with zenoh.open(router_config(endpoint)) as session:
+    config = peer_config(endpoint) if connect else router_config(endpoint)
+
+    def run_info(ready: bool) -> None:
+        tmp = out_dir / "run.json.part"
+        tmp.write_text(json.dumps(
+            {"run_id": run_id, "endpoint": endpoint, "services": instances, "external": external, "mode": mode,
+             "scenario": str(scenario_json), "ready": ready}, indent=2))
+        tmp.replace(out_dir / "run.json")
+
+    with zenoh.open(config) as session:
         token = session.liveliness().declare_token(topics.alive(run_id, "runner"))
         clock = _Clock(session, scenario, run_id, instances, procs)
         try:
             for inst in instances:
-                procs.append(launcher.start(inst, endpoint, run_id, scenario_json, out_dir))
+                if inst not in external:
+                    procs.append(launcher.start(inst, endpoint, run_id, scenario_json, out_dir))
             clock.procs = {p.instance: p for p in procs}
+            run_info(ready=False)
+            if external:
+                print(f"usvcosim: waiting for external {', '.join(external)} to join run {run_id} at {endpoint}",
+                      file=sys.stderr)
             clock.wait_up(scenario.simulation.startup_timeout_s)
-            (out_dir / "run.json").write_text(json.dumps(
-                {"run_id": run_id, "endpoint": endpoint, "services": instances, "mode": mode}, indent=2))
+            run_info(ready=True)
             t0 = time.perf_counter()
             if mode == "lockstep":
                 clock.lockstep(progress)
@@ -400,6 +423,12 @@ def run_distributed(scenario: Scenario, out_dir: Path, progress: Callable[[int, 
             clock.stop(reason="end of run" if failure is None else str(failure))
             launcher.stop_all(procs)
             services: dict[str, dict[str, Any]] = {}
+            for name in external:
+                st = clock.statuses.get(name)
+                services[name] = {"external": True, "pid": st.pid if st else None,
+                                  "state": st.state if st else "unknown", "steps": st.steps if st else None,
+                                  "errors": st.errors if st else None,
+                                  "dropped_messages": st.dropped_messages if st else None}
             for p in procs:
                 st = clock.statuses.get(p.instance)
                 services[p.instance] = {
@@ -424,7 +453,9 @@ def run_distributed(scenario: Scenario, out_dir: Path, progress: Callable[[int, 
 
 
 def run_scenario(scenario: Scenario, out_dir: str | Path, in_process: bool = False,
-                 progress: Callable[[int, int], None] | None = None, plots: bool | None = None) -> RunResult:
+                 progress: Callable[[int, int], None] | None = None, plots: bool | None = None,
+                 external: list[str] | None = None, connect: str | None = None, run_id: str | None = None
+                 ) -> RunResult:
     """Run a validated scenario; writes timeseries.csv, recording.mcap, summary.json, plots/."""
     out = Path(out_dir)
     if in_process:
@@ -432,7 +463,7 @@ def run_scenario(scenario: Scenario, out_dir: str | Path, in_process: bool = Fal
             raise ValueError("--in-process runs lockstep only (realtime needs real transport)")
         result = run_in_process(scenario, out, progress)
     else:
-        result = run_distributed(scenario, out, progress)
+        result = run_distributed(scenario, out, progress, external, connect, run_id)
     from services.metrics import run_metrics
 
     result.summary.update(run_metrics(out, scenario, result.summary))

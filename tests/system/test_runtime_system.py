@@ -170,7 +170,7 @@ def _start_long_run(out: Path, *extra: str) -> tuple[subprocess.Popen, dict]:
                              "--quiet", "--no-plots", "--set", "simulation.duration_s=100000", *extra],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
-    while not (out / "run.json").exists():
+    while not ((out / "run.json").exists() and json.loads((out / "run.json").read_text() or "{}").get("ready")):
         assert proc.poll() is None, proc.communicate()
         assert time.monotonic() < deadline, "run did not start"
         time.sleep(0.05)

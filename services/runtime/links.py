@@ -1,0 +1,235 @@
+"""Link emulation in the middleware (tc netem is not available): delay, jitter, loss (Bernoulli or
+bursty Gilbert-Elliott), rate limit and reordering per logical link, applied at the receiver.
+
+Logical links (`link_names`, decided in one place):
+* `nav`       the plant's state of a vessel -> that vessel's controller / COLAV (every vessel for the
+              central ones);
+* `radio`     another vessel's state -> a per-vessel controller / COLAV, and the obstacle tracks
+              relayed to every vessel but the first (which senses them), composed with `sensor`;
+* `actuator`  controller -> plant;
+* `sensor`    traffic -> COLAV;
+* `colav`     COLAV -> controller.
+The recorder sees the ground truth, never through a link.
+
+lockstep (deterministic): delays are simulated time quantised to the step, round(delay / step_s);
+a message stamped s "arrives" at step s + delay + jitter(s) and the receiver, in step k, reads the
+newest message that has arrived, was not lost and passed the rate limit. Every decision is a pure
+function of (seed, link, key, s) (splitmix64), the same in every process, so distributed and
+--in-process runs agree. The initial state (stamp 0) is known to everyone at t = 0. Without
+reordering, arrival steps never decrease along the stamps.
+realtime: the same draws, in wall-clock time on top of the real transport (`RealtimeLink`).
+"""
+
+from __future__ import annotations
+
+import math
+import zlib
+from dataclasses import dataclass, field
+
+from contracts import topics
+from contracts.scenario import Link, Scenario
+
+LINK_NAMES = ("nav", "radio", "actuator", "sensor", "colav")
+_MASK = (1 << 64) - 1
+
+
+def _splitmix(x: int) -> int:
+    x = (x + 0x9E3779B97F4A7C15) & _MASK
+    x = ((x ^ (x >> 30)) * 0xBF58476D1CE4E5B9) & _MASK
+    x = ((x ^ (x >> 27)) * 0x94D049BB133111EB) & _MASK
+    return x ^ (x >> 31)
+
+
+def uniform(*parts: int) -> float:
+    """A deterministic uniform draw in [0, 1) from integer parts."""
+    h = 0x12345678
+    for p in parts:
+        h = _splitmix(h ^ (p & _MASK))
+    return (h >> 11) / float(1 << 53)
+
+
+def link_names(receiver: str, key: str, scenario: Scenario) -> tuple[str, ...]:
+    """The logical link(s) a message on `key` crosses to reach `receiver` (empty: none)."""
+    kind, _, vessel = receiver.partition("@")
+    k = topics.parse(key)
+    if kind == "recorder":
+        return ()
+    if k.topic == "state" and kind in ("controller", "colav"):
+        return ("nav",) if not vessel or k.vessel == vessel else ("radio",)
+    if k.topic == "command" and kind == "plant":
+        return ("actuator",)
+    if k.topic == "tracks" and kind == "colav" and k.vessel == topics.NONE:
+        first = scenario.vessels[0].name
+        return ("sensor",) if not vessel or vessel == first else ("sensor", "radio")
+    if k.topic == "colav" and kind == "controller":
+        return ("colav",)
+    return ()
+
+
+@dataclass
+class LinkStats:
+    messages: int = 0
+    dropped: int = 0
+    latencies_ms: list[float] = field(default_factory=list)
+    transport_ms: list[float] = field(default_factory=list)
+
+    def as_dict(self) -> dict:
+        return {"messages": self.messages, "dropped": self.dropped,
+                "latencies_ms": self.latencies_ms[-20000:], "transport_ms": self.transport_ms[-20000:]}
+
+
+class KeyChannel:
+    """One (receiver, key) pair through one or more links: which stamps are delivered when."""
+
+    def __init__(self, links: list[tuple[int, Link]], seed: int, key: str, step_s: float):
+        self.links = links
+        self.seed = seed
+        self.key_id = zlib.crc32(key.encode())
+        self.h = step_s
+        self._arrival: dict[int, int | None] = {0: 0}  # stamp -> arrival step (None: lost / not sent)
+        self._last_arrival = 0
+        self._decided = 0
+        self._bad = {i: False for i, _ in links}  # Gilbert-Elliott state per link
+        self.stats = LinkStats()
+
+    def _decide(self, s: int) -> int | None:
+        arrival = s
+        delivered = True
+        for idx, link in self.links:
+            base = (self.seed, idx, self.key_id, s)
+            if link.rate_hz:
+                every = max(1, int(round(1.0 / (link.rate_hz * self.h))))
+                if s % every:
+                    return None  # not sent: the rate limit, not a loss
+            if link.loss > 0.0 and self._lost(idx, link, base):
+                delivered = False
+            arrival += int(round(link.delay_s / self.h)) + self._jitter_steps(link, base)
+        self.stats.messages += 1
+        if not delivered:
+            self.stats.dropped += 1
+            return None
+        if not all(link.reorder for _, link in self.links):
+            arrival = max(arrival, self._last_arrival)
+            self._last_arrival = arrival
+        return arrival
+
+    def _lost(self, idx: int, link: Link, base: tuple) -> bool:
+        u = uniform(*base, 1)
+        if link.loss_model == "bernoulli":
+            return u < link.loss
+        # Gilbert-Elliott: bad state loses everything; mean burst = burst_length messages
+        p_bg = 1.0 / max(link.burst_length, 1.0)
+        p_gb = link.loss * p_bg / max(1.0 - link.loss, 1e-9)
+        v = uniform(*base, 2)
+        self._bad[idx] = (v >= p_bg) if self._bad[idx] else (v < p_gb)
+        return self._bad[idx]
+
+    def _jitter_steps(self, link: Link, base: tuple) -> int:
+        if link.jitter_s <= 0.0:
+            return 0
+        return int(round(jitter_value(link, uniform(*base, 3), uniform(*base, 4)) / self.h))
+
+    def realtime(self, s: int) -> float | None:
+        """Realtime: the emulated delay in seconds for the message stamped s, None if lost or rate-limited."""
+        delay = 0.0
+        lost = False
+        for idx, link in self.links:
+            base = (self.seed, idx, self.key_id, s)
+            if link.rate_hz:
+                every = max(1, int(round(1.0 / (link.rate_hz * self.h))))
+                if s % every:
+                    return None
+            if link.loss > 0.0 and self._lost(idx, link, base):
+                lost = True
+            delay += link.delay_s + (jitter_value(link, uniform(*base, 3), uniform(*base, 4))
+                                     if link.jitter_s > 0 else 0.0)
+        self.stats.messages += 1
+        if lost:
+            self.stats.dropped += 1
+            return None
+        return delay
+
+    @property
+    def reorder(self) -> bool:
+        return all(link.reorder for _, link in self.links)
+
+    def arrival(self, s: int) -> int | None:
+        while self._decided < s:
+            self._decided += 1
+            self._arrival[self._decided] = self._decide(self._decided)
+        return self._arrival.get(s)
+
+    def delivered_stamp(self, k: int) -> int:
+        """The newest stamp s <= k that has arrived by step k (0 at least)."""
+        self.arrival(k)
+        best = 0
+        for s in range(k, max(-1, k - 100_000), -1):
+            a = self._arrival.get(s)
+            if a is not None and a <= k:
+                best = s
+                # an older stamp cannot be newer than this one: done (reordering only delays)
+                break
+        return best
+
+
+def jitter_value(link: Link, u1: float, u2: float) -> float:
+    """Extra delay in seconds from two uniform draws: uniform [0, j), |normal(0, j)|, exponential(mean j)."""
+    j = link.jitter_s
+    if link.jitter_distribution == "uniform":
+        return u1 * j
+    if link.jitter_distribution == "exponential":
+        return -j * math.log(max(1.0 - u1, 1e-12))
+    return abs(j * math.sqrt(-2.0 * math.log(max(u1, 1e-12))) * math.cos(2.0 * math.pi * u2))
+
+
+def history_window(scenario: Scenario) -> int:
+    """Steps of message history a receiver keeps: the longest delay plus ten jitters, at least 1
+    (lockstep needs reach back one step without links)."""
+    if not scenario.links:
+        return 1
+    h = scenario.simulation.step_s
+    worst = sum(link.delay_s + 10.0 * link.jitter_s for link in scenario.links.values())
+    return max(1, int(math.ceil(worst / h)) + 5)
+
+
+class LinkPolicy:
+    """The links of one receiving service (shared by the Zenoh adapter and the in-process executor)."""
+
+    def __init__(self, scenario: Scenario, receiver: str):
+        self.scenario = scenario
+        self.receiver = receiver
+        self.step_s = scenario.simulation.step_s
+        self.seed = scenario.simulation.seed
+        self._channels: dict[str, KeyChannel | None] = {}
+
+    def channel(self, key: str) -> KeyChannel | None:
+        if key not in self._channels:
+            names = [n for n in link_names(self.receiver, key, self.scenario) if n in self.scenario.links]
+            links = [(LINK_NAMES.index(n), self.scenario.links[n]) for n in names]
+            self._channels[key] = KeyChannel(links, self.seed, key, self.step_s) if links else None
+        return self._channels[key]
+
+    def stamp(self, key: str, wanted: int) -> int:
+        """The stamp a need (key, wanted) resolves to (wanted itself without a link)."""
+        ch = self.channel(key)
+        return wanted if ch is None else ch.delivered_stamp(wanted)
+
+    def record(self, key: str, wanted: int, used: int) -> None:
+        """Telemetry once per executed step: the age of what was used, in simulated ms."""
+        ch = self.channel(key)
+        if ch is not None:
+            ch.stats.latencies_ms.append(round((wanted - used) * self.step_s * 1000.0, 6))
+
+    def stats(self) -> dict[str, dict]:
+        """Per link name: messages, dropped, latency samples (ms)."""
+        out: dict[str, LinkStats] = {}
+        for key, ch in self._channels.items():
+            if ch is None:
+                continue
+            name = "+".join(n for n in link_names(self.receiver, key, self.scenario) if n in self.scenario.links)
+            agg = out.setdefault(name, LinkStats())
+            agg.messages += ch.stats.messages
+            agg.dropped += ch.stats.dropped
+            agg.latencies_ms += ch.stats.latencies_ms
+            agg.transport_ms += ch.stats.transport_ms
+        return {n: s.as_dict() for n, s in out.items()}
