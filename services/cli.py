@@ -152,7 +152,7 @@ def cmd_service(args: argparse.Namespace) -> int:
     return serve(args.name, args.connect, args.run, lambda: build_core(args.name, scenario, args.run, out), scenario)
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="usvcosim", description="Co-simulation of formation-driving USVs with COLAV")
     sub = p.add_subparsers(dest="command", required=True)
 
@@ -209,7 +209,11 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("--out", default=".", help="output folder (the recorder writes here)")
     s.set_defaults(func=cmd_service)
 
-    args = p.parse_args(argv)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
     return args.func(args)
 
 

@@ -84,7 +84,8 @@ class KeyChannel:
     def __init__(self, links: list[tuple[int, Link]], seed: int, key: str, step_s: float):
         self.links = links
         self.seed = seed
-        self.key_id = zlib.crc32(key.encode())
+        k = topics.parse(key)  # the draws must not depend on the run id: same seed, same losses
+        self.key_id = zlib.crc32(f"{k.service}/{k.vessel}/{k.topic}".encode())
         self.h = step_s
         self._arrival: dict[int, int | None] = {0: 0}  # stamp -> arrival step (None: lost / not sent)
         self._last_arrival = 0

@@ -48,11 +48,18 @@ def router_config(listen: str) -> zenoh.Config:
 
 
 def peer_config(connect: str, listen_host: str | None = None) -> zenoh.Config:
-    """A service peer: connects to the router and listens on an ephemeral port of its own."""
-    conf = _base("peer")
+    """A service peer: connects to the router and listens on an ephemeral port of its own.
+
+    USVCOSIM_LISTEN_HOST sets the listening address (0.0.0.0 in containers); USVCOSIM_ZENOH_MODE=client
+    routes everything through the router instead (hosts that cannot reach each other's peers)."""
+    mode = os.environ.get("USVCOSIM_ZENOH_MODE", "peer")
+    if mode not in ("peer", "client"):
+        raise ValueError(f"USVCOSIM_ZENOH_MODE must be peer or client, not {mode!r}")
+    conf = _base(mode)
     conf.insert_json5("connect/endpoints", json.dumps([connect]))
-    host = listen_host or os.environ.get("USVCOSIM_LISTEN_HOST", LOCALHOST)
-    conf.insert_json5("listen/endpoints", json.dumps([f"tcp/{host}:0"]))
+    if mode == "peer":
+        host = listen_host or os.environ.get("USVCOSIM_LISTEN_HOST", LOCALHOST)
+        conf.insert_json5("listen/endpoints", json.dumps([f"tcp/{host}:0"]))
     return conf
 
 

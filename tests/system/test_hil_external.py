@@ -37,8 +37,9 @@ def zenoh_peer(endpoint: str) -> zenoh.Config:
 def test_an_external_json_schema_client_replaces_a_controller(tmp_path):
     out = tmp_path / "run"
     run_id = f"hil-{uuid.uuid4().hex[:8]}"
-    runner = subprocess.Popen([sys.executable, "-m", "services.cli", "run", str(ROOT / "scenarios" / "autopilot-step.toml"),
-                               "--out", str(out), "--quiet", "--no-plots", "--external", "controller@odin",
+    scenario = ROOT / "scenarios" / "autopilot-step.toml"
+    runner = subprocess.Popen([sys.executable, "-m", "services.cli", "run", str(scenario), "--out", str(out),
+                               "--quiet", "--no-plots", "--external", "controller@odin",
                                "--run-id", run_id, "--set", "simulation.duration_s=20"],
                               cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     v_state, v_tick, v_control = validator("VesselState"), validator("ClockTick"), validator("RunControl")

@@ -1,0 +1,59 @@
+"""Link emulation over the real runtime: deterministic lockstep delays and losses (equal to
+--in-process), and realtime delays measured back on top of the transport."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENARIO = ROOT / "scenarios" / "thesis" / "give-way.toml"
+PER_VESSEL = ["--set", 'formation.placement="per-vessel"', "--set", 'colav.placement="per-vessel"']
+
+
+def run(out: Path, *extra: str) -> dict:
+    proc = subprocess.run([sys.executable, "-m", "services.cli", "run", str(SCENARIO), "--out", str(out), "--quiet",
+                           "--no-plots", *PER_VESSEL, *extra], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads((out / "summary.json").read_text())
+
+
+def test_lockstep_radio_delay_of_one_second_is_exactly_ten_steps(tmp_path):
+    s = run(tmp_path, "--set", "simulation.duration_s=60", "--set", "links.radio.delay_s=1.0")
+    radio = s["links"]["radio"]
+    assert radio["latency_p50_ms"] == 1000.0 and radio["latency_max_ms"] == 1000.0 and radio["dropped"] == 0
+    # two controllers and two COLAVs each read the other vessel (and Frigg's COLAV the relayed tracks)
+    assert radio["messages"] == 600 * 5 - 5
+
+
+LOSSY = ["--set", "simulation.duration_s=200", "--set", "links.radio.delay_s=0.5", "--set", "links.radio.jitter_s=0.3",
+         "--set", 'links.radio.jitter_distribution="normal"', "--set", "links.radio.loss=0.2",
+         "--set", 'links.radio.loss_model="gilbert"', "--set", "links.radio.burst_length=3",
+         "--set", "links.actuator.delay_s=0.1", "--set", "links.sensor.delay_s=0.2"]
+
+
+def test_lockstep_links_are_deterministic_and_equal_in_process(tmp_path):
+    dist = run(tmp_path / "dist", *LOSSY)
+    inproc = run(tmp_path / "inproc", *LOSSY, "--in-process")
+    other_seed = run(tmp_path / "seed1", *LOSSY, "--in-process", "--set", "simulation.seed=1")
+    assert (tmp_path / "dist" / "timeseries.csv").read_bytes() == (tmp_path / "inproc" / "timeseries.csv").read_bytes()
+    assert dist["links"] == inproc["links"]
+    assert dist["links"]["radio"]["dropped"] != other_seed["links"]["radio"]["dropped"]
+    assert dist["links"]["radio"]["loss_ratio"] == pytest.approx(0.2, abs=0.05)
+    assert dist["links"]["actuator"]["latency_p50_ms"] == 100.0
+    assert dist["collision"] is False
+
+
+def test_realtime_delay_is_measured_back_and_loss_counted(tmp_path):
+    s = run(tmp_path, "--mode", "realtime", "--set", "simulation.real_time_factor=5",
+            "--set", "simulation.duration_s=30", "--set", "links.radio.delay_s=0.05", "--set", "links.radio.loss=0.2")
+    radio = s["links"]["radio"]
+    # what was asked for comes back within 1 ms (p50), on top of the transport's own latency
+    assert abs(radio["latency_p50_ms"] - 50.0 - radio["transport_p50_ms"]) < 1.0
+    assert radio["transport_p50_ms"] < 20.0
+    assert radio["loss_ratio"] == pytest.approx(0.2, abs=0.05) and radio["messages"] > 1000
+    assert s["timing"]["tick_jitter_p99_ms"] is not None

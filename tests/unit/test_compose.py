@@ -1,0 +1,59 @@
+"""The compose deployment parses, and every container runs a real `usvcosim` invocation that the CLI
+accepts, one per service of the default scenario, all on the same run id, router and scenario."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import yaml
+
+from contracts.scenario import load_scenario
+from services.cli import build_parser
+from services.runtime.factory import service_instances
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def interpolate(value: str, env: dict[str, str] | None = None) -> str:
+    """Compose's ${VAR:-default} interpolation."""
+    env = env or {}
+    return re.sub(r"\$\{(\w+):-([^}]*)\}", lambda m: env.get(m.group(1), m.group(2)), value)
+
+
+def load_compose() -> dict:
+    return yaml.safe_load((ROOT / "compose" / "docker-compose.yml").read_text())
+
+
+def test_compose_has_a_router_and_one_container_per_service():
+    doc = load_compose()
+    services = doc["services"]
+    assert services["zenoh"]["image"].startswith("eclipse/zenoh:")
+    assert "tcp/0.0.0.0:7447" in services["zenoh"]["command"]
+    scenario = load_scenario(ROOT / "scenarios" / "default.toml")
+    started = {}
+    for name, svc in services.items():
+        if name in ("zenoh", "runner"):
+            continue
+        args = build_parser().parse_args([interpolate(a) for a in svc["command"]])
+        assert args.command == "service"
+        started[args.name] = args
+        assert svc["depends_on"] == ["zenoh"] and svc["environment"]["USVCOSIM_LISTEN_HOST"] == "0.0.0.0"
+    assert sorted(started) == sorted(service_instances(scenario))
+    assert {a.run for a in started.values()} == {"compose-run"}
+    assert {a.connect for a in started.values()} == {"tcp/zenoh:7447"}
+    assert {a.scenario for a in started.values()} == {"/opt/usvcosim/scenarios/default.toml"}
+
+
+def test_compose_runner_waits_for_every_external_service_on_the_same_router():
+    runner = load_compose()["services"]["runner"]
+    args = build_parser().parse_args([interpolate(a, {"RUN_ID": "trial-7"}) for a in runner["command"]])
+    assert args.command == "run" and args.external == ["all"] and args.run_id == "trial-7"
+    assert args.connect == "tcp/zenoh:7447" and args.out == "/out"
+    assert runner["build"]["dockerfile"] == "Dockerfile"
+    assert (ROOT / runner["build"]["context"].replace("..", ".") / "Dockerfile").exists()
+
+
+def test_dockerfile_builds_the_fmus_from_source():
+    text = (ROOT / "Dockerfile").read_text()
+    assert "python -m fmus.build" in text and "gcc" in text and 'ENTRYPOINT ["usvcosim"]' in text
