@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import zipfile
+from collections.abc import Callable
+from pathlib import Path
+
 import pytest
 
 from fmus.build import ensure_built
@@ -22,3 +26,14 @@ def base_fmu(fmu_paths) -> str:
 @pytest.fixture(scope="session")
 def current_fmu(fmu_paths) -> str:
     return fmu_paths[("odin-frigg-3dof-current", 2)]
+
+
+def rewrite_model_description(src: str, dst: Path, edit: Callable[[str], str]) -> Path:
+    """A copy of an FMU whose modelDescription.xml went through `edit` (to make broken FMUs)."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                data = edit(data.decode()).encode()
+            zout.writestr(item, data)
+    return dst

@@ -93,23 +93,29 @@ class KeyChannel:
         self._bad = {i: False for i, _ in links}  # Gilbert-Elliott state per link
         self.stats = LinkStats()
 
-    def _decide(self, s: int) -> int | None:
-        arrival = s
-        delivered = True
+    def _draw(self, s: int) -> tuple[bool, int, float] | None:
+        """The fate of the message stamped s over all links: None if the rate limit does not send it,
+        else (lost, delay in whole steps, delay in seconds). Counts it."""
+        lost, steps, seconds = False, 0, 0.0
         for idx, link in self.links:
             base = (self.seed, idx, self.key_id, s)
-            if link.rate_hz:
-                every = max(1, int(round(1.0 / (link.rate_hz * self.h))))
-                if s % every:
-                    return None  # not sent: the rate limit, not a loss
+            if link.rate_hz and s % max(1, int(round(1.0 / (link.rate_hz * self.h)))):
+                return None  # not sent: the rate limit, not a loss
             if link.loss > 0.0 and self._lost(idx, link, base):
-                delivered = False
-            arrival += int(round(link.delay_s / self.h)) + self._jitter_steps(link, base)
+                lost = True
+            jitter = jitter_value(link, uniform(*base, 3), uniform(*base, 4)) if link.jitter_s > 0.0 else 0.0
+            steps += int(round(link.delay_s / self.h)) + int(round(jitter / self.h))
+            seconds += link.delay_s + jitter
         self.stats.messages += 1
-        if not delivered:
-            self.stats.dropped += 1
+        self.stats.dropped += int(lost)
+        return lost, steps, seconds
+
+    def _decide(self, s: int) -> int | None:
+        fate = self._draw(s)
+        if fate is None or fate[0]:
             return None
-        if not all(link.reorder for _, link in self.links):
+        arrival = s + fate[1]
+        if not self.reorder:
             arrival = max(arrival, self._last_arrival)
             self._last_arrival = arrival
         return arrival
@@ -125,30 +131,10 @@ class KeyChannel:
         self._bad[idx] = (v >= p_bg) if self._bad[idx] else (v < p_gb)
         return self._bad[idx]
 
-    def _jitter_steps(self, link: Link, base: tuple) -> int:
-        if link.jitter_s <= 0.0:
-            return 0
-        return int(round(jitter_value(link, uniform(*base, 3), uniform(*base, 4)) / self.h))
-
     def realtime(self, s: int) -> float | None:
         """Realtime: the emulated delay in seconds for the message stamped s, None if lost or rate-limited."""
-        delay = 0.0
-        lost = False
-        for idx, link in self.links:
-            base = (self.seed, idx, self.key_id, s)
-            if link.rate_hz:
-                every = max(1, int(round(1.0 / (link.rate_hz * self.h))))
-                if s % every:
-                    return None
-            if link.loss > 0.0 and self._lost(idx, link, base):
-                lost = True
-            delay += link.delay_s + (jitter_value(link, uniform(*base, 3), uniform(*base, 4))
-                                     if link.jitter_s > 0 else 0.0)
-        self.stats.messages += 1
-        if lost:
-            self.stats.dropped += 1
-            return None
-        return delay
+        fate = self._draw(s)
+        return None if fate is None or fate[0] else fate[2]
 
     @property
     def reorder(self) -> bool:

@@ -10,10 +10,10 @@ import signal
 import subprocess
 import sys
 import time
-import zipfile
 from pathlib import Path
 
 import pytest
+from conftest import rewrite_model_description
 
 from services.plots import read_timeseries
 
@@ -138,13 +138,8 @@ def test_fmi3_build_gives_the_same_run(in_process, tmp_path):
 
 
 def test_invalid_fmu_fails_before_any_process_starts(base_fmu, tmp_path):
-    broken = tmp_path / "broken.fmu"
-    with zipfile.ZipFile(base_fmu) as src, zipfile.ZipFile(broken, "w") as dst:
-        for item in src.infolist():
-            data = src.read(item.filename)
-            if item.filename == "modelDescription.xml":
-                data = data.replace(b'name="heading"', b'name="psi"')
-            dst.writestr(item, data)
+    broken = rewrite_model_description(base_fmu, tmp_path / "broken.fmu",
+                                       lambda xml: xml.replace('name="heading"', 'name="psi"'))
     out = tmp_path / "out"
     proc = run(out, "--set", f'plant.fmu="{broken}"')
     assert proc.returncode == 2

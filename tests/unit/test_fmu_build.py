@@ -7,6 +7,7 @@ import re
 import zipfile
 
 import pytest
+from conftest import rewrite_model_description
 from fmpy.validation import validate_fmu
 
 from contracts.plant import PLANT_INTERFACE, PlantInterfaceError, check_plant_fmu
@@ -45,17 +46,12 @@ def test_generated_table_matches_model_description():
 
 
 def test_broken_fmu_names_every_missing_or_wrong_variable(base_fmu, tmp_path):
-    broken = tmp_path / "broken.fmu"
-    with zipfile.ZipFile(base_fmu) as src, zipfile.ZipFile(broken, "w") as dst:
-        for item in src.infolist():
-            data = src.read(item.filename)
-            if item.filename == "modelDescription.xml":
-                xml = data.decode()
-                xml = re.sub(r'<ScalarVariable name="yaw_rate".*?</ScalarVariable>', "", xml)
-                xml = xml.replace('name="throttle" valueReference="1" causality="input"',
-                                  'name="throttle" valueReference="1" causality="output"')
-                data = xml.encode()
-            dst.writestr(item, data)
+    def edit(xml: str) -> str:
+        xml = re.sub(r'<ScalarVariable name="yaw_rate".*?</ScalarVariable>', "", xml)
+        return xml.replace('name="throttle" valueReference="1" causality="input"',
+                           'name="throttle" valueReference="1" causality="output"')
+
+    broken = rewrite_model_description(base_fmu, tmp_path / "broken.fmu", edit)
     with pytest.raises(PlantInterfaceError) as err:
         check_plant_fmu(broken)
     text = str(err.value)

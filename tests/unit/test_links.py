@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from contracts import topics
 from contracts.scenario import Link, load_scenario
 from services.runtime.links import KeyChannel, LinkPolicy, link_names, uniform
 
-SC = load_scenario("scenarios/thesis/give-way.toml",
+ROOT = Path(__file__).resolve().parents[2]
+
+SC = load_scenario(ROOT / "scenarios" / "thesis" / "give-way.toml",
                    ['formation.placement="per-vessel"', 'colav.placement="per-vessel"'])
 FRIGG = topics.state("r", "frigg")
 
@@ -82,7 +86,7 @@ def test_rate_limit_sends_every_nth_stamp():
 
 
 def test_policy_records_ages():
-    sc = load_scenario("scenarios/thesis/give-way.toml",
+    sc = load_scenario(ROOT / "scenarios" / "thesis" / "give-way.toml",
                        ["links.radio.delay_s=1.0", 'formation.placement="per-vessel"'])
     pol = LinkPolicy(sc, "controller@odin")
     key = topics.state("r", "frigg")
