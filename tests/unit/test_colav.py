@@ -223,3 +223,18 @@ def test_overtaken_keeps_on():
     decisions = run_logic(colav, 0.0, fast, 300, follow=True)
     roles = {d.colregs for d in decisions if d.ca_mode}
     assert roles <= {"overtaken"} and all(d.avoidance_course is None for d in decisions)
+
+
+def test_two_obstacles_with_a_gap_narrower_than_the_formation_are_avoided_as_one():
+    """Section 5.6: a 39 m passage between two buoys is too narrow for a 50 m wide formation, so their
+    cones merge and the formation goes round both instead of threading the gap."""
+    colav = logic(alpha_o_rad=2 * DEG)
+    system = Body(0.0, 0.0, 5.0, 0.0, 25.0)
+    buoys = {"west": body(300.0, -60.0, radius=5.0), "east": body(300.0, 60.0, radius=5.0)}
+    d = colav.step(0.0, system, 0.0, buoys)  # heading straight for the gap
+    assert d.ca_mode and d.colregs == "static" and d.turn == "starboard"
+    east_cone = vision_cone(system, buoys["east"], 2 * DEG, 5.0)
+    assert d.avoidance_course == pytest.approx(east_cone.starboard)  # clears the outer edge of both
+    wide = logic(alpha_o_rad=2 * DEG)
+    apart = {"west": body(300.0, -150.0, radius=5.0), "east": body(300.0, 150.0, radius=5.0)}
+    assert not wide.step(0.0, system, 0.0, apart).ca_mode  # a wide passage is simply driven through
