@@ -168,7 +168,7 @@ def test_not_toml_and_missing_file(tmp_path):
 
 
 def test_shipped_scenarios_are_valid():
-    for p in (ROOT / "scenarios").glob("*.toml"):
+    for p in (ROOT / "scenarios").rglob("*.toml"):
         load_scenario(p)
 
 
