@@ -81,6 +81,7 @@ class ServiceAdapter:
         self._status_key = topics.status(run_id, core.instance)
         self._status_pub = publisher(session, self._status_key)
         self._seq_done = 0
+        self._lost_once = False
         self._sent: dict[int, list] = {}  # step -> (publisher, payload) sent for it (-1: initial outputs)
         # declared last: the runner counts this service as up only once it can hear and speak
         self._token = session.liveliness().declare_token(topics.alive(run_id, core.instance))
@@ -88,9 +89,11 @@ class ServiceAdapter:
     # --- publishing --------------------------------------------------------------------------------
     def _publish(self, outputs: list[tuple[str, Message]], step: int) -> None:
         cache = self._sent.setdefault(step, [])
-        # fault injection for tests: lose this service's initial outputs on the wire (the barrier's
-        # resend must recover them)
-        lose = step == -1 and os.environ.get("USVCOSIM_LOSE_INITIAL_OUTPUTS") == self.core.instance
+        # fault injection for tests: lose the first outputs this service publishes on the wire (the
+        # barrier's resend must recover them)
+        lose = (bool(outputs) and not self._lost_once
+                and os.environ.get("USVCOSIM_LOSE_INITIAL_OUTPUTS") == self.core.instance)
+        self._lost_once = self._lost_once or lose
         for key, msg in outputs:
             pub = self._pubs.get(key)
             if pub is None:
@@ -231,7 +234,7 @@ class ServiceAdapter:
             t0 = time.perf_counter_ns()
             outputs = self.core.step(k, inputs)
             self._publish(outputs, k)
-            if self.core.in_barrier:
+            if self.core.in_barrier or k == 0:  # observers too, once: proves every route to them exists
                 self._done(k, time.perf_counter_ns() - t0)
             self.next_step = k + 1
             for ks in [ks for ks in self.inbox if 0 < ks[1] < k - self.window]:

@@ -44,8 +44,9 @@ def service_instances(scenario: Scenario) -> list[str]:
     return ["plant", *traffic, *colav_instances(scenario), *controller_instances(scenario), "recorder"]
 
 
-#: Kinds that only observe: they are not part of the lockstep barrier (no per-step `done`), so the
-#: plant/controller loop never waits for file writing; the runner waits for them once, at the end.
+#: Kinds that only observe: they are not part of the lockstep barrier after step 0 (no per-step
+#: `done`), so the plant/controller loop never waits for file writing; step 0 waits for them once,
+#: which proves that every route to them exists, and the runner waits for them again at the end.
 OBSERVERS = frozenset({"recorder"})
 
 

@@ -255,7 +255,10 @@ class _Clock:
         for k in range(n):
             t0 = time.perf_counter_ns()
             self.tick(k, "lockstep", n - 1)
-            waiting = set(self.barrier) - early.pop(k, set())
+            # step 0 waits for the observers too: their done proves every publisher reaches them (a
+            # message sent before a route existed is re-sent below); later steps need only the barrier
+            members = self.instances if k == 0 else self.barrier
+            waiting = set(members) - early.pop(k, set())
             deadline = time.monotonic() + timeout
             while waiting:
                 try:

@@ -39,6 +39,7 @@ def test_thesis_scenario(name, tmp_path):
     colregs, turn, critical, min_distance = SUITE[name]
     s = run(name, tmp_path, *([] if name == "give-way" else ["--no-plots"]))
     assert s["completed"] and s.get("collision") is False, json.dumps(s)[:3000]
+    assert s["services"]["recorder"]["steps"] == s["steps"]  # the recording is complete
     [(obstacle, o)] = s["obstacles"].items()
     assert o["colregs"] == colregs
     if turn is not None:

@@ -119,14 +119,18 @@ def test_summary_recording_and_plots(distributed):
     assert no_service_left(s["run_id"])
 
 
-def test_a_lost_message_is_recovered_by_the_barrier_resend(tmp_path, in_process):
-    env = dict(os.environ, USVCOSIM_LOSE_INITIAL_OUTPUTS="plant")
+@pytest.mark.parametrize("who", ["plant", "controller@odin"])
+def test_a_lost_message_is_recovered_by_the_barrier_resend(tmp_path, in_process, who):
+    """Lost initial outputs reach neither the barrier nor the recorder (an observer): step 0 waits
+    for everyone, re-sends, and the recording is complete."""
+    env = dict(os.environ, USVCOSIM_LOSE_INITIAL_OUTPUTS=who)
     proc = subprocess.run([sys.executable, "-m", "services.cli", "run", str(SCENARIO), "--out", str(tmp_path),
                            "--quiet", "--no-plots"], capture_output=True, text=True, timeout=RUN_TIMEOUT_S, cwd=ROOT,
                           env=env)
     assert proc.returncode == 0, proc.stderr
     s = summary(tmp_path)
     assert s["completed"] and s["timing"]["barrier_resends"] >= 1
+    assert s["services"]["recorder"]["steps"] == 1200
     assert (tmp_path / "timeseries.csv").read_bytes() == (in_process / "timeseries.csv").read_bytes()
 
 
