@@ -20,10 +20,12 @@ DEFAULT_SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "defau
 
 
 def _progress_printer(stream=sys.stderr):
-    state = {"t0": time.perf_counter(), "last": 0.0}
+    state = {"t0": None, "last": 0.0}
 
     def show(k: int, n: int) -> None:
         now = time.perf_counter()
+        if state["t0"] is None:  # the clock starts with the first step, not with the service start-up
+            state["t0"] = now - 1e-3
         if k < n and now - state["last"] < 0.5:
             return
         state["last"] = now
