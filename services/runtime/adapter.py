@@ -291,6 +291,22 @@ class ServiceAdapter:
             self._runner_watch.undeclare()
 
 
+def _die_with_parent() -> None:
+    """A service the runner started ends (SIGTERM: files closed cleanly) when the runner dies, even
+    by SIGKILL, when the Zenoh liveliness of a router that died with it may never be retracted."""
+    parent = os.environ.get("USVCOSIM_PARENT_PID")
+    if not parent:
+        return
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG (Linux)
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() != int(parent):  # the runner died before we got here
+        raise SystemExit(143)
+
+
 def serve(instance: str, connect: str, run_id: str, build, scenario=None) -> int:
     """Open a peer session, build the core with `build()`, serve; the exit code says how it ended."""
     from services.runtime.zenoh_session import peer_config
@@ -299,6 +315,7 @@ def serve(instance: str, connect: str, run_id: str, build, scenario=None) -> int
         raise SystemExit(143)
 
     signal.signal(signal.SIGTERM, _term)
+    _die_with_parent()
     logging.basicConfig(level=logging.INFO, format=f"%(asctime)s {instance} %(levelname)s %(message)s")
     core = build()
     code = 0

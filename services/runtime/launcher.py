@@ -47,7 +47,7 @@ def start(instance: str, connect: str, run_id: str, scenario_json: Path, out_dir
     logs.mkdir(parents=True, exist_ok=True)
     log_path = logs / f"{instance.replace('@', '.')}.log"
     fh = open(log_path, "wb")  # noqa: SIM115 (the child owns it)
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    env = dict(os.environ, PYTHONUNBUFFERED="1", USVCOSIM_PARENT_PID=str(os.getpid()))
     proc = subprocess.Popen(service_command(instance, connect, run_id, scenario_json, out_dir),
                             stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env,
                             start_new_session=True)

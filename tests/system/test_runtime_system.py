@@ -267,3 +267,27 @@ def test_realtime_run_is_paced_and_measured(tmp_path):
     assert t["tick_jitter_p99_ms"] is not None and t["deadline_misses"] >= 0
     d = read_timeseries(tmp_path / "timeseries.csv")
     assert len(d["t_s"]) == 200 and d["odin_surge_mps"][-1] > 3.0
+
+
+def test_services_end_and_files_stay_readable_when_the_runner_is_killed(tmp_path):
+    out = tmp_path / "out"
+    proc, info = _start_long_run(out)
+    try:
+        deadline = time.monotonic() + 60
+        while _csv_rows(out) < 200:
+            assert time.monotonic() < deadline and proc.poll() is None
+            time.sleep(0.05)
+        proc.kill()  # SIGKILL: no orderly stop, the router dies with the runner
+        proc.wait(timeout=10)
+        deadline = time.monotonic() + 15
+        while not no_service_left(info["run_id"]):
+            assert time.monotonic() < deadline, "services outlived the runner"
+            time.sleep(0.1)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert len(read_timeseries(out / "timeseries.csv")["t_s"]) >= 200
+    from mcap.reader import make_reader
+
+    with open(out / "recording.mcap", "rb") as f:  # finalised by the recorder on its way out
+        assert sum(1 for _ in make_reader(f).iter_messages()) > 200
