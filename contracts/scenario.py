@@ -10,11 +10,16 @@ from __future__ import annotations
 import math
 import tomllib
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from contracts.topics import check_segment
+
+
+def segment_name(what: str) -> Any:
+    """A name that becomes a key segment (contracts.topics.check_segment)."""
+    return Annotated[str, AfterValidator(lambda v: check_segment(v, what))]
 
 
 class ScenarioError(ValueError):
@@ -92,17 +97,12 @@ class SetPoint(Section):
 
 
 class Vessel(Section):
-    name: str
+    name: segment_name("vessel name")  # type: ignore[valid-type]
     north_m: float = 0.0
     east_m: float = 0.0
     heading_deg: float = 0.0
     surge_mps: float = Field(0.0, ge=0.0)
     plan: list[SetPoint] = Field(default_factory=list)
-
-    @field_validator("name")
-    @classmethod
-    def _name(cls, v: str) -> str:
-        return check_segment(v, "vessel name")
 
     @field_validator("plan")
     @classmethod
@@ -192,18 +192,13 @@ class Manoeuvre(Section):
 class Obstacle(Section):
     """An obstacle with the kinematics of (3.20); speed 0 = static."""
 
-    name: str
+    name: segment_name("obstacle name")  # type: ignore[valid-type]
     north_m: float
     east_m: float
     course_deg: float = 0.0
     speed_mps: float = Field(0.0, ge=0.0)
     radius_m: float = Field(5.0, gt=0.0)
     manoeuvres: list[Manoeuvre] = Field(default_factory=list)
-
-    @field_validator("name")
-    @classmethod
-    def _name(cls, v: str) -> str:
-        return check_segment(v, "obstacle name")
 
 
 class Traffic(Section):

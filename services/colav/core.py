@@ -79,6 +79,10 @@ class ColavCore(Core):
             needs.append(Need(self._formation_key, k - 1))
         return needs
 
+    def finish(self) -> None:
+        """The encounter log goes out once, with the final ServiceStatus (summary.json obstacles)."""
+        self.counters.extra["encounters"] = [e.as_dict() for e in self.logic.log]
+
     def desired_course(self, system: Body, formation: FormationStatus | None) -> float:
         """chi_d of (5.12)-(5.14): the route's LOS course; while avoiding, the course back towards the
         next waypoint (what the formation would steer on leaving CA mode)."""
@@ -99,7 +103,6 @@ class ColavCore(Core):
         obstacles = {t.name: track_body(t) for t in tracks.tracks}
         d = self.logic.step(k * self.step_s, system, chi_d, obstacles)
         self.counters.steps += 1
-        self.counters.extra["encounters"] = [e.as_dict() for e in self.logic.log]
         return [(self._key, ColavStatus(
             header=self.header(self._key, k), vessel=self.vessel or topics.NONE, ca_mode=d.ca_mode,
             critical_mode=d.critical_mode, obstacle=d.obstacle, colregs=d.colregs, turn=d.turn,  # type: ignore[arg-type]

@@ -29,6 +29,7 @@ class InProcessRun:
         self.cores = sort_cores(self.cores)
         check_schedule(self.cores)
         self._subs = [(c, c.subscriptions()) for c in self.cores]
+        self._observers: dict[str, list[Core]] = {}
         self._store: dict[tuple[str, int], Message] = {}
         self.step_wall_ns: list[int] = []
         self._links = {c.instance: LinkPolicy(scenario, c.instance) for c in self.cores} if scenario.links else {}
@@ -36,10 +37,13 @@ class InProcessRun:
 
     def _publish(self, key: str, msg: Message) -> None:
         self._store[(key, msg.header.step)] = msg
-        payload = None
-        for core, subs in self._subs:
-            if any(topics.matches(p, key) for p in subs):
-                payload = payload or encode(msg)
+        observers = self._observers.get(key)
+        if observers is None:  # which cores subscribe to a key is worked out once per key
+            observers = self._observers[key] = [c for c, subs in self._subs
+                                                 if any(topics.matches(p, key) for p in subs)]
+        if observers:
+            payload = encode(msg)
+            for core in observers:
                 core.observe(key, msg, payload)
 
     def run(self, steps: int, progress: Callable[[int], None] | None = None) -> int:

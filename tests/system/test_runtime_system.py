@@ -183,14 +183,19 @@ def _csv_rows(out: Path) -> int:
         return 0
 
 
+def _wait_rows(proc: subprocess.Popen, out: Path, rows: int, timeout_s: float = 60.0) -> None:
+    """Until the running `proc` has recorded `rows` CSV rows."""
+    deadline = time.monotonic() + timeout_s
+    while _csv_rows(out) < rows:
+        assert time.monotonic() < deadline and proc.poll() is None
+        time.sleep(0.05)
+
+
 def test_killing_a_service_ends_the_run_with_its_name(tmp_path):
     out = tmp_path / "out"
     proc, info = _start_long_run(out)
     try:
-        deadline = time.monotonic() + 60
-        while _csv_rows(out) < 200:
-            assert time.monotonic() < deadline and proc.poll() is None
-            time.sleep(0.05)
+        _wait_rows(proc, out, 200)
         [pid] = service_pids(info["run_id"], "controller@odin")
         os.kill(pid, signal.SIGKILL)
         _, err = proc.communicate(timeout=60)
@@ -236,10 +241,7 @@ def test_malformed_messages_are_dropped_counted_and_harmless(tmp_path, in_proces
                 pub.put(payload)
             time.sleep(0.5)
             pub.undeclare()
-        deadline = time.monotonic() + 60
-        while _csv_rows(out) < 1300:
-            assert time.monotonic() < deadline and proc.poll() is None
-            time.sleep(0.05)
+        _wait_rows(proc, out, 1300)
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=60)
     finally:
@@ -273,10 +275,7 @@ def test_services_end_and_files_stay_readable_when_the_runner_is_killed(tmp_path
     out = tmp_path / "out"
     proc, info = _start_long_run(out)
     try:
-        deadline = time.monotonic() + 60
-        while _csv_rows(out) < 200:
-            assert time.monotonic() < deadline and proc.poll() is None
-            time.sleep(0.05)
+        _wait_rows(proc, out, 200)
         proc.kill()  # SIGKILL: no orderly stop, the router dies with the runner
         proc.wait(timeout=10)
         deadline = time.monotonic() + 15
