@@ -2,14 +2,22 @@
 
 from __future__ import annotations
 
+import os
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
 from fmus.build import ensure_built
 from fmus.models import MODELS
+
+# CI must not depend on luck: property tests draw the same examples every run. `HYPOTHESIS_PROFILE=explore`
+# draws fresh random examples (and more of them) to hunt for new counter-examples locally.
+settings.register_profile("deterministic", derandomize=True, database=None)
+settings.register_profile("explore", derandomize=False, max_examples=500)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "deterministic"))
 
 
 @pytest.fixture(scope="session")

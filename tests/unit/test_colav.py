@@ -123,8 +123,13 @@ def test_merging_overlapping_and_too_narrow_cones():
     assert across[0].port == pytest.approx(170 * DEG) and across[0].starboard == pytest.approx(-170 * DEG)
 
 
-def simulate_caa(start, obstacle_radius, alpha, steps=6000, h=0.05, speed=5.0, j=2):
-    """Perfect course tracking of the CAA edge (5.10) around a static obstacle at the origin."""
+def simulate_caa(start, obstacle_radius, alpha, steps=14000, h=0.05, speed=5.0, j=2):
+    """Perfect course tracking of the CAA edge (5.10) around a static obstacle at the origin.
+
+    700 s: near the limit circle rho* = R/cos(alpha) the error decays with the time constant
+    rho*^2 sin(alpha) / (v R) (about 42 s for R = 60 m, alpha = 60 deg), after an approach of up to 400 m at
+    v cos(asin(R/d) + alpha); 300 s was too short for alpha = 60 deg (CI failure, d0 = 348 m).
+    """
     n, e = start
     ob = body(radius=obstacle_radius)
     dmin = math.inf
