@@ -1,15 +1,18 @@
 """Lockstep throughput: distributed (one process per service over Zenoh) vs --in-process, in one
 run, plus the cost of contract encode/decode.
 
-    python benchmarks/bench_lockstep.py [--steps 3000]
+    python benchmarks/bench_lockstep.py [--steps 3000] [--repeat 3] [--variants]
 
-Prints steps/s for both and their ratio, and µs per message for pydantic JSON encode/decode of
-the hot-path messages (VesselState, ActuatorCommand, ClockTick, StepDone).
+Prints steps/s of the two-vessel autopilot scenario distributed (median, min and max of --repeat
+runs: a 2-core VM's scheduling makes single runs vary by +-15 %) and in-process, their ratio, and
+µs per message for pydantic JSON encode/decode of the hot-path messages. --variants adds the
+designs this one was measured against: a barrier every step, one plant process for both vessels.
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -39,7 +42,7 @@ def bench_codec(n: int = 20000) -> dict[str, tuple[float, float]]:
         "command": ActuatorCommand(header=h, vessel="odin", throttle=0.4, nozzle=0.5, autopilot=AutopilotTelemetry(
             surge_setpoint_mps=5.0, surge_ref_mps=4.9, heading_setpoint_rad=0.1, heading_ref_rad=0.09,
             yaw_rate_ref_rps=0.001, tau_u_n=4000.0, tau_r_nm=10.0)),
-        "tick": ClockTick(header=h, mode="lockstep", final_step=1000),
+        "tick": ClockTick(header=h, mode="lockstep", final_step=1000, horizon=20, report_every=10),
         "done": StepDone(header=h, service="controller@odin", compute_ns=12345),
     }
     out = {}
@@ -56,24 +59,52 @@ def bench_codec(n: int = 20000) -> dict[str, tuple[float, float]]:
     return out
 
 
+def distributed(overrides: list[str], repeat: int, out: Path) -> tuple[list[float], dict]:
+    sc = load_scenario(ROOT / "scenarios" / "autopilot-step.toml", overrides)
+    rates, last = [], {}
+    for i in range(repeat):
+        last = run_scenario(sc, out / str(i), plots=False).summary
+        rates.append(last["timing"]["steps_per_s"])
+    return rates, last
+
+
+def line(name: str, rates: list[float], base: float) -> str:
+    med = statistics.median(rates)
+    return (f"  {name:34s}: {med:8.1f} steps/s (min {min(rates):.0f}, max {max(rates):.0f}; "
+            f"{med / base:.3f} x in-process)")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=3000)
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--variants", action="store_true")
     args = parser.parse_args()
-    duration = args.steps * 0.1
-    sc = load_scenario(ROOT / "scenarios" / "autopilot-step.toml", [f"simulation.duration_s={duration}"])
-    with tempfile.TemporaryDirectory() as tmp:
-        dist = run_scenario(sc, Path(tmp) / "dist", plots=False).summary
-        inproc = run_scenario(sc, Path(tmp) / "inproc", in_process=True, plots=False).summary
-        same = (Path(tmp) / "dist" / "timeseries.csv").read_bytes() == (Path(tmp) / "inproc" /
-                                                                         "timeseries.csv").read_bytes()
-    d, i = dist["timing"]["steps_per_s"], inproc["timing"]["steps_per_s"]
-    print(f"two vessels, {args.steps} lockstep steps (plant, 2 controllers, recorder; CSV + MCAP on)")
-    print(f"  distributed : {d:9.1f} steps/s   step wall p50 {dist['timing']['step_wall_p50_ms']} ms, "
-          f"p99 {dist['timing']['step_wall_p99_ms']} ms")
-    print(f"  in-process  : {i:9.1f} steps/s")
-    print(f"  ratio distributed / in-process: {d / i:.3f}; identical timeseries.csv: {same}")
-    print(f"  target >= 1500 steps/s distributed: {'met' if d >= 1500 else 'NOT met'}")
+    length = [f"simulation.duration_s={args.steps * 0.1}"]
+    with tempfile.TemporaryDirectory() as tmp_name:
+        tmp = Path(tmp_name)
+        sc = load_scenario(ROOT / "scenarios" / "autopilot-step.toml", length)
+        inproc = run_scenario(sc, tmp / "inproc", in_process=True, plots=False).summary
+        rates, dist = distributed(length, args.repeat, tmp / "dist")
+        same = (tmp / "dist" / "0" / "timeseries.csv").read_bytes() == (
+            tmp / "inproc" / "timeseries.csv").read_bytes()
+        variants = {}
+        if args.variants:
+            variants["barrier every step (report_every=1)"] = distributed(
+                [*length, "simulation.report_every=1"], args.repeat, tmp / "every-step")[0]
+            variants["one plant for both vessels"] = distributed(
+                [*length, 'plant.placement="central"'], args.repeat, tmp / "central-plant")[0]
+    i = inproc["timing"]["steps_per_s"]
+    d = statistics.median(rates)
+    print(f"two vessels, {args.steps} lockstep steps, {args.repeat} runs: plant@odin, plant@frigg, "
+          "controller@odin, controller@frigg, recorder (CSV + MCAP on)")
+    print(f"  in-process                        : {i:8.1f} steps/s (baseline)")
+    print(line("distributed (default)", rates, i))
+    print(f"      step wall p50 {dist['timing']['step_wall_p50_ms']} ms, p99 {dist['timing']['step_wall_p99_ms']} ms "
+          f"(per-window means); identical timeseries.csv: {same}")
+    for name, r in variants.items():
+        print(line(name, r, i))
+    print(f"  target >= 1500 steps/s distributed: {'met' if d >= 1500 else 'NOT met'} (median)")
     print("contract codec (pydantic JSON), µs per message:")
     for topic, (enc, dec, size) in bench_codec().items():
         print(f"  {topic:8s} encode {enc:6.2f}  decode {dec:6.2f}  ({size} bytes)")

@@ -37,10 +37,18 @@ services:
               "--connect", "${ZENOH_ENDPOINT:-tcp/zenoh:7447}", "--run-id", "${RUN_ID:-compose-run}",
               "--external", "all", "--quiet"]
 
-  plant:
+  # one plant per vessel (plant.placement = "per-vessel"): each boat's simulator can sit on its own host
+  plant-odin:
     <<: *service
-    command: ["service", "plant", "--connect", "${ZENOH_ENDPOINT:-tcp/zenoh:7447}", "--run", "${RUN_ID:-compose-run}",
-              "--scenario", "${SCENARIO:-/opt/usvcosim/scenarios/default.toml}", "--out", "/out"]
+    command: ["service", "plant@odin", "--connect", "${ZENOH_ENDPOINT:-tcp/zenoh:7447}",
+              "--run", "${RUN_ID:-compose-run}", "--scenario", "${SCENARIO:-/opt/usvcosim/scenarios/default.toml}",
+              "--out", "/out"]
+
+  plant-frigg:
+    <<: *service
+    command: ["service", "plant@frigg", "--connect", "${ZENOH_ENDPOINT:-tcp/zenoh:7447}",
+              "--run", "${RUN_ID:-compose-run}", "--scenario", "${SCENARIO:-/opt/usvcosim/scenarios/default.toml}",
+              "--out", "/out"]
 
   traffic:
     <<: *service

@@ -153,17 +153,22 @@ class ColavStatus(Message):
 
 
 class ClockTick(Message):
-    """Master clock: step k may be computed (lockstep) / is due now (realtime)."""
+    """Master clock. Lockstep: every step up to `horizon` may be computed as soon as its inputs are in;
+    `header.step` is the last step every barrier member has confirmed. Realtime: step `header.step` is
+    due now (`horizon` = `header.step`)."""
 
     topic: ClassVar[str] = "tick"
     mode: Literal["lockstep", "realtime"]
     final_step: int = Field(ge=0, description="Index of the last step of the run")
-    resend: bool = Field(False, description="Lockstep stall: re-publish what you produced for this step and "
-                         "the one before (a message lost while routes were still forming is recovered)")
+    horizon: int = Field(ge=0, description="Last step that may be computed now")
+    report_every: int = Field(1, ge=1, description="Send `done` for the steps k with k % report_every == 0 "
+                              "and for the final step (more are harmless)")
+    resend: bool = Field(False, description="Lockstep stall: re-publish what you produced from the step before "
+                         "header.step on (a message lost while routes were still forming is recovered)")
 
 
 class StepDone(Message):
-    """A service has published everything it produces for step k."""
+    """A service has published everything it produces for steps up to k (see ClockTick.report_every)."""
 
     topic: ClassVar[str] = "done"
     service: str

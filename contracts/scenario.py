@@ -41,6 +41,9 @@ class Simulation(Section):
     real_time_factor: float = Field(1.0, gt=0.0, description="Wall-clock pacing: sim seconds per second")
     seed: int = Field(0, ge=0)
     barrier_timeout_s: float = Field(10.0, gt=0.0, description="Lockstep: a service silent this long fails")
+    report_every: int = Field(10, ge=1, le=1000, description="Lockstep: services confirm every N-th step to "
+                              "the clock, which lets them run up to 2N steps past the last confirmed one "
+                              "(inputs still gate every step; 1 = a barrier per step)")
     startup_timeout_s: float = Field(60.0, gt=0.0)
 
     @property
@@ -52,6 +55,9 @@ class Plant(Section):
     fmu: str = Field("odin-frigg-3dof", description="Built-in name or path to a .fmu")
     fmi_version: Literal[2, 3] = Field(2, description="Which build of a built-in FMU")
     parameters: dict[str, float] = Field(default_factory=dict, description="Extra FMU parameters")
+    placement: Literal["central", "per-vessel"] = Field(
+        "per-vessel", description="One plant process per vessel (each boat its own simulator, the vessels' "
+        "loops run concurrently) or one for all")
 
     @field_validator("parameters")
     @classmethod

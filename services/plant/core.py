@@ -25,14 +25,17 @@ NEUTRAL_COMMAND = (0.0, 0.5)  # idle throttle, centred nozzle: used before the f
 class PlantCore(Core):
     kind = "plant"
 
-    def __init__(self, scenario: Scenario, run_id: str, fmu_path: str, instance: str = "plant"):
+    def __init__(self, scenario: Scenario, run_id: str, fmu_path: str, instance: str = "plant",
+                 vessel: str | None = None):
+        """vessel=None: one plant for every vessel; else this vessel's FMU instance only."""
         super().__init__(instance, run_id, scenario.simulation.step_s)
-        self.vessels = [v.name for v in scenario.vessels]
+        specs = [v for v in scenario.vessels if vessel is None or v.name == vessel]
+        self.vessels = [v.name for v in specs]
         self.fmu = UnzippedFmu.open(fmu_path)
         self.fmi_version = self.fmu.info.fmi_version
         self.instances: dict[str, PlantFmu] = {}
         try:
-            for v in scenario.vessels:
+            for v in specs:
                 params = initial_parameters(v.north_m, v.east_m, math.radians(v.heading_deg), v.surge_mps,
                                             extra=scenario.plant.parameters)
                 self.instances[v.name] = PlantFmu(self.fmu, v.name, params)

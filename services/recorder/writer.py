@@ -1,13 +1,17 @@
-"""Files of a run: timeseries.csv (flushed every row), recording.mcap (every bus message, JSON
+"""Files of a run: timeseries.csv (flushed at least every FLUSH_S of wall time, so a run that dies
+loses at most that much), recording.mcap (every bus message, JSON
 channels with their JSON Schema, opens in Foxglove) and summary.json."""
 
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 from typing import Any
 
 from contracts.messages import Message
+
+FLUSH_S = 0.2  # a flush per row cost 127 µs, a third of the recorder's time per step
 
 
 class RecordingWriter:
@@ -18,6 +22,7 @@ class RecordingWriter:
         self._csv = open(self.out / "timeseries.csv", "w", newline="")  # noqa: SIM115 (closed in close)
         self._csv.write(",".join(columns) + "\n")
         self._csv.flush()
+        self._flushed = time.monotonic()
         self._mcap_file = None
         self._writer = None
         self._schemas: dict[type, int] = {}
@@ -33,7 +38,10 @@ class RecordingWriter:
 
     def row(self, values: list[str]) -> None:
         self._csv.write(",".join(values) + "\n")
-        self._csv.flush()
+        now = time.monotonic()
+        if now - self._flushed >= FLUSH_S:
+            self._csv.flush()
+            self._flushed = now
 
     def message(self, key: str, message: Message, payload: bytes) -> None:
         if self._writer is None:

@@ -1,9 +1,16 @@
 """The thin Zenoh adapter around a core: decode inputs, call the core, encode outputs.
 
-Lockstep: on tick k, wait until every message in `core.needs(k)` has arrived (by stamp, whatever
-the arrival order), step, publish the outputs, then `done`. Realtime: on tick k step at once with
-the latest message per key. A malformed or schema-invalid message is dropped, counted and logged;
-the service goes on.
+Lockstep: step k once every message in `core.needs(k)` has arrived (by stamp, whatever the arrival
+order) and the clock's horizon allows it, publish the outputs, then `done` on the report steps.
+Realtime: on tick k step at once with the latest message per key. A malformed or schema-invalid
+message is dropped, counted and logged; the service goes on.
+
+Threads: a barrier member (on the plant/controller loop) handles every sample inside the Zenoh
+callback, under one lock, and steps right there: handing it to the main thread cost a second
+thread wake-up per message (~80 µs of CPU here). An observer (the recorder) is off that loop: its
+samples wait in Zenoh FIFO channels, which it drains every OBSERVER_POLL_S, so no Python runs per
+message on Zenoh's threads. The main thread waits for the end, a failure, the idle timeout, and
+(realtime) the release times of link-delayed messages.
 """
 
 from __future__ import annotations
@@ -11,8 +18,8 @@ from __future__ import annotations
 import heapq
 import logging
 import os
-import queue
 import signal
+import threading
 import time
 
 import zenoh
@@ -34,6 +41,9 @@ from services.runtime.zenoh_session import publisher
 
 log = logging.getLogger("usvcosim.service")
 
+OBSERVER_POLL_S = 0.005
+OBSERVER_FIFO = 1 << 20  # samples an observer may have queued (a bounded channel would stall the sender)
+
 
 class ServiceFailed(RuntimeError):
     pass
@@ -46,7 +56,6 @@ class ServiceAdapter:
         self.core = core
         self.run_id = run_id
         self.idle_timeout_s = idle_timeout_s
-        self.q: queue.SimpleQueue = queue.SimpleQueue()
         self.inbox: dict[tuple[str, int], Message] = {}
         self.latest: dict[str, Message] = {}
         self.last_tick: ClockTick | None = None
@@ -63,24 +72,32 @@ class ServiceAdapter:
         self._initial_sent = False
         self._key_info: dict[str, tuple[str, bool]] = {}
         self._data_patterns = core.subscriptions()
-        push = self.q.put
-
-        def on_sample(sample: zenoh.Sample) -> None:
-            push((str(sample.key_expr), sample.payload.to_bytes()))
+        self._lock = threading.Lock()
+        self._wake = threading.Event()  # the main thread should look: stopped, failed, a held message is due
+        self._failure: BaseException | None = None
+        self._closed = False
+        self._terminated = False  # SIGTERM seen: end at the next safe point (never mid-write)
+        self._last_rx = time.monotonic()
+        self.inline = core.in_barrier
 
         patterns = list(self._data_patterns)
         for extra in (topics.tick(run_id), topics.control(run_id)):
             if not any(topics.matches(p, extra) for p in patterns):
                 patterns.append(extra)
-        self._subscribers = [session.declare_subscriber(p, on_sample) for p in patterns]
+        if self.inline:
+            on_sample = self._on_sample
+            self._subscribers = [session.declare_subscriber(
+                p, lambda s: on_sample(str(s.key_expr), s.payload.to_bytes())) for p in patterns]
+        else:
+            self._subscribers = [session.declare_subscriber(p, zenoh.handlers.FifoChannel(OBSERVER_FIFO))
+                                 for p in patterns]
         self._runner_watch = session.liveliness().declare_subscriber(
-            topics.alive(run_id, "runner"), lambda s: push(("__runner__", s.kind)))
+            topics.alive(run_id, "runner"), lambda s: self._on_sample("__runner__", s.kind))
         self._pubs = {k: publisher(session, k) for k in core.publications()}
         self._done_key = topics.done(run_id, core.instance)
         self._done_pub = publisher(session, self._done_key)
         self._status_key = topics.status(run_id, core.instance)
         self._status_pub = publisher(session, self._status_key)
-        self._seq_done = 0
         self._lost_once = False
         self._sent: dict[int, list] = {}  # step -> (publisher, payload) sent for it (-1: initial outputs)
         # declared last: the runner counts this service as up only once it can hear and speak
@@ -110,9 +127,9 @@ class ServiceAdapter:
         self._sent.setdefault(k, []).append((self._done_pub, payload))
 
     def _resend(self, k: int) -> None:
-        """Answer a stalled barrier: publish again what this service produced for steps k-1 and k."""
-        for step in (-1, k - 1, k):
-            for pub, payload in self._sent.get(step, []):
+        """Answer a stalled barrier: publish again what this service produced from step k-1 on."""
+        for step in sorted(s for s in self._sent if s == -1 or s >= k - 1):
+            for pub, payload in self._sent[step]:
                 pub.put(payload)
         self.core.counters.extra["resends"] = self.core.counters.extra.get("resends", 0) + 1
 
@@ -125,6 +142,43 @@ class ServiceAdapter:
         self._status_pub.put(encode(msg))
 
     # --- receiving ---------------------------------------------------------------------------------
+    def _on_sample(self, key: str, payload) -> None:
+        """A sample, on a Zenoh thread: handle it and run every step that may run now."""
+        with self._lock:
+            if self._closed or self._failure is not None:
+                return
+            self._last_rx = time.monotonic()
+            try:
+                self._handle(key, payload)
+                self._advance()
+            except BaseException as exc:  # noqa: BLE001 (the main thread raises it)
+                self._failure = exc
+                self._wake.set()
+
+    def _advance(self) -> None:
+        if self._held:
+            self._release_due()
+        if not self.stopped:
+            self._try_step()
+        if self.stopped or self._held:
+            self._wake.set()
+
+    def terminate(self) -> None:
+        """From a signal handler: end at the next safe point of the main loop (lock-free)."""
+        self._terminated = True
+        self._wake.set()
+
+    def _drain_fifos(self, limit: int = 10_000) -> int:
+        """Observer: handle what the FIFO channels hold, at most `limit` (lock held by the caller)."""
+        n = 0
+        for sub in self._subscribers:
+            while n < limit and not self._terminated and (sample := sub.try_recv()) is not None:
+                n += 1
+                self._handle(str(sample.key_expr), sample.payload.to_bytes())
+        if n:
+            self._last_rx = time.monotonic()
+        return n
+
     def _classify(self, key: str) -> tuple[str, bool]:
         info = self._key_info.get(key)
         if info is None:
@@ -161,7 +215,8 @@ class ServiceAdapter:
                 self._hold(key, msg, ch)
                 return
         if isinstance(msg, ClockTick):
-            if self.last_tick is None or msg.header.step > self.last_tick.header.step:
+            if self.last_tick is None or (msg.horizon, msg.header.step) >= (self.last_tick.horizon,
+                                                                            self.last_tick.header.step):
                 self.last_tick = msg
             if msg.resend:
                 self._resend(msg.header.step)
@@ -199,11 +254,11 @@ class ServiceAdapter:
     def _try_step(self) -> None:
         """Run every step that may run now.
 
-        Lockstep: step k runs once its inputs (by stamp) are all here and tick k-1 has been issued
-        (tick 0 for step 0): a service whose inputs are complete does not wait for tick k itself, so
-        the plant -> controller -> plant loop takes two hops per step while the clock's barrier trails
-        at most one step behind. The computed values are the same stamped inputs either way.
-        Realtime: step k runs on tick k with the latest message per key.
+        Lockstep: step k runs once its inputs (by stamp) are all here and k <= the tick's horizon: the
+        plant -> controller -> plant loop takes two hops per step while the clock confirms only every
+        `report_every`-th step (a `done` then), trailing up to two windows behind. The computed values
+        are the same stamped inputs whatever the horizon. Realtime: step k runs on tick k with the
+        latest message per key, and every step is confirmed.
         """
         if self.last_tick is None:
             return
@@ -212,8 +267,9 @@ class ServiceAdapter:
             self._initial_sent = True
         while True:
             k = self.next_step
-            if self.last_tick.mode == "lockstep":
-                if k > self.last_tick.final_step or k > self.last_tick.header.step + 1:
+            tick = self.last_tick
+            if tick.mode == "lockstep":
+                if k > tick.final_step or k > tick.horizon:
                     return
                 needs = self.core.needs(k)
                 if self.links is not None:
@@ -234,52 +290,66 @@ class ServiceAdapter:
             t0 = time.perf_counter_ns()
             outputs = self.core.step(k, inputs)
             self._publish(outputs, k)
-            if self.core.in_barrier or k == 0:  # observers too, once: proves every route to them exists
-                self._done(k, time.perf_counter_ns() - t0)
+            if k == 0 or (self.core.in_barrier and (k % tick.report_every == 0 or k == tick.final_step)):
+                self._done(k, time.perf_counter_ns() - t0)  # observers too at 0: proves every route to them
             self.next_step = k + 1
             for ks in [ks for ks in self.inbox if 0 < ks[1] < k - self.window]:
                 del self.inbox[ks]
-            for old in [s for s in self._sent if 0 <= s < k - 2]:
+            for old in [s for s in self._sent if 0 <= s < tick.header.step - 1]:  # kept for _resend
                 del self._sent[old]
 
     def run(self) -> None:
-        """Serve until the runner says stop (or goes away)."""
-        self.status("ready")
-        self.state = "running"
-        idle_since = time.monotonic()
-        while not self.stopped:
-            timeout = self.idle_timeout_s
-            if self._held:
-                timeout = max(0.0, min(timeout, (self._held[0][0] - time.time_ns()) / 1e9))
-            try:
-                key, payload = self.q.get(timeout=timeout)
-                idle_since = time.monotonic()
-                self._handle(key, payload)
-            except queue.Empty:
-                if not self._held and time.monotonic() - idle_since >= self.idle_timeout_s:
-                    raise ServiceFailed(f"{self.core.instance}: nothing received for {self.idle_timeout_s} s") from None
-            if self._held:
-                self._release_due()
-            if not self.stopped:
-                self._try_step()
+        """Serve until the runner says stop (or goes away); raise what failed on a Zenoh thread."""
+        with self._lock:
+            self.status("ready")
+            self.state = "running"
+        while True:
+            with self._lock:
+                if not self.inline:
+                    self._drain_fifos()
+                    self._advance()
+                elif self._held:
+                    self._advance()
+                if self._terminated:
+                    raise SystemExit(143)
+                if self._failure is not None:
+                    raise self._failure
+                if self.stopped:
+                    break
+                if not self._held and time.monotonic() - self._last_rx >= self.idle_timeout_s:
+                    raise ServiceFailed(f"{self.core.instance}: nothing received for {self.idle_timeout_s} s")
+                wait = OBSERVER_POLL_S if not self.inline else 0.5
+                if self._held:
+                    wait = max(0.0, min(wait, (self._held[0][0] - time.time_ns()) / 1e9))
+                self._wake.clear()
+            if not self.inline:
+                time.sleep(wait)
+            else:
+                self._wake.wait(wait)
         self._drain_after_stop()
 
     def _drain_after_stop(self, timeout_s: float = 5.0) -> None:
         """An observer may get the stop before the last messages of other links: finish those steps."""
-        if self.core.in_barrier:
+        if self.inline:
             return
         deadline = time.monotonic() + timeout_s
-        self.stopped = False
-        while self.core.counters.steps < self.stop_steps and time.monotonic() < deadline:
-            try:
-                key, payload = self.q.get(timeout=max(0.0, deadline - time.monotonic()))
-            except queue.Empty:
-                break
-            self._handle(key, payload)
-            self._try_step()
-        self.stopped = True
+        while time.monotonic() < deadline and not self._terminated:
+            with self._lock:
+                self.stopped = False
+                self._drain_fifos()
+                self._try_step()
+                self.stopped = True
+                if self.core.counters.steps >= self.stop_steps:
+                    return
+            time.sleep(OBSERVER_POLL_S)
+
+    def quiesce(self) -> None:
+        """From here on a late sample on a Zenoh thread does nothing (call before core.finish())."""
+        with self._lock:
+            self._closed = True
 
     def close(self, state: str, detail: str = "") -> None:
+        self.quiesce()
         if self.links is not None:
             self.core.counters.extra["links"] = self.links.stats()
         try:
@@ -311,8 +381,13 @@ def serve(instance: str, connect: str, run_id: str, build, scenario=None) -> int
     """Open a peer session, build the core with `build()`, serve; the exit code says how it ended."""
     from services.runtime.zenoh_session import peer_config
 
+    serving: list[ServiceAdapter] = []
+
     def _term(signum, frame):  # noqa: ARG001
-        raise SystemExit(143)
+        if serving:  # never raise into the middle of a step or an MCAP record
+            serving[0].terminate()
+        else:
+            raise SystemExit(143)
 
     signal.signal(signal.SIGTERM, _term)
     _die_with_parent()
@@ -323,21 +398,16 @@ def serve(instance: str, connect: str, run_id: str, build, scenario=None) -> int
         links = LinkPolicy(scenario, instance) if scenario is not None and scenario.links else None
         window = history_window(scenario) if scenario is not None else 1
         adapter = ServiceAdapter(session, core, run_id, links=links, window=window)
+        serving.append(adapter)
         state, detail = "stopped", ""
         try:
-            profile_dir = os.environ.get("USVCOSIM_PROFILE")  # developer aid: cProfile every service
-            if profile_dir:
-                import cProfile
-
-                cProfile.runctx("adapter.run()", globals(), {"adapter": adapter},
-                                f"{profile_dir}/{instance.replace('@', '.')}.prof")
-            else:
-                adapter.run()
+            adapter.run()
         except BaseException as exc:  # report, then exit non-zero: the runner names us
             state, detail = "failed", f"{type(exc).__name__}: {exc}"
             code = exc.code if isinstance(exc, SystemExit) and isinstance(exc.code, int) else 1
             log.error("%s failed: %s", instance, detail)
         finally:
+            adapter.quiesce()
             try:
                 core.finish()
             except Exception as exc:  # noqa: BLE001 (still close the session)

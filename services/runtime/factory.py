@@ -38,10 +38,18 @@ def colav_for(scenario: Scenario, controller_vessel: str | None) -> str | None:
     return controller_vessel if scenario.colav.placement == "per-vessel" else None
 
 
+def plant_instances(scenario: Scenario) -> list[str]:
+    """One plant per vessel (each steps its vessel as soon as that vessel's command is in), or one."""
+    if scenario.plant.placement == "central":
+        return ["plant"]
+    return [f"plant@{v.name}" for v in scenario.vessels]
+
+
 def service_instances(scenario: Scenario) -> list[str]:
-    """Instance names in start order: plant, traffic, COLAV, controller(s), recorder."""
+    """Instance names in start order: plant(s), traffic, COLAV, controller(s), recorder."""
     traffic = ["traffic"] if scenario.obstacles else []
-    return ["plant", *traffic, *colav_instances(scenario), *controller_instances(scenario), "recorder"]
+    return [*plant_instances(scenario), *traffic, *colav_instances(scenario), *controller_instances(scenario),
+            "recorder"]
 
 
 #: Kinds that only observe: they are not part of the lockstep barrier after step 0 (no per-step
@@ -66,7 +74,9 @@ def build_core(instance: str, scenario: Scenario, run_id: str, out_dir: str | Pa
     if kind == "plant":
         from services.plant.core import PlantCore
 
-        return PlantCore(scenario, run_id, str(fmu_path or scenario.fmu_path()), instance)
+        if vessel is not None and vessel not in {v.name for v in scenario.vessels}:
+            raise ValueError(f"{instance}: no vessel {vessel!r} in the scenario")
+        return PlantCore(scenario, run_id, str(fmu_path or scenario.fmu_path()), instance, vessel)
     if kind == "controller":
         from services.controller.core import ControllerCore
 

@@ -245,44 +245,57 @@ class _Clock:
                 missing = sorted(set(self.instances) - self.alive)
                 raise RunFailed(missing[0], f"not up within {timeout_s} s (waiting for {', '.join(missing)})")
 
-    def tick(self, k: int, mode: str, final: int, resend: bool = False) -> None:
-        self.tick_pub.put(encode(ClockTick(header=self._header(k), mode=mode, final_step=final, resend=resend)))
+    def tick(self, k: int, mode: str, final: int, horizon: int, report_every: int = 1, resend: bool = False
+             ) -> None:
+        self.tick_pub.put(encode(ClockTick(header=self._header(k), mode=mode, final_step=final, horizon=horizon,
+                                           report_every=report_every, resend=resend)))
 
     def lockstep(self, progress: Callable[[int, int], None] | None) -> None:
+        """Confirm every `report_every`-th step; services may run up to 2 windows past the last confirmed
+        one, gated only by their stamped inputs, so the clock is off the plant/controller loop."""
         n = self.scenario.simulation.steps
+        final = n - 1
+        every = self.scenario.simulation.report_every
         timeout = self.scenario.simulation.barrier_timeout_s
-        early: dict[int, set[str]] = {}  # done for a step whose tick is not out yet (see adapter)
-        for k in range(n):
-            t0 = time.perf_counter_ns()
-            self.tick(k, "lockstep", n - 1)
+        early: dict[int, set[str]] = {}  # dones for a later report step than the one awaited
+        confirmed, horizon, target = -1, 0, 0  # step 0 alone first, with the observers too (see below)
+        t_prev = time.perf_counter_ns()
+        while confirmed < final:
+            self.tick(max(confirmed, 0), "lockstep", final, horizon, every)
             # step 0 waits for the observers too: their done proves every publisher reaches them (a
             # message sent before a route existed is re-sent below); later steps need only the barrier
-            members = self.instances if k == 0 else self.barrier
-            waiting = set(members) - early.pop(k, set())
+            members = self.instances if target == 0 else self.barrier
+            waiting = set(members) - early.pop(target, set())
             deadline = time.monotonic() + timeout
             while waiting:
                 try:
                     ev = self.events.get(timeout=0.5)
                 except queue.Empty:
                     self._check_processes()
-                    # a stall: a message may have been lost while peer routes were still forming;
-                    # ask everyone to publish step k (and k-1) again, receivers keep one per stamp
-                    self.tick(k, "lockstep", n - 1, resend=True)
+                    # a stall: a message may have been lost while peer routes were still forming; ask
+                    # everyone to publish again from the last confirmed step on, receivers keep one per stamp
+                    self.tick(max(confirmed, 0), "lockstep", final, horizon, every, resend=True)
                     self.resends += 1
                     if time.monotonic() > deadline:
-                        raise RunFailed(sorted(waiting)[0], f"no answer to step {k} within {timeout} s "
+                        raise RunFailed(sorted(waiting)[0], f"no answer to step {target} within {timeout} s "
                                         "(lockstep barrier timeout)") from None
                     continue
                 done = self.handle(ev)
                 if done is not None:
-                    if done.header.step == k:
+                    if done.header.step == target:
                         waiting.discard(done.service)
-                    elif done.header.step > k:
+                    elif done.header.step > target and (done.header.step % every == 0 or done.header.step == final):
                         early.setdefault(done.header.step, set()).add(done.service)
-            self.stats.step_wall_ns.append(time.perf_counter_ns() - t0)
-            self.steps_done = k + 1
+            now = time.perf_counter_ns()
+            window = target - confirmed
+            self.stats.step_wall_ns.extend([(now - t_prev) // window] * window)  # mean step wall per window
+            t_prev = now
+            confirmed = target
+            self.steps_done = confirmed + 1
+            target = min(final, (confirmed // every + 1) * every)
+            horizon = min(final, confirmed + 2 * every)
             if progress:
-                progress(k + 1, n)
+                progress(self.steps_done, n)
 
     def realtime(self, progress: Callable[[int, int], None] | None) -> None:
         sim = self.scenario.simulation
@@ -321,7 +334,7 @@ class _Clock:
             for s in [s for s in outstanding if s < k]:
                 self.stats.deadline_misses += len(outstanding.pop(s))
             sent_at[k] = time.perf_counter_ns()
-            self.tick(k, "realtime", n - 1)
+            self.tick(k, "realtime", n - 1, k)
             outstanding[k] = set(self.barrier)
             self.steps_done = k + 1
             if progress:

@@ -64,5 +64,7 @@ def peer_config(connect: str, listen_host: str | None = None) -> zenoh.Config:
 
 
 def publisher(session: zenoh.Session, key: str) -> zenoh.Publisher:
-    """Reliable, blocking, unbatched publisher: no message of a lockstep run may be dropped."""
-    return session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK, express=True)
+    """Reliable, blocking publisher: no message of a lockstep run may be dropped. Not express, so
+    messages published back to back (the states of a central plant) share one frame and wake their
+    receivers once; a lone message still leaves at once (round trip unchanged, measured)."""
+    return session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK, express=False)

@@ -37,7 +37,8 @@ def routes(tmp_path_factory):
 
 def test_thesis_8_1_ideal_route_is_followed_exactly(tmp_path):
     s, d = run("thesis-8.1-ideal.toml", tmp_path, "--no-plots", "--set", 'formation.placement="per-vessel"')
-    assert s["completed"] and set(s["services"]) == {"plant", "controller@odin", "controller@frigg", "recorder"}
+    assert s["completed"]
+    assert set(s["services"]) == {"plant@odin", "plant@frigg", "controller@odin", "controller@frigg", "recorder"}
     assert s["path"]["max_cross_track_error_m"] < 0.05 and s["path"]["waypoints_reached"] == 1
     assert abs(s["formation"]["min_inter_vessel_distance_m"] - 40.0) < 0.1
     assert abs(s["formation"]["max_inter_vessel_distance_m"] - 40.0) < 0.1

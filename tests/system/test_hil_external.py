@@ -72,7 +72,7 @@ def test_an_external_json_schema_client_replaces_a_controller(tmp_path):
             status_pub = session.declare_publisher(f"{base}/controller.odin/_/status", congestion_control=block)
             token = session.liveliness().declare_token(f"{base}/controller.odin/_/alive")
             states: dict[int, dict] = {}
-            last_tick = -1
+            horizon, every, final = -1, 1, 0
             stop = False
             while not stop:
                 key, payload = inbox.get(timeout=60)
@@ -82,22 +82,27 @@ def test_an_external_json_schema_client_replaces_a_controller(tmp_path):
                     states[msg["header"]["step"]] = msg
                 elif key.endswith("/tick"):
                     v_tick.validate(msg)
-                    last_tick = max(last_tick, msg["header"]["step"])
+                    horizon = max(horizon, msg["horizon"])
+                    every, final = msg["report_every"], msg["final_step"]
                     if msg["resend"]:
-                        for pub, data in sent.get(msg["header"]["step"], []):
-                            pub.put(data)
+                        for k in sorted(k for k in sent if k >= msg["header"]["step"] - 1):
+                            for pub, data in sent[k]:
+                                pub.put(data)
                 else:
                     v_control.validate(msg)
                     stop = True
                     break
-                # lockstep: answer step k once its input (Odin's state stamped k) is in and tick k is out
-                while steps <= last_tick and steps in states:
+                # lockstep: answer step k once its input (Odin's state stamped k) is in and k <= the horizon;
+                # confirm every report_every-th step and the last
+                while steps <= horizon and steps in states:
                     command = {"header": header(steps, "command"), "vessel": "odin", "throttle": 0.625,
                                "nozzle": 0.5}
-                    done = {"header": header(steps, "done"), "service": "controller@odin", "compute_ns": 1}
                     v_command.validate(command)
-                    v_done.validate(done)
-                    sent[steps] = [(cmd_pub, json.dumps(command).encode()), (done_pub, json.dumps(done).encode())]
+                    sent[steps] = [(cmd_pub, json.dumps(command).encode())]
+                    if steps % every == 0 or steps == final:
+                        done = {"header": header(steps, "done"), "service": "controller@odin", "compute_ns": 1}
+                        v_done.validate(done)
+                        sent[steps].append((done_pub, json.dumps(done).encode()))
                     for pub, data in sent[steps]:
                         pub.put(data)
                     steps += 1

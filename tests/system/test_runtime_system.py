@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections import Counter
 from pathlib import Path
 
 import pytest
@@ -98,7 +99,7 @@ def test_summary_recording_and_plots(distributed):
     s = summary(distributed)
     assert s["completed"] is True and s["mode"] == "lockstep" and s["steps"] == 1200
     assert s["sim_time_s"] == 120.0 and s["plant"]["fmi_version"] == "2.0"
-    assert set(s["services"]) == {"plant", "controller@odin", "controller@frigg", "recorder"}
+    assert set(s["services"]) == {"plant@odin", "plant@frigg", "controller@odin", "controller@frigg", "recorder"}
     for name, svc in s["services"].items():
         assert svc["steps"] == 1200 and svc["errors"] == 0 and svc["dropped_messages"] == 0, name
         assert svc["state"] == "stopped" and svc["exit_code"] == 0 and svc["pid"] > 0
@@ -111,15 +112,15 @@ def test_summary_recording_and_plots(distributed):
 
     with open(distributed / "recording.mcap", "rb") as f:
         reader = make_reader(f)
-        channels = {c.topic for c in reader.get_summary().channels.values()}
-        n = sum(1 for _ in reader.iter_messages())
-    kinds = {c.rsplit("/", 1)[-1] for c in channels}
-    assert {"state", "command", "tick", "done"} <= kinds
-    assert n >= 1200 * (2 + 2 + 1 + 3)  # states, commands, ticks, dones (plant, controllers) of every step
+        per_kind = Counter(channel.topic.rsplit("/", 1)[-1] for _, channel, _ in reader.iter_messages())
+    assert per_kind["state"] == 2 * 1201 and per_kind["command"] == 2 * 1200  # initial states too
+    # the clock confirms every report_every-th step (and step 0 and the last one): 4 barrier members
+    every = 10
+    assert per_kind["done"] >= 4 * (1200 // every) + 1 and per_kind["tick"] >= 1200 // every
     assert no_service_left(s["run_id"])
 
 
-@pytest.mark.parametrize("who", ["plant", "controller@odin"])
+@pytest.mark.parametrize("who", ["plant@odin", "controller@odin"])
 def test_a_lost_message_is_recovered_by_the_barrier_resend(tmp_path, in_process, who):
     """Lost initial outputs reach neither the barrier nor the recorder (an observer): step 0 waits
     for everyone, re-sends, and the recording is complete."""
@@ -220,11 +221,11 @@ def test_a_service_that_fails_at_start_is_named(tmp_path):
     proc = run(tmp_path, "--set", "plant.parameters.internal_step=0.05")
     assert proc.returncode == 1
     s = summary(tmp_path)
-    assert s["failure"]["service"] == "plant" and "internal_step must be in" in s["failure"]["reason"]
+    assert s["failure"]["service"].startswith("plant@") and "internal_step must be in" in s["failure"]["reason"]
 
 
 def test_malformed_messages_are_dropped_counted_and_harmless(tmp_path, in_process):
-    """Garbage on the plant's command key is dropped and counted by every subscriber (plant,
+    """Garbage on Odin's command key is dropped and counted by every subscriber (plant@odin,
     recorder); the run goes on unperturbed, and Ctrl-C then ends it cleanly (exit 130)."""
     import zenoh
 
@@ -250,7 +251,8 @@ def test_malformed_messages_are_dropped_counted_and_harmless(tmp_path, in_proces
     assert proc.returncode == 130, err
     s = summary(out)
     assert s["completed"] is False and s["failure"] == {"service": "runner", "reason": "interrupted"}
-    assert s["services"]["plant"]["dropped_messages"] == 3
+    assert s["services"]["plant@odin"]["dropped_messages"] == 3
+    assert s["services"]["plant@frigg"]["dropped_messages"] == 0  # not subscribed to Odin's commands
     assert s["services"]["recorder"]["dropped_messages"] == 3
     assert s["services"]["controller@odin"]["dropped_messages"] == 0  # not subscribed to commands
     ours = (out / "timeseries.csv").read_text().splitlines()[:1201]

@@ -22,7 +22,22 @@ SCENARIO = ROOT / "scenarios" / "autopilot-step.toml"
 
 def test_service_instances_of_a_two_vessel_scenario():
     sc = load_scenario(SCENARIO)
-    assert service_instances(sc) == ["plant", "controller@odin", "controller@frigg", "recorder"]
+    assert service_instances(sc) == ["plant@odin", "plant@frigg", "controller@odin", "controller@frigg", "recorder"]
+    central = load_scenario(SCENARIO, ['plant.placement="central"', 'formation.placement="central"'])
+    assert service_instances(central) == ["plant", "controller", "recorder"]
+
+
+def test_a_per_vessel_plant_steps_only_its_vessel(tmp_path):
+    sc = load_scenario(SCENARIO)
+    plant = build_core("plant@frigg", sc, "r", tmp_path)
+    try:
+        assert plant.subscriptions() == [topics.command("r", "frigg")]
+        assert plant.publications() == [topics.state("r", "frigg")]
+        assert [m.vessel for _, m in plant.initial_outputs()] == ["frigg"]
+    finally:
+        plant.finish()
+    with pytest.raises(ValueError, match="no vessel 'nemo'"):
+        build_core("plant@nemo", sc, "r", tmp_path)
 
 
 def test_real_cores_pass_the_schedule_check(tmp_path):
