@@ -41,7 +41,7 @@ class Simulation(Section):
     real_time_factor: float = Field(1.0, gt=0.0, description="Wall-clock pacing: sim seconds per second")
     seed: int = Field(0, ge=0)
     barrier_timeout_s: float = Field(10.0, gt=0.0, description="Lockstep: a service silent this long fails")
-    report_every: int = Field(10, ge=1, le=1000, description="Lockstep: services confirm every N-th step to "
+    report_every: int = Field(50, ge=1, le=1000, description="Lockstep: services confirm every N-th step to "
                               "the clock, which lets them run up to 2N steps past the last confirmed one "
                               "(inputs still gate every step; 1 = a barrier per step)")
     startup_timeout_s: float = Field(60.0, gt=0.0)

@@ -89,6 +89,18 @@ def test_distributed_equals_in_process_byte_for_byte(distributed, in_process):
     assert (distributed / "timeseries.csv").read_bytes() == (in_process / "timeseries.csv").read_bytes()
 
 
+@pytest.mark.parametrize("layout", [("simulation.report_every=1",), ("simulation.report_every=7",),
+                                    ('plant.placement="central"', 'formation.placement="central"')],
+                         ids=["barrier-every-step", "report-every-7", "central-plant-and-controller"])
+def test_results_do_not_depend_on_the_barrier_window_or_the_placement(in_process, tmp_path, layout):
+    """Only stamped inputs decide a step: the clock's window (7 does not divide the 1200 steps)
+    and how vessels share processes change the timing, never the numbers."""
+    proc = run(tmp_path, "--no-plots", *(a for kv in layout for a in ("--set", kv)))
+    assert proc.returncode == 0, proc.stderr
+    assert summary(tmp_path)["completed"]
+    assert (tmp_path / "timeseries.csv").read_bytes() == (in_process / "timeseries.csv").read_bytes()
+
+
 def test_two_distributed_runs_are_byte_identical(distributed, tmp_path):
     proc = run(tmp_path, "--no-plots")
     assert proc.returncode == 0, proc.stderr
@@ -115,7 +127,7 @@ def test_summary_recording_and_plots(distributed):
         per_kind = Counter(channel.topic.rsplit("/", 1)[-1] for _, channel, _ in reader.iter_messages())
     assert per_kind["state"] == 2 * 1201 and per_kind["command"] == 2 * 1200  # initial states too
     # the clock confirms every report_every-th step (and step 0 and the last one): 4 barrier members
-    every = 10
+    every = 50  # simulation.report_every's default
     assert per_kind["done"] >= 4 * (1200 // every) + 1 and per_kind["tick"] >= 1200 // every
     assert no_service_left(s["run_id"])
 
