@@ -37,7 +37,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         results = {hz: measure(hz, args.duration, Path(tmp)) for hz in (20.0, 50.0)}
     base = results[20.0]
-    print("realtime, give-way scenario, 7 processes (runner, plant, traffic, 2 COLAV, 2 controllers, recorder)")
+    print("realtime, give-way scenario, 8 processes (runner, 2 plants, traffic, 2 COLAV, 2 controllers, recorder)")
     print(f"{'':28s}{'20 Hz':>10s}{'50 Hz':>10s}{'ratio':>8s}")
     rows = [("tick jitter p50 [ms]", "jitter_p50"), ("tick jitter p99 [ms]", "jitter_p99"),
             ("deadline misses", "misses"), ("transport p50 [ms]", "transport_p50"),
