@@ -83,5 +83,10 @@ class VesselParameters(BaseModel):
         u = surge_mps
         return -(self.X_u * u + self.X_uu * abs(u) * u + self.X_uuu * u**3)
 
+    def trim_rpm(self, surge_mps: float) -> float:
+        """Shaft speed at which both jets, nozzle centred, hold `surge_mps` in still water: 2·T(ω, u)
+        = drag(u) (eqs. 3.13, 3.17 with δ = 0, 3.9a); ω_min at rest."""
+        return self.rpm_for_thrust(0.5 * max(self.surge_drag(surge_mps), 0.0), surge_mps)
+
 
 ODIN_FRIGG = VesselParameters()

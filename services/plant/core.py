@@ -12,6 +12,7 @@ from collections.abc import Mapping
 from contracts import topics
 from contracts.messages import ActuatorCommand, Message, VesselState
 from contracts.scenario import Scenario
+from contracts.vessel import ODIN_FRIGG
 from services.plant.fmu import PlantFmu, UnzippedFmu, initial_parameters
 from services.runtime.core import Core, Need
 
@@ -34,10 +35,17 @@ class PlantCore(Core):
         self.fmu = UnzippedFmu.open(fmu_path)
         self.fmi_version = self.fmu.info.fmi_version
         self.instances: dict[str, PlantFmu] = {}
+        # a vessel that starts at speed starts with its jets at the trim shaft speed, not idling (a
+        # plant that offers rpm_0 and is not given one by the scenario)
+        has_rpm_0 = any(mv.name == "rpm_0" and mv.causality == "parameter"
+                        for mv in self.fmu.model_description.modelVariables)
         try:
             for v in specs:
+                extra = dict(scenario.plant.parameters)
+                if has_rpm_0 and "rpm_0" not in extra:
+                    extra["rpm_0"] = ODIN_FRIGG.trim_rpm(v.surge_mps)
                 params = initial_parameters(v.north_m, v.east_m, math.radians(v.heading_deg), v.surge_mps,
-                                            extra=scenario.plant.parameters)
+                                            extra=extra)
                 self.instances[v.name] = PlantFmu(self.fmu, v.name, params)
         except Exception:
             self.finish()

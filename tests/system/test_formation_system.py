@@ -80,3 +80,23 @@ def test_per_vessel_and_central_distributed_runs_are_identical(routes):
     """No radio delay in lockstep: each per-vessel NSB sees the same fresh states as the central one."""
     per, central = routes["per-vessel"][0], routes["central"][0]
     assert (per / "timeseries.csv").read_bytes() == (central / "timeseries.csv").read_bytes()
+
+
+def test_three_vessels_keep_line_abreast_and_distributed_equals_in_process(tmp_path):
+    """N = 3 (6.12-6.21 for N vessels): Odin, Hugin, Frigg 40 m apart across the route, each with its
+    own plant and controller process; the middle vessel (offset 0) rides on the barycenter."""
+    s, d = run("formation-three.toml", tmp_path / "dist", "--no-plots")
+    assert s["completed"]
+    names = ("odin", "hugin", "frigg")
+    assert set(s["services"]) == {f"{k}@{v}" for k in ("plant", "controller") for v in names} | {"recorder"}
+    assert s["path"]["waypoints_reached"] == 4 and s["path"]["final_cross_track_error_m"] < 0.5
+    f = s["formation"]
+    assert f["desired_cross_track_separation_m"] == 80.0 and f["final_formation_error_m"] < 1.0
+    assert 35.0 < f["min_inter_vessel_distance_m"] and f["max_inter_vessel_distance_m"] < 45.0
+    assert f["max_formation_error_m"] < 35.0  # the 80 m wide formation through R_c = 125 m turns
+    on_leg = slice(len(d["t_s"]) - 300, None)  # last 30 s on the final straight leg
+    gap = np.hypot(d["hugin_north_m"][on_leg] - d["barycenter_north_m"][on_leg],
+                   d["hugin_east_m"][on_leg] - d["barycenter_east_m"][on_leg])
+    assert gap.max() < 1.0
+    run("formation-three.toml", tmp_path / "inproc", "--no-plots", "--in-process")
+    assert (tmp_path / "dist" / "timeseries.csv").read_bytes() == (tmp_path / "inproc" / "timeseries.csv").read_bytes()

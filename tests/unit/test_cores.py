@@ -154,3 +154,26 @@ def test_recording_is_readable_and_complete(tmp_path):
     with open(tmp_path / "timeseries.csv") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 50 and rows[0]["odin_east_m"] == "-20.0"
+
+
+def test_a_vessel_that_starts_at_speed_starts_at_the_trim_shaft_speed(tmp_path):
+    """surge_0 = 5 m/s: the jets start at the RPM whose thrust balances the hull drag (3.9a, 3.13,
+    3.17), so with that throttle and the nozzle centred the vessel holds its speed from t = 0."""
+    from contracts.vessel import ODIN_FRIGG
+
+    sc = load_scenario(ROOT / "scenarios" / "formation-route.toml")
+    plant = build_core("plant@odin", sc, "r", tmp_path)
+    try:
+        (_, s0), = plant.initial_outputs()
+        trim = ODIN_FRIGG.trim_rpm(5.0)
+        assert s0.rpm == pytest.approx(trim) and 1000.0 < trim < 1096.0  # 1096 RPM holds 5.1445 m/s
+        key = topics.command("r", "odin")
+        throttle = (trim - ODIN_FRIGG.rpm_min) / (ODIN_FRIGG.rpm_max - ODIN_FRIGG.rpm_min)  # (3.11)
+        state = s0
+        for k in range(600):
+            cmd = ActuatorCommand(header=plant.header(key, k), vessel="odin", throttle=throttle, nozzle=0.5)
+            ((_, state),) = plant.step(k, {key: cmd})
+        assert state.surge_mps == pytest.approx(5.0, abs=1e-6) and state.rpm == pytest.approx(trim)
+    finally:
+        plant.finish()
+    assert ODIN_FRIGG.trim_rpm(0.0) == ODIN_FRIGG.rpm_min
