@@ -42,8 +42,8 @@ class Simulation(Section):
     seed: int = Field(0, ge=0)
     barrier_timeout_s: float = Field(10.0, gt=0.0, description="Lockstep: a service silent this long fails")
     report_every: int = Field(50, ge=1, le=1000, description="Lockstep: services confirm every N-th step to "
-                              "the clock, which lets them run up to 2N steps past the last confirmed one "
-                              "(inputs still gate every step; 1 = a barrier per step)")
+                              "the clock, which lets them run up to 2N - 1 steps past the last confirmed one "
+                              "(inputs still gate every step; 1 = step k only after every service reported k-1)")
     startup_timeout_s: float = Field(60.0, gt=0.0)
 
     @property

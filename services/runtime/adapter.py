@@ -256,7 +256,7 @@ class ServiceAdapter:
 
         Lockstep: step k runs once its inputs (by stamp) are all here and k <= the tick's horizon: the
         plant -> controller -> plant loop takes two hops per step while the clock confirms only every
-        `report_every`-th step (a `done` then), trailing up to two windows behind. The computed values
+        `report_every`-th step N (a `done` then), trailing up to 2N - 1 steps behind. The computed values
         are the same stamped inputs whatever the horizon. Realtime: step k runs on tick k with the
         latest message per key, and every step is confirmed.
         """

@@ -1,7 +1,8 @@
 """The runner: checks the scenario and FMU, hosts the Zenoh router and the master clock, starts
 every service as its own process, watches their liveliness, and writes summary.json.
 
-Lockstep: the clock issues tick k only when every service has reported `done` for k-1; a service
+Lockstep: once every barrier member has reported `done` for step r (every report_every-th step N),
+the clock lets steps up to r + 2N - 1 run (N = 1: step k only after k-1 is reported); a service
 that dies (liveliness lost, process exit, `failed` status) or stays silent for barrier_timeout_s
 ends the run with its name. Realtime: ticks are paced to the wall clock x real_time_factor; tick
 jitter and deadline misses (a service not done with step k when tick k+1 is due) are measured.
@@ -251,8 +252,9 @@ class _Clock:
                                            report_every=report_every, resend=resend)))
 
     def lockstep(self, progress: Callable[[int, int], None] | None) -> None:
-        """Confirm every `report_every`-th step; services may run up to 2 windows past the last confirmed
-        one, gated only by their stamped inputs, so the clock is off the plant/controller loop."""
+        """Confirm every `report_every`-th step N; services may run up to 2N - 1 steps past the last
+        confirmed one, gated only by their stamped inputs, so the clock is off the plant/controller loop
+        (N = 1: step k is issued only when every barrier member has reported step k-1)."""
         n = self.scenario.simulation.steps
         final = n - 1
         every = self.scenario.simulation.report_every
@@ -293,7 +295,7 @@ class _Clock:
             confirmed = target
             self.steps_done = confirmed + 1
             target = min(final, (confirmed // every + 1) * every)
-            horizon = min(final, confirmed + 2 * every)
+            horizon = min(final, confirmed + 2 * every - 1)  # report_every = 1: step k after k-1 is confirmed
             if progress:
                 progress(self.steps_done, n)
 

@@ -99,6 +99,32 @@ def test_results_do_not_depend_on_the_barrier_window_or_the_placement(in_process
     assert proc.returncode == 0, proc.stderr
     assert summary(tmp_path)["completed"]
     assert (tmp_path / "timeseries.csv").read_bytes() == (in_process / "timeseries.csv").read_bytes()
+    every = int(layout[0].split("=")[1]) if layout[0].startswith("simulation.report_every") else 50
+    members = [name for name in summary(tmp_path)["services"] if name != "recorder"]
+    assert_clock_released_every_step(tmp_path / "recording.mcap", every, len(members))
+
+
+def assert_clock_released_every_step(recording: Path, every: int, members: int) -> None:
+    """The lockstep protocol, from the recording's send times: no command stamped k was computed
+    before every barrier member had reported step r, the last report step with k <= r + 2N - 1
+    (N = report_every; for N = 1, r = k - 1: the strict barrier)."""
+    from mcap.reader import make_reader
+
+    dones: dict[int, list[int]] = {}
+    commands: dict[int, list[int]] = {}
+    with open(recording, "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages():
+            topic = channel.topic.rsplit("/", 1)[-1]
+            if topic in ("done", "command"):
+                h = json.loads(message.data)["header"]
+                (dones if topic == "done" else commands).setdefault(h["step"], []).append(h["sent_ns"])
+    assert len(commands) == 1200
+    for k, sent in commands.items():
+        r = max(0, -(-(k - 2 * every + 1) // every) * every)
+        if k == 0:
+            continue
+        assert len(dones.get(r, [])) >= members, (k, r)  # plants and controllers (and the recorder at 0)
+        assert min(sent) >= max(dones[r]), f"command {k} computed before step {r} was confirmed"
 
 
 def test_two_distributed_runs_are_byte_identical(distributed, tmp_path):
