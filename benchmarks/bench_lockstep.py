@@ -6,7 +6,8 @@ run, plus the cost of contract encode/decode.
 Prints steps/s of the two-vessel autopilot scenario distributed (median, min and max of --repeat
 runs: a 2-core VM's scheduling makes single runs vary by +-15 %) and in-process, their ratio, and
 µs per message for pydantic JSON encode/decode of the hot-path messages. --variants adds the
-designs this one was measured against: a barrier every step, one plant process for both vessels.
+designs this one was measured against: the strict barrier (step k only after every service
+reported k-1), one plant process for both vessels.
 """
 
 from __future__ import annotations
@@ -90,7 +91,7 @@ def main() -> None:
             tmp / "inproc" / "timeseries.csv").read_bytes()
         variants = {}
         if args.variants:
-            variants["barrier every step (report_every=1)"] = distributed(
+            variants["strict barrier (report_every=1)"] = distributed(
                 [*length, "simulation.report_every=1"], args.repeat, tmp / "every-step")[0]
             variants["one plant for both vessels"] = distributed(
                 [*length, 'plant.placement="central"'], args.repeat, tmp / "central-plant")[0]
