@@ -99,6 +99,8 @@ class ServiceAdapter:
         self._status_key = topics.status(run_id, core.instance)
         self._status_pub = publisher(session, self._status_key)
         self._lost_once = False
+        inject = os.environ.get("USVCOSIM_FAIL_AT_STEP", "")  # "INSTANCE:STEP", see _try_step
+        self._fail_at = int(inject.rpartition(":")[2]) if inject.rpartition(":")[0] == core.instance else None
         self._sent: dict[int, list] = {}  # step -> (publisher, payload) sent for it (-1: initial outputs)
         # declared last: the runner counts this service as up only once it can hear and speak
         self._token = session.liveliness().declare_token(topics.alive(run_id, core.instance))
@@ -287,6 +289,8 @@ class ServiceAdapter:
                     return
                 k = self.next_step = self.last_tick.header.step  # skip ticks we were too slow for
                 inputs = {n.key: self.latest.get(n.key) for n in self.core.needs(k)}
+            if self._fail_at == k:  # fault injection for tests: a core that raises mid-run
+                raise RuntimeError(f"injected fault at step {k}")
             t0 = time.perf_counter_ns()
             outputs = self.core.step(k, inputs)
             self._publish(outputs, k)

@@ -219,7 +219,7 @@ class _Clock:
             if data == zenoh.SampleKind.PUT:
                 self.alive.add(inst)
             elif inst in self.instances and self.steps_done < self.scenario.simulation.steps:
-                status = self.statuses.get(inst)
+                status = self._final_status(inst)
                 detail = status.detail if status and status.detail else "liveliness lost (process died?)"
                 raise RunFailed(inst, detail)
             return None
@@ -233,6 +233,20 @@ class _Clock:
                 raise RunFailed(msg.service, msg.detail or "reported failure")
             return None
         return msg if isinstance(msg, StepDone) else None
+
+    def _final_status(self, inst: str, wait_s: float = 0.5) -> ServiceStatus | None:
+        """A service that failed reports why, then retracts its token; the retraction travels at
+        control priority and may overtake the report, so wait a moment for it (a `failed` status of
+        any service raises from `handle`)."""
+        deadline = time.monotonic() + wait_s
+        while (st := self.statuses.get(inst)) is None or st.state != "failed":
+            try:
+                ev = self.events.get(timeout=max(0.0, deadline - time.monotonic()))
+            except queue.Empty:
+                break
+            if ev[0] == "status":
+                self.handle(ev)
+        return self.statuses.get(inst)
 
     def wait_up(self, timeout_s: float) -> None:
         deadline = time.monotonic() + timeout_s

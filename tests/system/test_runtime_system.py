@@ -255,6 +255,26 @@ def test_killing_a_service_ends_the_run_with_its_name(tmp_path):
     assert no_service_left(info["run_id"])
 
 
+def test_a_core_that_raises_mid_run_ends_the_run_with_its_name(tmp_path):
+    """The exception comes up on a Zenoh callback thread (plants step there): it must still end the
+    service, be reported with its name and reason, and leave the files readable."""
+    env = dict(os.environ, USVCOSIM_FAIL_AT_STEP="plant@frigg:300")
+    proc = subprocess.run([sys.executable, "-m", "services.cli", "run", str(SCENARIO), "--out", str(tmp_path),
+                           "--quiet", "--no-plots"], capture_output=True, text=True, timeout=RUN_TIMEOUT_S, cwd=ROOT,
+                          env=env)
+    assert proc.returncode == 1 and "plant@frigg" in proc.stderr
+    s = summary(tmp_path)
+    assert s["completed"] is False and s["failure"]["service"] == "plant@frigg"
+    assert "injected fault at step 300" in s["failure"]["reason"]
+    assert s["steps"] <= 300 and s["services"]["plant@frigg"]["state"] == "failed"
+    assert 250 <= len(read_timeseries(tmp_path / "timeseries.csv")["t_s"]) <= 301  # rows 0..300 have inputs
+    from mcap.reader import make_reader
+
+    with open(tmp_path / "recording.mcap", "rb") as f:
+        assert sum(1 for _ in make_reader(f).iter_messages()) > 1000
+    assert no_service_left(s["run_id"])
+
+
 def test_a_service_that_fails_at_start_is_named(tmp_path):
     proc = run(tmp_path, "--set", "plant.parameters.internal_step=0.05")
     assert proc.returncode == 1
