@@ -267,7 +267,8 @@ def test_a_core_that_raises_mid_run_ends_the_run_with_its_name(tmp_path):
     assert s["completed"] is False and s["failure"]["service"] == "plant@frigg"
     assert "injected fault at step 300" in s["failure"]["reason"]
     assert s["steps"] <= 300 and s["services"]["plant@frigg"]["state"] == "failed"
-    assert 250 <= len(read_timeseries(tmp_path / "timeseries.csv")["t_s"]) <= 301  # rows 0..300 have inputs
+    # the recorder (an observer) keeps at least every confirmed step (200 or 250); rows 0..300 have inputs
+    assert 200 <= len(read_timeseries(tmp_path / "timeseries.csv")["t_s"]) <= 301
     from mcap.reader import make_reader
 
     with open(tmp_path / "recording.mcap", "rb") as f:
