@@ -80,6 +80,16 @@ class ServiceAdapter:
         self._last_rx = time.monotonic()
         self.inline = core.in_barrier
 
+        self._pubs = {k: publisher(session, k) for k in core.publications()}
+        self._done_key = topics.done(run_id, core.instance)
+        self._done_pub = publisher(session, self._done_key)
+        self._status_key = topics.status(run_id, core.instance)
+        self._status_pub = publisher(session, self._status_key)
+        self._lost_once = False
+        inject = os.environ.get("USVCOSIM_FAIL_AT_STEP", "")  # "INSTANCE:STEP", see _try_step
+        self._fail_at = int(inject.rpartition(":")[2]) if inject.rpartition(":")[0] == core.instance else None
+        self._sent: dict[int, list] = {}  # step -> (publisher, payload) sent for it (-1: initial outputs)
+        # subscribers last but one: in a barrier member their callbacks step the core at once
         patterns = list(self._data_patterns)
         for extra in (topics.tick(run_id), topics.control(run_id)):
             if not any(topics.matches(p, extra) for p in patterns):
@@ -93,15 +103,6 @@ class ServiceAdapter:
                                  for p in patterns]
         self._runner_watch = session.liveliness().declare_subscriber(
             topics.alive(run_id, "runner"), lambda s: self._on_sample("__runner__", s.kind))
-        self._pubs = {k: publisher(session, k) for k in core.publications()}
-        self._done_key = topics.done(run_id, core.instance)
-        self._done_pub = publisher(session, self._done_key)
-        self._status_key = topics.status(run_id, core.instance)
-        self._status_pub = publisher(session, self._status_key)
-        self._lost_once = False
-        inject = os.environ.get("USVCOSIM_FAIL_AT_STEP", "")  # "INSTANCE:STEP", see _try_step
-        self._fail_at = int(inject.rpartition(":")[2]) if inject.rpartition(":")[0] == core.instance else None
-        self._sent: dict[int, list] = {}  # step -> (publisher, payload) sent for it (-1: initial outputs)
         # declared last: the runner counts this service as up only once it can hear and speak
         self._token = session.liveliness().declare_token(topics.alive(run_id, core.instance))
 
