@@ -172,12 +172,15 @@ class ServiceAdapter:
         self._wake.set()
 
     def _drain_fifos(self, limit: int = 10_000) -> int:
-        """Observer: handle what the FIFO channels hold, at most `limit` (lock held by the caller)."""
+        """Observer: handle what the FIFO channels hold, at most `limit` (lock held by the caller),
+        stepping after each sample as if it had just arrived (realtime: tick k sees what came before it)."""
         n = 0
         for sub in self._subscribers:
             while n < limit and not self._terminated and (sample := sub.try_recv()) is not None:
                 n += 1
                 self._handle(str(sample.key_expr), sample.payload.to_bytes())
+                if not self.stopped:
+                    self._try_step()
         if n:
             self._last_rx = time.monotonic()
         return n
