@@ -166,6 +166,11 @@ class ClockTick(Message):
     resend: bool = Field(False, description="Lockstep stall: re-publish what you produced from the step before "
                          "header.step on (a message lost while routes were still forming is recovered)")
 
+    @staticmethod
+    def is_report_step(k: int, report_every: int, final_step: int) -> bool:
+        """Whether barrier members confirm step k with a `done`."""
+        return k % report_every == 0 or k == final_step
+
 
 class StepDone(Message):
     """A service has published everything it produces for steps up to k (see ClockTick.report_every)."""

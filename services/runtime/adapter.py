@@ -86,6 +86,7 @@ class ServiceAdapter:
         self._status_key = topics.status(run_id, core.instance)
         self._status_pub = publisher(session, self._status_key)
         self._lost_once = False
+        self._lose_initial = os.environ.get("USVCOSIM_LOSE_INITIAL_OUTPUTS") == core.instance
         inject = os.environ.get("USVCOSIM_FAIL_AT_STEP", "")  # "INSTANCE:STEP", see _try_step
         self._fail_at = int(inject.rpartition(":")[2]) if inject.rpartition(":")[0] == core.instance else None
         self._sent: dict[int, list] = {}  # step -> (publisher, payload) sent for it (-1: initial outputs)
@@ -111,8 +112,7 @@ class ServiceAdapter:
         cache = self._sent.setdefault(step, [])
         # fault injection for tests: lose the first outputs this service publishes on the wire (the
         # barrier's resend must recover them)
-        lose = (bool(outputs) and not self._lost_once
-                and os.environ.get("USVCOSIM_LOSE_INITIAL_OUTPUTS") == self.core.instance)
+        lose = bool(outputs) and not self._lost_once and self._lose_initial
         self._lost_once = self._lost_once or lose
         for key, msg in outputs:
             pub = self._pubs.get(key)
@@ -179,8 +179,7 @@ class ServiceAdapter:
             while n < limit and not self._terminated and (sample := sub.try_recv()) is not None:
                 n += 1
                 self._handle(str(sample.key_expr), sample.payload.to_bytes())
-                if not self.stopped:
-                    self._try_step()
+                self._advance()
         if n:
             self._last_rx = time.monotonic()
         return n
@@ -223,6 +222,9 @@ class ServiceAdapter:
         if isinstance(msg, ClockTick):
             if self.last_tick is None or (msg.horizon, msg.header.step) >= (self.last_tick.horizon,
                                                                             self.last_tick.header.step):
+                if self.last_tick is None or msg.header.step > self.last_tick.header.step:
+                    for old in [s for s in self._sent if 0 <= s < msg.header.step - 1]:  # kept for _resend
+                        del self._sent[old]
                 self.last_tick = msg
             if msg.resend:
                 self._resend(msg.header.step)
@@ -298,13 +300,11 @@ class ServiceAdapter:
             t0 = time.perf_counter_ns()
             outputs = self.core.step(k, inputs)
             self._publish(outputs, k)
-            if k == 0 or (self.core.in_barrier and (k % tick.report_every == 0 or k == tick.final_step)):
+            if k == 0 or (self.core.in_barrier and tick.is_report_step(k, tick.report_every, tick.final_step)):
                 self._done(k, time.perf_counter_ns() - t0)  # observers too at 0: proves every route to them
             self.next_step = k + 1
             for ks in [ks for ks in self.inbox if 0 < ks[1] < k - self.window]:
                 del self.inbox[ks]
-            for old in [s for s in self._sent if 0 <= s < tick.header.step - 1]:  # kept for _resend
-                del self._sent[old]
 
     def run(self) -> None:
         """Serve until the runner says stop (or goes away); raise what failed on a Zenoh thread."""

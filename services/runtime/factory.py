@@ -71,17 +71,16 @@ def build_core(instance: str, scenario: Scenario, run_id: str, out_dir: str | Pa
                fmu_path: str | None = None) -> Core:
     """The core of one service instance. The recorder's files are opened here, in `out_dir`."""
     kind, vessel = split_instance(instance)
+    if kind in ("plant", "controller", "colav") and vessel is not None and vessel not in {
+            v.name for v in scenario.vessels}:
+        raise ValueError(f"{instance}: no vessel {vessel!r} in the scenario")
     if kind == "plant":
         from services.plant.core import PlantCore
 
-        if vessel is not None and vessel not in {v.name for v in scenario.vessels}:
-            raise ValueError(f"{instance}: no vessel {vessel!r} in the scenario")
         return PlantCore(scenario, run_id, str(fmu_path or scenario.fmu_path()), instance, vessel)
     if kind == "controller":
         from services.controller.core import ControllerCore
 
-        if vessel is not None and vessel not in {v.name for v in scenario.vessels}:
-            raise ValueError(f"{instance}: no vessel {vessel!r} in the scenario")
         return ControllerCore(scenario, run_id, vessel)
     if kind == "traffic":
         from services.traffic.core import TrafficCore
@@ -90,8 +89,6 @@ def build_core(instance: str, scenario: Scenario, run_id: str, out_dir: str | Pa
     if kind == "colav":
         from services.colav.core import ColavCore
 
-        if vessel is not None and vessel not in {v.name for v in scenario.vessels}:
-            raise ValueError(f"{instance}: no vessel {vessel!r} in the scenario")
         return ColavCore(scenario, run_id, vessel)
     if kind == "recorder":
         from services.recorder.core import RecorderCore

@@ -300,7 +300,7 @@ class _Clock:
                 if done is not None:
                     if done.header.step == target:
                         waiting.discard(done.service)
-                    elif done.header.step > target and (done.header.step % every == 0 or done.header.step == final):
+                    elif done.header.step > target and ClockTick.is_report_step(done.header.step, every, final):
                         early.setdefault(done.header.step, set()).add(done.service)
             now = time.perf_counter_ns()
             window = target - confirmed
@@ -308,7 +308,7 @@ class _Clock:
             t_prev = now
             confirmed = target
             self.steps_done = confirmed + 1
-            target = min(final, (confirmed // every + 1) * every)
+            target = min(final, (confirmed // every + 1) * every)  # the next step with is_report_step
             horizon = min(final, confirmed + 2 * every - 1)  # report_every = 1: step k after k-1 is confirmed
             if progress:
                 progress(self.steps_done, n)
