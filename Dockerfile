@@ -5,12 +5,13 @@ RUN apt-get update \
  && rm -rf /var/lib/apt/lists/*
 WORKDIR /opt/usvcosim
 COPY pyproject.toml README.md ./
+COPY usvcosim ./usvcosim
 COPY contracts ./contracts
 COPY services ./services
 COPY fmus ./fmus
 COPY scenarios ./scenarios
 # the plant FMUs are compiled from source in the image, never copied in as binaries
-RUN pip install --no-cache-dir . && python -m fmus.build
+RUN pip install --no-cache-dir . && usvcosim build-fmus
 ENV USVCOSIM_LISTEN_HOST=0.0.0.0 \
     PYTHONUNBUFFERED=1
 ENTRYPOINT ["usvcosim"]

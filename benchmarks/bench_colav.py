@@ -12,8 +12,8 @@ import time
 
 import numpy as np
 
-from services.colav.caa import Body
-from services.colav.logic import Colav, ColavParameters
+from usvcosim.services.algorithms.caa import Body
+from usvcosim.services.algorithms.colav import Colav, ColavParameters
 
 
 def obstacles(n: int, rng: np.random.Generator) -> dict[str, Body]:

@@ -12,9 +12,9 @@ from __future__ import annotations
 import argparse
 import time
 
-from contracts.plant import INPUTS, OUTPUTS
-from fmus.build import ensure_built
-from services.plant.fmu import PlantFmu, UnzippedFmu
+from usvcosim.contracts.plant import INPUTS, OUTPUTS
+from usvcosim.fmus.build import ensure_built
+from usvcosim.services.plant.fmu import PlantFmu, UnzippedFmu
 
 
 def bench_fmpy_methods(fmu: UnzippedFmu, steps: int) -> float:

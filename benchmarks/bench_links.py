@@ -11,8 +11,8 @@ import argparse
 import tempfile
 from pathlib import Path
 
-from contracts.scenario import load_scenario
-from services.runtime.runner import run_scenario
+from usvcosim.contracts.scenario import load_scenario
+from usvcosim.services.runtime.runner import run_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -18,7 +18,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from contracts.messages import (
+from usvcosim.contracts.messages import (
     ActuatorCommand,
     AutopilotTelemetry,
     ClockTick,
@@ -28,8 +28,9 @@ from contracts.messages import (
     decode,
     encode,
 )
-from contracts.scenario import load_scenario
-from services.runtime.runner import run_scenario
+from usvcosim.contracts.scenario import load_scenario
+from usvcosim.contracts.summary import RunSummary
+from usvcosim.services.runtime.runner import run_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -60,13 +61,14 @@ def bench_codec(n: int = 20000) -> dict[str, tuple[float, float]]:
     return out
 
 
-def distributed(overrides: list[str], repeat: int, out: Path) -> tuple[list[float], dict]:
+def distributed(overrides: list[str], repeat: int, out: Path) -> tuple[list[float], RunSummary]:
     sc = load_scenario(ROOT / "scenarios" / "autopilot-step.toml", overrides)
-    rates, last = [], {}
-    for i in range(repeat):
-        last = run_scenario(sc, out / str(i), plots=False).summary
-        rates.append(last["timing"]["steps_per_s"])
-    return rates, last
+    rates: list[float] = []
+    summaries = [run_scenario(sc, out / str(i), plots=False).summary for i in range(repeat)]
+    for s in summaries:
+        assert s.completed and s.timing.steps_per_s is not None
+        rates.append(s.timing.steps_per_s)
+    return rates, summaries[-1]
 
 
 def line(name: str, rates: list[float], base: float) -> str:
@@ -95,13 +97,13 @@ def main() -> None:
                 [*length, "simulation.report_every=1"], args.repeat, tmp / "every-step")[0]
             variants["one plant for both vessels"] = distributed(
                 [*length, 'plant.placement="central"'], args.repeat, tmp / "central-plant")[0]
-    i = inproc["timing"]["steps_per_s"]
+    i = inproc.timing.steps_per_s
     d = statistics.median(rates)
     print(f"two vessels, {args.steps} lockstep steps, {args.repeat} runs: plant@odin, plant@frigg, "
           "controller@odin, controller@frigg, recorder (CSV + MCAP on)")
     print(f"  in-process                        : {i:8.1f} steps/s (baseline)")
     print(line("distributed (default)", rates, i))
-    print(f"      step wall p50 {dist['timing']['step_wall_p50_ms']} ms, p99 {dist['timing']['step_wall_p99_ms']} ms "
+    print(f"      step wall p50 {dist.timing.step_wall_p50_ms} ms, p99 {dist.timing.step_wall_p99_ms} ms "
           f"(per-window means); identical timeseries.csv: {same}")
     for name, r in variants.items():
         print(line(name, r, i))

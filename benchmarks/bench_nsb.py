@@ -13,10 +13,10 @@ import time
 
 import numpy as np
 
-from contracts.scenario import Autopilot as Gains
-from contracts.vessel import ODIN_FRIGG
-from services.controller.autopilot import Autopilot
-from services.controller.formation import FormationGuidance, Kinematics, default_offsets
+from usvcosim.contracts.scenario import Autopilot as Gains
+from usvcosim.contracts.vessel import ODIN_FRIGG
+from usvcosim.services.algorithms.autopilot import Autopilot
+from usvcosim.services.algorithms.formation import FormationGuidance, Kinematics, default_offsets
 
 
 def per_call_us(fn, n: int) -> float:

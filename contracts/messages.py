@@ -8,17 +8,13 @@ clients can rely on the JSON Schemas exported into contracts/schemas/.
 
 from __future__ import annotations
 
-from typing import Annotated, Any, ClassVar, Literal
+from typing import ClassVar, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import Field, ValidationError
 
-SCHEMA_VERSION = 1
+from usvcosim.contracts.base import ColregsRole, Finite, Strict, Turn
 
-Finite = Annotated[float, Field(allow_inf_nan=False)]
-
-
-class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True, frozen=False, allow_inf_nan=False)
+SCHEMA_VERSION: Literal[1] = 1
 
 
 class Header(Strict):
@@ -81,15 +77,6 @@ class ActuatorCommand(Message):
     autopilot: AutopilotTelemetry | None = None
 
 
-class GuidanceReference(Message):
-    """Desired surge and heading for one vessel (from the plan, later from formation guidance)."""
-
-    topic: ClassVar[str] = "guidance"
-    vessel: str
-    surge_mps: Finite
-    heading_rad: Finite
-
-
 class FormationStatus(Message):
     """Formation guidance state of one controller instance at t_k (thesis ch. 6)."""
 
@@ -112,7 +99,7 @@ class FormationStatus(Message):
     waypoints_reached: int = Field(ge=0)
     next_waypoint: int = Field(ge=0)
     route_finished: bool
-    avoiding: bool = False
+    avoiding: bool = Field(description="A COLAV replacement segment is being followed (6.3.2)")
 
 
 class ObstacleTrack(Strict):
@@ -142,8 +129,8 @@ class ColavStatus(Message):
     ca_mode: bool
     critical_mode: bool
     obstacle: str | None = None
-    colregs: Literal["head-on", "give-way", "stand-on", "overtaking", "overtaken", "static"] | None = None
-    turn: Literal["starboard", "port", "none"] = "none"
+    colregs: ColregsRole | None = None
+    turn: Turn = "none"
     avoidance_course_rad: Finite | None = Field(None, description="Course of the replacement segment; None: "
                                                 "keep to the route (or, in ca_mode, keep course and speed)")
     path_update: Literal["continue", "restart"] = "continue"
@@ -180,18 +167,46 @@ class StepDone(Message):
     compute_ns: int = Field(ge=0)
 
 
+class LinkSamples(Strict):
+    """What one receiver saw of one logical link (lockstep: the age of what each step used, in
+    simulated ms; realtime: wall-clock delivery latency and the transport's own latency)."""
+
+    messages: int = Field(ge=0)
+    dropped: int = Field(ge=0)
+    latencies_ms: list[float] = Field(default_factory=list)
+    transport_ms: list[float] = Field(default_factory=list)
+
+
+class EncounterRecord(Strict):
+    """One COLAV encounter: CA mode entered at t_in_s for `obstacle`, left at t_out_s (5.12-5.15)."""
+
+    obstacle: str
+    colregs: ColregsRole
+    turn: Turn
+    critical_mode: bool
+    t_in_s: float
+    t_out_s: float | None = None
+
+
+class CoreReport(Strict):
+    """What a service core hands to the run summary when it stops (the typed hook of `Core.report`)."""
+
+    steps: int = Field(0, ge=0)
+    dropped_messages: int = Field(0, ge=0, description="Malformed or foreign messages received and dropped")
+    resends: int = Field(0, ge=0, description="Barrier stalls this service answered by publishing again")
+    links: dict[str, LinkSamples] = Field(default_factory=dict, description="Per logical link it receives over")
+    encounters: list[EncounterRecord] = Field(default_factory=list, description="COLAV: the encounter log")
+
+
 class ServiceStatus(Message):
-    """Life-cycle and counters of one service instance."""
+    """Life-cycle of one service instance, with its report."""
 
     topic: ClassVar[str] = "status"
     service: str
     pid: int
     state: Literal["ready", "running", "stopped", "failed"]
-    steps: int = Field(ge=0)
-    errors: int = Field(ge=0)
-    dropped_messages: int = Field(ge=0)
     detail: str = ""
-    stats: dict[str, Any] = Field(default_factory=dict)
+    report: CoreReport = Field(default_factory=CoreReport)
 
 
 class RunControl(Message):
@@ -204,17 +219,10 @@ class RunControl(Message):
                                  "(the recorder) drain their inputs up to here before stopping")
 
 
-class RunSummary(Message):
-    """The run's outcome, written by the recorder as summary.json."""
-
-    topic: ClassVar[str] = "summary"
-    summary: dict[str, Any]
-
-
 MESSAGE_TYPES: dict[str, type[Message]] = {
     m.topic: m
-    for m in (VesselState, ActuatorCommand, GuidanceReference, FormationStatus, ObstacleTracks, ColavStatus, ClockTick,
-              StepDone, ServiceStatus, RunControl, RunSummary)
+    for m in (VesselState, ActuatorCommand, FormationStatus, ObstacleTracks, ColavStatus, ClockTick, StepDone,
+              ServiceStatus, RunControl)
 }
 
 

@@ -14,12 +14,17 @@ from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from contracts.topics import check_segment
+from usvcosim.contracts.topics import check_segment
 
 
 def segment_name(what: str) -> Any:
     """A name that becomes a key segment (contracts.topics.check_segment)."""
     return Annotated[str, AfterValidator(lambda v: check_segment(v, what))]
+
+
+#: The logical links a message may cross (services.runtime.links emulates them; each service kind says
+#: which of its inputs cross which).
+LINK_NAMES: tuple[str, ...] = ("nav", "radio", "actuator", "sensor", "colav")
 
 
 class ScenarioError(ValueError):
@@ -87,7 +92,6 @@ class Autopilot(Section):
     surge_ref: ReferenceModel = ReferenceModel(omega_rps=0.2, zeta=1.0)
     yaw_rate_ref: ReferenceModel = ReferenceModel(omega_rps=2.0, zeta=1.0)
     heading_ref: ReferenceModel = ReferenceModel(omega_rps=0.5, zeta=1.0)
-    crab_compensation: bool = Field(True, description="psi_d = chi_d - atan(v/u), eq. 4.5")
 
     @model_validator(mode="after")
     def _assumption_4_1(self) -> Autopilot:
@@ -250,7 +254,7 @@ class Scenario(Section):
     colav: Colav = Colav()
     obstacles: list[Obstacle] = Field(default_factory=list)
     traffic: Traffic = Traffic()
-    links: dict[str, Link] = Field(default_factory=dict, description="nav, radio, actuator, sensor, colav")
+    links: dict[str, Link] = Field(default_factory=dict, description=", ".join(LINK_NAMES))
     output: Output = Output()
     source_dir: str = Field(".", exclude=True, description="Folder of the scenario file (for paths)")
 
@@ -266,10 +270,9 @@ class Scenario(Section):
     @field_validator("links")
     @classmethod
     def _link_names(cls, v: dict[str, Link]) -> dict[str, Link]:
-        known = ("nav", "radio", "actuator", "sensor", "colav")
-        bad = sorted(set(v) - set(known))
+        bad = sorted(set(v) - set(LINK_NAMES))
         if bad:
-            raise ValueError(f"unknown link(s) {', '.join(bad)}; links are {', '.join(known)}")
+            raise ValueError(f"unknown link(s) {', '.join(bad)}; links are {', '.join(LINK_NAMES)}")
         return v
 
     @model_validator(mode="after")
@@ -292,20 +295,6 @@ class Scenario(Section):
                 raise ValueError(f"vessels with a plan ({', '.join(planned)}) cannot also follow the mission "
                                  "route: remove [[vessels.plan]] or [mission]")
         return self
-
-    def fmu_is_builtin(self) -> bool:
-        from fmus.models import MODELS
-
-        return self.plant.fmu in MODELS
-
-    def fmu_path(self) -> Path:
-        """The plant FMU file (built-in names resolve to fmus/build/, built there if missing)."""
-        if self.fmu_is_builtin():
-            from fmus.build import ensure_built
-
-            return ensure_built(self.plant.fmu, self.plant.fmi_version)
-        p = Path(self.plant.fmu).expanduser()
-        return p if p.is_absolute() else (Path(self.source_dir) / p).resolve()
 
 
 def _loc(loc: tuple[Any, ...]) -> str:

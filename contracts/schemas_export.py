@@ -1,4 +1,4 @@
-"""Export the JSON Schema of every bus message, the scenario file and the plant interface into
+"""Export the JSON Schema of every bus message, the scenario file, summary.json and the plant interface into
 contracts/schemas/, so non-Python clients (a C++ HIL rig, a Rust tool) can rely on them.
 
     usvcosim export-schemas          write them
@@ -10,9 +10,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from contracts.messages import MESSAGE_TYPES, SCHEMA_VERSION
-from contracts.plant import interface_as_json
-from contracts.scenario import Scenario
+from usvcosim.contracts.messages import MESSAGE_TYPES, SCHEMA_VERSION
+from usvcosim.contracts.plant import interface_as_json
+from usvcosim.contracts.scenario import Scenario
+from usvcosim.contracts.summary import RunSummary
 
 SCHEMA_DIR = Path(__file__).resolve().parent / "schemas"
 
@@ -32,14 +33,22 @@ def schema_documents() -> dict[str, str]:
     scenario = Scenario.model_json_schema()
     scenario["properties"].pop("source_dir", None)
     docs["Scenario.json"] = _dump(scenario)
+    summary = RunSummary.model_json_schema()
+    summary["$id"] = f"usvcosim/summary/v{SCHEMA_VERSION}/RunSummary"
+    docs["RunSummary.json"] = _dump(summary)
     docs["plant_interface.json"] = _dump(interface_as_json())
     return docs
 
 
 def export_schemas(directory: Path = SCHEMA_DIR) -> list[Path]:
+    """Write every schema; a schema file of a contract that no longer exists is removed."""
     directory.mkdir(parents=True, exist_ok=True)
+    docs = schema_documents()
+    for old in directory.glob("*.json"):
+        if old.name not in docs:
+            old.unlink()
     written = []
-    for name, text in schema_documents().items():
+    for name, text in docs.items():
         path = directory / name
         path.write_text(text)
         written.append(path)
@@ -47,10 +56,8 @@ def export_schemas(directory: Path = SCHEMA_DIR) -> list[Path]:
 
 
 def check_schemas(directory: Path = SCHEMA_DIR) -> list[str]:
-    """Names of schema files that are missing or differ from the models."""
-    stale = []
-    for name, text in schema_documents().items():
-        path = directory / name
-        if not path.exists() or path.read_text() != text:
-            stale.append(name)
-    return stale
+    """Names of schema files that are missing, differ from the models, or belong to no contract."""
+    docs = schema_documents()
+    stale = [name for name, text in docs.items()
+             if not (directory / name).exists() or (directory / name).read_text() != text]
+    return stale + sorted(p.name for p in directory.glob("*.json") if p.name not in docs)

@@ -55,10 +55,6 @@ def command(run: str, vessel: str) -> str:
     return key(run, "controller", "command", vessel)
 
 
-def guidance(run: str, vessel: str) -> str:
-    return key(run, "controller", "guidance", vessel)
-
-
 def formation(run: str, vessel: str | None = None) -> str:
     """FormationStatus of controller@vessel, or of the central controller (vessel None)."""
     return key(run, "controller", "formation", vessel)
@@ -88,10 +84,6 @@ def control(run: str) -> str:
     return key(run, "runner", "control")
 
 
-def summary(run: str) -> str:
-    return key(run, "runner", "summary")
-
-
 def instance_segment(instance: str) -> str:
     return instance.replace("@", ".")
 
@@ -111,14 +103,6 @@ def alive_pattern(run: str) -> str:
 def all_pattern(run: str) -> str:
     """Every message of a run (the recorder's subscription)."""
     return f"{PREFIX}/{run}/**"
-
-
-def states_pattern(run: str) -> str:
-    return key(run, "plant", "state", "*")
-
-
-def commands_pattern(run: str) -> str:
-    return key(run, "controller", "command", "*")
 
 
 def done_pattern(run: str) -> str:

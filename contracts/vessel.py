@@ -27,6 +27,8 @@ class VesselParameters(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
+    length_m: float = 10.5  # length over all (thesis 1.1: Odin and Frigg are 10.5 m)
+    beam_m: float = 3.5  # beam (not given in the thesis; assumed), for drawing the hulls to scale
     mass_kg: float = 4900.14
     inertia_z_kgm2: float = 20928.0
     X_u: float = -50.0

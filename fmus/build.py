@@ -1,6 +1,6 @@
 """Build every built-in plant FMU (FMI 2.0 and FMI 3.0) from the C sources with the system compiler.
 
-    python -m fmus.build [--out DIR] [--force]
+    python -m usvcosim.fmus.build [--out DIR] [--force]
 
 For each model in `fmus.models` this writes config.h (value-reference table, start values,
 instantiation token), the modelDescription.xml of each standard, compiles model.c + fmu_common.c +
@@ -22,7 +22,7 @@ import zipfile
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
-from fmus.models import MODELS, UNITS, PlantModel
+from usvcosim.fmus.models import MODELS, UNITS, PlantModel
 
 SRC_DIR = Path(__file__).resolve().parent / "src"
 DEFAULT_BUILD_DIR = Path(os.environ.get("USVCOSIM_FMU_DIR", Path(__file__).resolve().parent / "build"))
@@ -206,6 +206,8 @@ def build_fmu(
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             raise BuildError(f"compiling {out.name} failed:\n{' '.join(cmd)}\n{proc.stderr}")
+        if proc.stderr.strip():  # warnings are shown, never hidden (the sources compile -Wall -Wextra clean)
+            print(f"warnings compiling {out.name}:\n{proc.stderr}", file=sys.stderr)
         partial = out.with_suffix(".fmu.part")
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as z:
             z.writestr("modelDescription.xml", model_description(model, fmi_version))
@@ -240,13 +242,22 @@ def ensure_built(name: str, fmi_version: int = 2, build_dir: Path | None = None)
     return build_fmu(MODELS[name], fmi_version, build_dir)
 
 
+def resolve(fmu: str, fmi_version: int, source_dir: str | Path = ".") -> Path:
+    """A scenario's `plant.fmu`: a built-in name (built here if missing or stale) or a path to a .fmu
+    file (relative to the scenario's folder)."""
+    if fmu in MODELS:
+        return ensure_built(fmu, fmi_version)
+    p = Path(fmu).expanduser()
+    return p if p.is_absolute() else (Path(source_dir) / p).resolve()
+
+
 def build_all(build_dir: Path | None = None, force: bool = False) -> list[Path]:
     """Every built-in model, FMI 2.0 and 3.0."""
     return [build_fmu(m, v, build_dir, force) for m in MODELS.values() for v in sorted(GLUE)]
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m fmus.build", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m usvcosim.fmus.build", description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=None, help="output folder (default fmus/build)")
     parser.add_argument("--force", action="store_true", help="rebuild even if up to date")
     args = parser.parse_args(argv)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from contracts.vessel import ODIN_FRIGG, VesselParameters
+from usvcosim.contracts.vessel import ODIN_FRIGG, VesselParameters
 
 
 @dataclass(frozen=True)

@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 from hypothesis import settings
 
-from fmus.build import ensure_built
-from fmus.models import MODELS
+from usvcosim.fmus.build import ensure_built
+from usvcosim.fmus.models import MODELS
 
 # CI must not depend on luck: property tests draw the same examples every run. `HYPOTHESIS_PROFILE=explore`
 # draws fresh random examples (and more of them) to hunt for new counter-examples locally.

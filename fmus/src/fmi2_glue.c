@@ -1,6 +1,5 @@
 /* FMI 2.0 Co-Simulation entry points: a thin translation onto fmu_common.c. */
 #include <stdlib.h>
-#include <string.h>
 
 #include "fmi2Functions.h"
 #include "fmu_common.h"
@@ -13,7 +12,7 @@
         return fmi2Error;                                                                    \
     } while (0)
 
-static void log2(Instance *inst, CommonStatus status, const char *category, const char *msg) {
+static void log_fmi2(Instance *inst, CommonStatus status, const char *category, const char *msg) {
     const fmi2CallbackFunctions *cb = (const fmi2CallbackFunctions *)inst->callbacks;
     if (cb && cb->logger) cb->logger(cb->componentEnvironment, inst->name, STATUS(status), category, "%s", msg);
 }
@@ -41,7 +40,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     fmi2CallbackFunctions *cb = (fmi2CallbackFunctions *)calloc(1, sizeof(fmi2CallbackFunctions));
     if (!cb) return NULL;
     if (functions) *cb = *functions;
-    Instance *inst = common_instantiate(instanceName, fmuGUID, log2, NULL, cb, loggingOn);
+    Instance *inst = common_instantiate(instanceName, fmuGUID, log_fmi2, NULL, cb, loggingOn);
     if (!inst) {
         if (functions && functions->logger)
             functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError",
@@ -111,53 +110,24 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     UNSUPPORTED("fmi2SetString (no String variables)");
 }
 
-/* FMU state: the model is a plain struct, so a snapshot is a copy of it. */
-fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
-    Instance *copy = (Instance *)malloc(sizeof(Instance));
-    if (!copy) return fmi2Error;
-    if (*state) free(*state);
-    memcpy(copy, INST, sizeof(Instance));
-    *state = copy;
-    return fmi2OK;
-}
-fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
-    const Instance *s = (const Instance *)state;
-    if (!s) return fmi2Error;
-    INST->data = s->data;
-    INST->phase = s->phase;
-    return fmi2OK;
-}
+/* FMU state: shared with FMI 3.0 (fmu_common.c) */
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) { return STATUS(common_state_get(INST, state)); }
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) { return STATUS(common_state_set(INST, state)); }
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
     (void)c;
-    if (state && *state) {
-        free(*state);
-        *state = NULL;
-    }
+    common_state_free(state);
     return fmi2OK;
 }
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size) {
-    (void)state;
-    *size = sizeof(ModelData) + sizeof(Phase);
-    (void)c;
+    (void)c; (void)state;
+    *size = common_state_size();
     return fmi2OK;
 }
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size) {
-    const Instance *s = (const Instance *)state;
-    if (size < sizeof(ModelData) + sizeof(Phase)) UNSUPPORTED("fmi2SerializeFMUstate with a short buffer");
-    memcpy(bytes, &s->data, sizeof(ModelData));
-    memcpy(bytes + sizeof(ModelData), &s->phase, sizeof(Phase));
-    return fmi2OK;
+    return STATUS(common_state_serialize(INST, state, (unsigned char *)bytes, size));
 }
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *state) {
-    if (size < sizeof(ModelData) + sizeof(Phase)) UNSUPPORTED("fmi2DeSerializeFMUstate with a short buffer");
-    Instance *copy = (Instance *)malloc(sizeof(Instance));
-    if (!copy) return fmi2Error;
-    memcpy(copy, INST, sizeof(Instance));
-    memcpy(&copy->data, bytes, sizeof(ModelData));
-    memcpy(&copy->phase, bytes + sizeof(ModelData), sizeof(Phase));
-    if (*state) free(*state);
-    *state = copy;
-    return fmi2OK;
+    return STATUS(common_state_deserialize(INST, (const unsigned char *)bytes, size, state));
 }
 
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,

@@ -1,6 +1,5 @@
 /* FMI 3.0 Co-Simulation entry points: a thin translation onto fmu_common.c. */
 #include <stdlib.h>
-#include <string.h>
 
 #include "fmi3Functions.h"
 #include "fmu_common.h"
@@ -24,7 +23,7 @@ typedef struct {
     fmi3LogMessageCallback log;
 } Callbacks3;
 
-static void log3(Instance *inst, CommonStatus status, const char *category, const char *msg) {
+static void log_fmi3(Instance *inst, CommonStatus status, const char *category, const char *msg) {
     const Callbacks3 *cb = (const Callbacks3 *)inst->callbacks;
     if (cb && cb->log) cb->log(cb->env, STATUS(status), category, msg);
 }
@@ -73,7 +72,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
     if (!cb) return NULL;
     cb->env = instanceEnvironment;
     cb->log = logMessage;
-    Instance *inst = common_instantiate(instanceName, instantiationToken, log3, instanceEnvironment, cb, loggingOn);
+    Instance *inst = common_instantiate(instanceName, instantiationToken, log_fmi3, instanceEnvironment, cb, loggingOn);
     if (!inst) {
         if (logMessage)
             logMessage(instanceEnvironment, fmi3Error, "logStatusError",
@@ -196,54 +195,30 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
     UNSUPPORTED("fmi3GetVariableDependencies");
 }
 
-/* FMU state: a copy of the instance */
+/* FMU state: shared with FMI 2.0 (fmu_common.c) */
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
-    Instance *copy = (Instance *)malloc(sizeof(Instance));
-    if (!copy) return fmi3Error;
-    if (*FMUState) free(*FMUState);
-    memcpy(copy, INST, sizeof(Instance));
-    *FMUState = copy;
-    return fmi3OK;
+    return STATUS(common_state_get(INST, FMUState));
 }
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
-    const Instance *s = (const Instance *)FMUState;
-    if (!s) return fmi3Error;
-    INST->data = s->data;
-    INST->phase = s->phase;
-    return fmi3OK;
+    return STATUS(common_state_set(INST, FMUState));
 }
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
     (void)instance;
-    if (FMUState && *FMUState) {
-        free(*FMUState);
-        *FMUState = NULL;
-    }
+    common_state_free(FMUState);
     return fmi3OK;
 }
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState, size_t *size) {
     (void)instance; (void)FMUState;
-    *size = sizeof(ModelData) + sizeof(Phase);
+    *size = common_state_size();
     return fmi3OK;
 }
 fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, fmi3Byte serializedState[],
                                  size_t size) {
-    const Instance *s = (const Instance *)FMUState;
-    if (size < sizeof(ModelData) + sizeof(Phase)) UNSUPPORTED("fmi3SerializeFMUState with a short buffer");
-    memcpy(serializedState, &s->data, sizeof(ModelData));
-    memcpy(serializedState + sizeof(ModelData), &s->phase, sizeof(Phase));
-    return fmi3OK;
+    return STATUS(common_state_serialize(INST, FMUState, serializedState, size));
 }
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[], size_t size,
                                    fmi3FMUState *FMUState) {
-    if (size < sizeof(ModelData) + sizeof(Phase)) UNSUPPORTED("fmi3DeserializeFMUState with a short buffer");
-    Instance *copy = (Instance *)malloc(sizeof(Instance));
-    if (!copy) return fmi3Error;
-    memcpy(copy, INST, sizeof(Instance));
-    memcpy(&copy->data, serializedState, sizeof(ModelData));
-    memcpy(&copy->phase, serializedState + sizeof(ModelData), sizeof(Phase));
-    if (*FMUState) free(*FMUState);
-    *FMUState = copy;
-    return fmi3OK;
+    return STATUS(common_state_deserialize(INST, serializedState, size, FMUState));
 }
 
 fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,

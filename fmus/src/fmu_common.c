@@ -158,3 +158,50 @@ CommonStatus common_terminate(Instance *inst) {
     inst->phase = PHASE_TERMINATED;
     return ST_OK;
 }
+
+CommonStatus common_state_get(Instance *inst, void **state) {
+    Instance *copy = (Instance *)malloc(sizeof(Instance));
+    if (!copy) return fail(inst, "%s", "out of memory for an FMU state");
+    free(*state);
+    memcpy(copy, inst, sizeof(Instance));
+    *state = copy;
+    return ST_OK;
+}
+
+CommonStatus common_state_set(Instance *inst, const void *state) {
+    const Instance *s = (const Instance *)state;
+    if (!s) return fail(inst, "%s", "no FMU state to set");
+    inst->data = s->data;
+    inst->phase = s->phase;
+    return ST_OK;
+}
+
+void common_state_free(void **state) {
+    if (state && *state) {
+        free(*state);
+        *state = NULL;
+    }
+}
+
+size_t common_state_size(void) { return sizeof(ModelData) + sizeof(Phase); }
+
+CommonStatus common_state_serialize(Instance *inst, const void *state, unsigned char *bytes, size_t size) {
+    const Instance *s = (const Instance *)state;
+    if (!s) return fail(inst, "%s", "no FMU state to serialize");
+    if (size < common_state_size()) return fail(inst, "%s", "buffer too short for the serialized FMU state");
+    memcpy(bytes, &s->data, sizeof(ModelData));
+    memcpy(bytes + sizeof(ModelData), &s->phase, sizeof(Phase));
+    return ST_OK;
+}
+
+CommonStatus common_state_deserialize(Instance *inst, const unsigned char *bytes, size_t size, void **state) {
+    if (size < common_state_size()) return fail(inst, "%s", "serialized FMU state too short");
+    Instance *copy = (Instance *)malloc(sizeof(Instance));
+    if (!copy) return fail(inst, "%s", "out of memory for an FMU state");
+    memcpy(copy, inst, sizeof(Instance));
+    memcpy(&copy->data, bytes, sizeof(ModelData));
+    memcpy(&copy->phase, bytes + sizeof(ModelData), sizeof(Phase));
+    free(*state);
+    *state = copy;
+    return ST_OK;
+}

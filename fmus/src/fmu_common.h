@@ -46,6 +46,15 @@ CommonStatus common_set(Instance *inst, const unsigned int vr[], size_t n, const
 CommonStatus common_do_step(Instance *inst, double current_time, double h);
 CommonStatus common_terminate(Instance *inst);
 
+/* FMU state (get / set / free / serialize, FMI 2.0 and 3.0 alike): the model is a plain struct, so a
+ * snapshot is a copy of the instance, and its serialized form the model data and the phase. */
+CommonStatus common_state_get(Instance *inst, void **state);
+CommonStatus common_state_set(Instance *inst, const void *state);
+void common_state_free(void **state);
+size_t common_state_size(void);
+CommonStatus common_state_serialize(Instance *inst, const void *state, unsigned char *bytes, size_t size);
+CommonStatus common_state_deserialize(Instance *inst, const unsigned char *bytes, size_t size, void **state);
+
 extern const char *const COMMON_TOKEN;
 
 #endif

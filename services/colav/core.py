@@ -12,12 +12,21 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
-from contracts import topics
-from contracts.messages import ColavStatus, FormationStatus, Message, ObstacleTracks, VesselState
-from contracts.scenario import Scenario
-from services.colav.caa import Body
-from services.colav.logic import Colav, ColavParameters, course_to
-from services.runtime.core import Core, Need
+from usvcosim.contracts import topics
+from usvcosim.contracts.messages import (
+    ColavStatus,
+    CoreReport,
+    EncounterRecord,
+    FormationStatus,
+    Message,
+    ObstacleTracks,
+    VesselState,
+)
+from usvcosim.contracts.scenario import Scenario
+from usvcosim.contracts.topology import primary_controller
+from usvcosim.services.algorithms.caa import Body
+from usvcosim.services.algorithms.colav import Colav, ColavParameters, course_to
+from usvcosim.services.core import Core, Need, Outputs
 
 
 def parameters(scenario: Scenario) -> ColavParameters:
@@ -53,8 +62,6 @@ class ColavCore(Core):
         super().__init__(f"colav@{vessel}" if vessel else "colav", run_id, scenario.simulation.step_s)
         if scenario.mission is None:
             raise ValueError("COLAV needs a [mission]: it updates the formation's route")
-        from services.runtime.factory import primary_controller
-
         self.vessel = vessel
         self.logic = Colav(parameters(scenario))
         self.hull_radius = scenario.colav.hull_radius_m
@@ -79,9 +86,11 @@ class ColavCore(Core):
             needs.append(Need(self._formation_key, k - 1))
         return needs
 
-    def finish(self) -> None:
-        """The encounter log goes out once, with the final ServiceStatus (summary.json obstacles)."""
-        self.counters.extra["encounters"] = [e.as_dict() for e in self.logic.log]
+    def report(self) -> CoreReport:
+        """With the encounter log (summary.json's `obstacles`)."""
+        return CoreReport(steps=self.steps, encounters=[
+            EncounterRecord(obstacle=e.obstacle, colregs=e.colregs, turn=e.turn, critical_mode=e.critical_mode,
+                            t_in_s=e.t_in, t_out_s=e.t_out) for e in self.logic.log])
 
     def desired_course(self, system: Body, formation: FormationStatus | None) -> float:
         """chi_d of (5.12)-(5.14): the route's LOS course; while avoiding, the course back towards the
@@ -92,7 +101,7 @@ class ColavCore(Core):
             return course_to(system, self.waypoints[min(formation.next_waypoint, len(self.waypoints) - 1)])
         return formation.los_course_rad
 
-    def step(self, k: int, inputs: Mapping[str, Message | None]) -> list[tuple[str, Message]]:
+    def step(self, k: int, inputs: Mapping[str, Message | None]) -> Outputs:
         states = [inputs.get(key) for key in self._state_keys]
         tracks = inputs.get(self._tracks_key)
         if not all(isinstance(s, VesselState) for s in states) or not isinstance(tracks, ObstacleTracks):
@@ -102,7 +111,7 @@ class ColavCore(Core):
         chi_d = self.desired_course(system, formation if isinstance(formation, FormationStatus) else None)
         obstacles = {t.name: track_body(t) for t in tracks.tracks}
         d = self.logic.step(k * self.step_s, system, chi_d, obstacles)
-        self.counters.steps += 1
+        self.steps += 1
         return [(self._key, ColavStatus(
             header=self.header(self._key, k), vessel=self.vessel or topics.NONE, ca_mode=d.ca_mode,
             critical_mode=d.critical_mode, obstacle=d.obstacle, colregs=d.colregs, turn=d.turn,  # type: ignore[arg-type]

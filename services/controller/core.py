@@ -14,20 +14,22 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
-from contracts import topics
-from contracts.messages import (
+from usvcosim.contracts import topics
+from usvcosim.contracts.messages import (
     ActuatorCommand,
     AutopilotTelemetry,
     ColavStatus,
     FormationStatus,
+    Header,
     Message,
     VesselState,
 )
-from contracts.scenario import Scenario, SetPoint
-from contracts.vessel import ODIN_FRIGG
-from services.controller.autopilot import Autopilot
-from services.controller.formation import FormationGuidance, Kinematics, default_offsets
-from services.runtime.core import Core, Need
+from usvcosim.contracts.scenario import Scenario, SetPoint
+from usvcosim.contracts.topology import colav_enabled, colav_for
+from usvcosim.contracts.vessel import ODIN_FRIGG
+from usvcosim.services.algorithms.autopilot import Autopilot
+from usvcosim.services.algorithms.formation import FormationGuidance, FormationTelemetry, Kinematics, default_offsets
+from usvcosim.services.core import Core, Need, Outputs
 
 
 class Plan:
@@ -61,6 +63,19 @@ def make_formation_guidance(scenario: Scenario) -> FormationGuidance:
         step_s=scenario.simulation.step_s, rotation_feedforward=f.rotation_feedforward)
 
 
+def formation_status(tel: FormationTelemetry, header: Header, vessel: str) -> FormationStatus:
+    """The bus message of a formation guidance step, field by field (a renamed field fails here)."""
+    return FormationStatus(
+        header=header, vessel=vessel, theta=tel.theta, segment=tel.segment, path_north_m=tel.path_north_m,
+        path_east_m=tel.path_east_m, path_angle_rad=tel.path_angle_rad, barycenter_north_m=tel.barycenter_north_m,
+        barycenter_east_m=tel.barycenter_east_m, along_track_error_m=tel.along_track_error_m,
+        cross_track_error_m=tel.cross_track_error_m, los_course_rad=tel.los_course_rad,
+        formation_along_m=tel.formation_along_m, formation_cross_m=tel.formation_cross_m,
+        inter_vessel_distance_m=tel.inter_vessel_distance_m, collision_task_active=tel.collision_task_active,
+        waypoints_reached=tel.waypoints_reached, next_waypoint=tel.next_waypoint, route_finished=tel.route_finished,
+        avoiding=tel.avoiding)
+
+
 def state_kinematics(s: VesselState) -> Kinematics:
     return Kinematics(s.north_m, s.east_m, s.heading_rad, s.surge_mps, s.sway_mps)
 
@@ -84,11 +99,8 @@ class ControllerCore(Core):
         self._command_keys = {v: topics.command(run_id, v) for v in self.controlled}
         self._formation_key = topics.formation(run_id, vessel)
         self._colav_key = None
-        if self.guidance is not None:
-            from services.runtime.factory import colav_enabled, colav_for
-
-            if colav_enabled(scenario):
-                self._colav_key = topics.colav(run_id, colav_for(scenario, vessel))
+        if self.guidance is not None and colav_enabled(scenario):
+            self._colav_key = topics.colav(run_id, colav_for(scenario, vessel))
 
     def subscriptions(self) -> list[str]:
         return list(self._state_keys.values()) + ([self._colav_key] if self._colav_key else [])
@@ -100,7 +112,7 @@ class ControllerCore(Core):
         needs = [Need(key, k) for key in self._state_keys.values()]
         return needs + ([Need(self._colav_key, k)] if self._colav_key else [])
 
-    def step(self, k: int, inputs: Mapping[str, Message | None]) -> list[tuple[str, Message]]:
+    def step(self, k: int, inputs: Mapping[str, Message | None]) -> Outputs:
         states = {v: inputs.get(key) for v, key in self._state_keys.items()}
         if any(not isinstance(s, VesselState) for s in states.values()):
             return []  # realtime, before every state it needs has arrived: nothing to act on
@@ -114,10 +126,8 @@ class ControllerCore(Core):
                                           (colav.obstacle, colav.turn, colav.critical_mode))
             refs, tel = self.guidance.step(t, kin)
             setpoints = {v: (r.surge_mps, r.heading_rad) for v, r in zip(self.all_vessels, refs, strict=True)}
-            fields = {f: getattr(tel, f) for f in FormationStatus.model_fields if hasattr(tel, f)}
-            status.append((self._formation_key, FormationStatus(
-                header=self.header(self._formation_key, self.stamp(k)), vessel=self.vessel or topics.NONE,
-                **fields)))
+            status.append((self._formation_key, formation_status(
+                tel, self.header(self._formation_key, self.stamp(k)), self.vessel or topics.NONE)))
         else:
             setpoints = {v: self.plans[v].at(t) for v in self.controlled}
         out: list[tuple[str, Message]] = []
@@ -132,5 +142,5 @@ class ControllerCore(Core):
                 tau_r_nm=ap.tau_r_nm)
             out.append((key, ActuatorCommand(header=self.header(key, self.stamp(k)), vessel=v,
                                              throttle=ap.throttle, nozzle=ap.nozzle, autopilot=telemetry)))
-        self.counters.steps += 1
+        self.steps += 1
         return out + status

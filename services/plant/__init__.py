@@ -1,0 +1,36 @@
+"""The plant service kind: one FMU instance per vessel (FMI 2.0 or 3.0 through fmpy)."""
+
+from __future__ import annotations
+
+from usvcosim.contracts.plant import check_plant_fmu
+from usvcosim.contracts.scenario import Scenario
+from usvcosim.contracts.topics import Key
+from usvcosim.contracts.topology import plant_instances
+from usvcosim.fmus.build import resolve
+from usvcosim.services.kinds import BuildContext, ServiceKind
+from usvcosim.services.plant.core import PlantCore
+
+
+def fmu_file(scenario: Scenario) -> str:
+    return str(resolve(scenario.plant.fmu, scenario.plant.fmi_version, scenario.source_dir))
+
+
+def build(ctx: BuildContext) -> PlantCore:
+    return PlantCore(ctx.scenario, ctx.run_id, fmu_file(ctx.scenario), ctx.instance, ctx.vessel)
+
+
+def prepare(scenario: Scenario) -> Scenario:
+    """Build a built-in FMU if needed and check the file against the plant interface; every process
+    then loads that one checked file (never rebuilds it)."""
+    path = fmu_file(scenario)
+    check_plant_fmu(path)
+    return scenario.model_copy(update={"plant": scenario.plant.model_copy(update={"fmu": path})})
+
+
+def links(vessel: str | None, key: Key, scenario: Scenario) -> tuple[str, ...]:
+    """Commands reach the plant over `actuator`."""
+    return ("actuator",) if key.topic == "command" else ()
+
+
+KIND = ServiceKind(core=PlantCore, order=40, instances=plant_instances, build=build, links=links, prepare=prepare,
+                   description="the vessels' FMU instances")

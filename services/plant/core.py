@@ -9,12 +9,12 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
-from contracts import topics
-from contracts.messages import ActuatorCommand, Message, VesselState
-from contracts.scenario import Scenario
-from contracts.vessel import ODIN_FRIGG
-from services.plant.fmu import PlantFmu, UnzippedFmu, initial_parameters
-from services.runtime.core import Core, Need
+from usvcosim.contracts import topics
+from usvcosim.contracts.messages import ActuatorCommand, Message, VesselState
+from usvcosim.contracts.scenario import Scenario
+from usvcosim.contracts.vessel import ODIN_FRIGG
+from usvcosim.services.core import Core, Need, Outputs
+from usvcosim.services.plant.fmu import PlantFmu, UnzippedFmu, initial_parameters, open_plant
 
 #: FMU output -> VesselState field, for the optional outputs a plant may offer.
 OPTIONAL_FIELDS = {"rpm": "rpm", "nozzle_angle": "nozzle_angle_rad", "thrust": "thrust_n",
@@ -25,6 +25,7 @@ NEUTRAL_COMMAND = (0.0, 0.5)  # idle throttle, centred nozzle: used before the f
 
 class PlantCore(Core):
     kind = "plant"
+    stamp_offset = 1  # step k integrates over [t_k, t_k+1): the state it publishes is stamped k+1
 
     def __init__(self, scenario: Scenario, run_id: str, fmu_path: str, instance: str = "plant",
                  vessel: str | None = None):
@@ -46,7 +47,7 @@ class PlantCore(Core):
                     extra["rpm_0"] = ODIN_FRIGG.trim_rpm(v.surge_mps)
                 params = initial_parameters(v.north_m, v.east_m, math.radians(v.heading_deg), v.surge_mps,
                                             extra=extra)
-                self.instances[v.name] = PlantFmu(self.fmu, v.name, params)
+                self.instances[v.name] = open_plant(self.fmu, v.name, params)
         except Exception:
             self.finish()
             raise
@@ -73,10 +74,10 @@ class PlantCore(Core):
                                 east_m=out[1], heading_rad=out[2], surge_mps=out[3], sway_mps=out[4],
                                 yaw_rate_rps=out[5], **extra)
 
-    def initial_outputs(self) -> list[tuple[str, Message]]:
+    def initial_outputs(self) -> Outputs:
         return [self._state(v, 0) for v in self.vessels]
 
-    def step(self, k: int, inputs: Mapping[str, Message | None]) -> list[tuple[str, Message]]:
+    def step(self, k: int, inputs: Mapping[str, Message | None]) -> Outputs:
         outputs = []
         for v in self.vessels:
             cmd = inputs.get(self._command_keys[v])
@@ -85,7 +86,7 @@ class PlantCore(Core):
             throttle, nozzle = self._last_command[v]
             self.instances[v].step(throttle, nozzle, self.step_s)
             outputs.append(self._state(v, self.stamp(k)))
-        self.counters.steps += 1
+        self.steps += 1
         return outputs
 
     def finish(self) -> None:

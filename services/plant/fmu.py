@@ -1,8 +1,10 @@
-"""One plant FMU instance (FMI 2.0 or 3.0) stepped through fmpy with pre-built ctypes buffers.
+"""One plant FMU instance stepped through fmpy with pre-built ctypes buffers: one interface
+(`PlantFmu`), one implementation per FMI version (`Fmi2Plant`, `Fmi3Plant`), as FMPy keeps its
+versions (`_FMU2`, `_FMU3`).
 
-fmpy's `FMU2Slave`/`FMU3Slave` do the slow, once-only work (unzip, load, instantiate,
-initialise); the hot loop calls the shared library's SetReal/DoStep/GetReal directly with arrays
-built once, which is what makes a 0.1 s communication step cost a few microseconds.
+fmpy's `FMU2Slave`/`FMU3Slave` do the slow, once-only work (load, instantiate, initialise); the hot
+loop calls the shared library's set / doStep / get directly with arrays built once, which is what
+makes a 0.1 s communication step cost a few microseconds.
 """
 
 from __future__ import annotations
@@ -11,10 +13,12 @@ import ctypes
 import math
 import shutil
 import tempfile
-from collections.abc import Mapping, Sequence
+from abc import ABC, abstractmethod
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
-from contracts.plant import INPUTS, OUTPUTS, PlantFmuInfo, check_plant_fmu
+from usvcosim.contracts.plant import INPUTS, OUTPUTS, PlantFmuInfo, check_plant_fmu
 
 
 class FmuError(RuntimeError):
@@ -27,21 +31,21 @@ class UnzippedFmu:
 
     info: PlantFmuInfo
     directory: str
-    model_description: object
+    model_description: Any
 
     @classmethod
-    def open(cls, path: str) -> UnzippedFmu:
+    def open(cls, path: str, temp_dir: str | None = None) -> UnzippedFmu:
         from fmpy import extract, read_model_description
 
         info = check_plant_fmu(path)
-        directory = extract(path, unzipdir=tempfile.mkdtemp(prefix="usvcosim-plant-"))
+        directory = extract(path, unzipdir=tempfile.mkdtemp(prefix="usvcosim-plant-", dir=temp_dir))
         return cls(info, directory, read_model_description(path, validate=False))
 
     def close(self) -> None:
         shutil.rmtree(self.directory, ignore_errors=True)
 
 
-class PlantFmu:
+class PlantFmu(ABC):
     """A single vessel's FMU instance: `step(throttle, nozzle, h)` then read `outputs`.
 
     `outputs` is a ctypes double array in the order `output_names` (the interface outputs, then the
@@ -50,9 +54,6 @@ class PlantFmu:
 
     def __init__(self, fmu: UnzippedFmu, instance_name: str, parameters: Mapping[str, float],
                  start_time: float = 0.0):
-        from fmpy.fmi2 import FMU2Slave
-        from fmpy.fmi3 import FMU3Slave
-
         self.fmu = fmu
         self.instance_name = instance_name
         self.log: list[str] = []
@@ -65,36 +66,20 @@ class PlantFmu:
         extra = tuple(v.name for v in md.modelVariables if v.causality == "output"
                       and v.type in ("Real", "Float64") and v.name not in OUTPUTS)
         self.output_names: tuple[str, ...] = OUTPUTS + extra
-        self._parameters = dict(parameters)
-        self._by_name = by_name
-        self._start_time = start_time
-        self.v2 = fmu.info.fmi_version == "2.0"
-        kwargs = dict(guid=md.guid, unzipDirectory=fmu.directory,
-                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance_name)
-        if self.v2:
-            from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
-            from fmpy.logging import addLoggerProxy
-
-            self._slave = FMU2Slave(**kwargs)
-            self._callbacks = fmi2CallbackFunctions()
-            self._logger = fmi2CallbackLoggerTYPE(self._log2)
-            self._callbacks.logger = self._logger
-            addLoggerProxy(ctypes.byref(self._callbacks))
-            self._slave.instantiate(callbacks=self._callbacks)
-        else:
-            self._slave = FMU3Slave(**kwargs)
-            self._slave.instantiate(logMessage=self._log3)
+        self._slave: Any = None
+        self._instantiate(dict(guid=md.guid, unzipDirectory=fmu.directory,
+                               modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance_name))
         try:
-            self._initialise(parameters, by_name, start_time)
+            mark = len(self.log)
+            try:
+                self._initialise([by_name[n].valueReference for n in parameters],
+                                 [float(v) for v in parameters.values()], start_time)
+            except Exception as exc:
+                raise self._fail("initialisation", mark) from exc
         except Exception:
             self.close()
             raise
-        lib = self._slave.dll
         self._component = self._slave.component
-        prefix = "fmi2" if self.v2 else "fmi3"
-        self._set = getattr(lib, f"{prefix}SetReal" if self.v2 else "fmi3SetFloat64")
-        self._get = getattr(lib, f"{prefix}GetReal" if self.v2 else "fmi3GetFloat64")
-        self._do_step = getattr(lib, f"{prefix}DoStep")
         refs = {n: by_name[n].valueReference for n in (*INPUTS, *self.output_names)}
         self._in_vr = (ctypes.c_uint * len(INPUTS))(*(refs[n] for n in INPUTS))
         self._in_val = (ctypes.c_double * len(INPUTS))()
@@ -102,16 +87,36 @@ class PlantFmu:
         self.outputs = (ctypes.c_double * len(self.output_names))()
         self._n_in = ctypes.c_size_t(len(INPUTS))
         self._n_out = ctypes.c_size_t(len(self.output_names))
-        if not self.v2:
-            self._flags = [ctypes.c_bool() for _ in range(3)]
-            self._last = ctypes.c_double()
+        self._bind(self._slave.dll)
         self._read_outputs()
 
-    # --- logging -----------------------------------------------------------------------------------
-    def _log2(self, env, instance_name, status, category, message):  # noqa: ARG002 (ctypes callback)
-        self.log.append(f"[{status}] {message.decode(errors='replace')}")
+    # --- one per FMI version -----------------------------------------------------------------------
+    @abstractmethod
+    def _instantiate(self, kwargs: dict[str, Any]) -> None:
+        """Load the binary and instantiate (sets self._slave), with a logger that fills self.log."""
 
-    def _log3(self, env, status, category, message):  # noqa: ARG002
+    @abstractmethod
+    def _initialise(self, vrs: list[int], values: list[float], start_time: float) -> None:
+        """Set the parameters and go through initialisation mode."""
+
+    @abstractmethod
+    def _bind(self, lib: Any) -> None:
+        """Look up the hot-path functions in the shared library."""
+
+    @abstractmethod
+    def _set_inputs(self) -> int:
+        """Set self._in_val; returns the FMI status."""
+
+    @abstractmethod
+    def _do_step(self, h: float) -> int:
+        """Advance from self._time by h; returns the FMI status."""
+
+    @abstractmethod
+    def _get_outputs(self) -> int:
+        """Read into self.outputs; returns the FMI status."""
+
+    # --- shared ------------------------------------------------------------------------------------
+    def _log(self, status: int, message: bytes) -> None:
         self.log.append(f"[{status}] {message.decode(errors='replace')}")
 
     def _fail(self, what: str, since: int | None = None) -> FmuError:
@@ -120,76 +125,107 @@ class PlantFmu:
         detail = new[0] if new else "no message logged"
         return FmuError(f"{self.instance_name}: {what} failed: {detail}")
 
-    # --- set-up ------------------------------------------------------------------------------------
-    def _initialise(self, parameters: Mapping[str, float], by_name: dict, start_time: float) -> None:
-        s = self._slave
-        mark = len(self.log)
-        vrs = [by_name[n].valueReference for n in parameters]
-        vals = [float(v) for v in parameters.values()]
-        try:
-            if self.v2:
-                s.setupExperiment(startTime=start_time)
-                if vrs:
-                    s.setReal(vrs, vals)
-                s.enterInitializationMode()
-                s.exitInitializationMode()
-            else:
-                if vrs:
-                    s.setFloat64(vrs, vals)
-                s.enterInitializationMode(startTime=start_time)
-                s.exitInitializationMode()
-        except Exception as exc:
-            raise self._fail("initialisation", mark) from exc
-
-    # --- hot path ----------------------------------------------------------------------------------
     def step(self, throttle: float, nozzle: float, h: float) -> ctypes.Array:
         """Set both demands, advance h seconds, read the outputs. Raises FmuError on an FMU error."""
         self._in_val[0] = throttle
         self._in_val[1] = nozzle
-        if self.v2:
-            if self._set(self._component, self._in_vr, self._n_in, self._in_val) > 1:
-                raise self._fail("SetReal")
-            if self._do_step(self._component, ctypes.c_double(self._time), ctypes.c_double(h), 1) > 1:
-                raise self._fail("DoStep")
-        else:
-            if self._set(self._component, self._in_vr, self._n_in, self._in_val, self._n_in) > 1:
-                raise self._fail("SetFloat64")
-            f = self._flags
-            if self._do_step(self._component, ctypes.c_double(self._time), ctypes.c_double(h), True,
-                             ctypes.byref(f[0]), ctypes.byref(f[1]), ctypes.byref(f[2]),
-                             ctypes.byref(self._last)) > 1:
-                raise self._fail("DoStep")
+        mark = len(self.log)
+        if self._set_inputs() > 1:
+            raise self._fail("setting the inputs", mark)
+        if self._do_step(h) > 1:
+            raise self._fail("doStep", mark)
         self._time += h
         self._read_outputs()
         return self.outputs
 
     def _read_outputs(self) -> None:
-        if self.v2:
-            status = self._get(self._component, self._out_vr, self._n_out, self.outputs)
-        else:
-            status = self._get(self._component, self._out_vr, self._n_out, self.outputs, self._n_out)
-        if status > 1:
-            raise self._fail("GetReal")
-
-    def reset(self) -> None:
-        """fmi2Reset/fmi3Reset, then initialise again with the same parameters."""
-        if self._slave.reset() > 1:
-            raise self._fail("Reset")
-        self._initialise(self._parameters, self._by_name, self._start_time)
-        self._time = self._start_time
-        self._read_outputs()
+        if self._get_outputs() > 1:
+            raise self._fail("reading the outputs")
 
     def output_dict(self) -> dict[str, float]:
         return dict(zip(self.output_names, self.outputs, strict=True))
 
     def close(self) -> None:
-        s, self._slave = getattr(self, "_slave", None), None
+        s, self._slave = self._slave, None
         if s is not None:
             try:
                 s.terminate()
-            except Exception:  # already in error state: freeing is what matters
+            except Exception:
                 pass
             s.freeInstance()
+
+
+class Fmi2Plant(PlantFmu):
+    def _instantiate(self, kwargs: dict[str, Any]) -> None:
+        from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+        from fmpy.logging import addLoggerProxy
+
+        self._slave = FMU2Slave(**kwargs)
+        self._callbacks = fmi2CallbackFunctions()
+        self._logger = fmi2CallbackLoggerTYPE(lambda env, name, status, category, message: self._log(status, message))
+        self._callbacks.logger = self._logger
+        addLoggerProxy(ctypes.byref(self._callbacks))
+        self._slave.instantiate(callbacks=self._callbacks)
+
+    def _initialise(self, vrs: list[int], values: list[float], start_time: float) -> None:
+        self._slave.setupExperiment(startTime=start_time)
+        if vrs:
+            self._slave.setReal(vrs, values)
+        self._slave.enterInitializationMode()
+        self._slave.exitInitializationMode()
+
+    def _bind(self, lib: Any) -> None:
+        self._set, self._step, self._get = lib.fmi2SetReal, lib.fmi2DoStep, lib.fmi2GetReal
+
+    def _set_inputs(self) -> int:
+        return self._set(self._component, self._in_vr, self._n_in, self._in_val)
+
+    def _do_step(self, h: float) -> int:
+        return self._step(self._component, ctypes.c_double(self._time), ctypes.c_double(h), 1)
+
+    def _get_outputs(self) -> int:
+        return self._get(self._component, self._out_vr, self._n_out, self.outputs)
+
+
+class Fmi3Plant(PlantFmu):
+    def _instantiate(self, kwargs: dict[str, Any]) -> None:
+        from fmpy.fmi3 import FMU3Slave
+
+        self._slave = FMU3Slave(**kwargs)
+        self._slave.instantiate(logMessage=lambda env, status, category, message: self._log(status, message))
+
+    def _initialise(self, vrs: list[int], values: list[float], start_time: float) -> None:
+        if vrs:
+            self._slave.setFloat64(vrs, values)
+        self._slave.enterInitializationMode(startTime=start_time)
+        self._slave.exitInitializationMode()
+
+    def _bind(self, lib: Any) -> None:
+        self._set, self._step, self._get = lib.fmi3SetFloat64, lib.fmi3DoStep, lib.fmi3GetFloat64
+        self._flags = [ctypes.c_bool() for _ in range(3)]
+        self._last = ctypes.c_double()
+
+    def _set_inputs(self) -> int:
+        return self._set(self._component, self._in_vr, self._n_in, self._in_val, self._n_in)
+
+    def _do_step(self, h: float) -> int:
+        f = self._flags
+        return self._step(self._component, ctypes.c_double(self._time), ctypes.c_double(h), True,
+                          ctypes.byref(f[0]), ctypes.byref(f[1]), ctypes.byref(f[2]), ctypes.byref(self._last))
+
+    def _get_outputs(self) -> int:
+        return self._get(self._component, self._out_vr, self._n_out, self.outputs, self._n_out)
+
+
+IMPLEMENTATIONS: dict[str, type[PlantFmu]] = {"2.0": Fmi2Plant, "3.0": Fmi3Plant}
+
+
+def open_plant(fmu: UnzippedFmu, instance_name: str, parameters: Mapping[str, float]) -> PlantFmu:
+    """The implementation for the FMU's FMI version, instantiated and initialised."""
+    cls = IMPLEMENTATIONS.get(fmu.info.fmi_version)
+    if cls is None:
+        raise FmuError(f"FMI {fmu.info.fmi_version} is not supported (FMI 2.0 and 3.0 are)")
+    return cls(fmu, instance_name, parameters)
 
 
 def initial_parameters(north_m: float, east_m: float, heading_rad: float, surge_mps: float,
@@ -203,19 +239,3 @@ def initial_parameters(north_m: float, east_m: float, heading_rad: float, surge_
     if bad:
         raise ValueError(f"non-finite initial value(s): {', '.join(bad)}")
     return values
-
-
-def simulate(fmu_path: str, inputs: Sequence[tuple[float, float]], h: float,
-             parameters: Mapping[str, float] | None = None) -> list[dict[str, float]]:
-    """Run one instance over a list of (throttle, nozzle) demands; returns outputs after each step."""
-    fmu = UnzippedFmu.open(fmu_path)
-    plant = PlantFmu(fmu, "sim", parameters or {})
-    try:
-        rows = [plant.output_dict()]
-        for throttle, nozzle in inputs:
-            plant.step(throttle, nozzle, h)
-            rows.append(plant.output_dict())
-        return rows
-    finally:
-        plant.close()
-        fmu.close()

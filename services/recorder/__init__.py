@@ -1,0 +1,20 @@
+"""The recorder service kind: an observer that writes timeseries.csv and recording.mcap."""
+
+from __future__ import annotations
+
+from usvcosim.contracts.timeseries import timeseries_columns
+from usvcosim.contracts.topology import recorder_instances
+from usvcosim.services.kinds import BuildContext, ServiceKind
+from usvcosim.services.recorder.core import RecorderCore
+from usvcosim.services.recorder.writer import RecordingWriter
+
+
+def build(ctx: BuildContext) -> RecorderCore:
+    """The recorder's files are opened here, in the run's output folder."""
+    writer = RecordingWriter(ctx.out_dir, timeseries_columns(ctx.scenario),
+                             {"run_id": ctx.run_id, "scenario": ctx.scenario.name}, mcap=ctx.scenario.output.mcap)
+    return RecorderCore(ctx.scenario, ctx.run_id, writer, ctx.instance)
+
+
+KIND = ServiceKind(core=RecorderCore, order=90, instances=recorder_instances, build=build,
+                   description="timeseries.csv and recording.mcap (an observer)")

@@ -1,4 +1,5 @@
-"""Recorder core: one `timeseries.csv` row per step, every bus message into the recording.
+"""Recorder core: one `timeseries.csv` row per step (columns: contracts.timeseries), every bus message
+into the recording.
 
 Row k holds the vessels' states stamped k (the state at t_k) and the commands stamped k (held by
 the plant over [t_k, t_k+1)). Floats are written with repr(), the shortest text that round-trips,
@@ -8,43 +9,29 @@ so the same inputs give a byte-identical file in every mode.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from typing import Protocol
 
-from contracts import topics
-from contracts.messages import ActuatorCommand, ColavStatus, FormationStatus, Message, ObstacleTracks, VesselState
-from contracts.scenario import Scenario
-from services.runtime.core import Core, Need
-
-#: (column suffix, getter on VesselState)
-STATE_COLUMNS: tuple[tuple[str, Callable[[VesselState], float | None]], ...] = (
-    ("north_m", lambda s: s.north_m),
-    ("east_m", lambda s: s.east_m),
-    ("heading_rad", lambda s: s.heading_rad),
-    ("surge_mps", lambda s: s.surge_mps),
-    ("sway_mps", lambda s: s.sway_mps),
-    ("yaw_rate_rps", lambda s: s.yaw_rate_rps),
-    ("rpm", lambda s: s.rpm),
-    ("nozzle_angle_rad", lambda s: s.nozzle_angle_rad),
+from usvcosim.contracts import topics
+from usvcosim.contracts.messages import (
+    ActuatorCommand,
+    ColavStatus,
+    FormationStatus,
+    Message,
+    ObstacleTracks,
+    VesselState,
 )
-COMMAND_COLUMNS: tuple[tuple[str, Callable[[ActuatorCommand], float | None]], ...] = (
-    ("throttle", lambda c: c.throttle),
-    ("nozzle", lambda c: c.nozzle),
-    ("surge_setpoint_mps", lambda c: c.autopilot.surge_setpoint_mps if c.autopilot else None),
-    ("surge_ref_mps", lambda c: c.autopilot.surge_ref_mps if c.autopilot else None),
-    ("heading_setpoint_rad", lambda c: c.autopilot.heading_setpoint_rad if c.autopilot else None),
-    ("heading_ref_rad", lambda c: c.autopilot.heading_ref_rad if c.autopilot else None),
-    ("yaw_rate_ref_rps", lambda c: c.autopilot.yaw_rate_ref_rps if c.autopilot else None),
+from usvcosim.contracts.scenario import Scenario
+from usvcosim.contracts.timeseries import (
+    AUTOPILOT_FIELDS,
+    COLAV_COLUMNS,
+    COMMAND_FIELDS,
+    FORMATION_COLUMNS,
+    OBSTACLE_FIELDS,
+    STATE_FIELDS,
 )
-
-
-#: Formation columns (thesis fig. 8.5), from the true states and the path the (primary) controller follows.
-FORMATION_COLUMNS = ("barycenter_north_m", "barycenter_east_m", "path_north_m", "path_east_m", "path_angle_rad",
-                     "along_track_error_m", "cross_track_error_m", "formation_along_m", "formation_cross_m",
-                     "inter_vessel_distance_m", "theta", "waypoints_reached", "collision_task_active")
-
-
-COLAV_COLUMNS = ("ca_mode", "critical_mode", "avoidance_course_rad", "safety_angle_rad")
+from usvcosim.contracts.topology import colav_enabled, colav_for, primary_controller
+from usvcosim.services.core import Core, Need, Outputs
 
 
 def formation_values(states: list[VesselState], f: FormationStatus) -> list[float]:
@@ -67,13 +54,16 @@ def fmt(x: float | None) -> str:
 
 
 class RecordingSink(Protocol):
+    """Where the recorder's rows and messages go (services.recorder.writer.RecordingWriter)."""
+
     def row(self, values: list[str]) -> None: ...
     def message(self, key: str, message: Message, payload: bytes) -> None: ...
+    def close(self) -> None: ...
 
 
 class RecorderCore(Core):
     kind = "recorder"
-    in_barrier = False
+    observer = True
 
     def __init__(self, scenario: Scenario, run_id: str, sink: RecordingSink, instance: str = "recorder"):
         super().__init__(instance, run_id, scenario.simulation.step_s)
@@ -81,33 +71,12 @@ class RecorderCore(Core):
         self.vessels = [v.name for v in scenario.vessels]
         self._state_keys = [topics.state(run_id, v) for v in self.vessels]
         self._command_keys = [topics.command(run_id, v) for v in self.vessels]
-        self._formation_key = None
-        if scenario.mission is not None:
-            from services.runtime.factory import primary_controller
-
-            self._formation_key = topics.formation(run_id, primary_controller(scenario))
+        self._formation_key = (topics.formation(run_id, primary_controller(scenario))
+                               if scenario.mission is not None else None)
         self.obstacles = [o.name for o in scenario.obstacles]
         self._truth_key = topics.tracks(run_id, ground_truth=True) if self.obstacles else None
-        self._colav_key = None
-        from services.runtime.factory import colav_enabled, colav_for, primary_controller
-
-        if colav_enabled(scenario):
-            self._colav_key = topics.colav(run_id, colav_for(scenario, primary_controller(scenario)))
-        self.rows_written = 0
-        self.messages_seen = 0
-
-    def columns(self) -> list[str]:
-        cols = ["t_s"]
-        for v in self.vessels:
-            cols += [f"{v}_{name}" for name, _ in STATE_COLUMNS]
-            cols += [f"{v}_{name}" for name, _ in COMMAND_COLUMNS]
-        if self._formation_key:
-            cols += list(FORMATION_COLUMNS)
-        for o in self.obstacles:
-            cols += [f"{o}_north_m", f"{o}_east_m", f"{o}_course_rad", f"{o}_speed_mps"]
-        if self._colav_key:
-            cols += list(COLAV_COLUMNS)
-        return cols
+        self._colav_key = (topics.colav(run_id, colav_for(scenario, primary_controller(scenario)))
+                           if colav_enabled(scenario) else None)
 
     def subscriptions(self) -> list[str]:
         return [topics.all_pattern(self.run_id)]
@@ -120,12 +89,20 @@ class RecorderCore(Core):
         keys += [key for key in (self._formation_key, self._truth_key, self._colav_key) if key]
         return [Need(key, k) for key in keys]
 
-    def step(self, k: int, inputs: Mapping[str, Message | None]) -> list[tuple[str, Message]]:
+    def step(self, k: int, inputs: Mapping[str, Message | None]) -> Outputs:
         values = [fmt(round(k * self.step_s, 9))]
         for skey, ckey in zip(self._state_keys, self._command_keys, strict=True):
             state, cmd = inputs.get(skey), inputs.get(ckey)
-            values += [fmt(get(state)) if isinstance(state, VesselState) else "" for _, get in STATE_COLUMNS]
-            values += [fmt(get(cmd)) if isinstance(cmd, ActuatorCommand) else "" for _, get in COMMAND_COLUMNS]
+            if isinstance(state, VesselState):
+                values += [fmt(getattr(state, f)) for f in STATE_FIELDS]
+            else:
+                values += [""] * len(STATE_FIELDS)
+            if isinstance(cmd, ActuatorCommand):
+                values += [fmt(getattr(cmd, f)) for f in COMMAND_FIELDS]
+                ap = cmd.autopilot
+                values += [fmt(getattr(ap, f)) if ap else "" for f in AUTOPILOT_FIELDS]
+            else:
+                values += [""] * (len(COMMAND_FIELDS) + len(AUTOPILOT_FIELDS))
         if self._formation_key:
             states = [inputs.get(key) for key in self._state_keys]
             f = inputs.get(self._formation_key)
@@ -138,7 +115,7 @@ class RecorderCore(Core):
             by_name = {t.name: t for t in tracks.tracks} if isinstance(tracks, ObstacleTracks) else {}
             for o in self.obstacles:
                 t = by_name.get(o)
-                values += [fmt(t.north_m), fmt(t.east_m), fmt(t.course_rad), fmt(t.speed_mps)] if t else [""] * 4
+                values += [fmt(getattr(t, f)) for f in OBSTACLE_FIELDS] if t else [""] * len(OBSTACLE_FIELDS)
         if self._colav_key:
             c = inputs.get(self._colav_key)
             if isinstance(c, ColavStatus):
@@ -147,10 +124,11 @@ class RecorderCore(Core):
             else:
                 values += [""] * len(COLAV_COLUMNS)
         self.sink.row(values)
-        self.rows_written += 1
-        self.counters.steps += 1
+        self.steps += 1
         return []
 
     def observe(self, key: str, message: Message, payload: bytes) -> None:
-        self.messages_seen += 1
         self.sink.message(key, message, payload)
+
+    def finish(self) -> None:
+        self.sink.close()

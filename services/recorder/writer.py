@@ -1,15 +1,14 @@
-"""Files of a run: timeseries.csv (flushed at least every FLUSH_S of wall time, so a run that dies
-loses at most that much), recording.mcap (every bus message, JSON
-channels with their JSON Schema, opens in Foxglove) and summary.json."""
+"""The recorder's files: timeseries.csv (flushed at least every FLUSH_S of wall time, so a run that
+dies loses at most that much) and recording.mcap (every bus message, JSON channels with their JSON
+Schema, opens in Foxglove)."""
 
 from __future__ import annotations
 
 import json
 import time
 from pathlib import Path
-from typing import Any
 
-from contracts.messages import Message
+from usvcosim.contracts.messages import Message
 
 FLUSH_S = 0.2  # a flush per row cost 127 µs, a third of the recorder's time per step
 
@@ -19,7 +18,7 @@ class RecordingWriter:
                  mcap: bool = True):
         self.out = Path(out_dir)
         self.out.mkdir(parents=True, exist_ok=True)
-        self._csv = open(self.out / "timeseries.csv", "w", newline="")  # noqa: SIM115 (closed in close)
+        self._csv = open(self.out / "timeseries.csv", "w", newline="")
         self._csv.write(",".join(columns) + "\n")
         self._csv.flush()
         self._flushed = time.monotonic()
@@ -30,7 +29,7 @@ class RecordingWriter:
         if mcap:
             from mcap.writer import Writer
 
-            self._mcap_file = open(self.out / "recording.mcap", "wb")  # noqa: SIM115
+            self._mcap_file = open(self.out / "recording.mcap", "wb")
             self._writer = Writer(self._mcap_file, chunk_size=256 * 1024)
             self._writer.start(profile="", library="usvcosim")
             if metadata:
@@ -69,11 +68,3 @@ class RecordingWriter:
             self._mcap_file = None
         if not self._csv.closed:
             self._csv.close()
-
-
-def write_summary(out_dir: str | Path, summary: dict[str, Any]) -> Path:
-    path = Path(out_dir) / "summary.json"
-    tmp = path.with_suffix(".json.part")
-    tmp.write_text(json.dumps(summary, indent=2, sort_keys=False) + "\n")
-    tmp.replace(path)
-    return path

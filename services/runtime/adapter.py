@@ -1,43 +1,43 @@
-"""The thin Zenoh adapter around a core: decode inputs, call the core, encode outputs.
-
-Lockstep: step k once every message in `core.needs(k)` has arrived (by stamp, whatever the arrival
-order) and the clock's horizon allows it, publish the outputs, then `done` on the report steps.
-Realtime: on tick k step at once with the latest message per key. A malformed or schema-invalid
-message is dropped, counted and logged; the service goes on.
+"""The Zenoh adapter around a core: transport only. Samples in -> decode -> the step gate decides
+what may run -> core.step -> encode -> publish; `done` on the report steps; the status at the end.
+A malformed or foreign message is dropped, counted and logged; the service goes on.
 
 Threads: a barrier member (on the plant/controller loop) handles every sample inside the Zenoh
 callback, under one lock, and steps right there: handing it to the main thread cost a second
 thread wake-up per message (~80 µs of CPU here). An observer (the recorder) is off that loop: its
-samples wait in Zenoh FIFO channels, which it drains every OBSERVER_POLL_S, so no Python runs per
-message on Zenoh's threads. The main thread waits for the end, a failure, the idle timeout, and
-(realtime) the release times of link-delayed messages.
+samples wait in Zenoh FIFO channels, which its main thread drains every OBSERVER_POLL_S, so no
+Python runs per message on Zenoh's threads. The main thread waits for the end, a failure, the idle
+timeout, and (realtime) the release times of link-delayed messages.
 """
 
 from __future__ import annotations
 
-import heapq
 import logging
 import os
 import signal
 import threading
 import time
+from collections.abc import Callable
+from typing import Any
 
 import zenoh
 
-from contracts import topics
-from contracts.messages import (
+from usvcosim.contracts import topics
+from usvcosim.contracts.messages import (
     ClockTick,
+    CoreReport,
     MalformedMessage,
-    Message,
     RunControl,
     ServiceStatus,
     StepDone,
     decode,
     encode,
 )
-from services.runtime.core import Core
-from services.runtime.links import LinkPolicy, history_window
-from services.runtime.zenoh_session import publisher
+from usvcosim.services.core import Core, Outputs
+from usvcosim.services.runtime.faults import Faults
+from usvcosim.services.runtime.gate import StepGate
+from usvcosim.services.runtime.links import HeldMessages
+from usvcosim.services.runtime.session import publisher
 
 log = logging.getLogger("usvcosim.service")
 
@@ -50,25 +50,19 @@ class ServiceFailed(RuntimeError):
 
 
 class ServiceAdapter:
-    def __init__(self, session: zenoh.Session, core: Core, run_id: str, idle_timeout_s: float = 120.0,
-                 links: LinkPolicy | None = None, window: int = 1):
+    def __init__(self, session: zenoh.Session, core: Core, run_id: str, gate: StepGate,
+                 idle_timeout_s: float = 120.0, faults: Faults | None = None):
         self.session = session
         self.core = core
         self.run_id = run_id
+        self.gate = gate
         self.idle_timeout_s = idle_timeout_s
-        self.inbox: dict[tuple[str, int], Message] = {}
-        self.latest: dict[str, Message] = {}
         self.last_tick: ClockTick | None = None
         self.stop_steps = 0
-        self.links = links
-        self.window = window
-        self._held: list[tuple[int, int, str, Message]] = []  # realtime link emulation: (release_ns, n, key, msg)
-        self._held_n = 0
-        self._last_release: dict[str, int] = {}
-        self.next_step = 0
         self.stopped = False
-        self.state = "ready"
-        self.detail = ""
+        self.dropped_messages = 0
+        self.resends = 0
+        self._held = HeldMessages()
         self._initial_sent = False
         self._key_info: dict[str, tuple[str, bool]] = {}
         self._data_patterns = core.subscriptions()
@@ -78,23 +72,21 @@ class ServiceAdapter:
         self._closed = False
         self._terminated = False  # SIGTERM seen: end at the next safe point (never mid-write)
         self._last_rx = time.monotonic()
-        self.inline = core.in_barrier
+        self.inline = not core.observer
+        faults = faults or Faults()
 
-        self._pubs = {k: publisher(session, k) for k in core.publications()}
+        self._pubs = {k: faults.wrap_publisher(publisher(session, k)) for k in core.publications()}
         self._done_key = topics.done(run_id, core.instance)
         self._done_pub = publisher(session, self._done_key)
         self._status_key = topics.status(run_id, core.instance)
         self._status_pub = publisher(session, self._status_key)
-        self._lost_once = False
-        self._lose_initial = os.environ.get("USVCOSIM_LOSE_INITIAL_OUTPUTS") == core.instance
-        inject = os.environ.get("USVCOSIM_FAIL_AT_STEP", "")  # "INSTANCE:STEP", see _try_step
-        self._fail_at = int(inject.rpartition(":")[2]) if inject.rpartition(":")[0] == core.instance else None
-        self._sent: dict[int, list] = {}  # step -> (publisher, payload) sent for it (-1: initial outputs)
+        self._sent: dict[int, list[tuple[Any, bytes]]] = {}  # step -> (publisher, payload) (-1: initial outputs)
         # subscribers last but one: in a barrier member their callbacks step the core at once
         patterns = list(self._data_patterns)
         for extra in (topics.tick(run_id), topics.control(run_id)):
             if not any(topics.matches(p, extra) for p in patterns):
                 patterns.append(extra)
+        self._subscribers: list[Any]
         if self.inline:
             on_sample = self._on_sample
             self._subscribers = [session.declare_subscriber(
@@ -103,24 +95,19 @@ class ServiceAdapter:
             self._subscribers = [session.declare_subscriber(p, zenoh.handlers.FifoChannel(OBSERVER_FIFO))
                                  for p in patterns]
         self._runner_watch = session.liveliness().declare_subscriber(
-            topics.alive(run_id, "runner"), lambda s: self._on_sample("__runner__", s.kind))
+            topics.alive(run_id, "runner"), lambda s: self._on_runner(s.kind))
         # declared last: the runner counts this service as up only once it can hear and speak
         self._token = session.liveliness().declare_token(topics.alive(run_id, core.instance))
 
     # --- publishing --------------------------------------------------------------------------------
-    def _publish(self, outputs: list[tuple[str, Message]], step: int) -> None:
+    def _publish(self, outputs: Outputs, step: int) -> None:
         cache = self._sent.setdefault(step, [])
-        # fault injection for tests: lose the first outputs this service publishes on the wire (the
-        # barrier's resend must recover them)
-        lose = bool(outputs) and not self._lost_once and self._lose_initial
-        self._lost_once = self._lost_once or lose
         for key, msg in outputs:
             pub = self._pubs.get(key)
             if pub is None:
                 raise ServiceFailed(f"{self.core.instance} published on undeclared key {key}")
             payload = encode(msg)
-            if not lose:
-                pub.put(payload)
+            pub.put(payload)
             cache.append((pub, payload))
 
     def _done(self, k: int, compute_ns: int) -> None:
@@ -134,18 +121,28 @@ class ServiceAdapter:
         for step in sorted(s for s in self._sent if s == -1 or s >= k - 1):
             for pub, payload in self._sent[step]:
                 pub.put(payload)
-        self.core.counters.extra["resends"] = self.core.counters.extra.get("resends", 0) + 1
+        self.resends += 1
+
+    def report(self) -> CoreReport:
+        """The core's report with what the transport counted."""
+        links = self.gate.links.samples() if self.gate.links is not None else {}
+        return self.core.report().model_copy(update={"dropped_messages": self.dropped_messages,
+                                                      "resends": self.resends, "links": links})
 
     def status(self, state: str, detail: str = "") -> None:
-        c = self.core.counters
-        h = self.core.header(self._status_key, c.steps)
-        msg = ServiceStatus(header=h, service=self.core.instance, pid=os.getpid(), state=state,
-                            steps=c.steps, errors=c.errors, dropped_messages=c.dropped_messages,
-                            detail=detail, stats=c.extra)
+        h = self.core.header(self._status_key, self.core.steps)
+        msg = ServiceStatus(header=h, service=self.core.instance, pid=os.getpid(), state=state,  # type: ignore[arg-type]
+                            detail=detail, report=self.report())
         self._status_pub.put(encode(msg))
 
     # --- receiving ---------------------------------------------------------------------------------
-    def _on_sample(self, key: str, payload) -> None:
+    def _on_runner(self, kind: zenoh.SampleKind) -> None:
+        if kind == zenoh.SampleKind.DELETE:
+            with self._lock:
+                self._failure = self._failure or ServiceFailed("the runner went away")
+                self._wake.set()
+
+    def _on_sample(self, key: str, payload: bytes) -> None:
         """A sample, on a Zenoh thread: handle it and run every step that may run now."""
         with self._lock:
             if self._closed or self._failure is not None:
@@ -154,13 +151,18 @@ class ServiceAdapter:
             try:
                 self._handle(key, payload)
                 self._advance()
-            except BaseException as exc:  # noqa: BLE001 (the main thread raises it)
+            except BaseException as exc:
                 self._failure = exc
                 self._wake.set()
 
     def _advance(self) -> None:
         if self._held:
-            self._release_due()
+            now = time.time_ns()
+            for key, msg in self._held.due(now):
+                self.gate.latest[key] = msg
+                ch = self.gate.links.channel(key) if self.gate.links else None
+                if ch is not None:
+                    ch.stats.latencies_ms.append(round((now - msg.header.sent_ns) / 1e6, 4))
         if not self.stopped:
             self._try_step()
         if self.stopped or self._held:
@@ -185,6 +187,7 @@ class ServiceAdapter:
         return n
 
     def _classify(self, key: str) -> tuple[str, bool]:
+        """(topic, whether the core observes this key), worked out once per key."""
         info = self._key_info.get(key)
         if info is None:
             try:
@@ -195,122 +198,75 @@ class ServiceAdapter:
             info = self._key_info[key] = (topic, observed)
         return info
 
-    def _handle(self, key: str, payload) -> None:
-        if key == "__runner__":
-            if payload == zenoh.SampleKind.DELETE:
-                raise ServiceFailed("the runner went away")
-            return
+    def _handle(self, key: str, payload: bytes) -> None:
         topic, observed = self._classify(key)
         try:
             msg = decode(topic, payload)
         except MalformedMessage as exc:
-            self.core.counters.dropped_messages += 1
+            self.dropped_messages += 1
             log.warning("%s: dropped malformed message on %s: %s", self.core.instance, key, exc)
             return
         if msg.header.run_id != self.run_id:
-            self.core.counters.dropped_messages += 1
+            self.dropped_messages += 1
             log.warning("%s: dropped message of another run on %s", self.core.instance, key)
             return
         if observed:
             self.core.observe(key, msg, payload)
-        if (self.links is not None and self.last_tick is not None and self.last_tick.mode == "realtime"
-                and not isinstance(msg, (ClockTick, RunControl))):
-            ch = self.links.channel(key)
-            if ch is not None:
-                self._hold(key, msg, ch)
-                return
         if isinstance(msg, ClockTick):
-            if self.last_tick is None or (msg.horizon, msg.header.step) >= (self.last_tick.horizon,
-                                                                            self.last_tick.header.step):
-                if self.last_tick is None or msg.header.step > self.last_tick.header.step:
-                    for old in [s for s in self._sent if 0 <= s < msg.header.step - 1]:  # kept for _resend
-                        del self._sent[old]
-                self.last_tick = msg
-            if msg.resend:
-                self._resend(msg.header.step)
+            self._on_tick(msg)
         elif isinstance(msg, RunControl):
             self.stopped = True
-            self.detail = msg.reason
             self.stop_steps = msg.completed_steps
+        elif (self.gate.links is not None and self.last_tick is not None and self.last_tick.mode == "realtime"
+              and (ch := self.gate.links.channel(key)) is not None):
+            self._held.hold(key, msg, ch, time.time_ns())
         else:
-            self.inbox[(key, msg.header.step)] = msg
-            self.latest[key] = msg
+            self.gate.put(key, msg)
 
-    def _hold(self, key: str, msg: Message, ch) -> None:
-        """Realtime link emulation: keep a message until its emulated delay has passed (or drop it)."""
-        now = time.time_ns()
-        ch.stats.transport_ms.append(round((now - msg.header.sent_ns) / 1e6, 4))
-        delay = ch.realtime(msg.header.step)
-        if delay is None:
-            return
-        release = now + int(delay * 1e9)
-        if not ch.reorder:
-            release = max(release, self._last_release.get(key, 0))
-            self._last_release[key] = release
-        self._held_n += 1
-        heapq.heappush(self._held, (release, self._held_n, key, msg))
-
-    def _release_due(self) -> None:
-        now = time.time_ns()
-        while self._held and self._held[0][0] <= now:
-            _, _, key, msg = heapq.heappop(self._held)
-            self.latest[key] = msg
-            ch = self.links.channel(key) if self.links else None
-            if ch is not None:
-                ch.stats.latencies_ms.append(round((now - msg.header.sent_ns) / 1e6, 4))
+    def _on_tick(self, msg: ClockTick) -> None:
+        last = self.last_tick
+        if last is None or (msg.horizon, msg.header.step) >= (last.horizon, last.header.step):
+            if last is None or msg.header.step > last.header.step:
+                for old in [s for s in self._sent if 0 <= s < msg.header.step - 1]:  # kept for _resend
+                    del self._sent[old]
+            self.last_tick = msg
+        if msg.resend:
+            self._resend(msg.header.step)
 
     def _try_step(self) -> None:
-        """Run every step that may run now.
-
-        Lockstep: step k runs once its inputs (by stamp) are all here and k <= the tick's horizon: the
-        plant -> controller -> plant loop takes two hops per step while the clock confirms only every
-        `report_every`-th step N (a `done` then), trailing up to 2N - 1 steps behind. The computed values
-        are the same stamped inputs whatever the horizon. Realtime: step k runs on tick k with the
-        latest message per key, and every step is confirmed.
-        """
-        if self.last_tick is None:
+        """Run every step the gate lets run now (services.runtime.gate): lockstep up to the horizon as
+        inputs come in, trailing the clock's confirmation by up to 2 report_every - 1 steps; realtime on
+        each tick with the latest inputs."""
+        tick = self.last_tick
+        if tick is None:
             return
         if not self._initial_sent:
             self._publish(self.core.initial_outputs(), -1)
             self._initial_sent = True
+        gate = self.gate
         while True:
-            k = self.next_step
-            tick = self.last_tick
+            k = gate.next_step
             if tick.mode == "lockstep":
                 if k > tick.final_step or k > tick.horizon:
                     return
-                needs = self.core.needs(k)
-                if self.links is not None:
-                    resolved = [(n.key, n.stamp, self.links.stamp(n.key, n.stamp)) for n in needs]
-                else:
-                    resolved = [(n.key, n.stamp, n.stamp) for n in needs]
-                if any((key, used) not in self.inbox for key, _, used in resolved):
+                inputs = gate.lockstep_inputs(k)
+                if inputs is None:
                     return
-                inputs = {key: self.inbox[(key, used)] for key, _, used in resolved}
-                if self.links is not None:
-                    for key, wanted, used in resolved:
-                        self.links.record(key, wanted, used)
             else:
-                if k > self.last_tick.header.step:
+                if k > tick.header.step:
                     return
-                k = self.next_step = self.last_tick.header.step  # skip ticks we were too slow for
-                inputs = {n.key: self.latest.get(n.key) for n in self.core.needs(k)}
-            if self._fail_at == k:  # fault injection for tests: a core that raises mid-run
-                raise RuntimeError(f"injected fault at step {k}")
+                k = tick.header.step  # skip ticks we were too slow for
+                inputs = gate.realtime_inputs(k)
             t0 = time.perf_counter_ns()
-            outputs = self.core.step(k, inputs)
-            self._publish(outputs, k)
-            if k == 0 or (self.core.in_barrier and tick.is_report_step(k, tick.report_every, tick.final_step)):
+            self._publish(self.core.step(k, inputs), k)
+            if k == 0 or (not self.core.observer and tick.is_report_step(k, tick.report_every, tick.final_step)):
                 self._done(k, time.perf_counter_ns() - t0)  # observers too at 0: proves every route to them
-            self.next_step = k + 1
-            for ks in [ks for ks in self.inbox if 0 < ks[1] < k - self.window]:
-                del self.inbox[ks]
+            gate.stepped(k)
 
     def run(self) -> None:
         """Serve until the runner says stop (or goes away); raise what failed on a Zenoh thread."""
         with self._lock:
             self.status("ready")
-            self.state = "running"
         while True:
             with self._lock:
                 if not self.inline:
@@ -327,8 +283,9 @@ class ServiceAdapter:
                 if not self._held and time.monotonic() - self._last_rx >= self.idle_timeout_s:
                     raise ServiceFailed(f"{self.core.instance}: nothing received for {self.idle_timeout_s} s")
                 wait = OBSERVER_POLL_S if not self.inline else 0.5
-                if self._held:
-                    wait = max(0.0, min(wait, (self._held[0][0] - time.time_ns()) / 1e9))
+                release = self._held.next_release_ns()
+                if release is not None:
+                    wait = max(0.0, min(wait, (release - time.time_ns()) / 1e9))
                 self._wake.clear()
             if not self.inline:
                 time.sleep(wait)
@@ -347,7 +304,7 @@ class ServiceAdapter:
                 self._drain_fifos()
                 self._try_step()
                 self.stopped = True
-                if self.core.counters.steps >= self.stop_steps:
+                if self.core.steps >= self.stop_steps:
                     return
             time.sleep(OBSERVER_POLL_S)
 
@@ -358,8 +315,6 @@ class ServiceAdapter:
 
     def close(self, state: str, detail: str = "") -> None:
         self.quiesce()
-        if self.links is not None:
-            self.core.counters.extra["links"] = self.links.stats()
         try:
             self.status(state, detail)
         finally:
@@ -385,13 +340,14 @@ def _die_with_parent() -> None:
         raise SystemExit(143)
 
 
-def serve(instance: str, connect: str, run_id: str, build, scenario=None) -> int:
+def serve(instance: str, connect: str, run_id: str, build: Callable[[], Core], gate: Callable[[Core], StepGate],
+          faults: Faults | None = None) -> int:
     """Open a peer session, build the core with `build()`, serve; the exit code says how it ended."""
-    from services.runtime.zenoh_session import peer_config
+    from usvcosim.services.runtime.session import peer_config
 
     serving: list[ServiceAdapter] = []
 
-    def _term(signum, frame):  # noqa: ARG001
+    def _term(signum: int, frame: Any) -> None:
         if serving:  # never raise into the middle of a step or an MCAP record
             serving[0].terminate()
         else:
@@ -400,17 +356,16 @@ def serve(instance: str, connect: str, run_id: str, build, scenario=None) -> int
     signal.signal(signal.SIGTERM, _term)
     _die_with_parent()
     logging.basicConfig(level=logging.INFO, format=f"%(asctime)s {instance} %(levelname)s %(message)s")
-    core = build()
+    faults = faults or Faults()
+    core = faults.wrap_core(build())
     code = 0
     with zenoh.open(peer_config(connect)) as session:
-        links = LinkPolicy(scenario, instance) if scenario is not None and scenario.links else None
-        window = history_window(scenario) if scenario is not None else 1
-        adapter = ServiceAdapter(session, core, run_id, links=links, window=window)
+        adapter = ServiceAdapter(session, core, run_id, gate(core), faults=faults)
         serving.append(adapter)
         state, detail = "stopped", ""
         try:
             adapter.run()
-        except BaseException as exc:  # report, then exit non-zero: the runner names us
+        except BaseException as exc:
             state, detail = "failed", f"{type(exc).__name__}: {exc}"
             code = exc.code if isinstance(exc, SystemExit) and isinstance(exc.code, int) else 1
             log.error("%s failed: %s", instance, detail)
@@ -418,7 +373,7 @@ def serve(instance: str, connect: str, run_id: str, build, scenario=None) -> int
             adapter.quiesce()
             try:
                 core.finish()
-            except Exception as exc:  # noqa: BLE001 (still close the session)
+            except Exception as exc:
                 state, detail, code = "failed", f"finish: {exc}", 1
             adapter.close(state, detail)
     return code

@@ -1,5 +1,6 @@
-"""Run every core in one process without Zenoh, under the lockstep semantics of
-services.runtime.core (same needs, same STEP_ORDER): the reference the distributed run must equal."""
+"""Every core in one process without Zenoh, through the same step gates as the distributed run
+(services.runtime.gate) and in the step order of their kinds: the reference the distributed run
+must equal byte for byte."""
 
 from __future__ import annotations
 
@@ -7,44 +8,43 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from contracts import topics
-from contracts.messages import Message, encode
-from contracts.scenario import Scenario
-from services.runtime.core import Core, check_schedule, sort_cores
-from services.runtime.factory import build_core, service_instances
-from services.runtime.links import LinkPolicy, history_window
+from usvcosim.contracts import topics
+from usvcosim.contracts.messages import CoreReport, Message, encode
+from usvcosim.contracts.scenario import Scenario
+from usvcosim.services.core import Core
+from usvcosim.services.kinds import build_core, check_schedule, service_instances, sort_cores
+from usvcosim.services.runtime.gate import StepGate, gate_for
 
 
 class InProcessRun:
-    def __init__(self, scenario: Scenario, run_id: str, out_dir: str | Path, fmu_path: str | None = None):
+    def __init__(self, scenario: Scenario, run_id: str, out_dir: str | Path):
         self.scenario = scenario
         self.run_id = run_id
         self.cores: list[Core] = []
         try:
             for inst in service_instances(scenario):
-                self.cores.append(build_core(inst, scenario, run_id, out_dir, fmu_path))
+                self.cores.append(build_core(inst, scenario, run_id, out_dir))
         except Exception:
             self.finish()
             raise
         self.cores = sort_cores(self.cores)
         check_schedule(self.cores)
-        self._subs = [(c, c.subscriptions()) for c in self.cores]
-        self._observers: dict[str, list[Core]] = {}
-        self._store: dict[tuple[str, int], Message] = {}
+        self.gates = [gate_for(c, scenario) for c in self.cores]
+        self._subs = [(g, c.subscriptions()) for g, c in zip(self.gates, self.cores, strict=True)]
+        self._receivers: dict[str, list[StepGate]] = {}
         self.step_wall_ns: list[int] = []
-        self._links = {c.instance: LinkPolicy(scenario, c.instance) for c in self.cores} if scenario.links else {}
-        self._window = history_window(scenario)
 
     def _publish(self, key: str, msg: Message) -> None:
-        self._store[(key, msg.header.step)] = msg
-        observers = self._observers.get(key)
-        if observers is None:  # which cores subscribe to a key is worked out once per key
-            observers = self._observers[key] = [c for c, subs in self._subs
-                                                 if any(topics.matches(p, key) for p in subs)]
-        if observers:
-            payload = encode(msg)
-            for core in observers:
-                core.observe(key, msg, payload)
+        receivers = self._receivers.get(key)
+        if receivers is None:  # which cores subscribe to a key is worked out once per key
+            receivers = self._receivers[key] = [g for g, subs in self._subs
+                                                if any(topics.matches(p, key) for p in subs)]
+        payload = None
+        for gate in receivers:
+            gate.put(key, msg)
+            if payload is None:
+                payload = encode(msg)
+            gate.core.observe(key, msg, payload)
 
     def run(self, steps: int, progress: Callable[[int], None] | None = None) -> int:
         for core in self.cores:
@@ -53,29 +53,29 @@ class InProcessRun:
         done = 0
         for k in range(steps):
             t0 = time.perf_counter_ns()
-            for core in self.cores:
-                policy = self._links.get(core.instance)
-                if policy is None:
-                    inputs = {n.key: self._store[(n.key, n.stamp)] for n in core.needs(k)}
-                else:
-                    inputs = {}
-                    for n in core.needs(k):
-                        used = policy.stamp(n.key, n.stamp)
-                        inputs[n.key] = self._store[(n.key, used)]
-                        policy.record(n.key, n.stamp, used)
-                for key, msg in core.step(k, inputs):
+            for gate in self.gates:
+                inputs = gate.lockstep_inputs(k)
+                if inputs is None:  # check_schedule makes this impossible; say so if it ever is not
+                    raise RuntimeError(f"{gate.core.instance}: inputs of step {k} missing in-process")
+                for key, msg in gate.core.step(k, inputs):
                     self._publish(key, msg)
-            # history: needs reach back one step, or as far as the links delay (and stamp 0 stays)
-            for key_stamp in [ks for ks in self._store if 0 < ks[1] < k - self._window]:
-                del self._store[key_stamp]
+                gate.stepped(k)
             self.step_wall_ns.append(time.perf_counter_ns() - t0)
             done = k + 1
             if progress:
                 progress(done)
         return done
 
+    def reports(self) -> dict[str, CoreReport]:
+        """Every core's report, with its links' samples."""
+        out = {}
+        for gate in self.gates:
+            report = gate.core.report()
+            if gate.links is not None:
+                report = report.model_copy(update={"links": gate.links.samples()})
+            out[gate.core.instance] = report
+        return out
+
     def finish(self) -> None:
         for core in self.cores:
-            if core.instance in self._links:
-                core.counters.extra["links"] = self._links[core.instance].stats()
             core.finish()

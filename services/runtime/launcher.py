@@ -1,6 +1,6 @@
 """Start service processes and make sure none is left behind.
 
-Each service is a fresh interpreter (`python -m services.cli service ...`: the spawn start method's
+Each service is a fresh interpreter (`python -m usvcosim service ...`: the spawn start method's
 guarantee, never a fork of a process that holds a Zenoh session), started with the same command a
 user types to run one service by hand. stdout/stderr go to <out>/logs/<instance>.log.
 """
@@ -38,7 +38,7 @@ class ServiceProcess:
 
 
 def service_command(instance: str, connect: str, run_id: str, scenario_json: Path, out_dir: Path) -> list[str]:
-    return [sys.executable, "-m", "services.cli", "service", instance, "--connect", connect, "--run", run_id,
+    return [sys.executable, "-m", "usvcosim", "service", instance, "--connect", connect, "--run", run_id,
             "--scenario", str(scenario_json), "--out", str(out_dir)]
 
 
@@ -46,7 +46,7 @@ def start(instance: str, connect: str, run_id: str, scenario_json: Path, out_dir
     logs = out_dir / "logs"
     logs.mkdir(parents=True, exist_ok=True)
     log_path = logs / f"{instance.replace('@', '.')}.log"
-    fh = open(log_path, "wb")  # noqa: SIM115 (the child owns it)
+    fh = open(log_path, "wb")
     env = dict(os.environ, PYTHONUNBUFFERED="1", USVCOSIM_PARENT_PID=str(os.getpid()))
     proc = subprocess.Popen(service_command(instance, connect, run_id, scenario_json, out_dir),
                             stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env,

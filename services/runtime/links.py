@@ -1,7 +1,8 @@
 """Link emulation in the middleware (tc netem is not available): delay, jitter, loss (Bernoulli or
 bursty Gilbert-Elliott), rate limit and reordering per logical link, applied at the receiver.
 
-Logical links (`link_names`, decided in one place):
+Logical links (contracts.scenario.LINK_NAMES; which of its inputs cross which, each service kind
+says in its registration, usvcosim.services.kinds):
 * `nav`       the plant's state of a vessel -> that vessel's controller / COLAV (every vessel for the
               central ones);
 * `radio`     another vessel's state -> a per-vessel controller / COLAV, and the obstacle tracks
@@ -22,14 +23,16 @@ realtime: the same draws, in wall-clock time on top of the real transport (`Real
 
 from __future__ import annotations
 
+import heapq
 import math
 import zlib
 from dataclasses import dataclass, field
 
-from contracts import topics
-from contracts.scenario import Link, Scenario
+from usvcosim.contracts import topics
+from usvcosim.contracts.messages import LinkSamples, Message
+from usvcosim.contracts.scenario import LINK_NAMES, Link, Scenario
+from usvcosim.services.kinds import link_names
 
-LINK_NAMES = ("nav", "radio", "actuator", "sensor", "colav")
 _MASK = (1 << 64) - 1
 
 
@@ -48,22 +51,8 @@ def uniform(*parts: int) -> float:
     return (h >> 11) / float(1 << 53)
 
 
-def link_names(receiver: str, key: str, scenario: Scenario) -> tuple[str, ...]:
-    """The logical link(s) a message on `key` crosses to reach `receiver` (empty: none)."""
-    kind, _, vessel = receiver.partition("@")
-    k = topics.parse(key)
-    if kind == "recorder":
-        return ()
-    if k.topic == "state" and kind in ("controller", "colav"):
-        return ("nav",) if not vessel or k.vessel == vessel else ("radio",)
-    if k.topic == "command" and kind == "plant":
-        return ("actuator",)
-    if k.topic == "tracks" and kind == "colav" and k.vessel == topics.NONE:
-        first = scenario.vessels[0].name
-        return ("sensor",) if not vessel or vessel == first else ("sensor", "radio")
-    if k.topic == "colav" and kind == "controller":
-        return ("colav",)
-    return ()
+#: Latency samples a receiver keeps per link for the summary (the newest).
+SAMPLES_KEPT = 20000
 
 
 @dataclass
@@ -73,9 +62,9 @@ class LinkStats:
     latencies_ms: list[float] = field(default_factory=list)
     transport_ms: list[float] = field(default_factory=list)
 
-    def as_dict(self) -> dict:
-        return {"messages": self.messages, "dropped": self.dropped,
-                "latencies_ms": self.latencies_ms[-20000:], "transport_ms": self.transport_ms[-20000:]}
+    def samples(self) -> LinkSamples:
+        return LinkSamples(messages=self.messages, dropped=self.dropped, latencies_ms=self.latencies_ms[-SAMPLES_KEPT:],
+                           transport_ms=self.transport_ms[-SAMPLES_KEPT:])
 
 
 class KeyChannel:
@@ -189,9 +178,13 @@ class LinkPolicy:
         self.seed = scenario.simulation.seed
         self._channels: dict[str, KeyChannel | None] = {}
 
+    def names(self, key: str) -> list[str]:
+        """The configured links a message on `key` crosses to this receiver."""
+        return [n for n in link_names(self.receiver, topics.parse(key), self.scenario) if n in self.scenario.links]
+
     def channel(self, key: str) -> KeyChannel | None:
         if key not in self._channels:
-            names = [n for n in link_names(self.receiver, key, self.scenario) if n in self.scenario.links]
+            names = self.names(key)
             links = [(LINK_NAMES.index(n), self.scenario.links[n]) for n in names]
             self._channels[key] = KeyChannel(links, self.seed, key, self.step_s) if links else None
         return self._channels[key]
@@ -207,16 +200,52 @@ class LinkPolicy:
         if ch is not None:
             ch.stats.latencies_ms.append(round((wanted - used) * self.step_s * 1000.0, 6))
 
-    def stats(self) -> dict[str, dict]:
-        """Per link name: messages, dropped, latency samples (ms)."""
+    def samples(self) -> dict[str, LinkSamples]:
+        """Per link name (`sensor+radio` for a composed path): messages, dropped, latency samples (ms)."""
         out: dict[str, LinkStats] = {}
         for key, ch in self._channels.items():
             if ch is None:
                 continue
-            name = "+".join(n for n in link_names(self.receiver, key, self.scenario) if n in self.scenario.links)
-            agg = out.setdefault(name, LinkStats())
+            agg = out.setdefault("+".join(self.names(key)), LinkStats())
             agg.messages += ch.stats.messages
             agg.dropped += ch.stats.dropped
             agg.latencies_ms += ch.stats.latencies_ms
             agg.transport_ms += ch.stats.transport_ms
-        return {n: s.as_dict() for n, s in out.items()}
+        return {n: s.samples() for n, s in out.items()}
+
+
+class HeldMessages:
+    """Realtime link emulation: messages kept until their emulated delay has passed (wall clock, ns).
+    Without reordering a key's release times never decrease, so its messages leave in order."""
+
+    def __init__(self) -> None:
+        self._heap: list[tuple[int, int, str, Message]] = []
+        self._n = 0
+        self._last_release: dict[str, int] = {}
+
+    def __bool__(self) -> bool:
+        return bool(self._heap)
+
+    def hold(self, key: str, msg: Message, ch: KeyChannel, now_ns: int) -> None:
+        """Measure the transport, draw the emulated fate and keep the message (or drop it)."""
+        ch.stats.transport_ms.append(round((now_ns - msg.header.sent_ns) / 1e6, 4))
+        delay = ch.realtime(msg.header.step)
+        if delay is None:
+            return
+        release = now_ns + int(delay * 1e9)
+        if not ch.reorder:
+            release = max(release, self._last_release.get(key, 0))
+            self._last_release[key] = release
+        self._n += 1
+        heapq.heappush(self._heap, (release, self._n, key, msg))
+
+    def next_release_ns(self) -> int | None:
+        return self._heap[0][0] if self._heap else None
+
+    def due(self, now_ns: int) -> list[tuple[str, Message]]:
+        """The messages whose release time has come, oldest first."""
+        out = []
+        while self._heap and self._heap[0][0] <= now_ns:
+            _, _, key, msg = heapq.heappop(self._heap)
+            out.append((key, msg))
+        return out

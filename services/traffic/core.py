@@ -1,5 +1,4 @@
-"""Traffic core: obstacles with the kinematics of (3.20), timed manoeuvres reached with bounded turn
-rate and acceleration (Assumption 3.4), static obstacles (speed 0).
+"""Traffic core: the obstacles (algorithms.obstacles, 3.20) stepped once per step.
 
 Step k publishes the ground truth stamped k and the tracks the vessels' sensors see stamped k:
 course over ground, not heading (Assumption 5.1), with optional Gaussian noise (drawn from the
@@ -11,51 +10,20 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
 
 import numpy as np
 
-from contracts import topics
-from contracts.messages import Message, ObstacleTrack, ObstacleTracks
-from contracts.scenario import Obstacle, Scenario
-from services.colav.caa import wrap
-from services.runtime.core import Core, Need
+from usvcosim.contracts import topics
+from usvcosim.contracts.messages import Message, ObstacleTrack, ObstacleTracks
+from usvcosim.contracts.scenario import Scenario
+from usvcosim.services.algorithms.angles import wrap_pi
+from usvcosim.services.algorithms.obstacles import ObstacleState
+from usvcosim.services.core import Core, Need, Outputs
 
 
-@dataclass
-class ObstacleState:
-    spec: Obstacle
-    north_m: float
-    east_m: float
-    course_rad: float
-    speed_mps: float
-    target_course: float
-    target_speed: float
-
-    @classmethod
-    def start(cls, spec: Obstacle) -> ObstacleState:
-        c = math.radians(spec.course_deg)
-        return cls(spec, spec.north_m, spec.east_m, c, spec.speed_mps, c, spec.speed_mps)
-
-    def track(self) -> ObstacleTrack:
-        return ObstacleTrack(name=self.spec.name, north_m=self.north_m, east_m=self.east_m,
-                             course_rad=wrap(self.course_rad), speed_mps=self.speed_mps, radius_m=self.spec.radius_m)
-
-    def advance(self, t: float, h: float, max_turn: float, max_accel: float) -> None:
-        for m in self.spec.manoeuvres:
-            if abs(m.at_s - t) < 0.5 * h:  # a manoeuvre starts at the step nearest its time
-                if m.course_deg is not None:
-                    self.target_course = math.radians(m.course_deg)
-                if m.speed_mps is not None:
-                    self.target_speed = m.speed_mps
-        dc = wrap(self.target_course - self.course_rad)
-        r_o = max(-max_turn, min(max_turn, dc / h))  # (3.21)
-        du = self.target_speed - self.speed_mps
-        a_o = max(-max_accel, min(max_accel, du / h))  # (3.22)
-        self.course_rad += h * r_o  # (3.20c)
-        self.speed_mps = max(0.0, self.speed_mps + h * a_o)  # (3.20d)
-        self.north_m += h * self.speed_mps * math.cos(self.course_rad)  # (3.20a)
-        self.east_m += h * self.speed_mps * math.sin(self.course_rad)  # (3.20b)
+def track_of(o: ObstacleState) -> ObstacleTrack:
+    return ObstacleTrack(name=o.spec.name, north_m=o.north_m, east_m=o.east_m, course_rad=wrap_pi(o.course_rad),
+                         speed_mps=o.speed_mps, radius_m=o.spec.radius_m)
 
 
 class TrafficCore(Core):
@@ -93,20 +61,20 @@ class TrafficCore(Core):
             dc = float(self.rng.normal(0.0, sc)) if sc and tr.speed_mps > 0 else 0.0
             du = float(self.rng.normal(0.0, su)) if su and tr.speed_mps > 0 else 0.0
             out.append(tr.model_copy(update={"north_m": tr.north_m + float(dn), "east_m": tr.east_m + float(de),
-                                             "course_rad": wrap(tr.course_rad + dc),
+                                             "course_rad": wrap_pi(tr.course_rad + dc),
                                              "speed_mps": max(0.0, tr.speed_mps + du)}))
         return out
 
-    def step(self, k: int, inputs: Mapping[str, Message | None]) -> list[tuple[str, Message]]:
-        truth = [o.track() for o in self.obstacles]
+    def step(self, k: int, inputs: Mapping[str, Message | None]) -> Outputs:
+        truth = [track_of(o) for o in self.obstacles]
         if k % self.every == 0 or not self._last_sensed:
             self._last_sensed = self._sense(truth)
-        out: list[tuple[str, Message]] = [
+        out: Outputs = [
             (self._truth_key, ObstacleTracks(header=self.header(self._truth_key, k), ground_truth=True, tracks=truth)),
             (self._sensed_key, ObstacleTracks(header=self.header(self._sensed_key, k), ground_truth=False,
                                               tracks=self._last_sensed)),
         ]
         for o in self.obstacles:
             o.advance(k * self.step_s, self.step_s, self.max_turn, self.max_accel)
-        self.counters.steps += 1
+        self.steps += 1
         return out

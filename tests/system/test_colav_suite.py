@@ -28,7 +28,7 @@ SUITE = {
 
 def run(name: str, out: Path, *extra: str) -> dict:
     scenario = ROOT / "scenarios" / "thesis" / f"{name}.toml"
-    proc = subprocess.run([sys.executable, "-m", "services.cli", "run", str(scenario), "--out", str(out), "--quiet",
+    proc = subprocess.run([sys.executable, "-m", "usvcosim", "run", str(scenario), "--out", str(out), "--quiet",
                            *extra], capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr
     return json.loads((out / "summary.json").read_text())

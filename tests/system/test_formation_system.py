@@ -11,13 +11,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from services.plots import read_timeseries
+from usvcosim.services.results.timeseries import read_timeseries
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
 def run(scenario: str, out: Path, *extra: str) -> tuple[dict, dict[str, np.ndarray]]:
-    proc = subprocess.run([sys.executable, "-m", "services.cli", "run", str(ROOT / "scenarios" / scenario),
+    proc = subprocess.run([sys.executable, "-m", "usvcosim", "run", str(ROOT / "scenarios" / scenario),
                            "--out", str(out), "--quiet", *extra], capture_output=True, text=True, timeout=300,
                           cwd=ROOT)
     assert proc.returncode == 0, proc.stderr

@@ -38,7 +38,7 @@ def test_an_external_json_schema_client_replaces_a_controller(tmp_path):
     out = tmp_path / "run"
     run_id = f"hil-{uuid.uuid4().hex[:8]}"
     scenario = ROOT / "scenarios" / "autopilot-step.toml"
-    runner = subprocess.Popen([sys.executable, "-m", "services.cli", "run", str(scenario), "--out", str(out),
+    runner = subprocess.Popen([sys.executable, "-m", "usvcosim", "run", str(scenario), "--out", str(out),
                                "--quiet", "--no-plots", "--external", "controller@odin",
                                "--run-id", run_id, "--set", "simulation.duration_s=20"],
                               cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -107,7 +107,7 @@ def test_an_external_json_schema_client_replaces_a_controller(tmp_path):
                         pub.put(data)
                     steps += 1
             status = {"header": header(steps, "done"), "service": "controller@odin", "pid": 0, "state": "stopped",
-                      "steps": steps, "errors": 0, "dropped_messages": 0, "detail": "json-schema client"}
+                      "detail": "json-schema client", "report": {"steps": steps}}
             v_status.validate(status)
             status_pub.put(json.dumps(status).encode())
             time.sleep(0.2)

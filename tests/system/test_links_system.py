@@ -16,7 +16,7 @@ PER_VESSEL = ["--set", 'formation.placement="per-vessel"', "--set", 'colav.place
 
 
 def run(out: Path, *extra: str) -> dict:
-    proc = subprocess.run([sys.executable, "-m", "services.cli", "run", str(SCENARIO), "--out", str(out), "--quiet",
+    proc = subprocess.run([sys.executable, "-m", "usvcosim", "run", str(SCENARIO), "--out", str(out), "--quiet",
                            "--no-plots", *PER_VESSEL, *extra], capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr
     return json.loads((out / "summary.json").read_text())

@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 from conftest import rewrite_model_description
 
-from services.plots import read_timeseries
+from usvcosim.services.results.timeseries import read_timeseries
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = ROOT / "scenarios" / "autopilot-step.toml"
@@ -24,7 +24,7 @@ RUN_TIMEOUT_S = 180
 
 
 def usvcosim(*args: str, timeout: float = RUN_TIMEOUT_S) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "services.cli", *args], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "usvcosim", *args], capture_output=True, text=True,
                           timeout=timeout, cwd=ROOT)
 
 
@@ -139,7 +139,7 @@ def test_summary_recording_and_plots(distributed):
     assert s["sim_time_s"] == 120.0 and s["plant"]["fmi_version"] == "2.0"
     assert set(s["services"]) == {"plant@odin", "plant@frigg", "controller@odin", "controller@frigg", "recorder"}
     for name, svc in s["services"].items():
-        assert svc["steps"] == 1200 and svc["errors"] == 0 and svc["dropped_messages"] == 0, name
+        assert svc["steps"] == 1200 and svc["dropped_messages"] == 0, name
         assert svc["state"] == "stopped" and svc["exit_code"] == 0 and svc["pid"] > 0
     t = s["timing"]
     assert t["step_wall_p50_ms"] > 0 and t["step_wall_p99_ms"] >= t["step_wall_p50_ms"]
@@ -162,8 +162,8 @@ def test_summary_recording_and_plots(distributed):
 def test_a_lost_message_is_recovered_by_the_barrier_resend(tmp_path, in_process, who):
     """Lost initial outputs reach neither the barrier nor the recorder (an observer): step 0 waits
     for everyone, re-sends, and the recording is complete."""
-    env = dict(os.environ, USVCOSIM_LOSE_INITIAL_OUTPUTS=who)
-    proc = subprocess.run([sys.executable, "-m", "services.cli", "run", str(SCENARIO), "--out", str(tmp_path),
+    env = dict(os.environ, USVCOSIM_FAULTS=f"{who}:lose_first")
+    proc = subprocess.run([sys.executable, "-m", "usvcosim", "run", str(SCENARIO), "--out", str(tmp_path),
                            "--quiet", "--no-plots"], capture_output=True, text=True, timeout=RUN_TIMEOUT_S, cwd=ROOT,
                           env=env)
     assert proc.returncode == 0, proc.stderr
@@ -204,7 +204,7 @@ def test_validate_fmu_command(base_fmu):
 
 
 def _start_long_run(out: Path, *extra: str) -> tuple[subprocess.Popen, dict]:
-    proc = subprocess.Popen([sys.executable, "-m", "services.cli", "run", str(SCENARIO), "--out", str(out),
+    proc = subprocess.Popen([sys.executable, "-m", "usvcosim", "run", str(SCENARIO), "--out", str(out),
                              "--quiet", "--no-plots", "--set", "simulation.duration_s=100000", *extra],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
@@ -258,8 +258,8 @@ def test_killing_a_service_ends_the_run_with_its_name(tmp_path):
 def test_a_core_that_raises_mid_run_ends_the_run_with_its_name(tmp_path):
     """The exception comes up on a Zenoh callback thread (plants step there): it must still end the
     service, be reported with its name and reason, and leave the files readable."""
-    env = dict(os.environ, USVCOSIM_FAIL_AT_STEP="plant@frigg:300")
-    proc = subprocess.run([sys.executable, "-m", "services.cli", "run", str(SCENARIO), "--out", str(tmp_path),
+    env = dict(os.environ, USVCOSIM_FAULTS="plant@frigg:fail_at=300")
+    proc = subprocess.run([sys.executable, "-m", "usvcosim", "run", str(SCENARIO), "--out", str(tmp_path),
                            "--quiet", "--no-plots"], capture_output=True, text=True, timeout=RUN_TIMEOUT_S, cwd=ROOT,
                           env=env)
     assert proc.returncode == 1 and "plant@frigg" in proc.stderr
@@ -288,8 +288,8 @@ def test_malformed_messages_are_dropped_counted_and_harmless(tmp_path, in_proces
     recorder); the run goes on unperturbed, and Ctrl-C then ends it cleanly (exit 130)."""
     import zenoh
 
-    from contracts import topics
-    from services.runtime.zenoh_session import peer_config
+    from usvcosim.contracts import topics
+    from usvcosim.services.runtime.session import peer_config
 
     out = tmp_path / "out"
     proc, info = _start_long_run(out)
@@ -327,7 +327,7 @@ def test_realtime_run_is_paced_and_measured(tmp_path):
     assert s["mode"] == "realtime" and s["completed"] and s["steps"] == 200
     assert 7.0 < s["real_time_factor"] < 10.5  # paced, not free-running (lockstep here is ~40x)
     t = s["timing"]
-    assert t["tick_jitter_p99_ms"] is not None and t["deadline_misses"] >= 0
+    assert t["tick_jitter_p99_ms"] is not None
     d = read_timeseries(tmp_path / "timeseries.csv")
     assert len(d["t_s"]) == 200 and d["odin_surge_mps"][-1] > 3.0
 

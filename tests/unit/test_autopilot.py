@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from contracts.scenario import Autopilot as Gains
-from contracts.scenario import ReferenceModel
-from contracts.vessel import ODIN_FRIGG as P
-from services.controller.autopilot import (
+from usvcosim.contracts.scenario import Autopilot as Gains
+from usvcosim.contracts.scenario import ReferenceModel
+from usvcosim.contracts.vessel import ODIN_FRIGG as P
+from usvcosim.services.algorithms.autopilot import (
     Autopilot,
     SecondOrderFilter,
     course_to_heading,

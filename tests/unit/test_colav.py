@@ -9,7 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from services.colav.caa import (
+from usvcosim.services.algorithms.angles import wrap_pi
+from usvcosim.services.algorithms.caa import (
     Body,
     Cone,
     classify,
@@ -20,9 +21,8 @@ from services.colav.caa import (
     nearest_edge,
     turning_edge,
     vision_cone,
-    wrap,
 )
-from services.colav.logic import Colav, ColavParameters
+from usvcosim.services.algorithms.colav import Colav, ColavParameters
 
 DEG = math.pi / 180
 
@@ -46,7 +46,7 @@ def test_system_radius_inflates_the_obstacle():
     system = Body(0.0, 0.0, 5.0, 0.0, 25.0)
     cone = vision_cone(system, body(300.0, 300.0, radius=5.0), 0.0, 5.0)
     d = math.hypot(300, 300)
-    assert wrap(cone.starboard - cone.bearing) == pytest.approx(math.asin(30.0 / d))
+    assert wrap_pi(cone.starboard - cone.bearing) == pytest.approx(math.asin(30.0 / d))
 
 
 @settings(max_examples=300, deadline=None)

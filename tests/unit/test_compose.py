@@ -8,9 +8,9 @@ from pathlib import Path
 
 import yaml
 
-from contracts.scenario import load_scenario
-from services.cli import build_parser
-from services.runtime.factory import service_instances
+from usvcosim.cli import build_parser
+from usvcosim.contracts.scenario import load_scenario
+from usvcosim.services.kinds import service_instances
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -56,4 +56,5 @@ def test_compose_runner_waits_for_every_external_service_on_the_same_router():
 
 def test_dockerfile_builds_the_fmus_from_source():
     text = (ROOT / "Dockerfile").read_text()
-    assert "python -m fmus.build" in text and "gcc" in text and 'ENTRYPOINT ["usvcosim"]' in text
+    assert "usvcosim build-fmus" in text and "COPY usvcosim" in text and "gcc" in text
+    assert 'ENTRYPOINT ["usvcosim"]' in text

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from contracts import topics
-from contracts.messages import (
+from usvcosim.contracts import topics
+from usvcosim.contracts.messages import (
     MESSAGE_TYPES,
     ActuatorCommand,
     Header,
@@ -18,8 +18,8 @@ from contracts.messages import (
     decode,
     encode,
 )
-from contracts.scenario import ScenarioError, load_scenario
-from contracts.schemas_export import check_schemas
+from usvcosim.contracts.scenario import ScenarioError, load_scenario
+from usvcosim.contracts.schemas_export import check_schemas
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -37,8 +37,8 @@ def test_message_round_trip_is_exact():
 
 
 def test_every_topic_has_a_message_type_and_schema_file():
-    assert set(MESSAGE_TYPES) >= {"state", "command", "guidance", "tracks", "colav", "tick", "done",
-                                  "status", "control", "summary"}
+    assert set(MESSAGE_TYPES) == {"state", "command", "formation", "tracks", "colav", "tick", "done", "status",
+                                  "control"}
     for cls in MESSAGE_TYPES.values():
         assert (ROOT / "contracts" / "schemas" / f"{cls.__name__}.json").exists()
 
@@ -77,8 +77,8 @@ def test_key_scheme():
     k = topics.parse(topics.tick("r1"))
     assert (k.run, k.service, k.vessel, k.topic) == ("r1", "clock", "_", "tick")
     assert topics.matches(topics.all_pattern("r1"), topics.state("r1", "odin"))
-    assert topics.matches(topics.states_pattern("r1"), topics.state("r1", "odin"))
-    assert not topics.matches(topics.states_pattern("r1"), topics.command("r1", "odin"))
+    assert topics.matches("usvcosim/r1/plant/*/state", topics.state("r1", "odin"))
+    assert not topics.matches("usvcosim/r1/plant/*/state", topics.command("r1", "odin"))
     assert not topics.matches(topics.all_pattern("r1"), topics.state("r2", "odin"))
     assert topics.matches(topics.done_pattern("r1"), topics.done("r1", "plant"))
     with pytest.raises(ValueError):

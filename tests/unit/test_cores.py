@@ -8,13 +8,13 @@ from pathlib import Path
 
 import pytest
 
-from contracts import topics
-from contracts.messages import ActuatorCommand, VesselState
-from contracts.scenario import load_scenario
-from services.plots import read_timeseries
-from services.runtime.core import Core, Need, check_schedule
-from services.runtime.factory import build_core, service_instances
-from services.runtime.inprocess import InProcessRun
+from usvcosim.contracts import topics
+from usvcosim.contracts.messages import ActuatorCommand, VesselState
+from usvcosim.contracts.scenario import load_scenario
+from usvcosim.services.core import Core, Need
+from usvcosim.services.kinds import build_core, check_schedule, service_instances
+from usvcosim.services.results.timeseries import read_timeseries
+from usvcosim.services.runtime.inprocess import InProcessRun
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = ROOT / "scenarios" / "autopilot-step.toml"
@@ -22,9 +22,10 @@ SCENARIO = ROOT / "scenarios" / "autopilot-step.toml"
 
 def test_service_instances_of_a_two_vessel_scenario():
     sc = load_scenario(SCENARIO)
-    assert service_instances(sc) == ["plant@odin", "plant@frigg", "controller@odin", "controller@frigg", "recorder"]
+    # in the step order of their kinds
+    assert service_instances(sc) == ["controller@odin", "controller@frigg", "plant@odin", "plant@frigg", "recorder"]
     central = load_scenario(SCENARIO, ['plant.placement="central"', 'formation.placement="central"'])
-    assert service_instances(central) == ["plant", "controller", "recorder"]
+    assert service_instances(central) == ["controller", "plant", "recorder"]
 
 
 def test_a_per_vessel_plant_steps_only_its_vessel(tmp_path):
@@ -36,7 +37,7 @@ def test_a_per_vessel_plant_steps_only_its_vessel(tmp_path):
         assert [m.vessel for _, m in plant.initial_outputs()] == ["frigg"]
     finally:
         plant.finish()
-    with pytest.raises(ValueError, match="no vessel 'nemo'"):
+    with pytest.raises(ValueError, match="'plant@nemo' is not a service of this scenario"):
         build_core("plant@nemo", sc, "r", tmp_path)
 
 
@@ -68,8 +69,11 @@ class _Greedy(Core):
         return []
 
 
+CENTRAL_PLANT = ['plant.placement="central"']
+
+
 def test_schedule_check_rejects_a_deadlocking_need(tmp_path):
-    sc = load_scenario(SCENARIO)
+    sc = load_scenario(SCENARIO, CENTRAL_PLANT)
     plant = build_core("plant", sc, "r", tmp_path)
     try:
         with pytest.raises(ValueError, match="produces it in step"):
@@ -81,7 +85,7 @@ def test_schedule_check_rejects_a_deadlocking_need(tmp_path):
 
 
 def test_plant_core_applies_command_k_and_stamps_state_k_plus_1(tmp_path):
-    sc = load_scenario(SCENARIO)
+    sc = load_scenario(SCENARIO, CENTRAL_PLANT)
     plant = build_core("plant", sc, "r", tmp_path)
     try:
         (k0, s0), _ = plant.initial_outputs()
@@ -159,7 +163,7 @@ def test_recording_is_readable_and_complete(tmp_path):
 def test_a_vessel_that_starts_at_speed_starts_at_the_trim_shaft_speed(tmp_path):
     """surge_0 = 5 m/s: the jets start at the RPM whose thrust balances the hull drag (3.9a, 3.13,
     3.17), so with that throttle and the nozzle centred the vessel holds its speed from t = 0."""
-    from contracts.vessel import ODIN_FRIGG
+    from usvcosim.contracts.vessel import ODIN_FRIGG
 
     sc = load_scenario(ROOT / "scenarios" / "formation-route.toml")
     plant = build_core("plant@odin", sc, "r", tmp_path)

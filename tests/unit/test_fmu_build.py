@@ -10,9 +10,9 @@ import pytest
 from conftest import rewrite_model_description
 from fmpy.validation import validate_fmu
 
-from contracts.plant import PLANT_INTERFACE, PlantInterfaceError, check_plant_fmu
-from fmus.build import build_fmu, config_header
-from fmus.models import BASE, MODELS
+from usvcosim.contracts.plant import PLANT_INTERFACE, PlantInterfaceError, check_plant_fmu
+from usvcosim.fmus.build import build_fmu, config_header
+from usvcosim.fmus.models import BASE, MODELS
 
 
 def test_fmpy_validate_passes_for_every_built_fmu(fmu_paths):
@@ -76,3 +76,53 @@ def test_interface_lists_the_required_names():
     names = {v.name for v in PLANT_INTERFACE}
     assert {"throttle", "nozzle", "north", "east", "heading", "surge", "sway", "yaw_rate",
             "north_0", "east_0", "heading_0", "surge_0", "sway_0", "yaw_rate_0"} == names
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_the_sources_compile_without_a_warning(tmp_path, capsys, version):
+    """-Wall -Wextra clean, and the build shows what the compiler says (it printed nothing here)."""
+    build_fmu(BASE, version, tmp_path, force=True)
+    assert "warning" not in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_fmu_state_get_set_and_serialize_restore_the_run(fmu_paths, version):
+    """The shared FMU-state code (fmu_common.c) behind both standards' get/set/serialize functions."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    from fmpy.fmi3 import FMU3Slave
+
+    path = fmu_paths[("odin-frigg-3dof", version)]
+    md = read_model_description(path)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    cls = FMU2Slave if version == 2 else FMU3Slave
+    slave = cls(guid=md.guid, unzipDirectory=extract(path), modelIdentifier=md.coSimulation.modelIdentifier,
+                instanceName="x")
+    slave.instantiate()
+    if version == 2:
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+    else:
+        slave.enterInitializationMode(startTime=0.0)
+    slave.exitInitializationMode()
+    set_real = slave.setReal if version == 2 else slave.setFloat64
+    get_real = slave.getReal if version == 2 else slave.getFloat64
+    outputs = [vr["north"], vr["east"], vr["heading"], vr["surge"]]
+
+    def run(t0: float, n: int) -> list[float]:
+        for i in range(n):
+            set_real([vr["throttle"], vr["nozzle"]], [0.7, 0.45 + 0.001 * i])
+            slave.doStep(currentCommunicationPoint=t0 + 0.1 * i, communicationStepSize=0.1)
+        return list(get_real(outputs))
+
+    run(0.0, 50)
+    state = slave.getFMUState() if version == 3 else slave.getFMUstate()
+    blob = (slave.serializeFMUState(state) if version == 3 else slave.serializeFMUstate(state))
+    first = run(5.0, 50)
+    (slave.setFMUState if version == 3 else slave.setFMUstate)(state)
+    assert run(5.0, 50) == first
+    restored = (slave.deserializeFMUState(blob) if version == 3 else slave.deSerializeFMUstate(blob))
+    (slave.setFMUState if version == 3 else slave.setFMUstate)(restored)
+    assert run(5.0, 50) == first and first[3] > 0.5
+    slave.terminate()
+    slave.freeInstance()

@@ -7,14 +7,25 @@ import math
 import numpy as np
 import pytest
 
-from contracts.vessel import ODIN_FRIGG as P
-from services.plant.fmu import FmuError, PlantFmu, UnzippedFmu, simulate
+from usvcosim.contracts.vessel import ODIN_FRIGG as P
+from usvcosim.services.plant.fmu import FmuError, UnzippedFmu, open_plant
 
 THROTTLE_1096 = (1096.0 - P.rpm_min) / (P.rpm_max - P.rpm_min)
 
 
 def run(path, inputs, h=0.1, **params):
-    return simulate(path, inputs, h, params)
+    """One instance over a list of (throttle, nozzle) demands; the outputs before and after each step."""
+    fmu = UnzippedFmu.open(path)
+    plant = open_plant(fmu, "sim", params)
+    try:
+        rows = [plant.output_dict()]
+        for throttle, nozzle in inputs:
+            plant.step(throttle, nozzle, h)
+            rows.append(plant.output_dict())
+        return rows
+    finally:
+        plant.close()
+        fmu.close()
 
 
 def col(rows, name):
@@ -158,8 +169,8 @@ def test_step_that_is_not_a_multiple_of_the_internal_step(base_fmu):
 def test_two_instances_in_one_process_are_independent(base_fmu):
     fmu = UnzippedFmu.open(base_fmu)
     try:
-        odin = PlantFmu(fmu, "odin", {"east_0": -20.0})
-        frigg = PlantFmu(fmu, "frigg", {"east_0": 20.0, "heading_0": 0.3})
+        odin = open_plant(fmu, "odin", {"east_0": -20.0})
+        frigg = open_plant(fmu, "frigg", {"east_0": 20.0, "heading_0": 0.3})
         for _ in range(200):
             odin.step(0.6, 0.7, 0.1)
             frigg.step(0.3, 0.4, 0.1)
@@ -173,29 +184,16 @@ def test_two_instances_in_one_process_are_independent(base_fmu):
     assert together == (alone_odin, alone_frigg)
 
 
-def test_reset_and_reinstantiate_reproduce_the_run(fmu_paths):
+def test_reinstantiation_reproduces_the_run(fmu_paths):
     for v in (2, 3):
         path = fmu_paths[("odin-frigg-3dof", v)]
-        first = run(path, [(0.7, 0.6)] * 100)
-        again = run(path, [(0.7, 0.6)] * 100)
-        assert first == again
-        fmu = UnzippedFmu.open(path)
-        plant = PlantFmu(fmu, "x", {})
-        for _ in range(100):
-            plant.step(0.7, 0.6, 0.1)
-        plant.reset()
-        after_reset = [plant.output_dict()]
-        for _ in range(100):
-            after_reset.append(dict(zip(plant.output_names, plant.step(0.7, 0.6, 0.1), strict=True)))
-        plant.close()
-        fmu.close()
-        assert after_reset == first
+        assert run(path, [(0.7, 0.6)] * 100) == run(path, [(0.7, 0.6)] * 100)
 
 
 @pytest.mark.parametrize("version", [2, 3])
 def test_nan_input_and_bad_step_are_errors_not_crashes(fmu_paths, version):
     fmu = UnzippedFmu.open(fmu_paths[("odin-frigg-3dof", version)])
-    plant = PlantFmu(fmu, "bad", {})
+    plant = open_plant(fmu, "bad", {})
     try:
         with pytest.raises(FmuError, match="non-finite value nan for throttle"):
             plant.step(float("nan"), 0.5, 0.1)
@@ -214,9 +212,9 @@ def test_invalid_parameter_fails_initialisation(base_fmu):
     fmu = UnzippedFmu.open(base_fmu)
     try:
         with pytest.raises(FmuError, match="internal_step must be in"):
-            PlantFmu(fmu, "x", {"internal_step": 0.05})
+            open_plant(fmu, "x", {"internal_step": 0.05})
         with pytest.raises(FmuError, match="no such FMU variable"):
-            PlantFmu(fmu, "x", {"warp_drive": 1.0})
+            open_plant(fmu, "x", {"warp_drive": 1.0})
     finally:
         fmu.close()
 

@@ -8,17 +8,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from contracts.scenario import load_scenario
-from services.controller.formation import FormationGuidance, Kinematics, default_offsets
-from services.controller.nsb import (
+from usvcosim.contracts.scenario import load_scenario
+from usvcosim.services.algorithms.formation import FormationGuidance, Kinematics, default_offsets
+from usvcosim.services.algorithms.nsb import (
     NullSpaceController,
     barycenter_jacobian,
     formation_jacobian,
     inter_vessel_tasks,
     pinv_full_row_rank,
 )
-from services.controller.path import Arc, Line, PathGenerator
-from services.runtime.inprocess import InProcessRun
+from usvcosim.services.algorithms.path import Arc, Line, PathGenerator
+from usvcosim.services.runtime.inprocess import InProcessRun
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -201,7 +201,7 @@ def test_per_vessel_and_central_placement_compute_the_same_run_without_link_dela
 
 
 def test_rotation_feedforward_keeps_the_formation_through_turns(tmp_path):
-    from services.plots import read_timeseries
+    from usvcosim.services.results.timeseries import read_timeseries
 
     def spread(flag: str, sub: str) -> float:
         _run(tmp_path / sub, ["simulation.duration_s=400", f"formation.rotation_feedforward={flag}"])

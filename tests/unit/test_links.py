@@ -6,15 +6,20 @@ from pathlib import Path
 
 import pytest
 
-from contracts import topics
-from contracts.scenario import Link, load_scenario
-from services.runtime.links import KeyChannel, LinkPolicy, link_names, uniform
+from usvcosim.contracts import topics
+from usvcosim.contracts.scenario import Link, load_scenario
+from usvcosim.services.kinds import link_names as _link_names
+from usvcosim.services.runtime.links import KeyChannel, LinkPolicy, uniform
 
 ROOT = Path(__file__).resolve().parents[2]
 
 SC = load_scenario(ROOT / "scenarios" / "thesis" / "give-way.toml",
                    ['formation.placement="per-vessel"', 'colav.placement="per-vessel"'])
 FRIGG = topics.state("r", "frigg")
+
+
+def link_names(receiver: str, key: str, scenario) -> tuple[str, ...]:
+    return _link_names(receiver, topics.parse(key), scenario)
 
 
 def test_link_assignment():
@@ -92,6 +97,6 @@ def test_policy_records_ages():
     key = topics.state("r", "frigg")
     for k in range(50):
         pol.record(key, k, pol.stamp(key, k))
-    st = pol.stats()["radio"]
-    assert st["latencies_ms"][-1] == 1000.0 and st["latencies_ms"][:11] == [100.0 * k for k in range(11)]
+    st = pol.samples()["radio"]
+    assert st.latencies_ms[-1] == 1000.0 and st.latencies_ms[:11] == [100.0 * k for k in range(11)]
     assert pol.stamp(topics.state("r", "odin"), 30) == 30  # own state: nav, not configured

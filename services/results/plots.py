@@ -4,32 +4,19 @@ throttle and nozzle demands)."""
 
 from __future__ import annotations
 
-import csv
 import math
 from pathlib import Path
 
 import numpy as np
 
-from contracts.scenario import Scenario
-
-HULL_LENGTH_M = 10.5
-HULL_BEAM_M = 3.5
-
-
-def read_timeseries(path: str | Path) -> dict[str, np.ndarray]:
-    with open(path, newline="") as f:
-        reader = csv.reader(f)
-        header = next(reader)
-        rows = list(reader)
-    data: dict[str, np.ndarray] = {}
-    for i, name in enumerate(header):
-        data[name] = np.array([float(r[i]) if r[i] != "" else np.nan for r in rows])
-    return data
+from usvcosim.contracts.scenario import Scenario
+from usvcosim.contracts.vessel import ODIN_FRIGG
+from usvcosim.services.results.timeseries import barycenter, read_timeseries
 
 
 def _hull_outline(north: float, east: float, heading: float, scale: float) -> np.ndarray:
     """Pentagon hull in (east, north) plot coordinates."""
-    L, B = HULL_LENGTH_M * scale, HULL_BEAM_M * scale
+    L, B = ODIN_FRIGG.length_m * scale, ODIN_FRIGG.beam_m * scale
     body = np.array([[0.5 * L, 0.0], [0.2 * L, 0.5 * B], [-0.5 * L, 0.5 * B], [-0.5 * L, -0.5 * B],
                      [0.2 * L, -0.5 * B], [0.5 * L, 0.0]])
     c, s = math.cos(heading), math.sin(heading)
@@ -131,9 +118,7 @@ def make_plots(out_dir: str | Path, scenario: Scenario) -> list[Path]:
 
 
 def _obstacle_distance(d: dict[str, np.ndarray], scenario: Scenario, name: str) -> np.ndarray:
-    vessels = [v.name for v in scenario.vessels]
-    bn = np.mean([d[f"{v}_north_m"] for v in vessels], axis=0)
-    be = np.mean([d[f"{v}_east_m"] for v in vessels], axis=0)
+    bn, be = barycenter(d, [v.name for v in scenario.vessels])
     return np.hypot(bn - d[f"{name}_north_m"], be - d[f"{name}_east_m"])
 
 

@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from services.controller.autopilot import wrap_pi
+from usvcosim.services.algorithms.angles import wrap_pi
 
 
 @dataclass
@@ -36,7 +36,7 @@ class Line:
     def point(self, theta: float) -> tuple[float, float]:
         return (self.origin[0] + theta * math.cos(self.angle), self.origin[1] + theta * math.sin(self.angle))
 
-    def tangent_angle(self, theta: float) -> float:  # noqa: ARG002
+    def tangent_angle(self, theta: float) -> float:
         return self.angle
 
     def curvature(self) -> float:

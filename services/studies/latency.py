@@ -31,22 +31,22 @@ def _turns(summary: dict[str, Any]) -> dict[str, list[str]]:
     out = {}
     for name, svc in summary.get("services", {}).items():
         if name.startswith("colav"):
-            out[name] = [e["turn"] for e in (svc.get("stats") or {}).get("encounters", [])]
+            out[name] = [e["turn"] for e in svc.get("encounters") or []]
     return out
 
 
 def row_of(summary: dict[str, Any], delay: float, repeat: int, seed: int, link: str, run_dir: Path) -> dict:
-    obstacles = summary.get("obstacles", {})
+    obstacles = summary.get("obstacles") or {}
     turns = _turns(summary)
     sequences = [tuple(t) for t in turns.values()]
-    link_stats = summary.get("links", {}).get(link, {})
+    link_stats = (summary.get("links") or {}).get(link, {})
     return {
         "delay_s": delay, "repeat": repeat, "seed": seed, "completed": summary.get("completed"),
         "collision": summary.get("collision"),
         "min_obstacle_distance_m": min((o["min_distance_barycenter_m"] for o in obstacles.values()), default=None),
         "min_vessel_obstacle_distance_m": min((o["min_distance_vessel_m"] for o in obstacles.values()), default=None),
-        "max_formation_error_m": summary.get("formation", {}).get("max_formation_error_m"),
-        "max_cross_track_error_m": summary.get("path", {}).get("max_cross_track_error_m"),
+        "max_formation_error_m": (summary.get("formation") or {}).get("max_formation_error_m"),
+        "max_cross_track_error_m": (summary.get("path") or {}).get("max_cross_track_error_m"),
         "same_turn": len(set(sequences)) <= 1 if sequences else None,
         "turns": json.dumps(turns, sort_keys=True),
         "link_latency_p50_ms": link_stats.get("latency_p50_ms"), "link_dropped": link_stats.get("dropped"),
@@ -55,7 +55,7 @@ def row_of(summary: dict[str, Any], delay: float, repeat: int, seed: int, link: 
 
 
 def run_one(scenario: str, out: Path, overrides: list[str], distributed: bool) -> dict[str, Any]:
-    cmd = [sys.executable, "-m", "services.cli", "run", scenario, "--out", str(out), "--quiet", "--no-plots"]
+    cmd = [sys.executable, "-m", "usvcosim", "run", scenario, "--out", str(out), "--quiet", "--no-plots"]
     cmd += [] if distributed else ["--in-process"]
     for o in overrides:
         cmd += ["--set", o]

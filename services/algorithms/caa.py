@@ -20,15 +20,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-TWO_PI = 2.0 * math.pi
-
-
-def wrap(a: float) -> float:
-    """To (-pi, pi] (5.15, 5.17)."""
-    w = math.fmod(a + math.pi, TWO_PI)
-    if w <= 0.0:
-        w += TWO_PI
-    return w - math.pi
+from usvcosim.services.algorithms.angles import TWO_PI, wrap_pi
 
 
 @dataclass(frozen=True)
@@ -62,7 +54,7 @@ class Cone:
 
     def contains(self, course: float) -> bool:
         """course in V_c: on the starboard side of the port edge and the port side of the starboard edge."""
-        return wrap(course - self.port) >= 0.0 and wrap(course - self.starboard) <= 0.0
+        return wrap_pi(course - self.port) >= 0.0 and wrap_pi(course - self.starboard) <= 0.0
 
     def edge(self, j: int) -> float:
         return self.port if j == 1 else self.starboard
@@ -71,8 +63,8 @@ class Cone:
         """(5.13)-(5.15): leaving is allowed once the desired course lies outside the cone on the side
         the manoeuvre went round, so that turning back does not cross the cone."""
         if j == 2:
-            return wrap(course - self.starboard) >= 0.0
-        return wrap(course - self.port) <= 0.0
+            return wrap_pi(course - self.starboard) >= 0.0
+        return wrap_pi(course - self.port) <= 0.0
 
 
 def tangent_angle(distance_m: float, radius_m: float) -> float:
@@ -90,7 +82,7 @@ def compensate(edge_angle: float, obstacle: Body, system_speed: float) -> float:
         gamma_vo += TWO_PI
     ratio = min(1.0, u_o * abs(math.sin(gamma_vo)) / max(system_speed, 1e-6))  # Assumption 5.1 (5.5)
     sign = 1.0 if gamma_vo < math.pi else (-1.0 if gamma_vo > math.pi else 0.0)
-    return wrap(edge_angle + sign * math.asin(ratio))  # (5.7), (5.10)
+    return wrap_pi(edge_angle + sign * math.asin(ratio))  # (5.7), (5.10)
 
 
 def vision_cone(system: Body, obstacle: Body, safety_angle: float, system_speed: float) -> Cone:
@@ -99,8 +91,8 @@ def vision_cone(system: Body, obstacle: Body, safety_angle: float, system_speed:
     d = math.hypot(dn, de)
     gamma_o = math.atan2(de, dn)  # (5.11a)
     half = tangent_angle(d, obstacle.radius_m + system.radius_m) + safety_angle  # (5.11c)
-    port = compensate(wrap(gamma_o - half), obstacle, system_speed)
-    starboard = compensate(wrap(gamma_o + half), obstacle, system_speed)
+    port = compensate(wrap_pi(gamma_o - half), obstacle, system_speed)
+    starboard = compensate(wrap_pi(gamma_o + half), obstacle, system_speed)
     return Cone(port, starboard, gamma_o, d, safety_angle)
 
 
@@ -137,7 +129,7 @@ def classify(system: Body, obstacle: Body, static_speed_mps: float) -> str:
     """'static' | 'head-on' | 'give-way' | 'stand-on' | 'overtaking' | 'overtaken' by course difference."""
     if obstacle.speed < static_speed_mps:
         return "static"
-    dchi = wrap(system.course - obstacle.course)  # (5.17)
+    dchi = wrap_pi(system.course - obstacle.course)  # (5.17)
     if abs(dchi) >= HEAD_ON:
         return "head-on"  # (5.18)
     if ABAFT <= dchi:
@@ -150,8 +142,8 @@ def classify(system: Body, obstacle: Body, static_speed_mps: float) -> str:
 def nearest_edge(cone: Cone, course: float, tie_band_rad: float) -> int:
     """(5.16)/(5.27): the edge closest to the current course; starboard inside the tie band, so that
     two vessels computing it apart with slightly different inputs agree."""
-    to_port = abs(wrap(cone.port - course))
-    to_starboard = abs(wrap(cone.starboard - course))
+    to_port = abs(wrap_pi(cone.port - course))
+    to_starboard = abs(wrap_pi(cone.starboard - course))
     return 2 if to_starboard <= to_port + tie_band_rad else 1
 
 
@@ -160,7 +152,7 @@ def turning_edge(role: str, cone: Cone, course: float, tie_band_rad: float, epsi
     if role in ("head-on", "give-way"):
         return 2  # (5.19), (5.21)
     if role == "overtaking":
-        return 2 if wrap(cone.starboard - course) < epsilon_overtake else 1  # (5.25)
+        return 2 if wrap_pi(cone.starboard - course) < epsilon_overtake else 1  # (5.25)
     if role == "static":
         return nearest_edge(cone, course, tie_band_rad)  # (5.16)
     return None  # stand-on (5.23), overtaken
@@ -181,8 +173,8 @@ def merge_cones(cones: list[Cone], reference: float, system_radius_m: float) -> 
     offsets from `reference` (the desired course) so wrap-around cannot split a cone."""
     spans = []
     for i, c in enumerate(cones):
-        lo = wrap(c.port - reference)
-        hi = lo + (wrap(c.starboard - c.port) % TWO_PI)
+        lo = wrap_pi(c.port - reference)
+        hi = lo + (wrap_pi(c.starboard - c.port) % TWO_PI)
         spans.append([lo, hi, [i], c.distance_m])
     spans.sort(key=lambda s: s[0])
     merged: list[list] = []
@@ -197,7 +189,7 @@ def merge_cones(cones: list[Cone], reference: float, system_radius_m: float) -> 
                 last[3] = min(last[3], s[3])
                 continue
         merged.append(list(s))
-    return [MergedCone(wrap(lo + reference), wrap(hi + reference), tuple(members))
+    return [MergedCone(wrap_pi(lo + reference), wrap_pi(hi + reference), tuple(members))
             for lo, hi, members, _ in merged]
 
 

@@ -15,17 +15,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from contracts.scenario import Autopilot as Gains
-from contracts.scenario import ReferenceModel
-from contracts.vessel import VesselParameters
-
-
-def wrap_pi(a: float) -> float:
-    """Angle to (-pi, pi]."""
-    w = math.fmod(a + math.pi, 2.0 * math.pi)
-    if w <= 0.0:
-        w += 2.0 * math.pi
-    return w - math.pi
+from usvcosim.contracts.scenario import Autopilot as Gains
+from usvcosim.contracts.scenario import ReferenceModel
+from usvcosim.contracts.vessel import VesselParameters
+from usvcosim.services.algorithms.angles import wrap_pi
 
 
 def saturate(x: float, limit: float) -> float:
@@ -88,12 +81,12 @@ class Autopilot:
         self.int_surge = 0.0
         self.int_yaw_rate = 0.0
 
-    def F_u(self, u: float, v: float, r: float) -> float:  # noqa: N802 (thesis symbol)
+    def F_u(self, u: float, v: float, r: float) -> float:
         """Eq. 3.9a."""
         p = self.p
         return v * r + (p.X_u * u + p.X_uu * abs(u) * u + p.X_uuu * u**3) / p.mass_kg
 
-    def F_r(self, v: float, r: float) -> float:  # noqa: N802
+    def F_r(self, v: float, r: float) -> float:
         """Eq. 3.9c."""
         p = self.p
         return (p.N_v * v + p.N_r * r + p.N_rr * abs(r) * r + p.N_rrr * r**3) / p.inertia_z_kgm2

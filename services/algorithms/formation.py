@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from services.controller.autopilot import wrap_pi
-from services.controller.nsb import NullSpaceController, rot
-from services.controller.path import PathGenerator
+from usvcosim.services.algorithms.angles import wrap_pi
+from usvcosim.services.algorithms.nsb import NullSpaceController, rot
+from usvcosim.services.algorithms.path import PathGenerator
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """COLAV mode logic over time (thesis 5.2-5.7): entering and leaving collision-avoidance mode,
 COLREGs role and turning direction, critical mode, CPA-time hysteresis, several obstacles.
-Pure numerics; `services.colav.core` wraps it for the bus.
+Pure numerics; the colav service core wraps it for the bus.
 
 Several obstacles (5.6): every obstacle within d_ca gets a cone; overlapping cones, and cones whose
 gap is narrower than the formation, are merged. When the dynamic obstacles of the merged cone the
@@ -15,7 +15,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from services.colav.caa import (
+from usvcosim.services.algorithms.angles import wrap_pi
+from usvcosim.services.algorithms.caa import (
     ROLE_PRIORITY,
     Body,
     Cone,
@@ -27,7 +28,6 @@ from services.colav.caa import (
     nearest_edge,
     turning_edge,
     vision_cone,
-    wrap,
 )
 
 
@@ -66,10 +66,6 @@ class Encounter:
     critical_mode: bool
     t_in: float
     t_out: float | None = None
-
-    def as_dict(self) -> dict:
-        return {"obstacle": self.obstacle, "colregs": self.colregs, "turn": self.turn,
-                "critical_mode": self.critical_mode, "t_in": self.t_in, "t_out": self.t_out}
 
 
 @dataclass
@@ -162,7 +158,7 @@ class Colav:
                 commanded = (Cone(m.port, m.starboard, 0.0, 0.0, 0.0).edge(a.j) if a.j is not None
                              else (a.hold_course if a.hold_course is not None else course))
                 margin = math.radians(0.5)
-                if wrap(commanded - m.port) > margin and wrap(commanded - m.starboard) < -margin:
+                if wrap_pi(commanded - m.port) > margin and wrap_pi(commanded - m.starboard) < -margin:
                     self._enter_critical(t, system, obstacles, members)
         cones = self._cones(system, obstacles, members, a.critical)
         merged = merge_cones(list(cones.values()), course, system.radius_m)
@@ -207,5 +203,3 @@ class Colav:
 def course_to(system: Body, point: tuple[float, float]) -> float:
     return math.atan2(point[1] - system.east_m, point[0] - system.north_m)
 
-
-__all__ = ["Colav", "ColavParameters", "Decision", "Encounter", "course_to", "wrap"]

@@ -16,7 +16,11 @@ import sys
 import time
 from pathlib import Path
 
-DEFAULT_SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "default.toml"
+from usvcosim.contracts.scenario import LINK_NAMES
+
+#: The built-in scenarios ship inside the package (usvcosim/scenarios is the top-level scenarios/).
+SCENARIOS = Path(__file__).resolve().parent / "scenarios"
+DEFAULT_SCENARIO = SCENARIOS / "default.toml"
 
 
 def _progress_printer(stream=sys.stderr):
@@ -38,10 +42,10 @@ def _progress_printer(stream=sys.stderr):
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from contracts.plant import PlantInterfaceError
-    from contracts.scenario import ScenarioError, load_scenario
-    from fmus.build import BuildError
-    from services.runtime.runner import run_scenario
+    from usvcosim.contracts.plant import PlantInterfaceError
+    from usvcosim.contracts.scenario import ScenarioError, load_scenario
+    from usvcosim.fmus.build import BuildError
+    from usvcosim.services.runtime.runner import run_scenario
 
     overrides = list(args.set or [])
     if args.mode:
@@ -63,19 +67,18 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"usvcosim: error: {exc}", file=sys.stderr)
         return 2
     s = result.summary
-    if s["completed"]:
-        t = s["timing"]
-        print(f"usvcosim: completed {s['steps']} steps ({s['sim_time_s']} s simulated) in {s['wall_time_s']} s "
-              f"wall, {t['steps_per_s']} steps/s; {out / 'summary.json'}", file=sys.stderr)
+    if s.completed:
+        print(f"usvcosim: completed {s.steps} steps ({s.sim_time_s} s simulated) in {s.wall_time_s} s "
+              f"wall, {s.timing.steps_per_s} steps/s; {out / 'summary.json'}", file=sys.stderr)
     else:
-        f = s.get("failure", {})
-        print(f"usvcosim: run stopped after {s['steps']} steps: service {f.get('service')} failed: "
-              f"{f.get('reason')}", file=sys.stderr)
+        f = s.failure
+        print(f"usvcosim: run stopped after {s.steps} steps: service {f.service if f else '?'} failed: "
+              f"{f.reason if f else '?'}", file=sys.stderr)
     return result.exit_code
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    from contracts.scenario import ScenarioError, load_scenario
+    from usvcosim.contracts.scenario import ScenarioError, load_scenario
 
     try:
         sc = load_scenario(args.scenario, args.set or [])
@@ -87,7 +90,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 def cmd_validate_fmu(args: argparse.Namespace) -> int:
-    from contracts.plant import PlantInterfaceError, check_plant_fmu
+    from usvcosim.contracts.plant import PlantInterfaceError, check_plant_fmu
 
     try:
         info = check_plant_fmu(args.path)
@@ -100,13 +103,13 @@ def cmd_validate_fmu(args: argparse.Namespace) -> int:
 
 
 def cmd_build_fmus(args: argparse.Namespace) -> int:
-    from fmus.build import main as build_main
+    from usvcosim.fmus.build import main as build_main
 
     return build_main(["--force"] if args.force else [])
 
 
 def cmd_export_schemas(args: argparse.Namespace) -> int:
-    from contracts.schemas_export import check_schemas, export_schemas
+    from usvcosim.contracts.schemas_export import check_schemas, export_schemas
 
     if args.check:
         stale = check_schemas()
@@ -121,8 +124,8 @@ def cmd_export_schemas(args: argparse.Namespace) -> int:
 
 
 def cmd_study(args: argparse.Namespace) -> int:
-    from contracts.scenario import ScenarioError, load_scenario
-    from services.study import latency_study
+    from usvcosim.contracts.scenario import ScenarioError, load_scenario
+    from usvcosim.services.studies.latency import latency_study
 
     try:
         load_scenario(args.scenario)
@@ -141,9 +144,11 @@ def cmd_study(args: argparse.Namespace) -> int:
 
 
 def cmd_service(args: argparse.Namespace) -> int:
-    from contracts.scenario import load_scenario, validate_scenario
-    from services.runtime.adapter import serve
-    from services.runtime.factory import build_core
+    from usvcosim.contracts.scenario import load_scenario, validate_scenario
+    from usvcosim.services.kinds import build_core
+    from usvcosim.services.runtime import faults
+    from usvcosim.services.runtime.adapter import serve
+    from usvcosim.services.runtime.gate import gate_for
 
     path = Path(args.scenario)
     if path.suffix == ".json":
@@ -151,7 +156,8 @@ def cmd_service(args: argparse.Namespace) -> int:
     else:
         scenario = load_scenario(path)
     out = Path(args.out)
-    return serve(args.name, args.connect, args.run, lambda: build_core(args.name, scenario, args.run, out), scenario)
+    return serve(args.name, args.connect, args.run, lambda: build_core(args.name, scenario, args.run, out),
+                 lambda core: gate_for(core, scenario), faults.from_environment(args.name))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -193,7 +199,7 @@ def build_parser() -> argparse.ArgumentParser:
     st_sub = st.add_subparsers(dest="study", required=True)
     lat = st_sub.add_parser("latency", help="sweep one link's delay")
     lat.add_argument("scenario")
-    lat.add_argument("--link", default="radio", choices=["nav", "radio", "actuator", "sensor", "colav"])
+    lat.add_argument("--link", default="radio", choices=LINK_NAMES)
     lat.add_argument("--delays", default="0,0.25,0.5,1,2", help="comma-separated delays in seconds")
     lat.add_argument("--jitter", type=float, default=0.0, help="jitter in seconds (uniform)")
     lat.add_argument("--loss", type=float, default=0.0, help="loss probability")

@@ -1,0 +1,19 @@
+"""Building blocks shared by every contract: strict models, finite floats, the COLREGs vocabulary."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+
+#: COLREGs roles of the own formation towards an obstacle (thesis 5.17-5.25), and the turn taken.
+ColregsRole = Literal["head-on", "give-way", "stand-on", "overtaking", "overtaken", "static"]
+Turn = Literal["starboard", "port", "none"]
+
+
+class Strict(BaseModel):
+    """A contract model: unknown fields are refused, floats must be finite."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=False, allow_inf_nan=False)

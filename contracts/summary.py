@@ -1,0 +1,124 @@
+"""summary.json: the outcome of one run, as a typed contract (its JSON Schema is exported with the
+messages, contracts/schemas/RunSummary.json).
+
+Built once, in one place (`usvcosim.services.results.summary.build_summary`), from what the clock
+measured, what every service reported (`CoreReport`) and the metrics of timeseries.csv.
+Percentiles are linear interpolation between closest ranks (numpy's default), everywhere.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from usvcosim.contracts.base import ColregsRole, Turn
+from usvcosim.contracts.messages import EncounterRecord
+
+
+class Block(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class PlantInfo(Block):
+    fmu: str = Field(description="As the scenario names it (built-in name or path)")
+    path: str = Field(description="The FMU file that ran")
+    fmi_version: str
+    model_name: str
+
+
+class ServiceSummary(Block):
+    """One service instance: how it ended and what it reported."""
+
+    pid: int | None = None
+    external: bool = Field(False, description="Joined from outside (--external), not started by the runner")
+    exit_code: int | None = None
+    state: Literal["ready", "running", "stopped", "failed", "unknown", "in-process"] = "unknown"
+    steps: int | None = None
+    dropped_messages: int | None = None
+    resends: int = 0
+    detail: str | None = Field(None, description="Why it failed")
+    encounters: list[EncounterRecord] | None = Field(None, description="A COLAV instance's encounter log")
+
+
+class Timing(Block):
+    step_wall_p50_ms: float | None = None
+    step_wall_p99_ms: float | None = None
+    steps_per_s: float | None = None
+    deadline_misses: int = Field(0, description="Realtime: barrier members not done with step k when tick k+1 was due")
+    barrier_resends: int = 0
+    tick_jitter_p50_ms: float | None = Field(None, description="Realtime only")
+    tick_jitter_p99_ms: float | None = Field(None, description="Realtime only")
+
+
+class LinkSummary(Block):
+    messages: int
+    dropped: int
+    loss_ratio: float | None = None
+    latency_p50_ms: float | None = None
+    latency_p99_ms: float | None = None
+    latency_max_ms: float | None = None
+    transport_p50_ms: float | None = Field(None, description="Realtime: the transport's own latency")
+    transport_p99_ms: float | None = None
+
+
+class PathSummary(Block):
+    """Barycenter path following (thesis fig. 8.5a, 6.23)."""
+
+    max_cross_track_error_m: float
+    final_cross_track_error_m: float
+    max_along_track_error_m: float
+    waypoints_reached: int
+    waypoints_total: int
+
+
+class FormationSummary(Block):
+    """Formation keeping (thesis fig. 8.5b)."""
+
+    min_inter_vessel_distance_m: float
+    max_inter_vessel_distance_m: float
+    max_formation_error_m: float
+    final_formation_error_m: float
+    desired_cross_track_separation_m: float
+
+
+class ObstacleSummary(Block):
+    """One obstacle: closest approach and what COLAV decided about it."""
+
+    min_distance_barycenter_m: float = Field(description="Centre to centre")
+    min_distance_vessel_m: float = Field(description="Nearest hull centre to obstacle centre")
+    colregs: ColregsRole | None = None
+    turn: Turn = "none"
+    critical_mode: bool = False
+    ca_intervals_s: list[tuple[float, float]] = Field(default_factory=list)
+
+
+class Failure(Block):
+    service: str
+    reason: str
+
+
+class RunSummary(Block):
+    """summary.json."""
+
+    scenario: str
+    run_id: str
+    completed: bool
+    mode: Literal["lockstep", "realtime"]
+    in_process: bool
+    steps: int
+    sim_time_s: float
+    wall_time_s: float
+    real_time_factor: float | None = None
+    requested_real_time_factor: float | None = None
+    plant: PlantInfo
+    services: dict[str, ServiceSummary]
+    timing: Timing
+    failure: Failure | None = None
+    path: PathSummary | None = None
+    formation: FormationSummary | None = None
+    collision: bool | None = Field(None, description="With obstacles: a vessel centre within hull radius + obstacle "
+                                   "radius of an obstacle centre")
+    obstacles: dict[str, ObstacleSummary] | None = None
+    links: dict[str, LinkSummary] | None = None
+    plots: list[str] = Field(default_factory=list)

@@ -1,0 +1,55 @@
+"""timeseries.csv: the columns of a run's one-row-per-step file, as a contract.
+
+Row k holds t_k, every vessel's state stamped k (the state at t_k) and its command stamped k (held
+over [t_k, t_k+1)); with a mission the formation and path errors (thesis fig. 8.5); with obstacles
+their ground truth; with COLAV the decision of the first COLAV instance. Floats are written with
+repr() (the shortest text that round-trips), empty where a value is missing. The recorder writes it,
+the results read it: both take the column names from here.
+"""
+
+from __future__ import annotations
+
+from usvcosim.contracts.scenario import Scenario
+from usvcosim.contracts.topology import colav_enabled
+
+#: Per vessel, from VesselState (same names as the message fields).
+STATE_FIELDS: tuple[str, ...] = ("north_m", "east_m", "heading_rad", "surge_mps", "sway_mps", "yaw_rate_rps", "rpm",
+                                 "nozzle_angle_rad")
+#: Per vessel, from ActuatorCommand: the command, then its autopilot telemetry (same names as the fields).
+COMMAND_FIELDS: tuple[str, ...] = ("throttle", "nozzle")
+AUTOPILOT_FIELDS: tuple[str, ...] = ("surge_setpoint_mps", "surge_ref_mps", "heading_setpoint_rad", "heading_ref_rad",
+                                     "yaw_rate_ref_rps")
+#: With a mission: path-following (6.23) and formation errors of the true states against the path the
+#: primary controller follows.
+FORMATION_COLUMNS: tuple[str, ...] = ("barycenter_north_m", "barycenter_east_m", "path_north_m", "path_east_m",
+                                      "path_angle_rad", "along_track_error_m", "cross_track_error_m",
+                                      "formation_along_m", "formation_cross_m", "inter_vessel_distance_m", "theta",
+                                      "waypoints_reached", "collision_task_active")
+#: Per obstacle, ground truth.
+OBSTACLE_FIELDS: tuple[str, ...] = ("north_m", "east_m", "course_rad", "speed_mps")
+#: With COLAV: the decision of the COLAV instance the primary controller reads.
+COLAV_COLUMNS: tuple[str, ...] = ("ca_mode", "critical_mode", "avoidance_course_rad", "safety_angle_rad")
+
+TIME_COLUMN = "t_s"
+
+
+def vessel_columns(vessel: str) -> list[str]:
+    return [f"{vessel}_{f}" for f in (*STATE_FIELDS, *COMMAND_FIELDS, *AUTOPILOT_FIELDS)]
+
+
+def obstacle_columns(obstacle: str) -> list[str]:
+    return [f"{obstacle}_{f}" for f in OBSTACLE_FIELDS]
+
+
+def timeseries_columns(scenario: Scenario) -> list[str]:
+    """The header of timeseries.csv for this scenario, in order."""
+    cols = [TIME_COLUMN]
+    for v in scenario.vessels:
+        cols += vessel_columns(v.name)
+    if scenario.mission is not None:
+        cols += FORMATION_COLUMNS
+    for o in scenario.obstacles:
+        cols += obstacle_columns(o.name)
+    if colav_enabled(scenario):
+        cols += COLAV_COLUMNS
+    return cols

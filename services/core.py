@@ -1,0 +1,94 @@
+"""What every service core is: `step(k, inputs) -> outputs`, messages in and messages out, no I/O,
+no Zenoh. The Zenoh adapter and the in-process executor drive the same cores through the same step
+gate (usvcosim.services.runtime.gate), under the semantics defined here once:
+
+* Messages are stamped with the step whose simulation time they describe (t_k = k * step_s).
+* In step k a core reads, for each `Need(key, stamp)` of `needs(k)`, the message on that key with
+  that stamp. Cores produce messages stamped k + `stamp_offset` (the plant integrates over
+  [t_k, t_k+1) and produces the state stamped k+1). Initial outputs (stamp 0, the plant's initial
+  state) are published before step 0.
+* Within a step, cores run in the order of their kinds (usvcosim.services.kinds); a core may only
+  need a same-step stamp from a kind earlier in that order (`kinds.check_schedule`).
+
+A core's class says, once, what the runtime must know of its kind: `kind`, `stamp_offset` and
+whether it is an `observer` (outside the lockstep barrier after step 0: the recorder).
+"""
+
+from __future__ import annotations
+
+import time
+from abc import ABC, abstractmethod
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import ClassVar
+
+from usvcosim.contracts.messages import CoreReport, Header, Message
+
+Outputs = list[tuple[str, Message]]
+
+
+@dataclass(frozen=True)
+class Need:
+    """At step k, read the message on `key` stamped `stamp`."""
+
+    key: str
+    stamp: int
+
+
+class Core(ABC):
+    """Base of every service core."""
+
+    kind: ClassVar[str] = ""
+    #: Outputs of step k are stamped k + stamp_offset.
+    stamp_offset: ClassVar[int] = 0
+    #: An observer sends no per-step `done` after step 0: the plant/controller loop never waits for it
+    #: (step 0 waits for it once, which proves every route to it exists; the runner waits for it at the end).
+    observer: ClassVar[bool] = False
+
+    def __init__(self, instance: str, run_id: str, step_s: float):
+        self.instance = instance
+        self.run_id = run_id
+        self.step_s = step_s
+        self.steps = 0
+        self._seq: dict[str, int] = {}
+
+    # --- the contract ------------------------------------------------------------------------------
+    @abstractmethod
+    def subscriptions(self) -> list[str]:
+        """Key expressions this core listens to."""
+
+    @abstractmethod
+    def publications(self) -> list[str]:
+        """Keys this core publishes on (declared once by the adapter)."""
+
+    @abstractmethod
+    def needs(self, k: int) -> list[Need]:
+        """Which stamped messages step k reads (lockstep waits for all of them)."""
+
+    @abstractmethod
+    def step(self, k: int, inputs: Mapping[str, Message | None]) -> Outputs:
+        """Compute step k from `inputs` (key -> message; None where nothing arrived yet in realtime)."""
+
+    def observe(self, key: str, message: Message, payload: bytes) -> None:  # noqa: B027 (optional hook)
+        """Every message received on the subscriptions, as it arrives (the recorder logs them all)."""
+
+    def initial_outputs(self) -> Outputs:
+        """Outputs stamped 0 published before step 0 (the plant's initial state)."""
+        return []
+
+    def report(self) -> CoreReport:
+        """What this core hands to the run summary (override to add to it, e.g. COLAV's encounters)."""
+        return CoreReport(steps=self.steps)
+
+    def finish(self) -> None:  # noqa: B027 (optional hook)
+        """End of run: release resources (FMU instances, files)."""
+
+    # --- helpers -----------------------------------------------------------------------------------
+    def stamp(self, k: int) -> int:
+        return k + self.stamp_offset
+
+    def header(self, key: str, stamp: int) -> Header:
+        seq = self._seq.get(key, 0)
+        self._seq[key] = seq + 1
+        return Header(run_id=self.run_id, source=self.instance, seq=seq, step=stamp,
+                      sim_time_s=round(stamp * self.step_s, 9), sent_ns=time.time_ns())

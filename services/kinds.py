@@ -1,0 +1,161 @@
+"""The registry of service kinds: the one place that knows which kinds exist, in which order they
+compute within a step, which instances a scenario has of each, how each core is built and which
+logical links its inputs cross.
+
+Each service package declares its kind (`KIND = ServiceKind(...)` in its `__init__`) and registers
+it under the entry-point group `usvcosim.service_kinds` (pyproject.toml); the registry loads them
+on first use. So the runtime never imports a concrete core, and another installed package can add
+a kind of its own (mosaik's STARTERS table, as a plugin table).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import cache
+from importlib.metadata import entry_points
+from pathlib import Path
+
+from usvcosim.contracts.scenario import Scenario
+from usvcosim.contracts.topics import Key
+from usvcosim.contracts.topology import split_instance
+from usvcosim.services.core import Core
+
+ENTRY_POINT_GROUP = "usvcosim.service_kinds"
+
+
+@dataclass(frozen=True)
+class BuildContext:
+    """What a builder gets to make one instance's core."""
+
+    instance: str
+    vessel: str | None
+    scenario: Scenario
+    run_id: str
+    out_dir: Path
+
+
+def no_links(vessel: str | None, key: Key, scenario: Scenario) -> tuple[str, ...]:
+    return ()
+
+
+@dataclass(frozen=True)
+class ServiceKind:
+    """One kind of service.
+
+    `core` is the core's class: its `kind`, `stamp_offset` and `observer` are the kind's. `order`
+    places the kind within a step (lower computes first). `instances(scenario)` names this kind's
+    instances in a scenario. `build(ctx)` makes one instance's core. `links(vessel, key, scenario)`
+    names the logical links (contracts.scenario.LINK_NAMES) a message on `key` crosses to reach
+    this kind's instance on `vessel` (None: a central instance). `prepare(scenario)` runs in the
+    runner before anything starts: it checks what the kind needs (the plant's FMU) and may return
+    the scenario with resolved values (the FMU's path) for every process to use; it raises
+    ValueError (or a subclass) naming the problem.
+    """
+
+    core: type[Core]
+    order: int
+    instances: Callable[[Scenario], list[str]]
+    build: Callable[[BuildContext], Core]
+    links: Callable[[str | None, Key, Scenario], tuple[str, ...]] = no_links
+    prepare: Callable[[Scenario], Scenario] | None = None
+    description: str = field(default="", compare=False)
+
+    @property
+    def name(self) -> str:
+        return self.core.kind
+
+    @property
+    def observer(self) -> bool:
+        return self.core.observer
+
+    @property
+    def stamp_offset(self) -> int:
+        return self.core.stamp_offset
+
+
+@cache
+def kinds() -> tuple[ServiceKind, ...]:
+    """Every registered kind, in step order."""
+    found = []
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        kind = ep.load()
+        if not isinstance(kind, ServiceKind) or kind.name != ep.name:
+            raise TypeError(f"entry point {ep.name} = {ep.value} is not the ServiceKind of kind {ep.name!r}")
+        found.append(kind)
+    if not found:
+        raise RuntimeError(f"no service kinds registered under {ENTRY_POINT_GROUP!r}: is usvcosim installed "
+                           "(pip install -e .)?")
+    return tuple(sorted(found, key=lambda k: (k.order, k.name)))
+
+
+def kind(name: str) -> ServiceKind:
+    for k in kinds():
+        if k.name == name:
+            return k
+    raise ValueError(f"unknown service kind {name!r} (known: {', '.join(k.name for k in kinds())})")
+
+
+def kind_of(instance: str) -> ServiceKind:
+    return kind(split_instance(instance)[0])
+
+
+def service_instances(scenario: Scenario) -> list[str]:
+    """Every instance of the scenario, in step order of their kinds."""
+    return [i for k in kinds() for i in k.instances(scenario)]
+
+
+def barrier_instances(scenario: Scenario) -> list[str]:
+    """The instances the lockstep clock waits for after step 0 (all but the observers)."""
+    return [i for k in kinds() if not k.observer for i in k.instances(scenario)]
+
+
+def prepare(scenario: Scenario) -> Scenario:
+    """Every kind's check before anything starts; the scenario with resolved values."""
+    for k in kinds():
+        if k.prepare is not None and k.instances(scenario):
+            scenario = k.prepare(scenario)
+    return scenario
+
+
+def link_names(receiver: str, key: Key, scenario: Scenario) -> tuple[str, ...]:
+    """The logical link(s) a message on `key` crosses to reach `receiver` (empty: none)."""
+    kind_name, vessel = split_instance(receiver)
+    return kind(kind_name).links(vessel, key, scenario)
+
+
+def build_core(instance: str, scenario: Scenario, run_id: str, out_dir: str | Path) -> Core:
+    """The core of one service instance of this scenario."""
+    known = service_instances(scenario)
+    if instance not in known:
+        raise ValueError(f"{instance!r} is not a service of this scenario (its services: {', '.join(known)})")
+    kind_name, vessel = split_instance(instance)
+    return kind(kind_name).build(BuildContext(instance, vessel, scenario, run_id, Path(out_dir)))
+
+
+def order_of(core: Core) -> int:
+    return kind(core.kind).order
+
+
+def sort_cores(cores: list[Core]) -> list[Core]:
+    return sorted(cores, key=order_of)
+
+
+def check_schedule(cores: list[Core], steps_to_check: int = 2) -> None:
+    """Raise ValueError if a same-step need could deadlock: a core may only need a stamp that a kind
+    earlier in the step order produces in the same step, or that any kind produced in an earlier step."""
+    producers: dict[str, Core] = {}
+    for core in cores:
+        for key in core.publications():
+            producers[key] = core
+    for core in cores:
+        for k in range(1, 1 + steps_to_check):
+            for need in core.needs(k):
+                src = producers.get(need.key)
+                if src is None:
+                    raise ValueError(f"{core.instance} needs {need.key}, which no service publishes")
+                produced_in = need.stamp - src.stamp_offset
+                if produced_in > k or (produced_in == k and order_of(src) >= order_of(core)):
+                    raise ValueError(f"{core.instance} needs {need.key} stamped {need.stamp} in step {k}, "
+                                     f"but {src.instance} produces it in step {produced_in} "
+                                     "at or after it in the step order")

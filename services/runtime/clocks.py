@@ -1,0 +1,160 @@
+"""The master clocks: lockstep (a barrier, confirmed every report_every-th step) and realtime (ticks
+paced to the wall clock). Each publishes ClockTicks and takes the barrier members' `done` from the
+supervisor, which raises on any failure; what they measure goes into `ClockStats`.
+
+Lockstep: once every barrier member has reported `done` for step r (every report_every-th step N,
+and the final one), the clock lets steps up to r + 2N - 1 run (N = 1: step k only after k-1 is
+reported); step 0 runs alone and waits for the observers too (their done proves that every
+publisher reaches them). A barrier silent for 0.5 s is asked to re-send (`resend = true`): a message
+published before a peer route existed is recovered, receivers keep one message per stamp; silent
+for barrier_timeout_s, the run fails naming who is missing.
+
+Realtime: tick k is sent at t0 + k * step_s / real_time_factor (sleep, then spin the last 0.5 ms);
+measured: tick jitter, step wall time (tick to last done), deadline misses (a barrier member not
+done with step k when tick k+1 is due).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import zenoh
+
+from usvcosim.contracts import topics
+from usvcosim.contracts.messages import ClockTick, Header, encode
+from usvcosim.contracts.scenario import Simulation
+from usvcosim.services.runtime.session import publisher
+from usvcosim.services.runtime.supervisor import RunFailed, Supervisor
+
+Progress = Callable[[int, int], None]
+
+
+@dataclass
+class ClockStats:
+    steps_done: int = 0
+    wall_s: float = 0.0
+    step_wall_ns: list[int] = field(default_factory=list)
+    tick_jitter_ns: list[int] = field(default_factory=list)
+    deadline_misses: int = 0
+    resends: int = 0
+
+
+class TickSender:
+    """The clock's publisher: ClockTicks with the clock's own sequence numbers."""
+
+    def __init__(self, session: zenoh.Session, run_id: str, sim: Simulation):
+        self.run_id = run_id
+        self.sim = sim
+        self._pub = publisher(session, topics.tick(run_id))
+        self._seq = 0
+
+    def __call__(self, k: int, mode: str, horizon: int, report_every: int = 1, resend: bool = False) -> None:
+        self._seq += 1
+        h = Header(run_id=self.run_id, source="clock", seq=self._seq, step=k,
+                   sim_time_s=round(k * self.sim.step_s, 9), sent_ns=time.time_ns())
+        self._pub.put(encode(ClockTick(header=h, mode=mode, final_step=self.sim.steps - 1,  # type: ignore[arg-type]
+                                       horizon=horizon, report_every=report_every, resend=resend)))
+
+
+class LockstepClock:
+    STALL_S = 0.5
+
+    def __init__(self, tick: TickSender, supervisor: Supervisor, sim: Simulation, everyone: list[str],
+                 barrier: list[str]):
+        self.tick = tick
+        self.supervisor = supervisor
+        self.sim = sim
+        self.everyone = everyone
+        self.barrier = barrier
+        self.stats = ClockStats()
+
+    def run(self, progress: Progress | None = None) -> ClockStats:
+        n = self.sim.steps
+        final = n - 1
+        every = self.sim.report_every
+        early: dict[int, set[str]] = {}  # dones for a later report step than the one awaited
+        confirmed, horizon, target = -1, 0, 0  # step 0 alone first, with the observers too
+        t_start = t_prev = time.perf_counter_ns()
+        while confirmed < final:
+            self.tick(max(confirmed, 0), "lockstep", horizon, every)
+            members = self.everyone if target == 0 else self.barrier
+            waiting = set(members) - early.pop(target, set())
+            deadline = time.monotonic() + self.sim.barrier_timeout_s
+            while waiting:
+                done = self.supervisor.next_done(self.STALL_S)
+                if done is None:  # a stall: ask everyone to publish again from the last confirmed step on
+                    self.tick(max(confirmed, 0), "lockstep", horizon, every, resend=True)
+                    self.stats.resends += 1
+                    if time.monotonic() > deadline:
+                        raise RunFailed(sorted(waiting)[0], f"no answer to step {target} within "
+                                        f"{self.sim.barrier_timeout_s} s (lockstep barrier timeout)")
+                    continue
+                if done.header.step == target:
+                    waiting.discard(done.service)
+                elif done.header.step > target and ClockTick.is_report_step(done.header.step, every, final):
+                    early.setdefault(done.header.step, set()).add(done.service)
+            now = time.perf_counter_ns()
+            window = target - confirmed
+            self.stats.step_wall_ns.extend([(now - t_prev) // window] * window)  # mean step wall per window
+            self.stats.wall_s = (now - t_start) / 1e9
+            t_prev = now
+            confirmed = target
+            self.stats.steps_done = self.supervisor.completed_steps = confirmed + 1
+            target = min(final, (confirmed // every + 1) * every)  # the next step with is_report_step
+            horizon = min(final, confirmed + 2 * every - 1)  # report_every = 1: step k after k-1 is confirmed
+            if progress:
+                progress(self.stats.steps_done, n)
+        return self.stats
+
+
+class RealtimeClock:
+    SPIN_S = 0.0005
+
+    def __init__(self, tick: TickSender, supervisor: Supervisor, sim: Simulation, barrier: list[str]):
+        self.tick = tick
+        self.supervisor = supervisor
+        self.sim = sim
+        self.barrier = barrier
+        self.stats = ClockStats()
+        self._outstanding: dict[int, set[str]] = {}
+        self._sent_at: dict[int, int] = {}
+
+    def _drain(self, until: float) -> None:
+        """Take `done`s until the perf_counter time `until`."""
+        while (remaining := until - time.perf_counter()) > 0:
+            done = self.supervisor.next_done(min(remaining, 0.5))
+            if done is None or done.header.step not in self._outstanding:
+                continue
+            waiting = self._outstanding[done.header.step]
+            waiting.discard(done.service)
+            if not waiting:
+                s = done.header.step
+                self.stats.step_wall_ns.append(time.perf_counter_ns() - self._sent_at[s])
+                del self._outstanding[s]
+
+    def run(self, progress: Progress | None = None) -> ClockStats:
+        n = self.sim.steps
+        period = self.sim.step_s / self.sim.real_time_factor
+        start = time.perf_counter() + 0.05
+        for k in range(n):
+            target = start + k * period
+            self._drain(target - self.SPIN_S)
+            while time.perf_counter() < target:  # spin the last half millisecond
+                pass
+            now = time.perf_counter()
+            self.stats.tick_jitter_ns.append(int((now - target) * 1e9))
+            for s in [s for s in self._outstanding if s < k]:
+                self.stats.deadline_misses += len(self._outstanding.pop(s))
+            self._sent_at[k] = time.perf_counter_ns()
+            self.tick(k, "realtime", k)
+            self._outstanding[k] = set(self.barrier)
+            self.stats.steps_done = self.supervisor.completed_steps = k + 1
+            if progress:
+                progress(k + 1, n)
+        self._drain(start + n * period)
+        self.stats.wall_s = time.perf_counter() - start
+        self._drain(time.perf_counter() + 0.5)
+        self.stats.deadline_misses += sum(len(w) for w in self._outstanding.values())
+        return self.stats

@@ -1,0 +1,70 @@
+"""The step gate: the one rule for when a core may compute step k and with which inputs, shared by
+the Zenoh adapter and the in-process executor (so the two cannot drift).
+
+Lockstep: step k runs once every `Need(key, stamp)` of `core.needs(k)` is in the inbox (by stamp,
+whatever the arrival order; through the links, the stamp delivered by step k) and k <= the clock's
+horizon. Realtime: step k runs on tick k with the latest message per key. The inbox keeps one
+message per (key, stamp) and forgets stamps older than the history window (stamp 0, known to all
+at t = 0, stays).
+"""
+
+from __future__ import annotations
+
+from usvcosim.contracts.messages import Message
+from usvcosim.contracts.scenario import Scenario
+from usvcosim.services.core import Core
+from usvcosim.services.runtime.links import LinkPolicy, history_window
+
+Inputs = dict[str, Message | None]
+
+
+class StepGate:
+    def __init__(self, core: Core, links: LinkPolicy | None = None, window: int = 1):
+        self.core = core
+        self.links = links
+        self.window = window
+        self.inbox: dict[tuple[str, int], Message] = {}
+        self.latest: dict[str, Message] = {}
+        self.next_step = 0
+
+    def put(self, key: str, msg: Message) -> None:
+        """A message has arrived (lockstep: every message; realtime: once its link delay has passed)."""
+        self.inbox[(key, msg.header.step)] = msg
+        self.latest[key] = msg
+
+    def lockstep_inputs(self, k: int) -> Inputs | None:
+        """The inputs of step k, or None while one is missing. Link telemetry counts the step."""
+        needs = self.core.needs(k)
+        inbox = self.inbox
+        if self.links is None:
+            inputs: Inputs = {}
+            for n in needs:
+                msg = inbox.get((n.key, n.stamp))
+                if msg is None:
+                    return None
+                inputs[n.key] = msg
+            return inputs
+        resolved = [(n.key, n.stamp, self.links.stamp(n.key, n.stamp)) for n in needs]
+        if any((key, used) not in inbox for key, _, used in resolved):
+            return None
+        for key, wanted, used in resolved:
+            self.links.record(key, wanted, used)
+        return {key: inbox[(key, used)] for key, _, used in resolved}
+
+    def realtime_inputs(self, k: int) -> Inputs:
+        """The latest message per needed key (None where nothing has arrived yet)."""
+        return {n.key: self.latest.get(n.key) for n in self.core.needs(k)}
+
+    def stepped(self, k: int) -> None:
+        """Step k is done: the next one is k + 1, and history older than the window is forgotten."""
+        self.next_step = k + 1
+        oldest = k - self.window
+        if oldest > 1:
+            for ks in [ks for ks in self.inbox if 0 < ks[1] < oldest]:
+                del self.inbox[ks]
+
+
+def gate_for(core: Core, scenario: Scenario) -> StepGate:
+    """A core's step gate with its links: the same in every process of a run and in-process."""
+    links = LinkPolicy(scenario, core.instance) if scenario.links else None
+    return StepGate(core, links, history_window(scenario))

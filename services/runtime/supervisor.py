@@ -1,0 +1,179 @@
+"""The supervisor: watches every service of a run (liveliness tokens, process exits, statuses),
+turns the first failure into `RunFailed` naming the service, and runs the stop protocol.
+
+Events from Zenoh's threads go through one queue; the runner's thread (the clock) takes them with
+`next_done`, which returns the barrier's `done` messages and raises on any failure.
+"""
+
+from __future__ import annotations
+
+import queue
+import time
+from typing import Any
+
+import zenoh
+
+from usvcosim.contracts import topics
+from usvcosim.contracts.messages import Header, MalformedMessage, RunControl, ServiceStatus, StepDone, decode, encode
+from usvcosim.contracts.summary import ServiceSummary
+from usvcosim.services.runtime import launcher
+from usvcosim.services.runtime.session import publisher
+
+
+class RunFailed(RuntimeError):
+    def __init__(self, service: str, reason: str):
+        self.service = service
+        self.reason = reason
+        super().__init__(f"service {service} failed: {reason}")
+
+
+class Supervisor:
+    def __init__(self, session: zenoh.Session, run_id: str, instances: list[str], step_s: float):
+        self.run_id = run_id
+        self.instances = instances
+        self.step_s = step_s
+        self.procs: dict[str, launcher.ServiceProcess] = {}
+        self.events: queue.SimpleQueue[tuple[str, str, Any]] = queue.SimpleQueue()
+        self.alive: set[str] = set()
+        self.statuses: dict[str, ServiceStatus] = {}
+        self.completed_steps = 0  # once every step is done, a service going away is no failure
+        self.final_steps = 0
+        put = self.events.put
+        self._subs = [
+            session.liveliness().declare_subscriber(
+                topics.alive_pattern(run_id), lambda s: put(("alive", str(s.key_expr), s.kind)), history=True),
+            session.declare_subscriber(topics.done_pattern(run_id),
+                                       lambda s: put(("done", str(s.key_expr), s.payload.to_bytes()))),
+            session.declare_subscriber(topics.status_pattern(run_id),
+                                       lambda s: put(("status", str(s.key_expr), s.payload.to_bytes()))),
+        ]
+        self._control_pub = publisher(session, topics.control(run_id))
+        self._seq = 0
+        self._last_proc_check = 0.0
+
+    def started(self, proc: launcher.ServiceProcess) -> None:
+        self.procs[proc.instance] = proc
+
+    # --- events ------------------------------------------------------------------------------------
+    def check_processes(self) -> None:
+        """A started process that exited without saying why fails the run (its log's tail as reason)."""
+        now = time.monotonic()
+        if now - self._last_proc_check < 0.25:
+            return
+        self._last_proc_check = now
+        for name, p in self.procs.items():
+            code = p.exited()
+            if code is not None and name not in self.statuses:
+                tail = p.log_tail()
+                raise RunFailed(name, f"process exited with code {code}" + (f"; log:\n{tail}" if tail else ""))
+
+    def _handle(self, ev: tuple[str, str, Any]) -> StepDone | None:
+        kind, key, data = ev
+        if kind == "alive":
+            inst = topics.instance_from_segment(topics.parse(key).service)
+            if data == zenoh.SampleKind.PUT:
+                self.alive.add(inst)
+            elif inst in self.instances and self.completed_steps < self.final_steps:
+                status = self._final_status(inst)
+                detail = status.detail if status and status.detail else "liveliness lost (process died?)"
+                raise RunFailed(inst, detail)
+            return None
+        try:
+            msg = decode(topics.parse(key).topic, data)
+        except (MalformedMessage, ValueError):
+            return None
+        if isinstance(msg, ServiceStatus):
+            self.statuses[msg.service] = msg
+            if msg.state == "failed":
+                raise RunFailed(msg.service, msg.detail or "reported failure")
+            return None
+        return msg if isinstance(msg, StepDone) else None
+
+    def next_done(self, timeout_s: float) -> StepDone | None:
+        """The next `done` (None after timeout_s without one); raises RunFailed on any failure."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                self.check_processes()
+                return None
+            try:
+                ev = self.events.get(timeout=remaining)
+            except queue.Empty:
+                self.check_processes()
+                return None
+            done = self._handle(ev)
+            if done is not None:
+                return done
+
+    def _final_status(self, inst: str, wait_s: float = 0.5) -> ServiceStatus | None:
+        """A service that failed reports why, then retracts its token; the retraction travels at
+        control priority and may overtake the report, so wait a moment for it (a `failed` status of
+        any service raises from `_handle`)."""
+        deadline = time.monotonic() + wait_s
+        while (st := self.statuses.get(inst)) is None or st.state != "failed":
+            try:
+                ev = self.events.get(timeout=max(0.0, deadline - time.monotonic()))
+            except queue.Empty:
+                break
+            if ev[0] == "status":
+                self._handle(ev)
+        return self.statuses.get(inst)
+
+    def wait_up(self, timeout_s: float) -> None:
+        """Until every instance's liveliness token is up (RunFailed naming who is missing)."""
+        deadline = time.monotonic() + timeout_s
+        while set(self.instances) - self.alive:
+            self.check_processes()
+            try:
+                self._handle(self.events.get(timeout=0.1))
+            except queue.Empty:
+                pass
+            if time.monotonic() > deadline:
+                missing = sorted(set(self.instances) - self.alive)
+                raise RunFailed(missing[0], f"not up within {timeout_s} s (waiting for {', '.join(missing)})")
+
+    # --- the stop protocol -------------------------------------------------------------------------
+    def stop(self, reason: str, grace_s: float = 30.0) -> None:
+        """Tell every service to stop and collect the final statuses of those still alive.
+
+        Observers (the recorder) work through their queue first: the stop reaches them after every
+        message of the run, so they have written the last step when they report `stopped`."""
+        time.sleep(0.05)
+        self._seq += 1
+        h = Header(run_id=self.run_id, source="runner", seq=self._seq, step=self.completed_steps,
+                   sim_time_s=round(self.completed_steps * self.step_s, 9), sent_ns=time.time_ns())
+        self._control_pub.put(encode(RunControl(header=h, command="stop", reason=reason,
+                                                completed_steps=self.completed_steps)))
+        deadline = time.monotonic() + grace_s
+        expecting = {i for i in self.instances if (i not in self.procs or self.procs[i].exited() is None)
+                     and i in self.alive}
+
+        def settled() -> bool:
+            return all(i in self.statuses and self.statuses[i].state in ("stopped", "failed")
+                       or (i in self.procs and self.procs[i].exited() is not None) for i in expecting)
+
+        while not settled() and time.monotonic() < deadline:
+            try:
+                self._handle(self.events.get(timeout=0.1))
+            except (queue.Empty, RunFailed):
+                pass
+
+    def service_summaries(self, external: list[str]) -> dict[str, ServiceSummary]:
+        """How every service ended, in instance order: one shape for started and external ones."""
+        out = {}
+        for name in self.instances:
+            st = self.statuses.get(name)
+            proc = self.procs.get(name)
+            out[name] = ServiceSummary(
+                pid=proc.pid if proc else (st.pid if st else None), external=name in external,
+                exit_code=proc.proc.returncode if proc else None, state=st.state if st else "unknown",
+                steps=st.report.steps if st else None, dropped_messages=st.report.dropped_messages if st else None,
+                resends=st.report.resends if st else 0,
+                detail=st.detail if st and st.state == "failed" and st.detail else None,
+                encounters=st.report.encounters if st and st.report.encounters else None)
+        return out
+
+    def close(self) -> None:
+        for s in self._subs:
+            s.undeclare()

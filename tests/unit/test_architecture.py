@@ -1,0 +1,186 @@
+"""The layers of docs/ARCHITECTURE.md, enforced: every import of every module of `usvcosim` (at module
+level or inside a function) goes to its own layer or one below; the service kinds do not know each
+other; Zenoh is imported by the runtime only, fmpy by the plant and the FMU tooling only; no import
+cycle anywhere; nothing imports the old top-level names (`services`, `contracts`, `fmus`)."""
+
+from __future__ import annotations
+
+import ast
+import os
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parents[2] / "usvcosim"
+
+#: Top to bottom; a module may import its own layer and the layers below it.
+LAYERS: list[tuple[str, tuple[str, ...]]] = [
+    ("cli", ("usvcosim.cli", "usvcosim.__main__")),
+    ("studies", ("usvcosim.services.studies",)),
+    ("runtime", ("usvcosim.services.runtime",)),
+    ("results", ("usvcosim.services.results",)),
+    ("services", ("usvcosim.services.plant", "usvcosim.services.controller", "usvcosim.services.colav",
+                  "usvcosim.services.traffic", "usvcosim.services.recorder")),
+    ("kinds", ("usvcosim.services.kinds", "usvcosim.services.core", "usvcosim.fmus")),
+    ("algorithms", ("usvcosim.services.algorithms",)),
+    ("contracts", ("usvcosim.contracts",)),
+    ("package", ("usvcosim.services", "usvcosim")),  # the docstring-only package roots
+]
+#: Siblings of the `services` layer that must not import each other (each kind stands alone).
+INDEPENDENT = LAYERS[4][1]
+#: Third-party packages only some layers may import.
+RESTRICTED = {
+    "zenoh": ("usvcosim.services.runtime",),
+    "fmpy": ("usvcosim.services.plant", "usvcosim.contracts.plant", "usvcosim.fmus"),
+    "matplotlib": ("usvcosim.services.results", "usvcosim.services.studies"),
+    "numpy": ("usvcosim.services", "usvcosim.fmus"),  # never in contracts
+}
+OLD_NAMES = ("services", "contracts", "fmus")
+
+
+def within(module: str, prefix: str) -> bool:
+    return module == prefix or module.startswith(prefix + ".")
+
+
+def layer_of(module: str) -> int:
+    best, best_len = None, -1
+    for i, (_, prefixes) in enumerate(LAYERS):
+        for p in prefixes:
+            if within(module, p) and len(p) > best_len:
+                best, best_len = i, len(p)
+    if best is None:
+        raise AssertionError(f"{module} is in no layer: add it to LAYERS and docs/ARCHITECTURE.md")
+    return best
+
+
+def discover(root: Path = PACKAGE) -> dict[str, Path]:
+    """module name -> file, through the links usvcosim/{contracts,services,fmus} to the source folders."""
+    modules = {}
+    paths = [Path(d) / f for d, _, files in os.walk(root, followlinks=True) for f in files if f.endswith(".py")]
+    for path in paths:
+        rel = path.relative_to(root.parent).with_suffix("")
+        parts = list(rel.parts)
+        if "build" in parts[:-1]:
+            continue
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        modules[".".join(parts)] = path
+    return modules
+
+
+def imports_of(module: str, path: Path, known: set[str]) -> set[str]:
+    """Every module `module` imports (ours resolved to the most specific known module; others by top name)."""
+    tree = ast.parse(path.read_text(), str(path))
+    is_package = path.name == "__init__.py"
+    out: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out |= {alias.name for alias in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = module.split(".") if is_package else module.split(".")[:-1]
+                base = base[: len(base) - (node.level - 1)]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module or ""
+            for alias in node.names:
+                sub = f"{target}.{alias.name}"
+                out.add(sub if sub in known else target)
+    return out
+
+
+def violations(graph: dict[str, set[str]]) -> list[str]:
+    """Every broken rule of the import graph (module -> what it imports)."""
+    problems = []
+    for module, targets in sorted(graph.items()):
+        mine = layer_of(module)
+        for t in sorted(targets):
+            top = t.split(".")[0]
+            if top in OLD_NAMES:
+                problems.append(f"{module} imports {t}: the package is usvcosim.{t}")
+            elif top in RESTRICTED and not any(within(module, p) for p in RESTRICTED[top]):
+                problems.append(f"{module} imports {top}, which only {', '.join(RESTRICTED[top])} may")
+            if not within(t, "usvcosim"):
+                continue
+            theirs = layer_of(t)
+            if theirs < mine:
+                problems.append(f"{module} ({LAYERS[mine][0]}) imports {t} ({LAYERS[theirs][0]}), a layer above it")
+            for a in INDEPENDENT:
+                for b in INDEPENDENT:
+                    if a != b and within(module, a) and within(t, b):
+                        problems.append(f"{module} imports {t}: service kinds are independent")
+    return problems + [f"import cycle: {' -> '.join(c)}" for c in cycles(graph)]
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Strongly connected components with more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on: set[str] = set()
+    found: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph.get(v, ()):
+            if w not in graph:
+                continue
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                found.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
+
+
+@pytest.fixture(scope="module")
+def graph() -> dict[str, set[str]]:
+    modules = discover()
+    known = set(modules)
+    return {m: imports_of(m, p, known) for m, p in modules.items()}
+
+
+def test_every_module_sits_in_a_layer_and_keeps_to_the_rules(graph):
+    assert len(graph) > 40
+    assert violations(graph) == []
+
+
+def test_the_runtime_never_imports_a_concrete_core(graph):
+    runtime = [m for m in graph if within(m, "usvcosim.services.runtime")]
+    assert runtime
+    for m in runtime:
+        assert not any(within(t, k) for t in graph[m] for k in INDEPENDENT), m
+
+
+def test_the_checker_catches_each_kind_of_violation():
+    """The rules can fail: each synthetic graph breaks one of them."""
+    assert violations({"usvcosim.contracts.x": {"usvcosim.services.runtime.runner"}})
+    assert violations({"usvcosim.services.algorithms.x": {"zenoh"}})
+    assert violations({"usvcosim.services.colav.core": {"usvcosim.services.controller.core"}})
+    assert violations({"usvcosim.services.runtime.a": {"contracts"}})
+    assert violations({"usvcosim.services.runtime.a": {"usvcosim.services.runtime.b"},
+                       "usvcosim.services.runtime.b": {"usvcosim.services.runtime.a"}})
+    assert violations({"usvcosim.services.runtime.a": {"usvcosim.services.kinds", "zenoh"}}) == []
+
+
+def test_docs_name_every_layer():
+    text = (PACKAGE.parent / "docs" / "ARCHITECTURE.md").read_text()
+    for name, prefixes in LAYERS[:-1]:
+        for p in prefixes[:1] if name == "cli" else prefixes:
+            assert p.removeprefix("usvcosim.").replace(".", "/") in text or p in text, (name, p)

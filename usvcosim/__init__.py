@@ -1,0 +1,15 @@
+"""usvcosim: co-simulation middleware for COLREGs-compliant collision avoidance of formation-driving
+water-jet USVs (thesis: Odin and Frigg, FFI).
+
+One import name for the whole project: `usvcosim.contracts` (messages, topics, scenario, plant
+interface, run summary), `usvcosim.services` (algorithms, service kinds, results, runtime, studies),
+`usvcosim.fmus` (the plant model in C and its FMI 2.0 / 3.0 build), `usvcosim.cli` (the command).
+See docs/ARCHITECTURE.md for the layers and which imports are allowed.
+"""
+
+from importlib.metadata import PackageNotFoundError, version
+
+try:
+    __version__ = version("usvcosim")
+except PackageNotFoundError:  # a source tree that is not installed
+    __version__ = "0+unknown"
