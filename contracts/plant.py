@@ -76,6 +76,21 @@ def interface_as_json() -> dict:
     }
 
 
+def fmi_version_of(path: str | Path) -> str:
+    """The fmiVersion attribute of an FMU's modelDescription.xml (read before fmpy parses it: fmpy fails
+    obscurely on FMI 1.0)."""
+    import zipfile
+    from xml.etree import ElementTree
+
+    try:
+        with zipfile.ZipFile(path) as z, z.open("modelDescription.xml") as f:
+            for _, elem in ElementTree.iterparse(f, events=("start",)):
+                return str(elem.get("fmiVersion", "unknown"))
+    except (OSError, KeyError, zipfile.BadZipFile, ElementTree.ParseError) as exc:
+        raise PlantInterfaceError(str(path), [f"not an FMU (a zip with a modelDescription.xml): {exc}"]) from None
+    return "unknown"
+
+
 def check_plant_fmu(path: str | Path) -> PlantFmuInfo:
     """Read the FMU's modelDescription and check it against PLANT_INTERFACE.
 
@@ -87,6 +102,9 @@ def check_plant_fmu(path: str | Path) -> PlantFmuInfo:
     path = str(path)
     if not Path(path).exists():
         raise FileNotFoundError(f"plant FMU not found: {path}")
+    version = fmi_version_of(path)
+    if version not in ("2.0", "3.0"):
+        raise PlantInterfaceError(path, [f"FMI {version} is not supported (FMI 2.0 and 3.0 are)"])
     try:
         md = read_model_description(path, validate=False)
     except Exception as exc:  # fmpy raises several types for broken archives / XML

@@ -8,6 +8,7 @@ validated exactly like the file. Defaults are the thesis ch. 8 values where the 
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -54,6 +55,13 @@ class Simulation(Section):
     @property
     def steps(self) -> int:
         return int(round(self.duration_s / self.step_s))
+
+    @model_validator(mode="after")
+    def _at_least_one_step(self) -> Simulation:
+        if self.steps < 1:
+            raise ValueError(f"duration_s = {self.duration_s} is shorter than one step of {self.step_s} s: "
+                             "nothing would run")
+        return self
 
 
 class Plant(Section):
@@ -149,6 +157,9 @@ class Formation(Section):
     placement: Literal["per-vessel", "central"] = "per-vessel"
     rotation_feedforward: bool = Field(True, description="Feed the rotation of the desired offsets on arcs "
                                        "forward (CLIK sigma_dot_d of 6.4); the thesis uses 0")
+    sweep: Literal["segment", "none"] = Field(
+        "segment", description="The mine sweep towed between neighbouring vessels is part of the formation body "
+        "(COLAV's system radius, clearance metrics): the segment between their hull centres, or nothing")
 
     @field_validator("gains_path_frame")
     @classmethod
@@ -169,7 +180,8 @@ class Trajectory(Section):
 
 
 class Colav(Section):
-    """Constant avoidance angle with COLREGs (thesis ch. 5); defaults are the thesis 8.2 values."""
+    """Constant avoidance angle with COLREGs (thesis ch. 5); defaults are the thesis 8.2 values. The
+    parameters after `placement` are this project's additions to the method (README, "How it decides")."""
 
     d_ca_m: float = Field(345.0, gt=0.0, description="d_ca (5.12): 300 m + 40 m formation + 5 m hull")
     d_critical_m: float = Field(195.0, gt=0.0, description="d_critical (5.26)")
@@ -185,6 +197,19 @@ class Colav(Section):
     hull_radius_m: float = Field(5.0, ge=0.0, description="added to half the inter-vessel distance")
     path_update: Literal["continue", "restart"] = Field("continue", description="suggestion 2 (6.57) or 1 (6.56)")
     placement: Literal["central", "per-vessel"] = "central"
+    t_ca_s: float = Field(45.0, ge=0.0, description="Also enter CA mode when the CPA of an obstacle on collision "
+                          "course is less than this away (fast targets); 0: d_ca only, as the thesis")
+    cpa_margin_m: float = Field(30.0, ge=0.0, description="On collision course by the CPA: d_CPA below the system "
+                                "radius + obstacle radius + this")
+    stand_on_tcpa_s: float = Field(60.0, ge=0.0, description="Stand-on / overtaken: act (critical mode) once the "
+                                   "CPA is less than this away and the other has not given way (rule 17(a)(ii)); "
+                                   "0: only at d_critical, as the thesis")
+    exit_margin_deg: float = Field(2.0, ge=0.0, description="Leave CA mode only when the desired course is this far "
+                                   "outside the cone (hysteresis)")
+    reentry_delay_s: float = Field(15.0, ge=0.0, description="Do not enter CA mode again for an obstacle this soon "
+                                   "after leaving it (unless it is within d_critical on collision course)")
+    retarget_margin_deg: float = Field(1.0, ge=0.0, description="Turn again when the held avoidance course leads "
+                                       "this far into the cone")
 
     @model_validator(mode="after")
     def _critical_inside(self) -> Colav:
@@ -209,6 +234,9 @@ class Obstacle(Section):
     speed_mps: float = Field(0.0, ge=0.0)
     radius_m: float = Field(5.0, gt=0.0)
     manoeuvres: list[Manoeuvre] = Field(default_factory=list)
+    behaviour: Literal["keep", "colregs"] = Field(
+        "keep", description="keep: course and speed (and the manoeuvres), whatever happens; colregs: gives way to "
+        "the formation by the rules (starboard for head-on and crossing from starboard, rule 14-16, 13)")
 
 
 class Traffic(Section):
@@ -220,6 +248,10 @@ class Traffic(Section):
     course_noise_deg: float = Field(0.0, ge=0.0)
     speed_noise_mps: float = Field(0.0, ge=0.0)
     update_rate_hz: float | None = Field(None, gt=0.0, description="sensor update rate; None = every step")
+    colregs_range_m: float = Field(600.0, gt=0.0, description="A `colregs` obstacle acts once the formation is "
+                                   "this close and on collision course")
+    colregs_safety_angle_deg: float = Field(22.5, gt=0.0, lt=90.0, description="The safety angle of a `colregs` "
+                                            "obstacle's own avoidance (the edge of its cone to the formation)")
 
 
 class Link(Section):
@@ -307,13 +339,19 @@ def _loc(loc: tuple[Any, ...]) -> str:
     return out or "<root>"
 
 
+_PATH_CHUNK = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)$")
+
+
 def _parse_path(path: str) -> list[str | int]:
+    """`vessels[0].plan[1].at_s` -> ["vessels", 0, "plan", 1, "at_s"]; ScenarioError for anything else."""
     parts: list[str | int] = []
     for chunk in path.split("."):
-        name, *idx = chunk.replace("]", "").split("[")
-        if name:
-            parts.append(name)
-        parts.extend(int(i) for i in idx)
+        m = _PATH_CHUNK.match(chunk)
+        if m is None:
+            raise ScenarioError("--set", [f"{path or '<empty>'}: not a key path (write it as "
+                                          "section.key or list[index].key, e.g. vessels[0].east_m)"])
+        parts.append(m.group(1))
+        parts.extend(int(i) for i in re.findall(r"\d+", m.group(2)))
     return parts
 
 

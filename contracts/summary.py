@@ -85,12 +85,25 @@ class FormationSummary(Block):
 class ObstacleSummary(Block):
     """One obstacle: closest approach and what COLAV decided about it."""
 
+    min_clearance_m: float = Field(description="Obstacle circle to the nearest point of the formation body (hulls "
+                                   "and sweep, formation.sweep); negative where they overlapped")
+    time_of_min_clearance_s: float
+    nearest_part: str = Field(description="Where the minimum clearance was: a vessel's name, or sweep:A-B")
     min_distance_barycenter_m: float = Field(description="Centre to centre")
     min_distance_vessel_m: float = Field(description="Nearest hull centre to obstacle centre")
     colregs: ColregsRole | None = None
     turn: Turn = "none"
     critical_mode: bool = False
     ca_intervals_s: list[tuple[float, float]] = Field(default_factory=list)
+
+
+class Collision(Block):
+    """An obstacle touched the formation body: first contact."""
+
+    obstacle: str
+    part: str = Field(description="A vessel's name (its hull), or sweep:A-B (the sweep between A and B)")
+    t_s: float
+    min_clearance_m: float
 
 
 class Failure(Block):
@@ -117,8 +130,9 @@ class RunSummary(Block):
     failure: Failure | None = None
     path: PathSummary | None = None
     formation: FormationSummary | None = None
-    collision: bool | None = Field(None, description="With obstacles: a vessel centre within hull radius + obstacle "
-                                   "radius of an obstacle centre")
+    collision: bool | None = Field(None, description="With obstacles: some obstacle's clearance to the formation "
+                                   "body (hulls and sweep) was <= 0")
+    collisions: list[Collision] | None = None
     obstacles: dict[str, ObstacleSummary] | None = None
     links: dict[str, LinkSummary] | None = None
     plots: list[str] = Field(default_factory=list)

@@ -25,6 +25,24 @@ def check_segment(value: str, what: str) -> str:
     return value
 
 
+_RUN_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_\-]{0,63}$")
+
+
+def check_run_id(value: str) -> str:
+    """A run id: one key segment that also works as a command-line word and a file name (it starts
+    with a letter or digit, at most 64 characters)."""
+    if not _RUN_ID.match(value):
+        raise ValueError(f"run id {value!r}: use 1-64 letters, digits, '_' and '-', starting with a letter or digit")
+    return value
+
+
+def safe_name(name: str, limit: int = 40) -> str:
+    """A free-text name (a scenario's) as a file-name and key-segment part: every other character
+    becomes '-', leading dots and dashes go (so it can never be a path or an option)."""
+    safe = "".join(c if (c.isascii() and c.isalnum()) or c in "-_" else "-" for c in name)[:limit].lstrip("-.")
+    return safe or "run"
+
+
 @dataclass(frozen=True)
 class Key:
     run: str

@@ -80,8 +80,9 @@ class Core(ABC):
         """What this core hands to the run summary (override to add to it, e.g. COLAV's encounters)."""
         return CoreReport(steps=self.steps)
 
-    def finish(self) -> None:  # noqa: B027 (optional hook)
-        """End of run: release resources (FMU instances, files)."""
+    def finish(self, completed_steps: int | None = None) -> None:  # noqa: B027 (optional hook)
+        """End of run: release resources (FMU instances, files). `completed_steps`: the steps the whole
+        run completed (the runner's stop), None where that is not known."""
 
     # --- helpers -----------------------------------------------------------------------------------
     def stamp(self, k: int) -> int:

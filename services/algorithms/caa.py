@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 from usvcosim.services.algorithms.angles import TWO_PI, wrap_pi
 
@@ -96,6 +97,26 @@ def vision_cone(system: Body, obstacle: Body, safety_angle: float, system_speed:
     return Cone(port, starboard, gamma_o, d, safety_angle)
 
 
+def on_collision_course(system: Body, obstacle: Body, course: float, speed: float, safety_angle: float,
+                        margin: float = 0.0) -> bool:
+    """(5.12a) seen from the obstacle: sailing `course` at `speed`, the formation's velocity relative to
+    the obstacle points into the extended vision cone (half-angle gamma_t + alpha_o about the line of
+    sight, 5.11), by more than `margin`.
+
+    For an obstacle slower than the formation (Assumption 5.1 with one solution) this is exactly
+    `course` between the compensated edges of (5.10), which are the courses whose relative velocity
+    runs along the cone's edges (a property test checks the two agree). It stays right where (5.10)'s
+    interval does not: an obstacle faster than the formation (overtaking it from behind), for which
+    the courses that lead into the cone are not the interval between the two compensated edges."""
+    rn = speed * math.cos(course) - obstacle.velocity_north
+    re = speed * math.sin(course) - obstacle.velocity_east
+    if math.hypot(rn, re) < 1e-9:
+        return False  # moving with it: never closer
+    dn, de = obstacle.north_m - system.north_m, obstacle.east_m - system.east_m
+    half = tangent_angle(math.hypot(dn, de), obstacle.radius_m + system.radius_m) + safety_angle
+    return abs(wrap_pi(math.atan2(re, rn) - math.atan2(de, dn))) < half - margin
+
+
 def cpa(system: Body, obstacle: Body, eps: float = 1e-6) -> tuple[float, float]:
     """(t_CPA, d_CPA) under constant velocities (5.29)-(5.30); t_CPA >= 0."""
     pn, pe = obstacle.north_m - system.north_m, obstacle.east_m - system.east_m
@@ -125,8 +146,9 @@ HEAD_ON = 29.0 * math.pi / 30.0
 ABAFT = 3.0 * math.pi / 8.0
 
 
-def classify(system: Body, obstacle: Body, static_speed_mps: float) -> str:
-    """'static' | 'head-on' | 'give-way' | 'stand-on' | 'overtaking' | 'overtaken' by course difference."""
+def classify(system: Body, obstacle: Body, static_speed_mps: float, own_speed: float | None = None) -> str:
+    """'static' | 'head-on' | 'give-way' | 'stand-on' | 'overtaking' | 'overtaken' by course difference;
+    overtaking or overtaken by comparing `own_speed` (default the system's speed) with the obstacle's."""
     if obstacle.speed < static_speed_mps:
         return "static"
     dchi = wrap_pi(system.course - obstacle.course)  # (5.17)
@@ -136,7 +158,8 @@ def classify(system: Body, obstacle: Body, static_speed_mps: float) -> str:
         return "give-way"  # (5.20)
     if dchi <= -ABAFT:
         return "stand-on"  # (5.22)
-    return "overtaking" if system.speed > obstacle.speed else "overtaken"  # (5.24)
+    own = system.speed if own_speed is None else own_speed
+    return "overtaking" if own > obstacle.speed else "overtaken"  # (5.24)
 
 
 def nearest_edge(cone: Cone, course: float, tie_band_rad: float) -> int:
@@ -171,13 +194,13 @@ def merge_cones(cones: list[Cone], reference: float, system_radius_m: float) -> 
     """Merge overlapping cones, and cones whose gap is narrower than the formation (a passage the
     system cannot fit through: gap angle * distance < 2 * system radius). Angles are handled as
     offsets from `reference` (the desired course) so wrap-around cannot split a cone."""
-    spans = []
+    spans: list[list[Any]] = []
     for i, c in enumerate(cones):
         lo = wrap_pi(c.port - reference)
         hi = lo + (wrap_pi(c.starboard - c.port) % TWO_PI)
         spans.append([lo, hi, [i], c.distance_m])
     spans.sort(key=lambda s: s[0])
-    merged: list[list] = []
+    merged: list[list[Any]] = []
     for s in spans:
         if merged:
             last = merged[-1]

@@ -2,12 +2,36 @@
 COLREGs role and turning direction, critical mode, CPA-time hysteresis, several obstacles.
 Pure numerics; the colav service core wraps it for the bus.
 
-Several obstacles (5.6): every obstacle within d_ca gets a cone; overlapping cones, and cones whose
-gap is narrower than the formation, are merged. When the dynamic obstacles of the merged cone the
-desired course points into disagree on their COLREGs role, one role is applied to all of them: the
-first of ROLE_PRIORITY (head-on, give-way, overtaking, static, stand-on, overtaken) - any obligation
-to turn starboard outranks the right to stand on; static obstacles in a cone with dynamic ones
-defer to the dynamic role. Critical mode overrides every role.
+The thesis's method, and where we go beyond it (each deviation has its reason in the README, "How it
+decides"):
+
+* Entering (5.12): the desired course chi_d (the route's LOS course) leads into an obstacle's cone
+  and the obstacle is within d_ca - or, beyond the thesis, its closest point of approach is less
+  than `t_ca_s` away on collision course (a fast target would otherwise be met with too little
+  time to turn). "Leads into the cone" is decided in the obstacle's frame (caa.on_collision_course),
+  which equals (5.10)'s interval between the compensated edges for a slower obstacle and stays right
+  for a faster one. The compensation (5.7) uses the formation's commanded speed U_d (6.32), the
+  speed it sails the avoidance segment at.
+* The avoidance course: the cone edge j of the COLREGs role (5.16-5.25), followed while the entry
+  circle turns (6.60), then held (constant avoidance angle). Held, not forgotten: when the held
+  course leads into the cone again by more than `retarget_margin_rad` (the target manoeuvred, the
+  formation was still accelerating) a new turn to the edge begins.
+* Critical mode (5.26-5.27): the obstacle is within d_critical (or, standing on or being overtaken,
+  its CPA is less than `stand_on_tcpa_s` away: COLREG rule 17(a)(ii), act once it is apparent the
+  give-way vessel does not) and what the formation does now - the held course, the stand-on course,
+  the route - still leads into the cone; or the obstacle is already within d_critical when CA mode
+  is entered (found late). Then the nearest edge with the critical safety angle.
+* Leaving (5.13-5.15, 5.29): the desired course lies outside the cone on the side the manoeuvre went
+  round, by `exit_margin_rad`, and the CPA time measured at entry has passed. Hysteresis the other
+  way too: CA mode is not entered again for the same obstacle within `reentry_delay_s` of leaving
+  it, unless it is within d_critical on collision course.
+
+Several obstacles (5.6): every obstacle within reach gets a cone; overlapping cones, and cones
+whose gap is narrower than the formation, are merged. When the dynamic obstacles of the merged cone
+the desired course points into disagree on their COLREGs role, one role is applied to all of them:
+the first of ROLE_PRIORITY (head-on, give-way, overtaking, static, stand-on, overtaken) - any
+obligation to turn starboard outranks the right to stand on; static obstacles in a cone with dynamic
+ones defer to the dynamic role. Critical mode overrides every role.
 """
 
 from __future__ import annotations
@@ -25,7 +49,7 @@ from usvcosim.services.algorithms.caa import (
     cpa,
     merge_cones,
     min_distance_safety_angle,
-    nearest_edge,
+    on_collision_course,
     turning_edge,
     vision_cone,
 )
@@ -43,13 +67,20 @@ class ColavParameters:
     tie_band_rad: float = math.radians(2.0)
     static_speed_mps: float = 0.2
     critical_extra_hysteresis_s: float = 10.0
+    speed_mps: float = 5.0  # U_d, the formation's commanded speed (compensation 5.7, collision-course tests)
+    t_ca_s: float = 45.0
+    cpa_margin_m: float = 30.0  # d_CPA below R_system + R_obstacle + this: on collision course by the CPA
+    stand_on_tcpa_s: float = 60.0
+    exit_margin_rad: float = math.radians(2.0)
+    reentry_delay_s: float = 15.0
+    retarget_margin_rad: float = math.radians(1.0)
 
 
 @dataclass
 class Decision:
     ca_mode: bool = False
     critical_mode: bool = False
-    avoidance_course: float | None = None  # None: keep to the route (or, in ca_mode, keep on)
+    avoidance_course: float | None = None  # the course to follow; None: keep to the route
     obstacle: str | None = None
     colregs: str | None = None
     turn: str = "none"
@@ -72,12 +103,45 @@ class Encounter:
 class _Active:
     members: list[str]
     role: str
-    j: int | None
-    hold_course: float | None
-    hold_until: float
+    j: int | None  # the edge followed; None: keep course (stand-on) or keep to the route (overtaken)
+    course: float | None  # the avoidance course commanded now (held between turns)
+    hold_until: float  # (5.29)
     critical: bool
-    encounter: Encounter
     primary: str
+    encounters: dict[str, Encounter] = field(default_factory=dict)  # one per obstacle taking part
+
+    @property
+    def turn(self) -> str:
+        return {1: "port", 2: "starboard", None: "none"}[self.j]
+
+
+def _distance(a: Body, b: Body) -> float:
+    return math.hypot(b.north_m - a.north_m, b.east_m - a.east_m)
+
+
+def _edges(m: MergedCone) -> Cone:
+    return Cone(m.port, m.starboard, 0.0, 0.0, 0.0)
+
+
+def _inside(course: float, intervals: list[MergedCone], margin: float = 0.0) -> MergedCone | None:
+    """The merged cone `course` lies strictly inside of (by more than `margin`), if any."""
+    for m in intervals:
+        if wrap_pi(course - m.port) > margin and wrap_pi(course - m.starboard) < -margin:
+            return m
+    return None
+
+
+def free_course(course: float, j: int, intervals: list[MergedCone]) -> float:
+    """The first course from `course` towards side j (1: port, counter-clockwise; 2: starboard) that
+    lies in no cone: the edge of the cone it is in, of the next one if that edge is in another, and so
+    on - for one obstacle the edge chi_dca^(j) of (5.10), for several the way round all of them."""
+    c = course
+    for _ in range(len(intervals) + 1):
+        m = _inside(c, intervals)
+        if m is None:
+            return c
+        c = m.starboard if j == 2 else m.port
+    return c
 
 
 @dataclass
@@ -85,7 +149,9 @@ class Colav:
     p: ColavParameters
     active: _Active | None = None
     log: list[Encounter] = field(default_factory=list)
+    left_at: dict[str, float] = field(default_factory=dict)  # obstacle -> when CA mode for it was left
 
+    # --- geometry ----------------------------------------------------------------------------------
     def _alpha(self, system: Body, obstacle: Body, critical: bool) -> float:
         if critical:
             return self.p.alpha_critical_rad
@@ -93,113 +159,265 @@ class Colav:
             return min_distance_safety_angle(self.p.min_distance_m, system, obstacle, self.p.min_distance_method)
         return self.p.alpha_o_rad
 
+    def _speed(self, system: Body) -> float:
+        return max(self.p.speed_mps, 0.5)
+
     def _cones(self, system: Body, obstacles: dict[str, Body], names: list[str], critical: bool
                ) -> dict[str, Cone]:
-        speed = max(system.speed, 0.5)
+        speed = self._speed(system)
         return {n: vision_cone(system, obstacles[n], self._alpha(system, obstacles[n], critical), speed)
                 for n in names}
 
-    def step(self, t: float, system: Body, desired_course: float, obstacles: dict[str, Body]) -> Decision:
-        near = [n for n, o in obstacles.items()
-                if math.hypot(o.north_m - system.north_m, o.east_m - system.east_m) <= self.p.d_ca_m]
+    def _leads_in(self, system: Body, obstacles: dict[str, Body], names: list[str], course: float,
+                  critical: bool, margin: float = 0.0, speed: float | None = None) -> list[str]:
+        """The obstacles that sailing `course` (at the commanded speed) leads into the cone of."""
+        u = self._speed(system) if speed is None else speed
+        return [n for n in names if on_collision_course(system, obstacles[n], course, u,
+                                                        self._alpha(system, obstacles[n], critical), margin)]
+
+    def _reachable(self, system: Body, o: Body) -> bool:
+        """Within d_ca, or (beyond the thesis) its CPA closer than t_ca_s on collision course."""
+        if _distance(system, o) <= self.p.d_ca_m:
+            return True
+        t_cpa, d_cpa = cpa(system, o)
+        return 0.0 < t_cpa <= self.p.t_ca_s and d_cpa <= system.radius_m + o.radius_m + self.p.cpa_margin_m
+
+    def _merged_of(self, system: Body, cones: dict[str, Cone], course: float, primary: str) -> MergedCone:
+        merged = merge_cones(list(cones.values()), course, system.radius_m)
+        names = list(cones)
+        return next((m for m in merged if names.index(primary) in m.members), merged[0])
+
+    def _role(self, system: Body, obstacles: dict[str, Body], members: list[str]) -> tuple[str, dict[str, str]]:
+        """The one role applied to all members (ROLE_PRIORITY), and each member's own."""
+        roles = {n: classify(system, obstacles[n], self.p.static_speed_mps, self._speed(system)) for n in members}
+        dynamic = [r for r in roles.values() if r != "static"]
+        return min(dynamic or ["static"], key=ROLE_PRIORITY.index), roles
+
+    def _join(self, t: float, names: list[str], roles: dict[str, str]) -> None:
+        """Start the encounter records of obstacles taking part from now on."""
+        a = self.active
+        assert a is not None
+        for n in names:
+            if n not in a.encounters:
+                enc = Encounter(n, roles[n], a.turn, a.critical, round(t, 6))
+                a.encounters[n] = enc
+                self.log.append(enc)
+
+    # --- one step ----------------------------------------------------------------------------------
+    def step(self, t: float, system: Body, desired_course: float, obstacles: dict[str, Body],
+             turning: bool = False, following: float | None = None) -> Decision:
+        """`turning`: the formation's path is on an inscribed circle of a CA manoeuvre (6.60);
+        `following`: the angle of the straight CA segment it follows, when it does."""
+        near = [n for n, o in obstacles.items() if self._reachable(system, o)]
         if self.active is None:
             return self._maybe_enter(t, system, desired_course, obstacles, near)
-        return self._continue(t, system, desired_course, obstacles, near)
+        if self.active.course is not None and following is not None and not turning and abs(
+                wrap_pi(following - self.active.course)) < self.p.retarget_margin_rad:
+            self.active.course = following  # the circle ended on the edge it last saw: hold what is followed
+        return self._continue(t, system, desired_course, obstacles, near, turning)
 
     # --- entering (5.12) ---------------------------------------------------------------------------
-    def _threat(self, system: Body, course: float, obstacles: dict[str, Body], names: list[str],
-                critical: bool) -> tuple[MergedCone, dict[str, Cone]] | None:
-        if not names:
-            return None
+    def _intervals(self, system: Body, obstacles: dict[str, Body], names: list[str], critical: bool,
+                   reference: float) -> list[MergedCone]:
         cones = self._cones(system, obstacles, names, critical)
-        merged = merge_cones([cones[n] for n in names], course, system.radius_m)
-        for m in merged:
-            if Cone(m.port, m.starboard, 0.0, 0.0, 0.0).contains(course):
-                return m, {names[i]: cones[names[i]] for i in m.members}
+        return merge_cones(list(cones.values()), reference, system.radius_m) if names else []
+
+    def _threat(self, system: Body, obstacles: dict[str, Body], near: list[str], course: float
+                ) -> MergedCone | None:
+        """The merged cone `course` leads into: into an obstacle's cone, or into a gap too narrow for the
+        formation (5.6)."""
+        hit = self._leads_in(system, obstacles, near, course, critical=False)
+        for m in self._intervals(system, obstacles, near, False, course):
+            if _edges(m).contains(course) or any(near[i] in hit for i in m.members):
+                return m
         return None
 
     def _maybe_enter(self, t: float, system: Body, course: float, obstacles: dict[str, Body],
                      near: list[str]) -> Decision:
-        threat = self._threat(system, course, obstacles, near, critical=False)
-        if threat is None:
+        def allowed(n: str) -> bool:  # hysteresis on re-entry, unless it is critically close on collision course
+            left = self.left_at.get(n)
+            if left is None or t - left >= self.p.reentry_delay_s:
+                return True
+            return (_distance(system, obstacles[n]) <= self.p.d_critical_m
+                    and bool(self._leads_in(system, obstacles, [n], system.course, False, speed=system.speed)))
+
+        near = [n for n in near if allowed(n)]
+        merged = self._threat(system, obstacles, near, course)
+        if merged is None:
             return Decision()
-        merged, cones = threat
-        members = list(cones)
-        roles = {n: classify(system, obstacles[n], self.p.static_speed_mps) for n in members}
-        dynamic = [r for r in roles.values() if r != "static"]
-        role = min(dynamic or ["static"], key=ROLE_PRIORITY.index)
-        primary = min(members, key=lambda n: cones[n].distance_m)
-        edges = Cone(merged.port, merged.starboard, 0.0, 0.0, 0.0)
-        j = turning_edge(role, edges, system.course, self.p.tie_band_rad, self.p.epsilon_overtake_rad)
+        members = [near[i] for i in merged.members]
+        primary = min(members, key=lambda n: _distance(system, obstacles[n]))
+        role, roles = self._role(system, obstacles, members)
+        j = turning_edge(role, _edges(merged), system.course, self.p.tie_band_rad, self.p.epsilon_overtake_rad)
+        if j is not None:  # rule 2 (good seamanship): not round the far side of several cones if the other side is near
+            intervals = self._intervals(system, obstacles, members, False, course)
+            way = abs(wrap_pi(self._free(system, obstacles, members, course, j, False, intervals) - course))
+            other = abs(wrap_pi(self._free(system, obstacles, members, course, 3 - j, False, intervals) - course))
+            if way > math.pi / 2 and other < way:
+                j = 3 - j
         t_cpa = max(cpa(system, obstacles[n])[0] for n in members)  # (5.29): hysteresis time
-        enc = Encounter(primary, role, {1: "port", 2: "starboard", None: "none"}[j], False, round(t, 6))
-        self.log.append(enc)
-        self.active = _Active(members, role, j, system.course if role == "stand-on" else None, t + t_cpa,
-                              False, enc, primary)
-        return self._continue(t, system, course, obstacles, near)
+        hold = system.course if role == "stand-on" else None  # (5.23): keep course; overtaken: keep on
+        self.active = _Active(members, role, j, None if j is not None else hold, t + t_cpa, False, primary)
+        self._join(t, members, roles)
+        if min(_distance(system, obstacles[n]) for n in members) <= self.p.d_critical_m:
+            self._enter_critical(t, system, obstacles, members)  # found late (5.26)
+        return self._continue(t, system, course, obstacles, near, turning=True)
 
     # --- while avoiding ----------------------------------------------------------------------------
-    def _continue(self, t: float, system: Body, course: float, obstacles: dict[str, Body],
-                  near: list[str]) -> Decision:
+    def _continue(self, t: float, system: Body, course: float, obstacles: dict[str, Body], near: list[str],
+                  turning: bool) -> Decision:
         a = self.active
         assert a is not None
-        members = [n for n in dict.fromkeys(a.members + near) if n in obstacles]
-        # critical mode (5.26): the course the scheme commands is (strictly) inside the cone and the
-        # obstacle is closer than d_critical - stand-on or overtaken while the other does not give way,
-        # or an obstacle found late. Following an edge puts the commanded course on the cone's border.
-        if not a.critical:
-            d_min = min(math.hypot(obstacles[n].north_m - system.north_m, obstacles[n].east_m - system.east_m)
-                        for n in members)
-            if d_min <= self.p.d_critical_m:
-                cones_now = self._cones(system, obstacles, members, critical=False)
-                merged_now = merge_cones(list(cones_now.values()), course, system.radius_m)
-                names_now = list(cones_now)
-                m = next((m for m in merged_now if names_now.index(a.primary) in m.members), merged_now[0])
-                commanded = (Cone(m.port, m.starboard, 0.0, 0.0, 0.0).edge(a.j) if a.j is not None
-                             else (a.hold_course if a.hold_course is not None else course))
-                margin = math.radians(0.5)
-                if wrap_pi(commanded - m.port) > margin and wrap_pi(commanded - m.starboard) < -margin:
-                    self._enter_critical(t, system, obstacles, members)
-        cones = self._cones(system, obstacles, members, a.critical)
-        merged = merge_cones(list(cones.values()), course, system.radius_m)
-        names = list(cones)
-        mine = next((m for m in merged if names.index(a.primary) in m.members), merged[0])
-        edges = Cone(mine.port, mine.starboard, 0.0, 0.0, 0.0)
-        primary = cones[a.primary]
-        # leaving (5.13)-(5.15) once the CPA hysteresis (5.7) has run out
+        a.members = [n for n in a.members if n in obstacles]
+        # an obstacle that what the formation does now leads into joins; a formation that keeps on
+        # (stand-on, overtaken) takes up the role of one it must act for
+        doing = a.course if a.course is not None else course
+        joining = [n for n in self._leads_in(system, obstacles, near, doing, a.critical) if n not in a.members]
+        if joining:
+            a.members += joining
+            role, roles = self._role(system, obstacles, a.members)
+            self._join(t, joining, roles)
+            if a.j is None and not a.critical and ROLE_PRIORITY.index(role) < ROLE_PRIORITY.index(a.role):
+                merged = self._threat(system, obstacles, a.members, doing)
+                a.role = role
+                a.j = turning_edge(role, _edges(merged), system.course, self.p.tie_band_rad,
+                                   self.p.epsilon_overtake_rad) if merged else None
+                a.course = None if a.j is not None else (system.course if role == "stand-on" else None)
+                for enc in a.encounters.values():
+                    enc.turn = a.turn
+            a.hold_until = max(a.hold_until, t + max(cpa(system, obstacles[n])[0] for n in joining))
+        members = a.members
+        if not a.critical and self._critical_now(system, obstacles, members, course):
+            self._enter_critical(t, system, obstacles, members)
+        intervals = self._intervals(system, obstacles, members, a.critical, course)
         if a.j is not None:
-            clear = edges.outside_on_side(course, a.j)
+            # while the entry circle turns (6.60) the course follows the cone: the first free course from
+            # the route on side j; then it is held, and turned again only when it leads into a cone (the
+            # target manoeuvred, another joined, the formation's speed changed)
+            if turning or a.course is None:
+                a.course = self._free(system, obstacles, members, course, a.j, a.critical, intervals)
+            elif self._leads_in(system, obstacles, members, a.course, a.critical, self.p.retarget_margin_rad):
+                a.course = self._free(system, obstacles, members, a.course, a.j, a.critical, intervals)
+        # leaving (5.13)-(5.15) once the CPA hysteresis (5.29) has run out: the desired course is clear of
+        # every cone by the margin, and turning back to it from the course held crosses none (5.14)
+        if a.j is not None and a.course is not None:
+            clear = self._turn_back_clear(system, obstacles, members, course, a.course, intervals, a.critical)
         else:
-            clear = not edges.contains(course)
-        far = primary.distance_m > self.p.d_ca_m
+            clear = not self._leads_in(system, obstacles, members, course, a.critical, -self.p.exit_margin_rad)
+        far = all(not self._reachable(system, obstacles[n]) for n in members)
         if t >= a.hold_until and (clear or far):
-            a.encounter.t_out = round(t, 6)
+            for enc in a.encounters.values():
+                enc.t_out = round(t, 6)
+            for n in members:
+                self.left_at[n] = t
             self.active = None
             return Decision()
-        avoidance = edges.edge(a.j) if a.j is not None else a.hold_course
+        primary = vision_cone(system, obstacles[a.primary],
+                              self._alpha(system, obstacles[a.primary], a.critical), self._speed(system))
         t_cpa, _ = cpa(system, obstacles[a.primary])
-        return Decision(True, a.critical, avoidance, a.primary, a.role, a.encounter.turn, primary.safety_angle,
+        return Decision(True, a.critical, a.course, a.primary, a.role, a.turn, primary.safety_angle,
                         primary.distance_m, t_cpa)
 
+    def _free(self, system: Body, obstacles: dict[str, Body], members: list[str], start: float, j: int,
+              critical: bool, intervals: list[MergedCone]) -> float:
+        """The first course from `start` towards side j that leads into no cone: free_course over the
+        compensated edges (5.10), and where that still leads into an obstacle's cone (an obstacle
+        faster than the formation, for which the compensated interval is not the set of courses that
+        lead in) the first such course found by turning further, to 0.01 deg. When no course at all
+        clears the cones (an obstacle faster than the formation has no way out of a wide cone) the
+        widest safety angle that leaves one is used: the critical one, alpha_o, then none."""
+        c = free_course(start, j, intervals)
+        if not self._leads_in(system, obstacles, members, c, critical, 1e-6):  # an edge of (5.10) is outside
+            return c
+        for alpha in dict.fromkeys([self.p.alpha_critical_rad if critical else self.p.alpha_o_rad,
+                                    self.p.alpha_o_rad, 0.0]):
+            found = self._sweep(system, obstacles, members, c, j, alpha)
+            if found is not None:
+                return found
+        return c  # surrounded: keep the edge
+
+    def _sweep(self, system: Body, obstacles: dict[str, Body], members: list[str], start: float, j: int,
+               alpha: float) -> float | None:
+        """Turn from `start` towards side j in 2 deg steps until the course leads into no member's cone
+        of safety angle `alpha` (then bisect to 0.01 deg); None if no course does."""
+        speed = self._speed(system)
+
+        def leads_in(course: float) -> bool:
+            return any(on_collision_course(system, obstacles[n], course, speed, alpha) for n in members)
+
+        sign = 1.0 if j == 2 else -1.0
+        step = math.radians(2.0)
+        inside = start
+        for i in range(1, 181):
+            trial = wrap_pi(start + sign * step * i)
+            if not leads_in(trial):
+                lo, hi = 0.0, step  # between the last course inside and the first outside
+                for _ in range(8):
+                    mid = 0.5 * (lo + hi)
+                    if leads_in(wrap_pi(inside + sign * mid)):
+                        lo = mid
+                    else:
+                        hi = mid
+                return wrap_pi(inside + sign * hi)
+            inside = trial
+        return None
+
+    def _turn_back_clear(self, system: Body, obstacles: dict[str, Body], members: list[str], desired: float,
+                         held: float, intervals: list[MergedCone], critical: bool) -> bool:
+        """(5.13)-(5.15) for any number of cones: no course on the short way from `held` back to
+        `desired`, `desired` included, lies in a cone widened by the exit margin (nor leads into one,
+        for an obstacle faster than the formation)."""
+        sweep = wrap_pi(desired - held)
+        n = max(1, int(abs(sweep) / math.radians(1.0)))
+        for i in range(1, n + 1):
+            c = wrap_pi(held + sweep * i / n)
+            if _inside(c, intervals, -self.p.exit_margin_rad) is not None or self._leads_in(
+                    system, obstacles, members, c, critical, -self.p.exit_margin_rad):
+                return False
+        return True
+
+    def _critical_now(self, system: Body, obstacles: dict[str, Body], members: list[str], route: float) -> bool:
+        """(5.26): close - within d_critical, or standing on / overtaken with the CPA less than
+        stand_on_tcpa_s away (rule 17(a)(ii)) - and what the formation does now still leads into the cone."""
+        a = self.active
+        assert a is not None
+        doing = a.course if a.course is not None else route
+        for n in self._leads_in(system, obstacles, members, doing, False, self.p.retarget_margin_rad):
+            o = obstacles[n]
+            if _distance(system, o) <= self.p.d_critical_m:
+                return True
+            if a.role in ("stand-on", "overtaken"):
+                t_cpa, d_cpa = cpa(system, o)
+                on_course = d_cpa <= system.radius_m + o.radius_m + self.p.cpa_margin_m
+                if 0.0 < t_cpa <= self.p.stand_on_tcpa_s and on_course:
+                    return True
+        return False
+
     def _enter_critical(self, t: float, system: Body, obstacles: dict[str, Body], members: list[str]) -> None:
+        """(5.27): the nearest way out of the critical cones from the current course (starboard within
+        the tie band)."""
         a = self.active
         assert a is not None
         a.critical = True
-        a.encounter.critical_mode = True
-        cones = self._cones(system, obstacles, members, critical=True)
-        merged = merge_cones(list(cones.values()), system.course, system.radius_m)
-        m = next((m for m in merged if Cone(m.port, m.starboard, 0.0, 0.0, 0.0).contains(system.course)), merged[0])
-        a.j = nearest_edge(Cone(m.port, m.starboard, 0.0, 0.0, 0.0), system.course, self.p.tie_band_rad)
-        a.hold_course = None
-        a.encounter.turn = "starboard" if a.j == 2 else "port"
+        intervals = self._intervals(system, obstacles, members, True, system.course)
+        chi = system.course
+        port = self._free(system, obstacles, members, chi, 1, True, intervals)
+        starboard = self._free(system, obstacles, members, chi, 2, True, intervals)
+        to_port, to_starboard = abs(wrap_pi(port - chi)), abs(wrap_pi(starboard - chi))
+        a.j = 2 if to_starboard <= to_port + self.p.tie_band_rad else 1
+        a.course = starboard if a.j == 2 else port
+        for enc in a.encounters.values():
+            enc.critical_mode = True
+            enc.turn = a.turn
         t_cpa = max(cpa(system, obstacles[n])[0] for n in members)
         a.hold_until = max(a.hold_until, t + t_cpa + self.p.critical_extra_hysteresis_s)
 
     def finish(self, t: float) -> None:
-        if self.active is not None and self.active.encounter.t_out is None:
-            self.active.encounter.t_out = round(t, 6)
+        if self.active is not None:
+            for enc in self.active.encounters.values():
+                if enc.t_out is None:
+                    enc.t_out = round(t, 6)
 
 
 def course_to(system: Body, point: tuple[float, float]) -> float:
     return math.atan2(point[1] - system.east_m, point[0] - system.north_m)
-

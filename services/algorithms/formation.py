@@ -16,7 +16,7 @@ import numpy as np
 
 from usvcosim.services.algorithms.angles import wrap_pi
 from usvcosim.services.algorithms.nsb import NullSpaceController, rot
-from usvcosim.services.algorithms.path import PathGenerator
+from usvcosim.services.algorithms.path import Line, PathGenerator
 
 
 @dataclass(frozen=True)
@@ -97,17 +97,20 @@ class FormationGuidance:
         """Path update from COLAV (6.3.2): a replacement segment at `course` while in CA mode, entered and
         left through inscribed circles with suggestion 2, then the route again.
 
-        The avoidance course is a constant angle once the entry circle is done; during the circle the
-        target angle follows it (6.60, "updated while turning"). A new `episode` (another obstacle,
-        turning direction or critical mode) starts a new turn."""
+        During a turn the circle's target angle follows `course` (6.60, "updated while turning"); on
+        the straight segment a `course` that differs from it starts a new turn (COLAV changes the held
+        course only when it leads into the cone again). A new `episode` (another obstacle, turning
+        direction or critical mode) starts a new turn too."""
         bary = (sum(v.north_m for v in vessels) / len(vessels), sum(v.east_m for v in vessels) / len(vessels))
         if ca_mode and course is not None:
-            if not self.avoiding or episode != self._episode:
+            segment = self.path.segment
+            if not self.avoiding or episode != self._episode or (
+                    isinstance(segment, Line) and abs(wrap_pi(segment.angle - course)) >= self.path.epsilon):
                 self.path.avoid(course, mode, bary)
                 self.avoiding = True
                 self._episode = episode
                 return
-            self.path.avoidance_angle = course  # only an arc still turning reads it
+            self.path.avoidance_angle = course  # an arc still turning reads it
         elif self.avoiding and not ca_mode:
             self.path.resume(mode, bary)
             self.avoiding = False

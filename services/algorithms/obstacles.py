@@ -1,5 +1,6 @@
 """Obstacle kinematics (3.20): a point with course and speed, timed manoeuvres reached with bounded
-turn rate (3.21) and acceleration (3.22) (Assumption 3.4)."""
+turn rate (3.21) and acceleration (3.22) (Assumption 3.4); and the give-way rule a target that
+follows COLREGs itself applies."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ from dataclasses import dataclass
 
 from usvcosim.contracts.scenario import Obstacle
 from usvcosim.services.algorithms.angles import wrap_pi
+from usvcosim.services.algorithms.caa import Body, classify, cpa, turning_edge, vision_cone
 
 
 @dataclass
@@ -41,3 +43,44 @@ class ObstacleState:
         self.speed_mps = max(0.0, self.speed_mps + h * a_o)  # (3.20d)
         self.north_m += h * self.speed_mps * math.cos(self.course_rad)  # (3.20a)
         self.east_m += h * self.speed_mps * math.sin(self.course_rad)  # (3.20b)
+
+
+@dataclass
+class GiveWay:
+    """A target that follows the rules itself (behaviour = "colregs"): once the formation is within
+    `range_m` on collision course (its CPA within the two radii plus `margin_m`), a target that must
+    keep out of the way - head-on (rule 14), crossing with the formation on its starboard side
+    (rules 15-16), overtaking (rule 13) - turns to the edge of its own constant-avoidance-angle cone
+    to the formation (thesis ch. 5 from the target's side: starboard for head-on and crossing), holds
+    that course until the CPA has passed, then resumes the course it had. A stand-on or overtaken
+    target keeps course and speed."""
+
+    range_m: float
+    safety_angle_rad: float
+    margin_m: float = 30.0
+    active: bool = False
+    resume_course: float = 0.0
+
+    def update(self, o: ObstacleState, formation: Body, tie_band_rad: float = math.radians(2.0)) -> None:
+        own = Body(o.north_m, o.east_m, o.speed_mps * math.cos(o.course_rad), o.speed_mps * math.sin(o.course_rad),
+                   o.spec.radius_m)
+        t_cpa, d_cpa = cpa(own, formation)
+        if self.active:
+            if t_cpa <= 0.0:  # the range is opening: passed
+                o.target_course = self.resume_course
+                self.active = False
+            return
+        if math.hypot(formation.north_m - o.north_m, formation.east_m - o.east_m) > self.range_m:
+            return
+        if not (t_cpa > 0.0 and d_cpa <= formation.radius_m + own.radius_m + self.margin_m):
+            return
+        role = classify(own, formation, static_speed_mps=0.2)
+        if role not in ("head-on", "give-way", "overtaking"):
+            return
+        cone = vision_cone(own, formation, self.safety_angle_rad, max(own.speed, 0.5))
+        j = turning_edge(role, cone, own.course, tie_band_rad, 0.0)
+        if j is None:
+            return
+        self.active = True
+        self.resume_course = o.target_course
+        o.target_course = cone.edge(j)

@@ -3,8 +3,10 @@ a path update for formation guidance (thesis ch. 5, 6.3.2).
 
 Central (`colav`) or per vessel (`colav@VESSEL`, from that vessel's view of the others). Step k
 reads every vessel's state stamped k, the sensed obstacle tracks stamped k and its controller's
-FormationStatus stamped k-1 (the route's LOS course and next waypoint, from the step before: the
-controller computes after COLAV in STEP_ORDER), and publishes a ColavStatus stamped k.
+FormationStatus stamped k-1 (the route's LOS course and next waypoint, and whether the path is
+turning on an inscribed circle or following a straight CA segment, from the step before: the
+controller computes after COLAV in the step order), and publishes a ColavStatus stamped k whose
+`avoidance_course_rad` is the course the formation is to follow.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from usvcosim.contracts.scenario import Scenario
 from usvcosim.contracts.topology import primary_controller
 from usvcosim.services.algorithms.caa import Body
 from usvcosim.services.algorithms.colav import Colav, ColavParameters, course_to
+from usvcosim.services.algorithms.formation_body import kinematics, system_of
 from usvcosim.services.core import Core, Need, Outputs
 
 
@@ -36,18 +39,15 @@ def parameters(scenario: Scenario) -> ColavParameters:
         alpha_critical_rad=math.radians(c.alpha_critical_deg), min_distance_m=c.min_distance_m,
         min_distance_method=c.min_distance_method, epsilon_overtake_rad=math.radians(c.epsilon_overtake_deg),
         tie_band_rad=math.radians(c.tie_band_deg), static_speed_mps=c.static_speed_mps,
-        critical_extra_hysteresis_s=c.critical_extra_hysteresis_s)
+        critical_extra_hysteresis_s=c.critical_extra_hysteresis_s,
+        speed_mps=scenario.mission.speed_mps if scenario.mission else 5.0, t_ca_s=c.t_ca_s,
+        cpa_margin_m=c.cpa_margin_m, stand_on_tcpa_s=c.stand_on_tcpa_s, exit_margin_rad=math.radians(c.exit_margin_deg),
+        reentry_delay_s=c.reentry_delay_s, retarget_margin_rad=math.radians(c.retarget_margin_deg))
 
 
-def formation_body(states: list[VesselState], hull_radius_m: float) -> Body:
-    """Centre = barycenter, velocity = mean velocity, radius = farthest vessel + hull radius."""
-    n = len(states)
-    bn = sum(s.north_m for s in states) / n
-    be = sum(s.east_m for s in states) / n
-    vn = sum(s.surge_mps * math.cos(s.heading_rad) - s.sway_mps * math.sin(s.heading_rad) for s in states) / n
-    ve = sum(s.surge_mps * math.sin(s.heading_rad) + s.sway_mps * math.cos(s.heading_rad) for s in states) / n
-    radius = max(math.hypot(s.north_m - bn, s.east_m - be) for s in states) + hull_radius_m
-    return Body(bn, be, vn, ve, radius)
+def formation_system(states: list[VesselState], hull_radius_m: float) -> Body:
+    """The formation as one system (algorithms.formation_body.system_of) from the vessels' states."""
+    return system_of([kinematics(s) for s in states], hull_radius_m)
 
 
 def track_body(t) -> Body:
@@ -107,10 +107,13 @@ class ColavCore(Core):
         if not all(isinstance(s, VesselState) for s in states) or not isinstance(tracks, ObstacleTracks):
             return []
         formation = inputs.get(self._formation_key)
-        system = formation_body(states, self.hull_radius)  # type: ignore[arg-type]
+        system = formation_system(states, self.hull_radius)  # type: ignore[arg-type]
         chi_d = self.desired_course(system, formation if isinstance(formation, FormationStatus) else None)
         obstacles = {t.name: track_body(t) for t in tracks.tracks}
-        d = self.logic.step(k * self.step_s, system, chi_d, obstacles)
+        f = formation if isinstance(formation, FormationStatus) else None
+        turning = f is not None and f.avoiding and f.segment == "arc"
+        following = f.path_angle_rad if f is not None and f.avoiding and f.segment == "line" else None
+        d = self.logic.step(k * self.step_s, system, chi_d, obstacles, turning, following)
         self.steps += 1
         return [(self._key, ColavStatus(
             header=self.header(self._key, k), vessel=self.vessel or topics.NONE, ca_mode=d.ca_mode,

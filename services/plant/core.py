@@ -89,7 +89,7 @@ class PlantCore(Core):
         self.steps += 1
         return outputs
 
-    def finish(self) -> None:
+    def finish(self, completed_steps: int | None = None) -> None:
         for inst in self.instances.values():
             inst.close()
         self.instances = {}

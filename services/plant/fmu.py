@@ -13,6 +13,7 @@ import ctypes
 import math
 import shutil
 import tempfile
+import zipfile
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -239,3 +240,50 @@ def initial_parameters(north_m: float, east_m: float, heading_rad: float, surge_
     if bad:
         raise ValueError(f"non-finite initial value(s): {', '.join(bad)}")
     return values
+
+
+def binary_path(info: PlantFmuInfo) -> str:
+    """Where in the archive this platform's binary must be (FMI 2.0: binaries/linux64, 3.0: the tuple)."""
+    import sys
+
+    import fmpy
+
+    platform = fmpy.platform if info.fmi_version == "2.0" else fmpy.platform_tuple
+    suffix = {"win32": ".dll", "darwin": ".dylib"}.get(sys.platform, ".so")
+    return f"binaries/{platform}/{info.model_identifier}{suffix}"
+
+
+def check_loadable(path: str, parameters: Mapping[str, float] | None = None) -> PlantFmuInfo:
+    """Check a plant FMU the way the plant will use it: its modelDescription against the plant
+    interface and fmpy's validation, then its binary for this platform loaded, instantiated and
+    initialised (with `parameters`, so an unknown name or a bad value is found here). Raises
+    PlantInterfaceError naming what is wrong; nothing is left behind."""
+    from usvcosim.contracts.plant import PlantInterfaceError
+
+    info = check_plant_fmu(path)
+    try:
+        from fmpy.validation import validate_fmu
+
+        problems = validate_fmu(path)
+    except Exception as exc:
+        problems = [f"fmpy cannot validate it: {exc}"]
+    if problems:
+        raise PlantInterfaceError(path, [f"fmpy validate: {p}" for p in problems])
+    binary = binary_path(info)
+    with zipfile.ZipFile(path) as z:
+        if binary not in z.namelist():
+            have = sorted(n for n in z.namelist() if n.startswith("binaries/") and not n.endswith("/"))
+            raise PlantInterfaceError(path, [f"no binary for this platform: {binary} is missing (modelIdentifier "
+                                             f"{info.model_identifier!r}; the FMU has {', '.join(have) or 'none'})"])
+    with tempfile.TemporaryDirectory(prefix="usvcosim-check-") as tmp:
+        fmu = UnzippedFmu.open(path, temp_dir=tmp)
+        try:
+            plant = open_plant(fmu, "check", dict(parameters or {}))
+            plant.close()
+        except FmuError as exc:
+            raise PlantInterfaceError(path, [str(exc)]) from None
+        except Exception as exc:
+            raise PlantInterfaceError(path, [f"its binary for this platform does not load: {exc}"]) from None
+        finally:
+            fmu.close()
+    return info

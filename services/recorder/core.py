@@ -4,6 +4,10 @@ into the recording.
 Row k holds the vessels' states stamped k (the state at t_k) and the commands stamped k (held by
 the plant over [t_k, t_k+1)). Floats are written with repr(), the shortest text that round-trips,
 so the same inputs give a byte-identical file in every mode.
+
+A row is written once its step is confirmed: by a lockstep tick whose step is at least its own (the
+recorder runs ahead of the clock's confirmation), by a realtime tick, or at the end up to the steps
+the run completed. So a run that stops early leaves exactly `summary.steps` rows, never more.
 """
 
 from __future__ import annotations
@@ -15,7 +19,9 @@ from typing import Protocol
 from usvcosim.contracts import topics
 from usvcosim.contracts.messages import (
     ActuatorCommand,
+    ClockTick,
     ColavStatus,
+    CoreReport,
     FormationStatus,
     Message,
     ObstacleTracks,
@@ -77,6 +83,8 @@ class RecorderCore(Core):
         self._truth_key = topics.tracks(run_id, ground_truth=True) if self.obstacles else None
         self._colav_key = (topics.colav(run_id, colav_for(scenario, primary_controller(scenario)))
                            if colav_enabled(scenario) else None)
+        self._pending: list[tuple[int, list[str]]] = []  # rows computed, not yet confirmed
+        self.rows = 0
 
     def subscriptions(self) -> list[str]:
         return [topics.all_pattern(self.run_id)]
@@ -123,12 +131,29 @@ class RecorderCore(Core):
                            fmt(c.safety_angle_rad)]
             else:
                 values += [""] * len(COLAV_COLUMNS)
-        self.sink.row(values)
+        self._pending.append((k, values))
         self.steps += 1
         return []
 
+    def _write(self, through: int | None) -> None:
+        """Write the pending rows of steps <= through (all of them for None)."""
+        while self._pending and (through is None or self._pending[0][0] <= through):
+            self.sink.row(self._pending.pop(0)[1])
+            self.rows += 1
+
     def observe(self, key: str, message: Message, payload: bytes) -> None:
         self.sink.message(key, message, payload)
+        if isinstance(message, ClockTick):
+            self._write(message.header.step)
 
-    def finish(self) -> None:
-        self.sink.close()
+    def finish(self, completed_steps: int | None = None) -> None:
+        """Write the rows of the steps the run completed (every row computed when that is not known:
+        in-process, or the runner went away), then close the files."""
+        try:
+            self._write(None if completed_steps is None else completed_steps - 1)
+        finally:
+            self.sink.close()
+
+    def report(self) -> CoreReport:
+        """`steps` are the rows in timeseries.csv."""
+        return CoreReport(steps=self.rows)

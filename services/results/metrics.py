@@ -7,7 +7,8 @@ import numpy as np
 
 from usvcosim.contracts.messages import CoreReport, EncounterRecord
 from usvcosim.contracts.scenario import Scenario
-from usvcosim.contracts.summary import FormationSummary, LinkSummary, ObstacleSummary, PathSummary
+from usvcosim.contracts.summary import Collision, FormationSummary, LinkSummary, ObstacleSummary, PathSummary
+from usvcosim.services.algorithms.formation_body import clearance_series
 from usvcosim.services.algorithms.stats import percentile
 from usvcosim.services.results.timeseries import barycenter
 
@@ -49,31 +50,42 @@ def path_and_formation(d: Series, scenario: Scenario) -> tuple[PathSummary | Non
 
 
 def obstacles(d: Series, scenario: Scenario, encounters: list[EncounterRecord]
-              ) -> tuple[bool | None, dict[str, ObstacleSummary] | None]:
-    """`collision` and `obstacles`: distances centre to centre from the true states, COLREGs role / turn
-    / critical mode / CA intervals from the primary COLAV instance's encounter log."""
+              ) -> tuple[bool | None, list[Collision] | None, dict[str, ObstacleSummary] | None]:
+    """`collision`, `collisions` and `obstacles`: the clearance of every obstacle to the formation body
+    (hulls and sweep, algorithms.formation_body) and the centre distances, from the true states; COLREGs
+    role / turn / critical mode / CA intervals from the primary COLAV instance's encounter log."""
     if not scenario.obstacles or len(d["t_s"]) == 0:
-        return None, None
-    end_t = float(d["t_s"][-1])
+        return None, None, None
+    t = d["t_s"]
+    end_t = float(t[-1])
     hull = scenario.colav.hull_radius_m
     vessels = [v.name for v in scenario.vessels]
+    parts = vessels + [f"sweep:{a}-{b}" for a, b in zip(vessels, vessels[1:], strict=False)]
+    hulls_n = np.vstack([d[f"{v}_north_m"] for v in vessels])
+    hulls_e = np.vstack([d[f"{v}_east_m"] for v in vessels])
     bn, be = barycenter(d, vessels)
-    collision = False
+    collisions: list[Collision] = []
     out: dict[str, ObstacleSummary] = {}
     for o in scenario.obstacles:
         on, oe = d[f"{o.name}_north_m"], d[f"{o.name}_east_m"]
-        d_vessel = float(np.nanmin([np.nanmin(np.hypot(d[f"{v}_north_m"] - on, d[f"{v}_east_m"] - oe))
-                                    for v in vessels]))
-        collision = collision or d_vessel <= hull + o.radius_m
+        clearance, nearest = clearance_series(hulls_n, hulls_e, hull, scenario.formation.sweep == "segment",
+                                              on, oe, o.radius_m)
+        k = int(np.argmin(clearance))
+        touching = np.nonzero(clearance <= 0.0)[0]
+        if len(touching):
+            first = int(touching[0])
+            collisions.append(Collision(obstacle=o.name, part=parts[int(nearest[first])], t_s=_r(t[first]),
+                                        min_clearance_m=_r(clearance[k])))
         mine = [e for e in encounters if e.obstacle == o.name]
         out[o.name] = ObstacleSummary(
+            min_clearance_m=_r(clearance[k]), time_of_min_clearance_s=_r(t[k]), nearest_part=parts[int(nearest[k])],
             min_distance_barycenter_m=_r(np.nanmin(np.hypot(bn - on, be - oe))),
-            min_distance_vessel_m=_r(d_vessel),
+            min_distance_vessel_m=_r(np.nanmin(np.hypot(hulls_n - on, hulls_e - oe))),
             colregs=mine[0].colregs if mine else None,
             turn=mine[0].turn if mine else "none",
             critical_mode=any(e.critical_mode for e in mine),
             ca_intervals_s=[(e.t_in_s, e.t_out_s if e.t_out_s is not None else end_t) for e in mine])
-    return collision, out
+    return bool(collisions), collisions, out
 
 
 def links(reports: list[CoreReport]) -> dict[str, LinkSummary] | None:

@@ -66,7 +66,7 @@ def build_summary(scenario: Scenario, run_id: str, out_dir: Path, plant: PlantFm
         summary.path, summary.formation = metrics.path_and_formation(d, scenario)
         colav = primary_colav(scenario)
         encounters = reports[colav].encounters if colav and colav in reports else []
-        summary.collision, summary.obstacles = metrics.obstacles(d, scenario, encounters)
+        summary.collision, summary.collisions, summary.obstacles = metrics.obstacles(d, scenario, encounters)
     return summary
 
 

@@ -58,7 +58,7 @@ class ServiceAdapter:
         self.gate = gate
         self.idle_timeout_s = idle_timeout_s
         self.last_tick: ClockTick | None = None
-        self.stop_steps = 0
+        self.stop_steps: int | None = None  # the steps the run completed, once the runner said stop
         self.stopped = False
         self.dropped_messages = 0
         self.resends = 0
@@ -293,12 +293,14 @@ class ServiceAdapter:
                 self._wake.wait(wait)
         self._drain_after_stop()
 
-    def _drain_after_stop(self, timeout_s: float = 5.0) -> None:
-        """An observer may get the stop before the last messages of other links: finish those steps."""
-        if self.inline:
+    def _drain_after_stop(self, stall_s: float = 10.0) -> None:
+        """An observer may get the stop before the last messages of other links, or be behind (a slow
+        disk, many vessels): it works on through its queue to the last completed step, as long as it
+        makes progress; the runner waits for it (and names it if it stalls)."""
+        if self.inline or self.stop_steps is None:
             return
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline and not self._terminated:
+        last_progress, done = time.monotonic(), self.core.steps
+        while time.monotonic() - last_progress < stall_s and not self._terminated:
             with self._lock:
                 self.stopped = False
                 self._drain_fifos()
@@ -306,6 +308,8 @@ class ServiceAdapter:
                 self.stopped = True
                 if self.core.steps >= self.stop_steps:
                     return
+                if self.core.steps > done:
+                    last_progress, done = time.monotonic(), self.core.steps
             time.sleep(OBSERVER_POLL_S)
 
     def quiesce(self) -> None:
@@ -372,7 +376,7 @@ def serve(instance: str, connect: str, run_id: str, build: Callable[[], Core], g
         finally:
             adapter.quiesce()
             try:
-                core.finish()
+                core.finish(adapter.stop_steps)
             except Exception as exc:
                 state, detail, code = "failed", f"finish: {exc}", 1
             adapter.close(state, detail)

@@ -91,8 +91,8 @@ class FailingCore(Core):
     def report(self) -> CoreReport:
         return self.inner.report()
 
-    def finish(self) -> None:
-        self.inner.finish()
+    def finish(self, completed_steps: int | None = None) -> None:
+        self.inner.finish(completed_steps)
 
 
 class LoseFirstPut:

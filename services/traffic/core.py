@@ -14,10 +14,11 @@ from collections.abc import Mapping
 import numpy as np
 
 from usvcosim.contracts import topics
-from usvcosim.contracts.messages import Message, ObstacleTrack, ObstacleTracks
+from usvcosim.contracts.messages import Message, ObstacleTrack, ObstacleTracks, VesselState
 from usvcosim.contracts.scenario import Scenario
 from usvcosim.services.algorithms.angles import wrap_pi
-from usvcosim.services.algorithms.obstacles import ObstacleState
+from usvcosim.services.algorithms.formation_body import kinematics, system_of
+from usvcosim.services.algorithms.obstacles import GiveWay, ObstacleState
 from usvcosim.services.core import Core, Need, Outputs
 
 
@@ -41,15 +42,20 @@ class TrafficCore(Core):
         self._truth_key = topics.tracks(run_id, ground_truth=True)
         self._sensed_key = topics.tracks(run_id)
         self._last_sensed: list[ObstacleTrack] = []
+        # targets that give way by the rules watch the formation (ground truth: their own eyes, no link)
+        self.rules = {i: GiveWay(t.colregs_range_m, math.radians(t.colregs_safety_angle_deg))
+                      for i, o in enumerate(scenario.obstacles) if o.behaviour == "colregs"}
+        self.hull_radius = scenario.colav.hull_radius_m
+        self._state_keys = [topics.state(run_id, v.name) for v in scenario.vessels] if self.rules else []
 
     def subscriptions(self) -> list[str]:
-        return []
+        return list(self._state_keys)
 
     def publications(self) -> list[str]:
         return [self._truth_key, self._sensed_key]
 
     def needs(self, k: int) -> list[Need]:
-        return []
+        return [Need(key, k) for key in self._state_keys]
 
     def _sense(self, truth: list[ObstacleTrack]) -> list[ObstacleTrack]:
         sp, sc, su = self.noise
@@ -74,6 +80,12 @@ class TrafficCore(Core):
             (self._sensed_key, ObstacleTracks(header=self.header(self._sensed_key, k), ground_truth=False,
                                               tracks=self._last_sensed)),
         ]
+        if self.rules:
+            states = [inputs.get(key) for key in self._state_keys]
+            if all(isinstance(s, VesselState) for s in states):
+                formation = system_of([kinematics(s) for s in states], self.hull_radius)  # type: ignore[arg-type]
+                for i, rule in self.rules.items():
+                    rule.update(self.obstacles[i], formation)
         for o in self.obstacles:
             o.advance(k * self.step_s, self.step_s, self.max_turn, self.max_accel)
         self.steps += 1

@@ -4,6 +4,7 @@ right COLREGs class and turn, no collision, the thesis's minimum distances, the 
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -12,17 +13,24 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 
-# scenario: (COLREGs class, turn, critical mode, minimum barycenter distance required [m])
-# thresholds are the thesis's own figures, except static and overtaking (see README, COLAV): with
-# d_ca = 345 m and a straight avoidance segment at the cone edge the geometry allows at most
-# 345 sin(asin(30/345) + 22.5 deg) = 159 m for the static case; we require what we measure minus margin.
+D_CA, ALPHA_O = 345.0, math.pi / 8
+#: (5.28): the minimum distance the method is designed to keep with alpha_o from a CA entry at d_ca,
+#: delta = d_ca tan(alpha_o) = 142.9 m (for a moving obstacle, in its own frame: the compensation (5.7)
+#: makes the relative motion run along the cone's edge, so the same construction holds).
+DESIGN_DELTA_M = D_CA * math.tan(ALPHA_O)
+
+# scenario: (COLREGs class, turn, critical mode, minimum barycenter distance required [m]); each
+# threshold is a requirement, not a measured figure: the thesis's own ROS figures (give-way > 70,
+# head-on > 90, stand-on > 80 m), the design distance (5.28) where the thesis's figure is not reachable
+# by the method it states (static > 200 m, overtaking > 250 m: README, "the thesis suite"), and for
+# give-way-delta the minimum distance asked for, delta = 150 m to the obstacle's edge (5.28-5.31).
 SUITE = {
-    "static": ("static", "starboard", False, 130.0),
+    "static": ("static", "starboard", False, DESIGN_DELTA_M),
     "give-way": ("give-way", "starboard", False, 70.0),
     "head-on": ("head-on", "starboard", False, 90.0),
-    "overtaking": ("overtaking", "port", False, 140.0),
+    "overtaking": ("overtaking", "port", False, DESIGN_DELTA_M),
     "stand-on": ("stand-on", None, True, 80.0),
-    "give-way-delta": ("give-way", "starboard", False, 155.0),
+    "give-way-delta": ("give-way", "starboard", False, 150.0 + 5.0),
 }
 
 
@@ -48,12 +56,12 @@ def test_thesis_scenario(name, tmp_path):
         assert o["turn"] in ("port", "starboard")
     assert o["critical_mode"] is critical
     assert o["min_distance_barycenter_m"] >= min_distance
-    assert o["min_distance_vessel_m"] > 5.0 + 5.0
+    assert o["min_clearance_m"] > 0.0 and s["collisions"] == []  # no hull, no sweep touched
     [(t_in, t_out)] = o["ca_intervals_s"]
     assert 0 < t_in < t_out < s["sim_time_s"]
     # the route regained afterwards
     assert s["path"]["waypoints_reached"] == 1 and s["path"]["final_cross_track_error_m"] < 1.0
-    assert 35.0 < s["formation"]["min_inter_vessel_distance_m"]
+    assert s["formation"]["min_inter_vessel_distance_m"] > 20.0  # d_o (6.13): the vessels never came closer
     if name == "give-way":
         for plot in (f"encounter_{obstacle}", f"distance_{obstacle}", "nsb", "trajectory"):
             assert (tmp_path / "plots" / f"{plot}.png").stat().st_size > 10_000

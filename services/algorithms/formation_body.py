@@ -1,0 +1,113 @@
+"""The formation body: what an obstacle must not touch. Odin and Frigg tow a mine sweep between them,
+so the body is the hulls (discs of the hull radius around each vessel's centre) plus the sweep: by
+default the straight segment between neighbouring vessels (scenario order, port to starboard), or
+nothing (`formation.sweep = "none"`).
+
+Used by COLAV, for the radius of the formation as one system (6.2.3.3: the circle around the
+barycenter that holds the whole body), and by the metrics, for the clearance of every obstacle
+(obstacle circle to the nearest point of the body, negative where they overlap).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from usvcosim.services.algorithms.caa import Body
+
+Point = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class FormationBody:
+    """Hull centres (north, east) in scenario order, the hull radius, and whether the sweep links them."""
+
+    hulls: tuple[Point, ...]
+    hull_radius_m: float
+    sweep: bool = True
+
+    @classmethod
+    def of(cls, positions: Sequence[Point], hull_radius_m: float, sweep: str = "segment") -> FormationBody:
+        return cls(tuple((float(n), float(e)) for n, e in positions), hull_radius_m, sweep == "segment")
+
+    def segments(self) -> list[tuple[Point, Point]]:
+        return list(zip(self.hulls, self.hulls[1:], strict=False)) if self.sweep else []
+
+    def barycenter(self) -> Point:
+        n = len(self.hulls)
+        return sum(p[0] for p in self.hulls) / n, sum(p[1] for p in self.hulls) / n
+
+    def bounding_radius(self, centre: Point | None = None) -> float:
+        """The radius about `centre` (default the barycenter) of the circle that holds the whole body:
+        the farthest hull centre plus the hull radius (a sweep segment between two hull centres lies
+        within that circle already)."""
+        cn, ce = centre if centre is not None else self.barycenter()
+        return max(math.hypot(n - cn, e - ce) for n, e in self.hulls) + self.hull_radius_m
+
+    def clearance(self, point: Point, radius_m: float) -> tuple[float, str]:
+        """(clearance, part): distance from the circle (point, radius) to the nearest part of the body,
+        negative where they overlap; part is `hull:<index>` or `sweep:<index>`."""
+        best, part = math.inf, ""
+        for i, (n, e) in enumerate(self.hulls):
+            c = math.hypot(point[0] - n, point[1] - e) - self.hull_radius_m - radius_m
+            if c < best:
+                best, part = c, f"hull:{i}"
+        for i, (a, b) in enumerate(self.segments()):
+            c = point_segment_distance(point, a, b) - radius_m
+            if c < best:
+                best, part = c, f"sweep:{i}"
+        return best, part
+
+
+def point_segment_distance(p: Point, a: Point, b: Point) -> float:
+    """Euclidean distance from p to the segment ab."""
+    dn, de = b[0] - a[0], b[1] - a[1]
+    length2 = dn * dn + de * de
+    t = 0.0 if length2 == 0.0 else max(0.0, min(1.0, ((p[0] - a[0]) * dn + (p[1] - a[1]) * de) / length2))
+    return math.hypot(p[0] - (a[0] + t * dn), p[1] - (a[1] + t * de))
+
+
+def clearance_series(hulls_n: np.ndarray, hulls_e: np.ndarray, hull_radius_m: float, sweep: bool,
+                     obstacle_n: np.ndarray, obstacle_e: np.ndarray, obstacle_radius_m: float
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """`FormationBody.clearance` over a whole run at once: hulls_n / hulls_e are (vessels, rows), the
+    obstacle (rows,). Returns (clearance per row, index of the nearest part per row: vessel index for
+    a hull, vessels + segment index for the sweep)."""
+    parts = [np.hypot(obstacle_n - hulls_n[i], obstacle_e - hulls_e[i]) - hull_radius_m - obstacle_radius_m
+             for i in range(len(hulls_n))]
+    if sweep:
+        for i in range(len(hulls_n) - 1):
+            an, ae, bn, be = hulls_n[i], hulls_e[i], hulls_n[i + 1], hulls_e[i + 1]
+            dn, de = bn - an, be - ae
+            length2 = dn * dn + de * de
+            with np.errstate(invalid="ignore", divide="ignore"):
+                t = np.where(length2 > 0.0, ((obstacle_n - an) * dn + (obstacle_e - ae) * de) / length2, 0.0)
+            t = np.clip(np.nan_to_num(t), 0.0, 1.0)
+            parts.append(np.hypot(obstacle_n - (an + t * dn), obstacle_e - (ae + t * de)) - obstacle_radius_m)
+    stacked = np.vstack(parts)
+    safe = np.where(np.isnan(stacked), np.inf, stacked)
+    return safe.min(axis=0), safe.argmin(axis=0)
+
+
+def kinematics(s: Any) -> tuple[float, float, float, float]:
+    """(north, east, velocity north, velocity east) of anything with north_m, east_m, heading_rad,
+    surge_mps, sway_mps (a VesselState): body velocities rotated to NED (3.8)."""
+    c, sn = math.cos(s.heading_rad), math.sin(s.heading_rad)
+    return s.north_m, s.east_m, s.surge_mps * c - s.sway_mps * sn, s.surge_mps * sn + s.sway_mps * c
+
+
+def system_of(vessels: Sequence[tuple[float, float, float, float]], hull_radius_m: float) -> Body:
+    """The formation as one system (6.2.3.3) from (north, east, velocity north, velocity east) per vessel:
+    centre = barycenter, velocity = mean velocity, radius = the circle about the barycenter that holds
+    the formation body (hulls and sweep)."""
+    n = len(vessels)
+    bn = sum(v[0] for v in vessels) / n
+    be = sum(v[1] for v in vessels) / n
+    vn = sum(v[2] for v in vessels) / n
+    ve = sum(v[3] for v in vessels) / n
+    body = FormationBody.of([(v[0], v[1]) for v in vessels], hull_radius_m)
+    return Body(bn, be, vn, ve, body.bounding_radius((bn, be)))

@@ -1,0 +1,126 @@
+"""COLAV over whole runs outside the thesis suite (every core in one process; distributed == in-process
+is proven elsewhere): the cases found when the formation was tried as a new user would, each as it
+was reported, and a batch of seeded random encounters."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from usvcosim.contracts.scenario import validate_scenario
+from usvcosim.services.results.timeseries import read_timeseries
+from usvcosim.services.runtime.runner import run_scenario
+from usvcosim.services.studies.encounters import EncounterSpec, draw
+
+#: The clearance the campaign goal asks of every encounter's 5th percentile (issue: p05 >= 40 m).
+CLEARANCE_GOAL_M = 40.0
+
+
+def formation(u0: float = 5.0) -> list[dict]:
+    return [{"name": "odin", "north_m": 0.0, "east_m": -20.0, "heading_deg": 0.0, "surge_mps": u0},
+            {"name": "frigg", "north_m": 0.0, "east_m": 20.0, "heading_deg": 0.0, "surge_mps": u0}]
+
+
+def north_route(duration_s: float, obstacles: list[dict], u0: float = 5.0, **extra) -> dict:
+    return {"name": "case", "simulation": {"duration_s": duration_s},
+            "mission": {"waypoints": [[0.0, 0.0], [3200.0, 0.0]], "speed_mps": 5.0},
+            "vessels": formation(u0), "obstacles": obstacles, **extra}
+
+
+def run(doc: dict, out: Path):
+    result = run_scenario(validate_scenario(doc), out, in_process=True, plots=False)
+    assert result.summary.completed
+    return result.summary, read_timeseries(out / "timeseries.csv")
+
+
+def test_same_track_overtaking_from_rest_turns_and_clears_the_sweep(tmp_path):
+    """Reported: route north, formation at rest on it, a 3 m/s target 300 m ahead on the same course -
+    CA mode on, overtaking, port, but the path never turned and the target went through the sweep."""
+    s, d = run(north_route(400.0, [{"name": "target", "north_m": 300.0, "east_m": 0.0, "course_deg": 0.0,
+                                   "speed_mps": 3.0}], u0=0.0), tmp_path)
+    o = s.obstacles["target"]
+    assert o.colregs == "overtaking" and o.turn == "port"
+    assert np.nanmin(d["path_angle_rad"]) < -math.radians(10.0)  # the path turned to port
+    assert s.collision is False and o.min_clearance_m > 0.0
+
+
+def test_a_target_between_the_hulls_is_a_collision_with_the_sweep(tmp_path):
+    """Without COLAV (autopilot plans, no mission) a target crossing between Odin and Frigg touches no
+    hull but the sweep: `collision` says so, and which part."""
+    doc = {"name": "sweep", "simulation": {"duration_s": 80.0},
+           "vessels": [{**v, "plan": [{"at_s": 0.0, "heading_deg": 0.0, "speed_mps": 5.0}]} for v in formation()],
+           "obstacles": [{"name": "x", "north_m": 200.0, "east_m": -200.0, "course_deg": 90.0, "speed_mps": 5.0}]}
+    s, _ = run(doc, tmp_path)
+    o = s.obstacles["x"]
+    assert o.min_distance_vessel_m > 5.0 + 5.0  # it touches neither hull ...
+    assert s.collision is True and o.min_clearance_m < 0.0 and o.nearest_part == "sweep:odin-frigg"
+    assert [c.part for c in s.collisions] == ["sweep:odin-frigg"]
+    s_none, _ = run({**doc, "formation": {"sweep": "none"}}, tmp_path / "none")
+    assert s_none.collision is False  # ... which is what the old centre-distance check saw
+
+
+@pytest.mark.parametrize("behaviour", ["keep", "colregs"])
+def test_stand_on_with_a_target_that_gives_way_or_not(tmp_path, behaviour):
+    """Crossing from port: a target that gives way passes astern while the formation keeps course and
+    speed (rule 17(a)(i)); one that does not makes the formation act in time (rule 17(a)(ii))."""
+    s, d = run(north_route(300.0, [{"name": "x", "north_m": 550.0, "east_m": -330.0, "course_deg": 90.0,
+                                   "speed_mps": 3.0, "behaviour": behaviour}]), tmp_path)
+    o = s.obstacles["x"]
+    assert o.min_clearance_m >= CLEARANCE_GOAL_M
+    if behaviour == "colregs":  # it gave way early: never on collision course within reach, or stood on for
+        assert o.colregs in (None, "stand-on") and not o.critical_mode
+        assert np.nanmax(np.abs(d["cross_track_error_m"])) < 1.0  # the formation kept to its route
+    else:
+        assert o.colregs == "stand-on" and o.critical_mode
+
+
+def test_the_logged_avoidance_course_is_the_course_followed(tmp_path):
+    """avoidance_course_rad is what the path follows on its straight avoidance segment, not the moving
+    cone edge."""
+    s, d = run(north_route(300.0, [{"name": "x", "north_m": 500.0, "east_m": 300.0, "course_deg": 270.0,
+                                   "speed_mps": 3.0}]), tmp_path)
+    assert s.obstacles["x"].colregs == "give-way"
+    ca = np.nan_to_num(d["ca_mode"]) > 0
+    on_segment = np.abs(d["path_angle_rad"]) > 1e-9  # off the route (north), not turning
+    steady = ca & on_segment & (np.abs(np.diff(d["path_angle_rad"], prepend=np.nan)) == 0.0)
+    assert steady.sum() > 100
+    assert np.allclose(d["avoidance_course_rad"][steady], d["path_angle_rad"][steady], atol=1e-12)
+
+
+SPEC = EncounterSpec(count=24, seed=2026, targets=(1, 1), give_way_share=0.5)
+
+
+@pytest.fixture(scope="module")
+def batch(tmp_path_factory) -> list[tuple]:
+    """Every role, own and target speeds, DCPA near zero; half the targets give way, half do not."""
+    out = []
+    for index in range(SPEC.count):
+        enc = draw(SPEC, index)
+        s, _ = run(enc.document(), tmp_path_factory.mktemp(f"enc{index}"))
+        out.append((enc, s))
+    return out
+
+
+def test_random_single_target_encounters_touch_no_hull_or_sweep(batch):
+    clearances = [s.obstacles["t0"].min_clearance_m for _, s in batch]
+    assert [s.collision for _, s in batch] == [False] * SPEC.count, clearances
+    assert np.percentile(clearances, 5) >= CLEARANCE_GOAL_M
+
+
+def test_random_single_target_encounters_are_met_by_the_rules(batch):
+    """The role is the drawn one and the formation turns the way the rules say (critical mode aside)."""
+    for enc, s in batch:
+        [target] = enc.targets
+        o = s.obstacles["t0"]
+        if o.colregs is None:  # never on collision course once within reach: it had given way early
+            assert target.behaviour == "colregs", target
+            continue
+        assert o.colregs == target.role, (target, o)
+        if target.role in ("head-on", "give-way") and not o.critical_mode:
+            assert o.turn == "starboard", (target, o)
+        if target.role in ("stand-on", "overtaken") and not o.critical_mode:
+            assert o.turn == "none", (target, o)
+    assert {enc.targets[0].role for enc, _ in batch} == {"head-on", "give-way", "stand-on", "overtaking", "overtaken"}

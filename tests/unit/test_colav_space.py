@@ -1,0 +1,230 @@
+"""COLAV beyond the thesis's hand-picked geometries (the encounter space): the formation body with its
+sweep, the collision-course test for obstacles faster than the formation, the way round several
+cones, hysteresis both ways, critical mode for every role, the rule-following target, and the
+random-encounter generator checked against an independent CPA oracle."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from usvcosim.services.algorithms.angles import wrap_pi
+from usvcosim.services.algorithms.caa import Body, classify, cpa, merge_cones, on_collision_course, vision_cone
+from usvcosim.services.algorithms.colav import Colav, ColavParameters, free_course
+from usvcosim.services.algorithms.formation_body import FormationBody, clearance_series, point_segment_distance
+from usvcosim.services.studies.encounters import ROLE_SECTORS, EncounterSpec, draw
+
+DEG = math.pi / 180.0
+
+
+def body(n, e, vn=0.0, ve=0.0, radius=5.0):
+    return Body(n, e, vn, ve, radius)
+
+
+# --- the formation body --------------------------------------------------------------------------
+
+def test_a_target_between_the_hulls_touches_the_sweep():
+    b = FormationBody.of([(0.0, -20.0), (0.0, 20.0)], 5.0)
+    assert b.clearance((0.0, 0.0), 5.0) == (-5.0, "sweep:0")  # centred on the sweep: overlaps by its radius
+    assert b.clearance((10.0, 0.0), 5.0) == (5.0, "sweep:0")
+    assert b.clearance((0.0, 40.0), 5.0) == (10.0, "hull:1")
+    assert FormationBody.of([(0.0, -20.0), (0.0, 20.0)], 5.0, sweep="none").clearance((0.0, 0.0), 5.0) == (
+        10.0, "hull:0")
+    assert b.bounding_radius() == 25.0
+
+
+def test_point_segment_distance_against_hand_computed_values():
+    assert point_segment_distance((3.0, 4.0), (0.0, 0.0), (0.0, 10.0)) == 3.0
+    assert point_segment_distance((-3.0, -4.0), (0.0, 0.0), (0.0, 10.0)) == 5.0  # beyond the end: to the end
+    assert point_segment_distance((1.0, 1.0), (1.0, 1.0), (1.0, 1.0)) == 0.0  # a degenerate segment
+
+
+@given(st.floats(-200, 200), st.floats(-200, 200), st.floats(-30, 30), st.floats(-30, 30))
+def test_clearance_over_a_run_equals_the_pointwise_clearance(on, oe, dn, de):
+    hulls = [(10.0 + dn, -20.0 + de), (-5.0, 20.0)]
+    b = FormationBody.of(hulls, 5.0)
+    series, part = clearance_series(np.array([[hulls[0][0]], [hulls[1][0]]]), np.array([[hulls[0][1]], [hulls[1][1]]]),
+                                    5.0, True, np.array([on]), np.array([oe]), 5.0)
+    value, name = b.clearance((on, oe), 5.0)
+    assert series[0] == pytest.approx(value, abs=1e-9)
+    assert {0: "hull:0", 1: "hull:1", 2: "sweep:0"}[int(part[0])] == name or abs(series[0] - value) < 1e-9
+
+
+# --- the collision-course test ---------------------------------------------------------------------
+
+@given(st.floats(200.0, 2000.0), st.floats(-math.pi, math.pi), st.floats(0.0, 4.0), st.floats(-math.pi, math.pi),
+       st.floats(-math.pi, math.pi))
+def test_collision_course_equals_the_compensated_cone_for_a_slower_obstacle(d, bearing, u_o, chi_o, course):
+    """For an obstacle slower than the formation (Assumption 5.1), 'leads into the cone' in the obstacle's
+    frame is exactly 'between the compensated edges' (5.10), away from the edges themselves."""
+    system = body(0.0, 0.0, 5.0, 0.0, 25.0)
+    o = body(d * math.cos(bearing), d * math.sin(bearing), u_o * math.cos(chi_o), u_o * math.sin(chi_o))
+    cone = vision_cone(system, o, 22.5 * DEG, 5.0)
+    if min(abs(wrap_pi(course - cone.port)), abs(wrap_pi(course - cone.starboard))) < 0.5 * DEG:
+        return
+    # the compensated interval of (5.10) has one solution per edge only where the obstacle cannot outrun
+    # the formation along that edge; both definitions agree there
+    assert on_collision_course(system, o, course, 5.0, 22.5 * DEG) == cone.contains(course)
+
+
+def test_a_faster_obstacle_from_astern_is_on_collision_course_although_outside_the_compensated_interval():
+    """The overtaken case with a target faster than the formation: the compensated interval points astern
+    and does not hold the formation's own course, yet sailing on leads it into the target's cone."""
+    system = body(0.0, 0.0, 4.5, 0.0, 25.0)
+    fast = body(-180.0, 0.0, 6.4, 0.0)
+    cone = vision_cone(system, fast, 22.5 * DEG, 4.5)
+    assert not cone.contains(0.0)
+    assert on_collision_course(system, fast, 0.0, 4.5, 22.5 * DEG)
+    assert not on_collision_course(system, fast, 60 * DEG, 4.5, 22.5 * DEG)  # turning away clears it
+
+
+def test_free_course_goes_round_every_cone_on_its_side():
+    system = body(0.0, 0.0, 5.0, 0.0, 25.0)
+    near, far = vision_cone(system, body(300.0, 0.0), 10 * DEG, 5.0), vision_cone(system, body(200.0, 120.0), 10 * DEG,
+                                                                                    5.0)
+    merged = merge_cones([near, far], 0.0, 25.0)
+    out = free_course(0.0, 2, merged)
+    assert out == pytest.approx(far.starboard)  # past both to starboard: the far one's edge
+    assert free_course(0.0, 1, merged) == pytest.approx(near.port)  # port: only the near one is in the way
+
+
+# --- the mode logic over time -------------------------------------------------------------------------
+
+def logic(**kw) -> Colav:
+    return Colav(ColavParameters(**kw))
+
+
+def test_a_static_obstacle_found_within_d_critical_is_avoided_in_critical_mode():
+    """(5.26)-(5.27): found 150 m dead ahead (below d_critical = 195 m) - the critical safety angle
+    7 pi/24 and the nearest edge at once, not alpha_o."""
+    colav = logic()
+    system = body(0.0, 0.0, 5.0, 0.0, 25.0)
+    d = colav.step(0.0, system, 0.0, {"rock": body(150.0, 0.0)})
+    assert d.ca_mode and d.critical_mode and d.safety_angle == pytest.approx(7 * math.pi / 24)
+    cone = vision_cone(system, body(150.0, 0.0), 7 * math.pi / 24, 5.0)
+    assert d.turn == "starboard" and d.avoidance_course == pytest.approx(cone.starboard)  # a tie: starboard
+
+
+def test_a_head_on_target_found_within_d_critical_is_avoided_in_critical_mode():
+    colav = logic()
+    d = colav.step(0.0, body(0.0, 0.0, 5.0, 0.0, 25.0), 0.0, {"ferry": body(160.0, 10.0, -3.0, 0.0)})
+    assert d.ca_mode and d.critical_mode and d.colregs == "head-on" and d.safety_angle == pytest.approx(
+        7 * math.pi / 24)
+
+
+def test_the_held_course_is_turned_again_when_the_target_manoeuvres():
+    """Not frozen after the entry turn: a give-way target that turns towards the formation puts the held
+    course back into its cone, and COLAV commands a new turn (5.12 is about the obstacle, 5.29 only about
+    leaving)."""
+    colav = logic()
+    system = body(0.0, 0.0, 5.0, 0.0, 25.0)
+    crossing = body(250.0, 200.0, 0.0, -3.0)  # from starboard, westward: give way
+    first = colav.step(0.0, system, 0.0, {"x": crossing}, turning=True)
+    assert first.colregs == "give-way" and first.turn == "starboard"
+    held = colav.step(1.0, system, 0.0, {"x": crossing}, turning=False).avoidance_course
+    assert held == first.avoidance_course
+    turned = body(250.0, 200.0, -2.6, -1.5)  # it turns south-west, towards the formation
+    again = colav.step(2.0, system, 0.0, {"x": turned}, turning=False)
+    assert again.ca_mode and again.avoidance_course > held + 1 * DEG
+    assert not on_collision_course(system, turned, again.avoidance_course, 5.0, 22.5 * DEG - 1e-6)
+
+
+def test_ca_mode_does_not_chatter_when_the_desired_course_dithers_at_the_edge():
+    """Hysteresis both ways: a desired course that crosses the cone's edge back and forth every step
+    (what a LOS course on the way back to the route does) switches CA mode once, not every step."""
+    colav = logic()
+    system = body(0.0, 0.0, 5.0, 0.0, 25.0)
+    rock = {"rock": body(320.0, 0.0)}
+    edge = vision_cone(system, rock["rock"], 22.5 * DEG, 5.0).starboard
+    switches, last = 0, False
+    for k in range(300):
+        chi_d = edge + (0.5 * DEG if k % 2 else -0.5 * DEG)
+        d = colav.step(float(k) * 0.1 + 100.0, system, chi_d, rock)
+        switches += d.ca_mode != last
+        last = d.ca_mode
+    assert switches <= 2
+
+
+def test_stand_on_acts_once_the_give_way_vessel_does_not_before_d_critical():
+    """Rule 17(a)(ii): standing on, with the other still on collision course and its CPA less than
+    stand_on_tcpa_s away, the formation acts - here at 300 m, beyond d_critical."""
+    colav = logic()
+    system = body(0.0, 0.0, 5.0, 0.0, 25.0)
+    from_port = body(200.0, -230.0, 0.0, 4.0)  # crossing from port, eastward, CPA ~ 45 s, not giving way
+    t_cpa, d_cpa = cpa(system, from_port)
+    assert 30.0 < t_cpa < 60.0 and d_cpa < 60.0
+    d = colav.step(0.0, system, 0.0, {"x": from_port})
+    assert d.colregs == "stand-on" and d.critical_mode and math.hypot(200.0, 230.0) > 195.0
+    patient = logic(stand_on_tcpa_s=0.0)  # the thesis: only at d_critical
+    assert not patient.step(0.0, system, 0.0, {"x": from_port}).critical_mode
+
+
+def test_a_fast_target_is_met_by_its_cpa_time_not_only_its_distance():
+    """Late detection: a target closing at 10 m/s enters CA mode t_ca_s before its CPA, beyond d_ca."""
+    system = body(0.0, 0.0, 5.0, 0.0, 25.0)
+    fast = body(440.0, 80.0, -6.0, -2.0)  # 447 m away, fine crossing angle, CPA 0 m at 40 s
+    t_cpa, d_cpa = cpa(system, fast)
+    assert t_cpa < 45.0 and d_cpa < 30.0 and math.hypot(440.0, 80.0) > 345.0
+    assert logic().step(0.0, system, 0.0, {"f": fast}).ca_mode
+    assert not logic(t_ca_s=0.0).step(0.0, system, 0.0, {"f": fast}).ca_mode  # d_ca alone: too late
+
+
+# --- the rule-following target ---------------------------------------------------------------------
+
+@pytest.mark.parametrize("role, start, velocity, acts", [
+    ("head-on", (400.0, 0.0), (-3.0, 0.0), True),
+    ("give-way", (250.0, 250.0), (0.0, -3.0), False),  # the formation gives way: the target stands on
+    ("stand-on", (250.0, -150.0), (0.0, 3.0), True),  # crossing with the formation on its starboard side
+])
+def test_a_colregs_target_gives_way_by_the_rules(role, start, velocity, acts):
+    from usvcosim.contracts.scenario import Obstacle
+    from usvcosim.services.algorithms.obstacles import GiveWay, ObstacleState
+
+    spec = Obstacle(name="x", north_m=start[0], east_m=start[1], speed_mps=math.hypot(*velocity),
+                    course_deg=math.degrees(math.atan2(velocity[1], velocity[0])), behaviour="colregs")
+    o = ObstacleState.start(spec)
+    formation = body(0.0, 0.0, 5.0, 0.0, 25.0)
+    assert classify(formation, body(*start, *velocity), 0.2) == role
+    rule = GiveWay(range_m=600.0, safety_angle_rad=22.5 * DEG)
+    rule.update(o, formation)
+    assert rule.active is acts
+    if acts:  # turned to starboard: clockwise from its course
+        assert wrap_pi(o.target_course - o.course_rad) > 10 * DEG
+        own = body(o.north_m, o.east_m, o.speed_mps * math.cos(o.target_course), o.speed_mps *
+                   math.sin(o.target_course))
+        assert not on_collision_course(own, formation, o.target_course, o.speed_mps, 22.5 * DEG - 1e-6)
+
+
+# --- the generator ----------------------------------------------------------------------------------
+
+def test_the_generator_puts_every_target_on_its_requested_cpa_and_role():
+    """An independent oracle: the CPA (5.29)-(5.30) of the drawn start positions and velocities, and the
+    COLREGs class (5.17)-(5.24) of the drawn geometry, are what was asked for."""
+    spec = EncounterSpec(count=60, seed=7)
+    seen = set()
+    for i in range(spec.count):
+        enc = draw(spec, i)
+        assert enc == draw(spec, i)  # a pure function of (seed, index)
+        formation = body(0.0, 0.0, enc.own_speed_mps, 0.0, 25.0)
+        for t in enc.targets:
+            v = (t.speed_mps * math.cos(math.radians(t.course_deg)), t.speed_mps * math.sin(math.radians(t.course_deg)))
+            t_cpa, d_cpa = cpa(formation, body(t.north_m, t.east_m, *v))
+            assert t_cpa == pytest.approx(t.tcpa_s, rel=1e-6) and d_cpa == pytest.approx(t.dcpa_m, abs=1e-6)
+            lo, hi = ROLE_SECTORS[t.role]
+            assert lo - 1e-9 <= abs(t.course_difference_rad) if t.role == "head-on" else (
+                lo - 1e-9 <= t.course_difference_rad <= hi + 1e-9)
+            assert classify(formation, body(t.north_m, t.east_m, *v), 0.2) == t.role
+            seen.add((t.role, t.behaviour))
+        assert enc.scenario().simulation.duration_s == pytest.approx(enc.duration_s, abs=0.05)
+    assert {r for r, _ in seen} == set(ROLE_SECTORS) and {b for _, b in seen} == {"keep", "colregs"}
+
+
+def test_bad_generator_settings_are_refused_by_name():
+    with pytest.raises(ValueError, match="encounters.roles: unknown role"):
+        EncounterSpec(roles=("head-on", "ramming"))
+    with pytest.raises(ValueError, match="encounters.give_way_share"):
+        EncounterSpec(give_way_share=1.5)
