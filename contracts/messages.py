@@ -53,6 +53,9 @@ class VesselState(Message):
     tau_u_n: Finite | None = None
     tau_v_n: Finite | None = None
     tau_r_nm: Finite | None = None
+    applied_throttle: Finite | None = Field(None, description="The throttle demand the plant held over the step "
+                                            "that ended here (None for the initial state)")
+    applied_nozzle: Finite | None = Field(None, description="The nozzle demand it held over that step")
 
 
 class AutopilotTelemetry(Strict):
@@ -196,6 +199,8 @@ class CoreReport(Strict):
     resends: int = Field(0, ge=0, description="Barrier stalls this service answered by publishing again")
     links: dict[str, LinkSamples] = Field(default_factory=dict, description="Per logical link it receives over")
     encounters: list[EncounterRecord] = Field(default_factory=list, description="COLAV: the encounter log")
+    refused: dict[str, int] = Field(default_factory=dict, description="Messages refused, by reason: malformed, "
+                                    "foreign_run, wrong_source (not its key's owner), replayed")
 
 
 class ServiceStatus(Message):

@@ -39,6 +39,8 @@ class ServiceSummary(Block):
     resends: int = 0
     detail: str | None = Field(None, description="Why it failed")
     encounters: list[EncounterRecord] | None = Field(None, description="A COLAV instance's encounter log")
+    refused: dict[str, int] = Field(default_factory=dict, description="Messages it refused, by reason (malformed, "
+                                    "foreign_run, wrong_source, replayed)")
 
 
 class Timing(Block):

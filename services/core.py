@@ -23,16 +23,23 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from usvcosim.contracts.messages import CoreReport, Header, Message
+from usvcosim.contracts.scenario import Scenario
 
 Outputs = list[tuple[str, Message]]
 
 
 @dataclass(frozen=True)
 class Need:
-    """At step k, read the message on `key` stamped `stamp`."""
+    """At step k, read the message on `key` stamped `stamp`; it arrives in `inputs[name or key]` (a core
+    that reads two stamps of one key names the second)."""
 
     key: str
     stamp: int
+    name: str | None = None
+
+    @property
+    def slot(self) -> str:
+        return self.name or self.key
 
 
 class Core(ABC):
@@ -59,7 +66,13 @@ class Core(ABC):
 
     @abstractmethod
     def publications(self) -> list[str]:
-        """Keys this core publishes on (declared once by the adapter)."""
+        """Keys this core publishes on (declared once by the adapter): `keys_published` of its instance."""
+
+    @classmethod
+    def keys_published(cls, scenario: Scenario, run_id: str, vessel: str | None) -> list[str]:
+        """The keys an instance of this kind publishes on, known without building it (the router's access
+        control gives each participant exactly these, whoever runs the instance)."""
+        return []
 
     @abstractmethod
     def needs(self, k: int) -> list[Need]:

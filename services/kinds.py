@@ -16,6 +16,7 @@ from functools import cache
 from importlib.metadata import entry_points
 from pathlib import Path
 
+from usvcosim.contracts import topics
 from usvcosim.contracts.scenario import Scenario
 from usvcosim.contracts.topics import Key
 from usvcosim.contracts.topology import split_instance
@@ -108,6 +109,27 @@ def service_instances(scenario: Scenario) -> list[str]:
 def barrier_instances(scenario: Scenario) -> list[str]:
     """The instances the lockstep clock waits for after step 0 (all but the observers)."""
     return [i for k in kinds() if not k.observer for i in k.instances(scenario)]
+
+
+def owned_keys(scenario: Scenario, run_id: str) -> dict[str, list[str]]:
+    """Every instance and the keys it publishes on (what the router lets it put)."""
+    out = {}
+    for i in service_instances(scenario):
+        kind_name, vessel = split_instance(i)
+        out[i] = kind(kind_name).core.keys_published(scenario, run_id, vessel)
+    return out
+
+
+def owners(scenario: Scenario, run_id: str) -> dict[str, str]:
+    """Key -> the instance whose messages it carries (header.source must say so): every published key,
+    and each instance's done and status; the clock's ticks and the runner's control."""
+    out = {key: i for i, keys in owned_keys(scenario, run_id).items() for key in keys}
+    for i in service_instances(scenario):
+        out[topics.done(run_id, i)] = i
+        out[topics.status(run_id, i)] = i
+    out[topics.tick(run_id)] = "clock"
+    out[topics.control(run_id)] = "runner"
+    return out
 
 
 def prepare(scenario: Scenario) -> Scenario:

@@ -44,45 +44,48 @@ def _progress_printer(stream=sys.stderr):
 def cmd_run(args: argparse.Namespace) -> int:
     from usvcosim.contracts.plant import PlantInterfaceError
     from usvcosim.contracts.scenario import ScenarioError, load_scenario
+    from usvcosim.contracts.topics import safe_name
     from usvcosim.fmus.build import BuildError
-    from usvcosim.services.runtime.runner import run_scenario
+    from usvcosim.services.runtime.runner import InputError, execute, plan
 
     overrides = list(args.set or [])
     if args.mode:
         overrides.append(f'simulation.mode="{args.mode}"')
     try:
         scenario = load_scenario(args.scenario, overrides)
-        out = Path(args.out) if args.out else Path("runs") / scenario.name
-        mode = "in-process lockstep" if args.in_process else scenario.simulation.mode
-        print(f"usvcosim: {scenario.name}: {scenario.simulation.steps} steps of {scenario.simulation.step_s} s, "
-              f"{mode}, output in {out}", file=sys.stderr)
-        if args.in_process and (args.external or args.connect):
-            raise ValueError("--in-process cannot have --external services or --connect")
+        out = Path(args.out) if args.out else Path("runs") / safe_name(scenario.name)
         external = [x for item in (args.external or []) for x in item.split(",") if x]
-        result = run_scenario(scenario, out, in_process=args.in_process,
-                              progress=None if args.quiet else _progress_printer(),
-                              plots=False if args.no_plots else None, external=external, connect=args.connect,
-                              run_id=args.run_id)
-    except (ScenarioError, PlantInterfaceError, FileNotFoundError, BuildError, ValueError) as exc:
+        p = plan(scenario, out, in_process=args.in_process, external=external, connect=args.connect,
+                 run_id=args.run_id, overwrite=args.overwrite)
+    except (ScenarioError, PlantInterfaceError, FileNotFoundError, BuildError, InputError) as exc:
         print(f"usvcosim: error: {exc}", file=sys.stderr)
         return 2
+    mode = "in-process lockstep" if args.in_process else scenario.simulation.mode
+    print(f"usvcosim: {scenario.name}: {scenario.simulation.steps} steps of {scenario.simulation.step_s} s, "
+          f"{mode}, output in {out}", file=sys.stderr)
+    result = execute(p, progress=None if args.quiet else _progress_printer(), plots=False if args.no_plots else None)
     s = result.summary
     if s.completed:
         print(f"usvcosim: completed {s.steps} steps ({s.sim_time_s} s simulated) in {s.wall_time_s} s "
               f"wall, {s.timing.steps_per_s} steps/s; {out / 'summary.json'}", file=sys.stderr)
     else:
         f = s.failure
-        print(f"usvcosim: run stopped after {s.steps} steps: service {f.service if f else '?'} failed: "
+        print(f"usvcosim: run stopped after {s.steps} steps: {f.service if f else '?'} failed: "
               f"{f.reason if f else '?'}", file=sys.stderr)
     return result.exit_code
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
+    """The scenario contract, and what every kind checks before a run (the plant FMU and its parameters)."""
+    from usvcosim.contracts.plant import PlantInterfaceError
     from usvcosim.contracts.scenario import ScenarioError, load_scenario
+    from usvcosim.fmus.build import BuildError
+    from usvcosim.services.kinds import prepare
 
     try:
         sc = load_scenario(args.scenario, args.set or [])
-    except ScenarioError as exc:
+        prepare(sc)
+    except (ScenarioError, PlantInterfaceError, FileNotFoundError, BuildError) as exc:
         print(f"usvcosim: error: {exc}", file=sys.stderr)
         return 2
     print(f"{args.scenario}: valid ({len(sc.vessels)} vessels, {sc.simulation.steps} steps)")
@@ -90,15 +93,17 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 def cmd_validate_fmu(args: argparse.Namespace) -> int:
-    from usvcosim.contracts.plant import PlantInterfaceError, check_plant_fmu
+    """Against the plant interface and fmpy's validation, and by loading and instantiating its binary."""
+    from usvcosim.contracts.plant import PlantInterfaceError
+    from usvcosim.services.plant.fmu import check_loadable
 
     try:
-        info = check_plant_fmu(args.path)
+        info = check_loadable(args.path)
     except (PlantInterfaceError, FileNotFoundError) as exc:
         print(f"usvcosim: error: {exc}", file=sys.stderr)
-        return 1
+        return 2
     print(f"{args.path}: meets the plant interface (FMI {info.fmi_version}, model {info.model_name}, "
-          f"optional outputs: {', '.join(info.optional_outputs) or 'none'})")
+          f"optional outputs: {', '.join(info.optional_outputs) or 'none'}; its binary loads and initialises)")
     return 0
 
 
@@ -144,20 +149,43 @@ def cmd_study(args: argparse.Namespace) -> int:
 
 
 def cmd_service(args: argparse.Namespace) -> int:
-    from usvcosim.contracts.scenario import load_scenario, validate_scenario
-    from usvcosim.services.kinds import build_core
+    from usvcosim.contracts.scenario import ScenarioError, load_scenario, validate_scenario
+    from usvcosim.contracts.topics import check_run_id
+    from usvcosim.services.kinds import build_core, owners, service_instances
     from usvcosim.services.runtime import faults
     from usvcosim.services.runtime.adapter import serve
     from usvcosim.services.runtime.gate import gate_for
+    from usvcosim.services.runtime.launcher import Bus
+    from usvcosim.services.runtime.session import check_endpoint
 
-    path = Path(args.scenario)
-    if path.suffix == ".json":
-        scenario = validate_scenario(json.loads(path.read_text()), str(path), str(path.resolve().parent))
-    else:
-        scenario = load_scenario(path)
+    try:
+        path = Path(args.scenario)
+        if path.suffix == ".json":
+            try:
+                doc = json.loads(path.read_text())
+            except (OSError, json.JSONDecodeError) as exc:
+                raise ScenarioError(str(path), [f"cannot read it: {exc}"]) from None
+            scenario = validate_scenario(doc, str(path), str(path.resolve().parent))
+        else:
+            scenario = load_scenario(path)
+        check_run_id(args.run)
+        known = service_instances(scenario)
+        if args.name not in known:
+            raise ValueError(f"{args.name!r} is not a service of this scenario (its services: {', '.join(known)})")
+        for ep in (args.connect, args.listen, *(args.peers or "").split(",")):
+            if ep:
+                check_endpoint(ep)
+        if args.credentials and not Path(args.credentials).is_file():
+            raise ValueError(f"--credentials {args.credentials}: no such file")
+    except (ScenarioError, ValueError) as exc:
+        print(f"usvcosim: error: {exc}", file=sys.stderr)
+        return 2
     out = Path(args.out)
-    return serve(args.name, args.connect, args.run, lambda: build_core(args.name, scenario, args.run, out),
-                 lambda core: gate_for(core, scenario), faults.from_environment(args.name))
+    bus = Bus(args.connect, Path(args.credentials) if args.credentials else None, args.listen,
+              tuple(p for p in (args.peers or "").split(",") if p))
+    return serve(args.name, bus, args.run, lambda: build_core(args.name, scenario, args.run, out),
+                 lambda core: gate_for(core, scenario), faults.from_environment(args.name),
+                 owners(scenario, args.run))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -176,6 +204,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--connect", metavar="ENDPOINT", help="use the Zenoh router at ENDPOINT instead of hosting one")
     r.add_argument("--run-id", help="run id (default: <scenario>-<random>); external services need it")
     r.add_argument("--quiet", action="store_true", help="no progress line")
+    r.add_argument("--overwrite", action="store_true", help="replace the run in a non-empty output folder")
     r.set_defaults(func=cmd_run)
 
     v = sub.add_parser("validate", help="check a scenario file")
@@ -215,6 +244,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--run", required=True, help="run id")
     s.add_argument("--scenario", required=True, help="scenario file (.toml or the runner's scenario.json)")
     s.add_argument("--out", default=".", help="output folder (the recorder writes here)")
+    s.add_argument("--credentials", help="JSON file with this service's user and password (the runner writes one "
+                   "per service; an external participant's is <out>/credentials/<instance>.json)")
+    s.add_argument("--listen", help="listen here as a peer (else a client of the router)")
+    s.add_argument("--peers", help="comma list of endpoints of services to link to directly")
     s.set_defaults(func=cmd_service)
 
     return p
@@ -222,7 +255,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:  # Ctrl-C before a run had started (or after it ended): no traceback
+        print("usvcosim: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

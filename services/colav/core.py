@@ -77,6 +77,10 @@ class ColavCore(Core):
     def subscriptions(self) -> list[str]:
         return [*self._state_keys, self._tracks_key, self._formation_key]
 
+    @classmethod
+    def keys_published(cls, scenario: Scenario, run_id: str, vessel: str | None) -> list[str]:
+        return [topics.colav(run_id, vessel)]
+
     def publications(self) -> list[str]:
         return [self._key]
 

@@ -98,15 +98,23 @@ class ControllerCore(Core):
         self._state_keys = {v: topics.state(run_id, v) for v in read}
         self._command_keys = {v: topics.command(run_id, v) for v in self.controlled}
         self._formation_key = topics.formation(run_id, vessel)
+        self._published = self.keys_published(scenario, run_id, vessel)
         self._colav_key = None
         if self.guidance is not None and colav_enabled(scenario):
             self._colav_key = topics.colav(run_id, colav_for(scenario, vessel))
+
+    @classmethod
+    def keys_published(cls, scenario: Scenario, run_id: str, vessel: str | None) -> list[str]:
+        """The commands of the vessels it controls and, with a mission, its FormationStatus."""
+        controlled = [vessel] if vessel else [v.name for v in scenario.vessels]
+        formation = [topics.formation(run_id, vessel)] if scenario.mission is not None else []
+        return [topics.command(run_id, v) for v in controlled] + formation
 
     def subscriptions(self) -> list[str]:
         return list(self._state_keys.values()) + ([self._colav_key] if self._colav_key else [])
 
     def publications(self) -> list[str]:
-        return list(self._command_keys.values()) + ([self._formation_key] if self.guidance else [])
+        return list(self._published)
 
     def needs(self, k: int) -> list[Need]:
         needs = [Need(key, k) for key in self._state_keys.values()]

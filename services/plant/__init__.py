@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from usvcosim.contracts.plant import check_plant_fmu
-from usvcosim.contracts.scenario import Scenario
+from usvcosim.contracts.scenario import Scenario, ScenarioError
 from usvcosim.contracts.topics import Key
 from usvcosim.contracts.topology import plant_instances
 from usvcosim.fmus.build import resolve
 from usvcosim.services.kinds import BuildContext, ServiceKind
 from usvcosim.services.plant.core import PlantCore
+from usvcosim.services.plant.fmu import check_loadable
 
 
 def fmu_file(scenario: Scenario) -> str:
@@ -20,10 +23,21 @@ def build(ctx: BuildContext) -> PlantCore:
 
 
 def prepare(scenario: Scenario) -> Scenario:
-    """Build a built-in FMU if needed and check the file against the plant interface; every process
-    then loads that one checked file (never rebuilds it)."""
+    """Build a built-in FMU if needed; check it against the plant interface and fmpy's validation; load,
+    instantiate and initialise its binary with the scenario's parameters (a name the FMU does not have
+    is named by its key path). Every process then loads that one checked file (never rebuilds it)."""
+    from fmpy import read_model_description
+
     path = fmu_file(scenario)
-    check_plant_fmu(path)
+    if not Path(path).exists():
+        raise ScenarioError("scenario", [f"plant.fmu: no such file {path}"])
+    info = check_plant_fmu(path)
+    names = {v.name for v in read_model_description(path, validate=False).modelVariables}
+    unknown = sorted(set(scenario.plant.parameters) - names)
+    if unknown:
+        raise ScenarioError("scenario", [f"plant.parameters.{n}: {info.model_name} has no variable {n!r}"
+                                         for n in unknown])
+    check_loadable(path, scenario.plant.parameters)
     return scenario.model_copy(update={"plant": scenario.plant.model_copy(update={"fmu": path})})
 
 

@@ -57,6 +57,10 @@ class PlantCore(Core):
         names = self.instances[self.vessels[0]].output_names
         self._optional = [(i, OPTIONAL_FIELDS[n]) for i, n in enumerate(names) if n in OPTIONAL_FIELDS]
 
+    @classmethod
+    def keys_published(cls, scenario: Scenario, run_id: str, vessel: str | None) -> list[str]:
+        return [topics.state(run_id, v.name) for v in scenario.vessels if vessel is None or v.name == vessel]
+
     def subscriptions(self) -> list[str]:
         return list(self._command_keys.values())
 
@@ -66,16 +70,18 @@ class PlantCore(Core):
     def needs(self, k: int) -> list[Need]:
         return [Need(key, k) for key in self._command_keys.values()]
 
-    def _state(self, vessel: str, stamp: int) -> tuple[str, Message]:
+    def _state(self, vessel: str, stamp: int, applied: tuple[float, float] | None) -> tuple[str, Message]:
         out = self.instances[vessel].outputs
         key = self._state_keys[vessel]
         extra = {f: out[i] for i, f in self._optional}
+        if applied is not None:  # what the vessel's motion since the last state comes from
+            extra["applied_throttle"], extra["applied_nozzle"] = applied
         return key, VesselState(header=self.header(key, stamp), vessel=vessel, north_m=out[0],
                                 east_m=out[1], heading_rad=out[2], surge_mps=out[3], sway_mps=out[4],
                                 yaw_rate_rps=out[5], **extra)
 
     def initial_outputs(self) -> Outputs:
-        return [self._state(v, 0) for v in self.vessels]
+        return [self._state(v, 0, None) for v in self.vessels]
 
     def step(self, k: int, inputs: Mapping[str, Message | None]) -> Outputs:
         outputs = []
@@ -85,7 +91,7 @@ class PlantCore(Core):
                 self._last_command[v] = (cmd.throttle, cmd.nozzle)
             throttle, nozzle = self._last_command[v]
             self.instances[v].step(throttle, nozzle, self.step_s)
-            outputs.append(self._state(v, self.stamp(k)))
+            outputs.append(self._state(v, self.stamp(k), (throttle, nozzle)))
         self.steps += 1
         return outputs
 

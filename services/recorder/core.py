@@ -95,18 +95,24 @@ class RecorderCore(Core):
     def needs(self, k: int) -> list[Need]:
         keys = [*self._state_keys, *self._command_keys]
         keys += [key for key in (self._formation_key, self._truth_key, self._colav_key) if key]
-        return [Need(key, k) for key in keys]
+        # the command the plant applied over [t_k, t_k+1) comes with its state stamped k+1
+        return [Need(key, k) for key in keys] + [Need(key, k + 1, f"{key}#next") for key in self._state_keys]
 
     def step(self, k: int, inputs: Mapping[str, Message | None]) -> Outputs:
+        """Row k. The command columns are what the plant applied over [t_k, t_k+1), from its state stamped
+        k+1 (realtime has no such state yet when row k is written: there, what the controller sent)."""
         values = [fmt(round(k * self.step_s, 9))]
         for skey, ckey in zip(self._state_keys, self._command_keys, strict=True):
             state, cmd = inputs.get(skey), inputs.get(ckey)
+            after = inputs.get(f"{skey}#next")
             if isinstance(state, VesselState):
                 values += [fmt(getattr(state, f)) for f in STATE_FIELDS]
             else:
                 values += [""] * len(STATE_FIELDS)
             if isinstance(cmd, ActuatorCommand):
-                values += [fmt(getattr(cmd, f)) for f in COMMAND_FIELDS]
+                applied = after if isinstance(after, VesselState) and after.applied_throttle is not None else None
+                values += ([fmt(applied.applied_throttle), fmt(applied.applied_nozzle)] if applied is not None
+                           else [fmt(getattr(cmd, f)) for f in COMMAND_FIELDS])
                 ap = cmd.autopilot
                 values += [fmt(getattr(ap, f)) if ap else "" for f in AUTOPILOT_FIELDS]
             else:

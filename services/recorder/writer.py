@@ -60,11 +60,23 @@ class RecordingWriter:
                                  publish_time=h.sent_ns, data=payload, sequence=h.seq % (1 << 32))
 
     def close(self) -> None:
-        if self._writer is not None:
-            self._writer.finish()
-            self._writer = None
-        if self._mcap_file is not None:
-            self._mcap_file.close()
-            self._mcap_file = None
-        if not self._csv.closed:
-            self._csv.close()
+        """Finish the MCAP (its summary and footer) and close both files; each is tried even when the
+        other fails (a full disk), and the first failure is raised afterwards."""
+        errors: list[OSError] = []
+        for step in (self._finish_mcap, self._csv.close):
+            try:
+                step()
+            except OSError as exc:
+                errors.append(exc)
+        if errors:
+            raise errors[0]
+
+    def _finish_mcap(self) -> None:
+        writer, self._writer = self._writer, None
+        f, self._mcap_file = self._mcap_file, None
+        try:
+            if writer is not None:
+                writer.finish()
+        finally:
+            if f is not None:
+                f.close()

@@ -9,10 +9,11 @@ import numpy as np
 
 
 def read_timeseries(path: str | Path) -> dict[str, np.ndarray]:
+    """Every whole row (a last row cut short by a crash or a full disk is left out)."""
     with open(path, newline="") as f:
         reader = csv.reader(f)
         header = next(reader)
-        rows = list(reader)
+        rows = [r for r in reader if len(r) == len(header)]
     data: dict[str, np.ndarray] = {}
     for i, name in enumerate(header):
         data[name] = np.array([float(r[i]) if r[i] != "" else np.nan for r in rows])

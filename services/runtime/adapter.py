@@ -27,6 +27,7 @@ from usvcosim.contracts.messages import (
     ClockTick,
     CoreReport,
     MalformedMessage,
+    Message,
     RunControl,
     ServiceStatus,
     StepDone,
@@ -36,6 +37,7 @@ from usvcosim.contracts.messages import (
 from usvcosim.services.core import Core, Outputs
 from usvcosim.services.runtime.faults import Faults
 from usvcosim.services.runtime.gate import StepGate
+from usvcosim.services.runtime.launcher import Bus
 from usvcosim.services.runtime.links import HeldMessages
 from usvcosim.services.runtime.session import publisher
 
@@ -51,7 +53,7 @@ class ServiceFailed(RuntimeError):
 
 class ServiceAdapter:
     def __init__(self, session: zenoh.Session, core: Core, run_id: str, gate: StepGate,
-                 idle_timeout_s: float = 120.0, faults: Faults | None = None):
+                 idle_timeout_s: float = 120.0, faults: Faults | None = None, owners: dict[str, str] | None = None):
         self.session = session
         self.core = core
         self.run_id = run_id
@@ -61,6 +63,10 @@ class ServiceAdapter:
         self.stop_steps: int | None = None  # the steps the run completed, once the runner said stop
         self.stopped = False
         self.dropped_messages = 0
+        self.refused: dict[str, int] = {}  # reason -> messages refused (see _admit)
+        self.owners = owners or {}
+        self._seen: dict[str, set[int]] = {}  # key -> sequence numbers received
+        self._resend_until = 0.0  # duplicates are expected until then (a barrier resend)
         self.resends = 0
         self._held = HeldMessages()
         self._initial_sent = False
@@ -127,7 +133,8 @@ class ServiceAdapter:
         """The core's report with what the transport counted."""
         links = self.gate.links.samples() if self.gate.links is not None else {}
         return self.core.report().model_copy(update={"dropped_messages": self.dropped_messages,
-                                                      "resends": self.resends, "links": links})
+                                                      "resends": self.resends, "links": links,
+                                                      "refused": dict(self.refused)})
 
     def status(self, state: str, detail: str = "") -> None:
         h = self.core.header(self._status_key, self.core.steps)
@@ -169,9 +176,10 @@ class ServiceAdapter:
             self._wake.set()
 
     def terminate(self) -> None:
-        """From a signal handler: end at the next safe point of the main loop (lock-free)."""
+        """From a signal handler: end at the next safe point of the main loop. Only a flag: the handler
+        runs on the main thread, maybe inside Event.wait, whose lock it must not take (a deadlock that
+        once left services behind their dead runner); the main loop looks at least every 0.5 s."""
         self._terminated = True
-        self._wake.set()
 
     def _drain_fifos(self, limit: int = 10_000) -> int:
         """Observer: handle what the FIFO channels hold, at most `limit` (lock held by the caller),
@@ -203,14 +211,12 @@ class ServiceAdapter:
         try:
             msg = decode(topic, payload)
         except MalformedMessage as exc:
-            self.dropped_messages += 1
-            log.warning("%s: dropped malformed message on %s: %s", self.core.instance, key, exc)
+            self._refuse("malformed", key, str(exc))
             return
-        if msg.header.run_id != self.run_id:
-            self.dropped_messages += 1
-            log.warning("%s: dropped message of another run on %s", self.core.instance, key)
+        fresh = self._admit(key, msg)
+        if fresh is None:
             return
-        if observed:
+        if observed and fresh:  # a barrier resend's duplicates are not recorded twice
             self.core.observe(key, msg, payload)
         if isinstance(msg, ClockTick):
             self._on_tick(msg)
@@ -223,6 +229,37 @@ class ServiceAdapter:
         else:
             self.gate.put(key, msg)
 
+    def _refuse(self, reason: str, key: str, detail: str = "") -> None:
+        self.dropped_messages += 1
+        self.refused[reason] = self.refused.get(reason, 0) + 1
+        if self.refused[reason] <= 10:  # the first few of each reason go to the log, then only the count
+            log.warning("%s: refused a message on %s (%s)%s", self.core.instance, key, reason,
+                        f": {detail}" if detail else "")
+
+    def _admit(self, key: str, msg: Message) -> bool | None:
+        """Defence in depth behind the router's access control: a message of another run, one that claims
+        a sender other than its key's owner, or a message received before (a replay) is refused and
+        counted (None). A barrier resend's duplicates pass (False: not new); a new message is True."""
+        h = msg.header
+        if h.run_id != self.run_id:
+            self._refuse("foreign_run", key, h.run_id)
+            return None
+        owner = self.owners.get(key)
+        if owner is not None and h.source != owner:
+            self._refuse("wrong_source", key, f"claims {h.source!r}, the key is {owner!r}'s")
+            return None
+        seen = self._seen.setdefault(key, set())
+        if h.seq in seen:
+            if isinstance(msg, ClockTick) or time.monotonic() < self._resend_until:
+                return False
+            self._refuse("replayed", key, f"seq {h.seq} again")
+            return None
+        seen.add(h.seq)
+        if len(seen) > 50_000:  # keep the newest; a replay of something that old is long harmless
+            for s in sorted(seen)[:25_000]:
+                seen.discard(s)
+        return True
+
     def _on_tick(self, msg: ClockTick) -> None:
         last = self.last_tick
         if last is None or (msg.horizon, msg.header.step) >= (last.horizon, last.header.step):
@@ -231,6 +268,7 @@ class ServiceAdapter:
                     del self._sent[old]
             self.last_tick = msg
         if msg.resend:
+            self._resend_until = time.monotonic() + 5.0
             self._resend(msg.header.step)
 
     def _try_step(self) -> None:
@@ -300,6 +338,7 @@ class ServiceAdapter:
         if self.inline or self.stop_steps is None:
             return
         last_progress, done = time.monotonic(), self.core.steps
+        heartbeat = time.monotonic()
         while time.monotonic() - last_progress < stall_s and not self._terminated:
             with self._lock:
                 self.stopped = False
@@ -310,6 +349,9 @@ class ServiceAdapter:
                     return
                 if self.core.steps > done:
                     last_progress, done = time.monotonic(), self.core.steps
+                if time.monotonic() - heartbeat >= 1.0:  # the runner waits while it hears we are working on
+                    self.status("running", f"{self.core.steps} of {self.stop_steps} steps")
+                    heartbeat = time.monotonic()
             time.sleep(OBSERVER_POLL_S)
 
     def quiesce(self) -> None:
@@ -344,9 +386,10 @@ def _die_with_parent() -> None:
         raise SystemExit(143)
 
 
-def serve(instance: str, connect: str, run_id: str, build: Callable[[], Core], gate: Callable[[Core], StepGate],
-          faults: Faults | None = None) -> int:
-    """Open a peer session, build the core with `build()`, serve; the exit code says how it ended."""
+def serve(instance: str, bus: Bus, run_id: str, build: Callable[[], Core], gate: Callable[[Core], StepGate],
+          faults: Faults | None = None, owners: dict[str, str] | None = None) -> int:
+    """Open the session, build the core with `build()`, serve; the exit code says how it ended. A core
+    that cannot be built is reported as failed, with why, before the service exits."""
     from usvcosim.services.runtime.session import peer_config
 
     serving: list[ServiceAdapter] = []
@@ -361,10 +404,17 @@ def serve(instance: str, connect: str, run_id: str, build: Callable[[], Core], g
     _die_with_parent()
     logging.basicConfig(level=logging.INFO, format=f"%(asctime)s {instance} %(levelname)s %(message)s")
     faults = faults or Faults()
-    core = faults.wrap_core(build())
     code = 0
-    with zenoh.open(peer_config(connect)) as session:
-        adapter = ServiceAdapter(session, core, run_id, gate(core), faults=faults)
+    with zenoh.open(peer_config(bus.connect, bus.credentials, bus.listen, bus.peers)) as session:
+        try:
+            faults.check_build()
+            core = faults.wrap_core(build())
+        except Exception as exc:
+            detail = f"{type(exc).__name__}: {exc}"
+            log.error("%s failed to start: %s", instance, detail)
+            _report_failed_start(session, run_id, instance, detail)
+            return 1
+        adapter = ServiceAdapter(session, core, run_id, gate(core), faults=faults, owners=owners)
         serving.append(adapter)
         state, detail = "stopped", ""
         try:
@@ -378,6 +428,18 @@ def serve(instance: str, connect: str, run_id: str, build: Callable[[], Core], g
             try:
                 core.finish(adapter.stop_steps)
             except Exception as exc:
-                state, detail, code = "failed", f"finish: {exc}", 1
+                state, detail, code = "failed", f"finish: {type(exc).__name__}: {exc}", 1
             adapter.close(state, detail)
     return code
+
+
+def _report_failed_start(session: zenoh.Session, run_id: str, instance: str, detail: str) -> None:
+    from usvcosim.contracts.messages import Header
+
+    key = topics.status(run_id, instance)
+    h = Header(run_id=run_id, source=instance, seq=0, step=0, sim_time_s=0.0, sent_ns=time.time_ns())
+    msg = ServiceStatus(header=h, service=instance, pid=os.getpid(), state="failed", detail=detail)
+    pub = publisher(session, key)
+    pub.put(encode(msg))
+    time.sleep(0.2)  # let it leave before the session closes
+    pub.undeclare()

@@ -3,15 +3,20 @@
     USVCOSIM_FAULTS="plant@frigg:fail_at=300;controller@odin:lose_first"
 
 * `fail_at=K`: the core raises in step K (a core that fails mid-run, on a Zenoh callback thread);
+* `fail_build`: building the core fails (a service that cannot start);
 * `lose_first`: the first put of each of the service's data publishers never reaches the wire (the
-  barrier's resend must recover it).
+  barrier's resend must recover it);
+* `slow_ms=N`: every step takes N ms longer (a slow service);
+* `disk_full_after=N`: the recorder's files refuse to grow after N rows (ENOSPC), as a full disk does.
 
 Read once, when a service starts (`from_environment`).
 """
 
 from __future__ import annotations
 
+import errno
 import os
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -25,15 +30,24 @@ ENV = "USVCOSIM_FAULTS"
 @dataclass(frozen=True)
 class Faults:
     fail_at: int | None = None
+    fail_build: bool = False
     lose_first: bool = False
+    slow_ms: float = 0.0
+    disk_full_after: int | None = None
+
+    def check_build(self) -> None:
+        if self.fail_build:
+            raise RuntimeError("injected fault: the core cannot be built")
 
     def wrap_core(self, core: Core) -> Core:
-        if self.fail_at is None:
+        if self.disk_full_after is not None and hasattr(core, "sink"):
+            core.sink = DiskFullSink(core.sink, self.disk_full_after)
+        if self.fail_at is None and not self.slow_ms:
             return core
         # the wrapper is of the wrapped core's kind (kind, stamp offset, observer are class attributes)
-        cls = type(f"Failing{type(core).__name__}", (FailingCore,),
+        cls = type(f"Faulty{type(core).__name__}", (FailingCore,),
                    {"kind": core.kind, "stamp_offset": core.stamp_offset, "observer": core.observer})
-        return cls(core, self.fail_at)
+        return cls(core, self.fail_at, self.slow_ms)
 
     def wrap_publisher(self, pub: Any) -> Any:
         return LoseFirstPut(pub) if self.lose_first else pub
@@ -41,19 +55,22 @@ class Faults:
 
 def parse(spec: str, instance: str) -> Faults:
     """The faults `spec` (see the module docstring) gives `instance`."""
-    fail_at, lose_first = None, False
+    found: dict[str, Any] = {}
     for item in filter(None, (s.strip() for s in spec.split(";"))):
         who, _, what = item.partition(":")
         if who != instance:
             continue
         name, _, value = what.partition("=")
-        if name == "fail_at":
-            fail_at = int(value)
-        elif name == "lose_first":
-            lose_first = True
+        if name in ("fail_at", "disk_full_after"):
+            found[name] = int(value)
+        elif name == "slow_ms":
+            found[name] = float(value)
+        elif name in ("lose_first", "fail_build"):
+            found[name] = True
         else:
-            raise ValueError(f"{ENV}: unknown fault {name!r} (fail_at=K, lose_first)")
-    return Faults(fail_at, lose_first)
+            raise ValueError(f"{ENV}: unknown fault {name!r} (fail_at=K, fail_build, lose_first, slow_ms=N, "
+                             "disk_full_after=N)")
+    return Faults(**found)
 
 
 def from_environment(instance: str) -> Faults:
@@ -61,12 +78,14 @@ def from_environment(instance: str) -> Faults:
 
 
 class FailingCore(Core):
-    """A core that raises in step `at`; everything else is the wrapped core's."""
+    """A core that raises in step `at` (or is `slow_ms` slower every step); everything else is the
+    wrapped core's."""
 
-    def __init__(self, inner: Core, at: int):
+    def __init__(self, inner: Core, at: int | None, slow_ms: float = 0.0):
         super().__init__(inner.instance, inner.run_id, inner.step_s)
         self.inner = inner
         self.at = at
+        self.slow_s = slow_ms / 1000.0
 
     def subscriptions(self) -> list[str]:
         return self.inner.subscriptions()
@@ -80,7 +99,11 @@ class FailingCore(Core):
     def step(self, k: int, inputs: Mapping[str, Message | None]) -> Outputs:
         if k == self.at:
             raise RuntimeError(f"injected fault at step {k}")
-        return self.inner.step(k, inputs)
+        if self.slow_s:
+            time.sleep(self.slow_s)
+        out = self.inner.step(k, inputs)
+        self.steps = self.inner.steps
+        return out
 
     def observe(self, key: str, message: Message, payload: bytes) -> None:
         self.inner.observe(key, message, payload)
@@ -110,3 +133,25 @@ class LoseFirstPut:
 
     def undeclare(self) -> None:
         self.pub.undeclare()
+
+
+class DiskFullSink:
+    """A recorder's sink that, after `rows` rows, fails every write as a full disk does (ENOSPC)."""
+
+    def __init__(self, sink: Any, rows: int):
+        self.sink = sink
+        self.left = rows
+
+    def row(self, values: list[str]) -> None:
+        if self.left <= 0:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        self.left -= 1
+        self.sink.row(values)
+
+    def message(self, key: str, message: Message, payload: bytes) -> None:
+        if self.left <= 0:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        self.sink.message(key, message, payload)
+
+    def close(self) -> None:
+        self.sink.close()

@@ -42,18 +42,19 @@ class StepGate:
                 msg = inbox.get((n.key, n.stamp))
                 if msg is None:
                     return None
-                inputs[n.key] = msg
+                inputs[n.slot] = msg
             return inputs
-        resolved = [(n.key, n.stamp, self.links.stamp(n.key, n.stamp)) for n in needs]
-        if any((key, used) not in inbox for key, _, used in resolved):
+        resolved = [(n, self.links.stamp(n.key, n.stamp)) for n in needs]
+        if any((n.key, used) not in inbox for n, used in resolved):
             return None
-        for key, wanted, used in resolved:
-            self.links.record(key, wanted, used)
-        return {key: inbox[(key, used)] for key, _, used in resolved}
+        for n, used in resolved:
+            self.links.record(n.key, n.stamp, used)
+        return {n.slot: inbox[(n.key, used)] for n, used in resolved}
 
     def realtime_inputs(self, k: int) -> Inputs:
-        """The latest message per needed key (None where nothing has arrived yet)."""
-        return {n.key: self.latest.get(n.key) for n in self.core.needs(k)}
+        """The latest message per needed key (None where nothing has arrived yet); a second stamp of a
+        key (a named need) has no latest of its own."""
+        return {n.slot: self.latest.get(n.key) if n.name is None else None for n in self.core.needs(k)}
 
     def stepped(self, k: int) -> None:
         """Step k is done: the next one is k + 1, and history older than the window is forgotten."""

@@ -2,7 +2,8 @@
 
 Each service is a fresh interpreter (`python -m usvcosim service ...`: the spawn start method's
 guarantee, never a fork of a process that holds a Zenoh session), started with the same command a
-user types to run one service by hand. stdout/stderr go to <out>/logs/<instance>.log.
+user types to run one service by hand. stdout/stderr go to <out>/logs/<instance>.log. Stopping
+escalates: wait, SIGCONT + SIGTERM (a frozen service wakes and closes its files), SIGKILL.
 """
 
 from __future__ import annotations
@@ -37,41 +38,64 @@ class ServiceProcess:
         return "\n".join(text[-lines:])
 
 
-def service_command(instance: str, connect: str, run_id: str, scenario_json: Path, out_dir: Path) -> list[str]:
-    return [sys.executable, "-m", "usvcosim", "service", instance, "--connect", connect, "--run", run_id,
-            "--scenario", str(scenario_json), "--out", str(out_dir)]
+@dataclass(frozen=True)
+class Bus:
+    """How a started service joins the run's bus."""
+
+    connect: str  # the router
+    credentials: Path | None = None  # its credential file (services.runtime.security)
+    listen: str | None = None  # where it listens as a peer
+    peers: tuple[str, ...] = ()  # the services it links to directly
 
 
-def start(instance: str, connect: str, run_id: str, scenario_json: Path, out_dir: Path) -> ServiceProcess:
+def service_command(instance: str, run_id: str, scenario_json: Path, out_dir: Path, bus: Bus) -> list[str]:
+    """The command a user types to run one service by hand (every value as --option=value, so a value
+    can never be read as an option)."""
+    cmd = [sys.executable, "-m", "usvcosim", "service", instance, f"--connect={bus.connect}", f"--run={run_id}",
+           f"--scenario={scenario_json}", f"--out={out_dir}"]
+    if bus.credentials is not None:
+        cmd.append(f"--credentials={bus.credentials}")
+    if bus.listen:
+        cmd.append(f"--listen={bus.listen}")
+    if bus.peers:
+        cmd.append(f"--peers={','.join(bus.peers)}")
+    return cmd
+
+
+def start(instance: str, run_id: str, scenario_json: Path, out_dir: Path, bus: Bus,
+          env: dict[str, str] | None = None) -> ServiceProcess:
     logs = out_dir / "logs"
     logs.mkdir(parents=True, exist_ok=True)
     log_path = logs / f"{instance.replace('@', '.')}.log"
     fh = open(log_path, "wb")
-    env = dict(os.environ, PYTHONUNBUFFERED="1", USVCOSIM_PARENT_PID=str(os.getpid()))
-    proc = subprocess.Popen(service_command(instance, connect, run_id, scenario_json, out_dir),
-                            stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env,
+    child_env = dict(os.environ, **(env or {}), PYTHONUNBUFFERED="1", USVCOSIM_PARENT_PID=str(os.getpid()))
+    proc = subprocess.Popen(service_command(instance, run_id, scenario_json, out_dir, bus),
+                            stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=child_env,
                             start_new_session=True)
     fh.close()
     return ServiceProcess(instance, proc, log_path)
 
 
-def stop_all(procs: list[ServiceProcess], grace_s: float = 10.0) -> None:
-    """Wait up to grace_s for every process to exit, then SIGTERM, then SIGKILL."""
+def stop_all(procs: list[ServiceProcess], grace_s: float = 10.0, term_s: float = 3.0) -> None:
+    """Wait up to grace_s for every process to exit; then SIGCONT and SIGTERM (a frozen process is woken,
+    so it can still close its files at a safe point) and up to term_s; then SIGKILL."""
     deadline = time.monotonic() + grace_s
     for p in procs:
         try:
             p.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
             pass
-    for sig, wait_s in ((signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
+    for signals, wait_s in (((signal.SIGCONT, signal.SIGTERM), term_s), ((signal.SIGKILL,), 3.0)):
         alive = [p for p in procs if p.proc.poll() is None]
         for p in alive:
-            try:
-                p.proc.send_signal(sig)
-            except ProcessLookupError:
-                pass
+            for sig in signals:
+                try:
+                    p.proc.send_signal(sig)
+                except ProcessLookupError:
+                    pass
+        deadline = time.monotonic() + wait_s
         for p in alive:
             try:
-                p.proc.wait(timeout=wait_s)
+                p.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
                 pass

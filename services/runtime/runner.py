@@ -1,21 +1,34 @@
-"""The runner: wiring only. Prepares the scenario (every kind's check, nothing started before it
-passes), then either runs every core in this process (`run_in_process`) or hosts the Zenoh router,
-starts every service as its own process and runs a clock under the supervisor (`run_distributed`);
-then the results: metrics, plots and summary.json, built once.
+"""The runner: wiring only.
+
+`plan` checks everything a user can get wrong before anything starts (InputError and the contracts'
+errors: exit 2, nothing started, nothing written): the scenario's kinds (the plant FMU built, loaded
+and instantiated), the run id, the output folder, the external participants, the router to join.
+`execute` then runs the plan: every core in this process (`run_in_process`), or the services as
+processes on a Zenoh bus the runner hosts (`run_distributed`: the router with the run's
+authentication and access control, the supervisor, a clock); then the results: metrics, plots and
+summary.json, built once. SIGTERM is handled like Ctrl-C: the same orderly stop, the summary, exit 143.
 """
 
 from __future__ import annotations
 
 import json
+import shutil
+import signal
 import sys
+import tempfile
+import threading
 import time
 import uuid
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import zenoh
 
 from usvcosim.contracts import topics
+from usvcosim.contracts.messages import CoreReport
 from usvcosim.contracts.plant import PlantFmuInfo, check_plant_fmu
 from usvcosim.contracts.scenario import Scenario, scenario_document
 from usvcosim.contracts.summary import Failure, RunSummary, ServiceSummary
@@ -23,8 +36,29 @@ from usvcosim.services import kinds
 from usvcosim.services.results.summary import Measured, build_summary, write_summary
 from usvcosim.services.runtime import launcher
 from usvcosim.services.runtime.clocks import LockstepClock, Progress, RealtimeClock, TickSender
-from usvcosim.services.runtime.session import configure_runtime, free_port, peer_config, router_config
+from usvcosim.services.runtime.security import BusSecurity, access_control
+from usvcosim.services.runtime.session import (
+    check_endpoint,
+    configure_runtime,
+    free_port,
+    peer_config,
+    reachable,
+    router_config,
+)
 from usvcosim.services.runtime.supervisor import RunFailed, Supervisor
+
+#: Files that make a folder recognisably a run's (only such a folder is cleared by --overwrite).
+RUN_FILES = ("summary.json", "run.json", "scenario.json", "timeseries.csv", "recording.mcap")
+#: Once a failure is known, how long the services get before they are killed (each).
+STOP_ON_FAILURE_S = 1.0
+
+
+class InputError(ValueError):
+    """A user's mistake, found before anything starts: exit 2, the message names it."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (what docker and systemd send): stop like Ctrl-C, exit 143."""
 
 
 @dataclass
@@ -34,9 +68,12 @@ class RunResult:
 
     @property
     def exit_code(self) -> int:
+        f = self.summary.failure
         if self.summary.completed:
             return 0
-        return 130 if self.summary.failure is not None and self.summary.failure.service == "runner" else 1
+        if f is not None and f.service == "runner":
+            return 143 if f.reason.startswith("terminated") else 130
+        return 1
 
 
 @dataclass(frozen=True)
@@ -48,15 +85,87 @@ class Prepared:
     plant: PlantFmuInfo
 
 
+@dataclass(frozen=True)
+class Plan:
+    prep: Prepared
+    out: Path
+    run_id: str
+    in_process: bool = False
+    external: tuple[str, ...] = ()
+    connect: str | None = None
+    overwrite: bool = False
+
+
+@dataclass
+class Outcome:
+    """What a run produced, before the results are worked out."""
+
+    run_id: str
+    measured: Measured
+    services: dict[str, ServiceSummary]
+    reports: dict[str, CoreReport]
+    failure: Failure | None = None
+
+
 def make_run_id(name: str) -> str:
-    safe = "".join(c if c.isalnum() or c in "-_" else "-" for c in name)[:40] or "run"
-    return f"{safe}-{uuid.uuid4().hex[:8]}"
+    return f"{topics.safe_name(name)}-{uuid.uuid4().hex[:8]}"
 
 
 def prepare(scenario: Scenario) -> Prepared:
-    """Every kind's check before anything starts (the plant's FMU built if needed and checked)."""
+    """Every kind's check before anything starts (the plant's FMU built if needed, checked and loaded)."""
     resolved = kinds.prepare(scenario)
     return Prepared(scenario, resolved, check_plant_fmu(resolved.plant.fmu))
+
+
+def check_output(out: Path, overwrite: bool) -> None:
+    """The output folder can take a run: not a file, its parent a folder, empty (or a previous run's and
+    --overwrite), writable."""
+    for parent in [out, *out.parents]:
+        if parent.exists():
+            if not parent.is_dir():
+                raise InputError(f"output folder {out}: {parent} is a file")
+            break
+    if out.exists() and any(out.iterdir()):
+        if not overwrite:
+            raise InputError(f"output folder {out} is not empty (use --overwrite to replace the run in it)")
+        if not any((out / f).exists() for f in RUN_FILES):
+            raise InputError(f"output folder {out} holds no usvcosim run ({', '.join(RUN_FILES)}): "
+                             "not clearing it, even with --overwrite")
+    probe = next((p for p in [out, *out.parents] if p.exists()), Path("."))
+    try:
+        with tempfile.NamedTemporaryFile(dir=probe, prefix=".usvcosim-probe-"):
+            pass
+    except OSError as exc:
+        raise InputError(f"output folder {out}: cannot write in {probe}: {exc.strerror or exc}") from None
+
+
+def plan(scenario: Scenario, out_dir: str | Path, *, in_process: bool = False, external: list[str] | None = None,
+         connect: str | None = None, run_id: str | None = None, overwrite: bool = False) -> Plan:
+    """Every check a user's input needs, before anything starts."""
+    out = Path(out_dir)
+    if in_process and scenario.simulation.mode != "lockstep":
+        raise InputError("--in-process runs lockstep only (realtime needs real transport)")
+    if in_process and (external or connect):
+        raise InputError("--in-process cannot have --external services or --connect")
+    try:
+        rid = topics.check_run_id(run_id) if run_id else make_run_id(scenario.name)
+    except ValueError as exc:
+        raise InputError(f"--run-id: {exc}") from None
+    instances = kinds.service_instances(scenario)
+    ext = sorted(set(instances) if external and "all" in external else set(external or []))
+    unknown = sorted(set(ext) - set(instances))
+    if unknown:
+        raise InputError(f"--external {', '.join(unknown)}: not a service of this scenario ({', '.join(instances)})")
+    if connect:
+        try:
+            check_endpoint(connect)
+        except ValueError as exc:
+            raise InputError(f"--connect: {exc}") from None
+        why = reachable(connect)
+        if why is not None:
+            raise InputError(f"--connect: no Zenoh router answers at {connect} ({why})")
+    check_output(out, overwrite)
+    return Plan(prepare(scenario), out, rid, in_process, tuple(ext), connect, overwrite)
 
 
 def _write_scenario(out_dir: Path, resolved: Scenario) -> Path:
@@ -65,22 +174,41 @@ def _write_scenario(out_dir: Path, resolved: Scenario) -> Path:
     return path
 
 
+@contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """SIGTERM raises Terminated in the main thread for the duration (elsewhere: left alone)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def _raise(signum: int, frame: Any) -> None:
+        raise Terminated()
+
+    old = signal.signal(signal.SIGTERM, _raise)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def _interrupted(exc: KeyboardInterrupt) -> Failure:
+    return Failure(service="runner", reason="terminated (SIGTERM)" if isinstance(exc, Terminated) else "interrupted")
+
+
 # --- in-process ------------------------------------------------------------------------------------
 
-def run_in_process(prep: Prepared, out_dir: Path, progress: Progress | None = None
-                   ) -> tuple[Measured, dict[str, ServiceSummary], dict, Failure | None, str]:
+def run_in_process(p: Plan, progress: Progress | None = None) -> Outcome:
     from usvcosim.services.runtime.inprocess import InProcessRun
 
-    run_id = make_run_id(prep.scenario.name)
-    _write_scenario(out_dir, prep.resolved)
-    n = prep.scenario.simulation.steps
-    run = InProcessRun(prep.resolved, run_id, out_dir)
+    _write_scenario(p.out, p.prep.resolved)
+    n = p.prep.scenario.simulation.steps
+    run = InProcessRun(p.prep.resolved, p.run_id, p.out)
     failure = None
     t0 = time.perf_counter()
     try:
         run.run(n, (lambda k: progress(k, n)) if progress else None)
-    except KeyboardInterrupt:
-        failure = Failure(service="runner", reason="interrupted")
+    except KeyboardInterrupt as exc:
+        failure = _interrupted(exc)
     except Exception as exc:  # a core raised: name it
         failure = Failure(service="in-process", reason=f"{type(exc).__name__}: {exc}")
     finally:
@@ -89,106 +217,146 @@ def run_in_process(prep: Prepared, out_dir: Path, progress: Progress | None = No
     reports = run.reports()
     services = {name: ServiceSummary(state="in-process", steps=r.steps, dropped_messages=r.dropped_messages,
                                      encounters=r.encounters or None) for name, r in reports.items()}
-    return measured, services, reports, failure, run_id
+    return Outcome(p.run_id, measured, services, reports, failure)
 
 
 # --- distributed -----------------------------------------------------------------------------------
 
-def run_distributed(prep: Prepared, out_dir: Path, progress: Progress | None = None,
-                    external: list[str] | None = None, connect: str | None = None, run_id: str | None = None
-                    ) -> tuple[Measured, dict[str, ServiceSummary], dict, Failure | None, str]:
-    """All services as processes, except `external` ones, which must join by themselves (a HIL rig,
-    another host, a program in another language); `connect` uses an existing Zenoh router instead of
-    hosting one."""
-    scenario = prep.scenario
+def run_distributed(p: Plan, progress: Progress | None = None) -> Outcome:
+    """All services as processes, except the external ones, which join by themselves (a HIL rig, another
+    host, a program in another language) with the credentials in <out>/credentials/; `connect` joins
+    an existing router instead of hosting one (its own configuration then decides who may speak)."""
+    scenario = p.prep.scenario
     sim = scenario.simulation
-    run_id = run_id or make_run_id(scenario.name)
-    scenario_json = _write_scenario(out_dir, prep.resolved)
-    (out_dir / "logs").mkdir(exist_ok=True)
+    scenario_json = _write_scenario(p.out, p.prep.resolved)
+    (p.out / "logs").mkdir(exist_ok=True)
     configure_runtime()  # inherited by the services too
-    endpoint = connect or f"tcp/127.0.0.1:{free_port()}"
+    endpoint = p.connect or f"tcp/127.0.0.1:{free_port()}"
     instances = kinds.service_instances(scenario)
-    external = sorted(set(instances) if external and "all" in external else set(external or []))
-    unknown = sorted(set(external) - set(instances))
-    if unknown:
-        raise ValueError(f"--external {', '.join(unknown)}: not a service of this scenario ({', '.join(instances)})")
+    internal = [i for i in instances if i not in p.external]
+    private = Path(tempfile.mkdtemp(prefix=f"usvcosim-{p.run_id}-"))  # secrets, the services' temp files
+    security = None if p.connect else BusSecurity.create(private / "secrets", instances, p.external)
+    listen = {i: f"tcp/127.0.0.1:{free_port()}" for i in internal} if security else {}
 
-    def run_info(ready: bool) -> None:
-        tmp = out_dir / "run.json.part"
+    def run_info(**state: Any) -> None:
+        tmp = p.out / "run.json.part"
         tmp.write_text(json.dumps(
-            {"run_id": run_id, "endpoint": endpoint, "services": instances, "external": external, "mode": sim.mode,
-             "scenario": str(scenario_json), "ready": ready}, indent=2))
-        tmp.replace(out_dir / "run.json")
+            {"run_id": p.run_id, "endpoint": endpoint, "services": instances, "external": list(p.external),
+             "mode": sim.mode, "scenario": str(scenario_json),
+             "credentials": {i: str(p.out / "credentials" / f"{topics.instance_segment(i)}.json")
+                             for i in p.external} if security else {}, **state}, indent=2))
+        tmp.replace(p.out / "run.json")
 
     failure: Failure | None = None
     procs: list[launcher.ServiceProcess] = []
     measured = Measured(steps=0, wall_s=0.0)
-    with zenoh.open(peer_config(endpoint) if connect else router_config(endpoint)) as session:
-        token = session.liveliness().declare_token(topics.alive(run_id, "runner"))
-        supervisor = Supervisor(session, run_id, instances, sim.step_s)
-        supervisor.final_steps = sim.steps
-        tick = TickSender(session, run_id, sim)
-        clock: LockstepClock | RealtimeClock = (
-            LockstepClock(tick, supervisor, sim, instances, kinds.barrier_instances(scenario))
-            if sim.mode == "lockstep" else RealtimeClock(tick, supervisor, sim, kinds.barrier_instances(scenario)))
-        t0 = time.perf_counter()
-        try:
-            for inst in instances:
-                if inst not in external:
-                    proc = launcher.start(inst, endpoint, run_id, scenario_json, out_dir)
+    services: dict[str, ServiceSummary] = {}
+    reports: dict[str, CoreReport] = {}
+    if security is not None:
+        for i in p.external:
+            security.external_file(p.out, i, endpoint)
+        config = router_config(endpoint, security.router_auth(),
+                               access_control(p.run_id, kinds.owned_keys(scenario, p.run_id)))
+    else:
+        config = peer_config(endpoint, fail_fast=True)
+    try:
+        with zenoh.open(config) as session:
+            token = session.liveliness().declare_token(topics.alive(p.run_id, "runner"))
+            supervisor = Supervisor(session, p.run_id, instances, sim.step_s, router=p.connect)
+            supervisor.final_steps = sim.steps
+            tick = TickSender(session, p.run_id, sim)
+            barrier = kinds.barrier_instances(scenario)
+            clock: LockstepClock | RealtimeClock = (
+                LockstepClock(tick, supervisor, sim, instances, barrier) if sim.mode == "lockstep"
+                else RealtimeClock(tick, supervisor, sim, barrier))
+            t0 = time.perf_counter()
+            try:
+                for n, inst in enumerate(internal):
+                    bus = launcher.Bus(endpoint, security.service_file(inst) if security else None,
+                                       listen.get(inst), tuple(listen[j] for j in internal[:n] if j in listen))
+                    proc = launcher.start(inst, p.run_id, scenario_json, p.out, bus, env={"TMPDIR": str(private)})
                     procs.append(proc)
                     supervisor.started(proc)
-            run_info(ready=False)
-            if external:
-                print(f"usvcosim: waiting for external {', '.join(external)} to join run {run_id} at {endpoint}",
-                      file=sys.stderr)
-            supervisor.wait_up(sim.startup_timeout_s)
-            run_info(ready=True)
-            t0 = time.perf_counter()
-            clock.run(progress)
-        except RunFailed as exc:
-            failure = Failure(service=exc.service, reason=exc.reason)
-        except KeyboardInterrupt:
-            failure = Failure(service="runner", reason="interrupted")
-        finally:
-            wall = clock.stats.wall_s if sim.mode == "realtime" and failure is None else time.perf_counter() - t0
-            supervisor.stop(reason="end of run" if failure is None else f"{failure.service} failed: {failure.reason}")
-            launcher.stop_all(procs)
-            st = clock.stats
-            measured = Measured(steps=st.steps_done, wall_s=wall, step_wall_ns=st.step_wall_ns,
-                                tick_jitter_ns=st.tick_jitter_ns, deadline_misses=st.deadline_misses,
-                                resends=st.resends)
-            services = supervisor.service_summaries(external)
-            reports = {name: s.report for name, s in supervisor.statuses.items()}
-            supervisor.close()
-            token.undeclare()
-    return measured, services, reports, failure, run_id
+                run_info(ready=False)
+                if p.external:
+                    print(f"usvcosim: waiting for external {', '.join(p.external)} to join run {p.run_id} at "
+                          f"{endpoint} (credentials in {p.out / 'credentials'})", file=sys.stderr)
+                supervisor.wait_up(sim.startup_timeout_s)
+                run_info(ready=True)
+                t0 = time.perf_counter()
+                clock.run(progress)
+            except RunFailed as exc:
+                failure = Failure(service=exc.service, reason=exc.reason)
+            except KeyboardInterrupt as exc:
+                failure = _interrupted(exc)
+            finally:
+                wall = clock.stats.wall_s if sim.mode == "realtime" and failure is None else time.perf_counter() - t0
+                observers = [i for i in instances if kinds.kind_of(i).observer]
+                failure = _stop(supervisor, procs, failure, observers)
+                st = clock.stats
+                measured = Measured(steps=supervisor.completed_steps, wall_s=wall, step_wall_ns=st.step_wall_ns,
+                                    tick_jitter_ns=st.tick_jitter_ns, deadline_misses=st.deadline_misses,
+                                    resends=st.resends)
+                services = supervisor.service_summaries(list(p.external))
+                reports = {name: s.report for name, s in supervisor.statuses.items()}
+                supervisor.close()
+                token.undeclare()
+    finally:
+        launcher.stop_all(procs, grace_s=0.0, term_s=STOP_ON_FAILURE_S)  # none outlives the runner's session
+        shutil.rmtree(private, ignore_errors=True)
+        if (p.out / "run.json").exists():
+            run_info(ready=False, finished=True)
+    return Outcome(p.run_id, measured, services, reports, failure)
+
+
+def _stop(supervisor: Supervisor, procs: list[launcher.ServiceProcess], failure: Failure | None,
+          observers: list[str]) -> Failure | None:
+    """The stop protocol. A completed run waits for every service (the recorder works through its queue
+    to the last step; it is named if it stalls); once a failure is known, everything that does not
+    answer within STOP_ON_FAILURE_S is killed."""
+    reason = "end of run" if failure is None else f"{failure.service} failed: {failure.reason}"
+    try:
+        with sigterm_as_interrupt():
+            supervisor.stop(reason, grace_s=STOP_ON_FAILURE_S if failure else 120.0,
+                            progress_timeout_s=None if failure else 15.0)
+    except KeyboardInterrupt as exc:
+        failure = failure or _interrupted(exc)
+    launcher.stop_all(procs, grace_s=STOP_ON_FAILURE_S if failure else 5.0, term_s=STOP_ON_FAILURE_S)
+    if failure is None:
+        failure = supervisor.incomplete(observers)
+    return failure
+
+
+def execute(p: Plan, progress: Progress | None = None, plots: bool | None = None) -> RunResult:
+    """Run a plan; writes timeseries.csv, recording.mcap, summary.json, plots/."""
+    if p.overwrite and p.out.exists():
+        for child in p.out.iterdir():
+            shutil.rmtree(child) if child.is_dir() and not child.is_symlink() else child.unlink()
+    p.out.mkdir(parents=True, exist_ok=True)
+    with sigterm_as_interrupt():
+        outcome = run_in_process(p, progress) if p.in_process else run_distributed(p, progress)
+    made: list[str] = []
+    scenario = p.prep.scenario
+    if (scenario.output.plots if plots is None else plots) and (p.out / "timeseries.csv").exists():
+        from usvcosim.services.results.plots import make_plots
+
+        try:
+            made = [str(path.relative_to(p.out)) for path in make_plots(p.out, scenario)]
+        except Exception as exc:  # a plot must never lose a run
+            print(f"warning: plotting failed: {exc}", file=sys.stderr)
+    summary = build_summary(scenario, outcome.run_id, p.out, p.prep.plant, outcome.measured, outcome.services,
+                            outcome.reports, outcome.failure, p.in_process, made)
+    try:
+        write_summary(p.out, summary)
+    except OSError as exc:
+        print(f"usvcosim: error: cannot write {p.out / 'summary.json'}: {exc.strerror or exc}", file=sys.stderr)
+    return RunResult(summary, p.out)
 
 
 def run_scenario(scenario: Scenario, out_dir: str | Path, in_process: bool = False,
                  progress: Progress | None = None, plots: bool | None = None,
-                 external: list[str] | None = None, connect: str | None = None, run_id: str | None = None
-                 ) -> RunResult:
-    """Run a validated scenario; writes timeseries.csv, recording.mcap, summary.json, plots/."""
-    out = Path(out_dir)
-    if in_process and scenario.simulation.mode != "lockstep":
-        raise ValueError("--in-process runs lockstep only (realtime needs real transport)")
-    prep = prepare(scenario)
-    out.mkdir(parents=True, exist_ok=True)
-    if in_process:
-        measured, services, reports, failure, run_id = run_in_process(prep, out, progress)
-    else:
-        measured, services, reports, failure, run_id = run_distributed(prep, out, progress, external, connect,
-                                                                       run_id)
-    made: list[str] = []
-    if (scenario.output.plots if plots is None else plots) and (out / "timeseries.csv").exists():
-        from usvcosim.services.results.plots import make_plots
-
-        try:
-            made = [str(p.relative_to(out)) for p in make_plots(out, scenario)]
-        except Exception as exc:
-            print(f"warning: plotting failed: {exc}", file=sys.stderr)
-    summary = build_summary(scenario, run_id, out, prep.plant, measured, services, reports, failure, in_process,
-                            made)
-    write_summary(out, summary)
-    return RunResult(summary, out)
+                 external: list[str] | None = None, connect: str | None = None, run_id: str | None = None,
+                 overwrite: bool = False) -> RunResult:
+    """plan, then execute."""
+    return execute(plan(scenario, out_dir, in_process=in_process, external=external, connect=connect,
+                        run_id=run_id, overwrite=overwrite), progress, plots)

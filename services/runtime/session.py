@@ -1,15 +1,22 @@
-"""Zenoh session configuration: the runner hosts the router, services are peers.
+"""Zenoh session configuration: the runner hosts the router, services are peers linked to each other
+directly.
 
-Lessons baked in (zenoh-python 1.10): explicit tcp/127.0.0.1 endpoints; multicast scouting off so
-parallel runs never meet; every peer that connects to the router also listens, or since 1.9 it
-silently receives nothing; lockstep publishers use CongestionControl.BLOCK (DROP lost bursts).
+Lessons baked in (zenoh-python 1.10): explicit tcp/127.0.0.1 endpoints; multicast scouting and
+gossip off, so parallel runs never meet and nobody links to a session the runner did not introduce:
+each service listens on an endpoint the runner chose and connects to the router and to the services
+started before it (services.runtime.security: every listener authenticates); lockstep publishers use
+CongestionControl.BLOCK (DROP lost bursts).
 """
 
 from __future__ import annotations
 
 import json
 import os
+import re
 import socket
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
 
 import zenoh
 
@@ -32,34 +39,74 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+ENDPOINT = re.compile(r"^(tcp|udp|tls|quic)/(\[[0-9a-fA-F:.]+\]|[A-Za-z0-9.\-]+):(\d{1,5})$")
+
+
+def check_endpoint(endpoint: str) -> str:
+    """A Zenoh locator like tcp/127.0.0.1:7447; ValueError naming it otherwise."""
+    m = ENDPOINT.match(endpoint)
+    if m is None or not 0 < int(m.group(3)) < 65536:
+        raise ValueError(f"{endpoint!r} is not a Zenoh endpoint (write it as tcp/HOST:PORT, e.g. tcp/127.0.0.1:7447)")
+    return endpoint
+
+
+def reachable(endpoint: str, timeout_s: float = 2.0) -> str | None:
+    """None if a TCP connection to `endpoint` opens within timeout_s, else why not."""
+    m = ENDPOINT.match(check_endpoint(endpoint))
+    assert m is not None
+    host = m.group(2).strip("[]")
+    try:
+        with socket.create_connection((host, int(m.group(3))), timeout=timeout_s):
+            return None
+    except OSError as exc:
+        return exc.strerror or str(exc)
+
+
 def _base(mode: str) -> zenoh.Config:
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps(mode))
     conf.insert_json5("scouting/multicast/enabled", "false")
-    conf.insert_json5("scouting/gossip/enabled", "true")
+    conf.insert_json5("scouting/gossip/enabled", "false")
     return conf
 
 
-def router_config(listen: str) -> zenoh.Config:
-    """The runner's in-process router listening on `listen` (e.g. tcp/127.0.0.1:7447)."""
+def router_config(listen: str, auth: dict[str, str] | None = None, acl: dict[str, Any] | None = None
+                  ) -> zenoh.Config:
+    """The runner's in-process router listening on `listen` (e.g. tcp/127.0.0.1:7447), with the run's
+    authentication (usrpwd: its user, password, dictionary) and access control."""
     conf = _base("router")
     conf.insert_json5("listen/endpoints", json.dumps([listen]))
+    if auth:
+        conf.insert_json5("transport/auth/usrpwd", json.dumps(auth))
+    if acl:
+        conf.insert_json5("access_control", json.dumps(acl))
     return conf
 
 
-def peer_config(connect: str, listen_host: str | None = None) -> zenoh.Config:
-    """A service peer: connects to the router and listens on an ephemeral port of its own.
+def peer_config(connect: str, credentials: str | Path | None = None, listen: str | None = None,
+                peers: Sequence[str] = (), fail_fast: bool = False) -> zenoh.Config:
+    """A service's session: connects to the router (and to `peers`, the services started before it) and,
+    when `listen` is given, listens there as a peer; without, a client of the router. `credentials`: the
+    JSON file with its user, password (and, for a peer, the dictionary its listener checks).
 
-    USVCOSIM_LISTEN_HOST sets the listening address (0.0.0.0 in containers); USVCOSIM_ZENOH_MODE=client
-    routes everything through the router instead (hosts that cannot reach each other's peers)."""
-    mode = os.environ.get("USVCOSIM_ZENOH_MODE", "peer")
+    USVCOSIM_ZENOH_MODE=client makes it a client whatever was asked (hosts that cannot reach each other);
+    USVCOSIM_LISTEN_HOST sets the listening address of a hand-started peer (0.0.0.0 in containers)."""
+    mode = os.environ.get("USVCOSIM_ZENOH_MODE") or ("peer" if listen else "client")
     if mode not in ("peer", "client"):
         raise ValueError(f"USVCOSIM_ZENOH_MODE must be peer or client, not {mode!r}")
     conf = _base(mode)
-    conf.insert_json5("connect/endpoints", json.dumps([connect]))
+    conf.insert_json5("connect/endpoints", json.dumps([connect, *(peers if mode == "peer" else ())]))
     if mode == "peer":
-        host = listen_host or os.environ.get("USVCOSIM_LISTEN_HOST", LOCALHOST)
-        conf.insert_json5("listen/endpoints", json.dumps([f"tcp/{host}:0"]))
+        host = os.environ.get("USVCOSIM_LISTEN_HOST")
+        conf.insert_json5("listen/endpoints", json.dumps([listen or f"tcp/{host or LOCALHOST}:0"]))
+    if credentials is not None:
+        auth = json.loads(Path(credentials).read_text())
+        if mode == "client":
+            auth.pop("dictionary_file", None)
+        conf.insert_json5("transport/auth/usrpwd", json.dumps(auth))
+    if fail_fast:
+        conf.insert_json5("connect/exit_on_failure", "true")
+        conf.insert_json5("connect/timeout_ms", "5000")
     return conf
 
 

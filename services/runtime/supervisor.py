@@ -15,7 +15,7 @@ import zenoh
 
 from usvcosim.contracts import topics
 from usvcosim.contracts.messages import Header, MalformedMessage, RunControl, ServiceStatus, StepDone, decode, encode
-from usvcosim.contracts.summary import ServiceSummary
+from usvcosim.contracts.summary import Failure, ServiceSummary
 from usvcosim.services.runtime import launcher
 from usvcosim.services.runtime.session import publisher
 
@@ -28,7 +28,11 @@ class RunFailed(RuntimeError):
 
 
 class Supervisor:
-    def __init__(self, session: zenoh.Session, run_id: str, instances: list[str], step_s: float):
+    def __init__(self, session: zenoh.Session, run_id: str, instances: list[str], step_s: float,
+                 router: str | None = None):
+        """`router`: the endpoint of the router the runner joined (--connect); losing it fails the run."""
+        self.session = session
+        self.router = router
         self.run_id = run_id
         self.instances = instances
         self.step_s = step_s
@@ -61,6 +65,8 @@ class Supervisor:
         if now - self._last_proc_check < 0.25:
             return
         self._last_proc_check = now
+        if self.router is not None and not list(self.session.info.routers_zid()):
+            raise RunFailed("router", f"lost the Zenoh router at {self.router}")
         for name, p in self.procs.items():
             code = p.exited()
             if code is not None and name not in self.statuses:
@@ -134,8 +140,10 @@ class Supervisor:
                 raise RunFailed(missing[0], f"not up within {timeout_s} s (waiting for {', '.join(missing)})")
 
     # --- the stop protocol -------------------------------------------------------------------------
-    def stop(self, reason: str, grace_s: float = 30.0) -> None:
-        """Tell every service to stop and collect the final statuses of those still alive.
+    def stop(self, reason: str, grace_s: float = 30.0, progress_timeout_s: float | None = None) -> None:
+        """Tell every service to stop and collect the final statuses of those still alive, for up to
+        grace_s - or, with `progress_timeout_s`, for as long as some service that has not reported
+        shows it is working on (a recorder behind the clock sends a status every second while it drains).
 
         Observers (the recorder) work through their queue first: the stop reaches them after every
         message of the run, so they have written the last step when they report `stopped`."""
@@ -145,7 +153,8 @@ class Supervisor:
                    sim_time_s=round(self.completed_steps * self.step_s, 9), sent_ns=time.time_ns())
         self._control_pub.put(encode(RunControl(header=h, command="stop", reason=reason,
                                                 completed_steps=self.completed_steps)))
-        deadline = time.monotonic() + grace_s
+        start = time.monotonic()
+        last_heard = start
         expecting = {i for i in self.instances if (i not in self.procs or self.procs[i].exited() is None)
                      and i in self.alive}
 
@@ -153,11 +162,34 @@ class Supervisor:
             return all(i in self.statuses and self.statuses[i].state in ("stopped", "failed")
                        or (i in self.procs and self.procs[i].exited() is not None) for i in expecting)
 
-        while not settled() and time.monotonic() < deadline:
+        while not settled():
+            now = time.monotonic()
+            if now - start >= grace_s or (progress_timeout_s is not None and now - last_heard >= progress_timeout_s):
+                return
             try:
-                self._handle(self.events.get(timeout=0.1))
-            except (queue.Empty, RunFailed):
+                ev = self.events.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            if ev[0] == "status":
+                last_heard = time.monotonic()
+            try:
+                self._handle(ev)
+            except RunFailed:
                 pass
+
+    def incomplete(self, observers: list[str]) -> Failure | None:
+        """After a completed run: an observer (the recorder) that did not write every completed step and
+        close its files fails the run, naming it and what it has (barrier members: the clock saw them
+        finish; in realtime they may skip a tick they were too slow for)."""
+        for name in observers:
+            st = self.statuses.get(name)
+            if st is None or st.state != "stopped":
+                what = "did not stop cleanly" if st else "never reported how it ended"
+                steps = f"; it had {st.report.steps} of {self.completed_steps} steps" if st else ""
+                return Failure(service=name, reason=f"{what}{steps} (its files may be incomplete)")
+            if st.report.steps < self.completed_steps:
+                return Failure(service=name, reason=f"has {st.report.steps} of {self.completed_steps} steps")
+        return None
 
     def service_summaries(self, external: list[str]) -> dict[str, ServiceSummary]:
         """How every service ended, in instance order: one shape for started and external ones."""
@@ -171,7 +203,8 @@ class Supervisor:
                 steps=st.report.steps if st else None, dropped_messages=st.report.dropped_messages if st else None,
                 resends=st.report.resends if st else 0,
                 detail=st.detail if st and st.state == "failed" and st.detail else None,
-                encounters=st.report.encounters if st and st.report.encounters else None)
+                encounters=st.report.encounters if st and st.report.encounters else None,
+                refused=dict(st.report.refused) if st else {})
         return out
 
     def close(self) -> None:

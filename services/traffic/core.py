@@ -51,6 +51,10 @@ class TrafficCore(Core):
     def subscriptions(self) -> list[str]:
         return list(self._state_keys)
 
+    @classmethod
+    def keys_published(cls, scenario: Scenario, run_id: str, vessel: str | None) -> list[str]:
+        return [topics.tracks(run_id, ground_truth=True), topics.tracks(run_id)]
+
     def publications(self) -> list[str]:
         return [self._truth_key, self._sensed_key]
 

@@ -50,7 +50,7 @@ def service_pids(run_id: str, instance: str | None = None) -> list[int]:
         except OSError:
             continue
         words = [w.decode(errors="replace") for w in cmd]
-        if "service" in words and run_id in words and (instance is None or instance in words):
+        if "service" in words and f"--run={run_id}" in words and (instance is None or instance in words):
             pids.append(int(proc.name))
     return pids
 
@@ -277,46 +277,18 @@ def test_a_core_that_raises_mid_run_ends_the_run_with_its_name(tmp_path):
 
 
 def test_a_service_that_fails_at_start_is_named(tmp_path):
-    proc = run(tmp_path, "--set", "plant.parameters.internal_step=0.05")
+    env = dict(os.environ, USVCOSIM_FAULTS="controller@frigg:fail_build")
+    proc = subprocess.run([sys.executable, "-m", "usvcosim", "run", str(SCENARIO), "--out", str(tmp_path), "--quiet",
+                           "--no-plots"], capture_output=True, text=True, timeout=RUN_TIMEOUT_S, cwd=ROOT, env=env)
     assert proc.returncode == 1
     s = summary(tmp_path)
-    assert s["failure"]["service"].startswith("plant@") and "internal_step must be in" in s["failure"]["reason"]
+    assert s["failure"]["service"] == "controller@frigg" and "cannot be built" in s["failure"]["reason"]
 
 
-def test_malformed_messages_are_dropped_counted_and_harmless(tmp_path, in_process):
-    """Garbage on Odin's command key is dropped and counted by every subscriber (plant@odin,
-    recorder); the run goes on unperturbed, and Ctrl-C then ends it cleanly (exit 130)."""
-    import zenoh
-
-    from usvcosim.contracts import topics
-    from usvcosim.services.runtime.session import peer_config
-
-    out = tmp_path / "out"
-    proc, info = _start_long_run(out)
-    try:
-        with zenoh.open(peer_config(info["endpoint"])) as session:
-            pub = session.declare_publisher(topics.command(info["run_id"], "odin"))
-            time.sleep(0.3)
-            for payload in (b"garbage", b'{"header": {}}', b'{"vessel": "odin", "throttle": 2}'):
-                pub.put(payload)
-            time.sleep(0.5)
-            pub.undeclare()
-        _wait_rows(proc, out, 1300)
-        proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 130, err
-    s = summary(out)
-    assert s["completed"] is False and s["failure"] == {"service": "runner", "reason": "interrupted"}
-    assert s["services"]["plant@odin"]["dropped_messages"] == 3
-    assert s["services"]["plant@frigg"]["dropped_messages"] == 0  # not subscribed to Odin's commands
-    assert s["services"]["recorder"]["dropped_messages"] == 3
-    assert s["services"]["controller@odin"]["dropped_messages"] == 0  # not subscribed to commands
-    ours = (out / "timeseries.csv").read_text().splitlines()[:1201]
-    assert ours == (in_process / "timeseries.csv").read_text().splitlines()
-    assert no_service_left(info["run_id"])
+def test_a_plant_parameter_the_fmu_refuses_fails_before_anything_starts(tmp_path):
+    proc = run(tmp_path / "out", "--set", "plant.parameters.internal_step=0.05")
+    assert proc.returncode == 2 and "internal_step must be in" in proc.stderr
+    assert not (tmp_path / "out" / "logs").exists()
 
 
 def test_realtime_run_is_paced_and_measured(tmp_path):

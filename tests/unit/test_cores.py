@@ -181,3 +181,19 @@ def test_a_vessel_that_starts_at_speed_starts_at_the_trim_shaft_speed(tmp_path):
     finally:
         plant.finish()
     assert ODIN_FRIGG.trim_rpm(0.0) == ODIN_FRIGG.rpm_min
+
+
+@pytest.mark.parametrize("scenario", ["autopilot-step.toml", "default.toml", "formation-three.toml"])
+@pytest.mark.parametrize("placement", ["per-vessel", "central"])
+def test_the_keys_an_instance_is_allowed_to_put_are_the_keys_its_core_publishes(tmp_path, scenario, placement):
+    """The router's access control comes from keys_published without building a core: it must be the same."""
+    from usvcosim.services.kinds import owned_keys
+
+    over = [f'plant.placement="{placement}"', f'formation.placement="{placement}"']
+    sc = load_scenario(ROOT / "scenarios" / scenario, over)
+    for instance, keys in owned_keys(sc, "r").items():
+        core = build_core(instance, sc, "r", tmp_path / instance)
+        try:
+            assert sorted(core.publications()) == sorted(keys), instance
+        finally:
+            core.finish()

@@ -1,0 +1,124 @@
+"""Who may speak on a run's bus: per-run credentials (Zenoh usrpwd authentication) and the router's
+access control, generated from the scenario's topology.
+
+* Every session authenticates. The runner generates a user (the instance's key segment,
+  `controller.odin`) and a random password per service instance, and one for itself. A session with
+  no or wrong credentials is refused at connect - by the router and by every service's own listener.
+* Two dictionaries: the router accepts every participant of the run (internal services and external
+  ones, `--external`); the services' own listeners accept only the internal services. So the
+  services link to each other directly (peer to peer, the fast path), and an external participant
+  can only reach the run through the router.
+* The router's access control (`access_control`, default deny): every participant may subscribe to
+  the run; each may put only on the keys it owns (what its kind publishes, its own done / status /
+  liveliness); the router forwards. A put on a key not allowed is dropped by the router.
+
+The secrets live in a private folder (0700, files 0600) that the runner removes at the end;
+external participants get theirs in `<out>/credentials/<instance>.json` (0600). The trust boundary
+is the operating-system user: a process of the same user can read the files (as it could read the
+processes' memory); anyone else cannot connect.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import secrets
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from usvcosim.contracts import topics
+
+RUNNER_USER = "runner"
+#: Every message kind of Zenoh 1.x access control.
+ALL_MESSAGES = ("put", "delete", "declare_subscriber", "query", "reply", "declare_queryable", "liveliness_token",
+                "declare_liveliness_subscriber", "liveliness_query")
+
+
+@dataclass(frozen=True)
+class Credential:
+    user: str
+    password: str
+
+
+def _private_file(path: Path, text: str) -> Path:
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    return path
+
+
+def user_of(instance: str) -> str:
+    return topics.instance_segment(instance)
+
+
+@dataclass
+class BusSecurity:
+    directory: Path
+    credentials: dict[str, Credential]  # instance (and "runner") -> its credential
+    external: tuple[str, ...]
+
+    @classmethod
+    def create(cls, directory: Path, instances: Iterable[str], external: Iterable[str]) -> BusSecurity:
+        """Fresh credentials for every instance and the runner, written into `directory` (made 0700)."""
+        directory.mkdir(parents=True, exist_ok=True)
+        os.chmod(directory, 0o700)
+        creds = {RUNNER_USER: Credential(RUNNER_USER, secrets.token_urlsafe(24))}
+        creds.update({i: Credential(user_of(i), secrets.token_urlsafe(24)) for i in instances})
+        sec = cls(directory, creds, tuple(sorted(external)))
+        internal = [i for i in creds if i not in sec.external]
+        _private_file(sec.internal_dictionary, "".join(f"{creds[i].user}:{creds[i].password}\n" for i in internal))
+        _private_file(sec.router_dictionary, "".join(f"{c.user}:{c.password}\n" for c in creds.values()))
+        return sec
+
+    @property
+    def internal_dictionary(self) -> Path:
+        return self.directory / "internal.dict"
+
+    @property
+    def router_dictionary(self) -> Path:
+        return self.directory / "router.dict"
+
+    def service_file(self, instance: str) -> Path:
+        """An internal service's credential file: its user and password, and the dictionary its own
+        listener checks incoming links against."""
+        c = self.credentials[instance]
+        return _private_file(self.directory / f"{user_of(instance)}.json", json.dumps(
+            {"user": c.user, "password": c.password, "dictionary_file": str(self.internal_dictionary)}))
+
+    def external_file(self, out_dir: Path, instance: str, endpoint: str) -> Path:
+        """What an external participant needs to join: endpoint, user, password (0600)."""
+        folder = out_dir / "credentials"
+        folder.mkdir(exist_ok=True)
+        os.chmod(folder, 0o700)
+        c = self.credentials[instance]
+        return _private_file(folder / f"{user_of(instance)}.json", json.dumps(
+            {"instance": instance, "endpoint": endpoint, "user": c.user, "password": c.password,
+             "mode": "client"}, indent=2))
+
+    def router_auth(self) -> dict[str, str]:
+        c = self.credentials[RUNNER_USER]
+        return {"user": c.user, "password": c.password, "dictionary_file": str(self.router_dictionary)}
+
+
+def access_control(run_id: str, owned: Mapping[str, list[str]]) -> dict[str, Any]:
+    """The router's `access_control`: every participant may subscribe to the run and receive what the
+    router forwards; each may put only on its own keys (`owned`: instance -> keys it publishes, to
+    which its done, status and liveliness keys are added)."""
+    run = f"{topics.PREFIX}/{run_id}/**"
+    rules: list[dict[str, Any]] = [
+        {"id": "forward", "permission": "allow", "flows": ["egress"], "messages": list(ALL_MESSAGES),
+         "key_exprs": [run]},
+        {"id": "listen", "permission": "allow", "flows": ["ingress"],
+         "messages": ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"], "key_exprs": [run]},
+    ]
+    subjects, policies = [], []
+    for instance, keys in owned.items():
+        user = user_of(instance)
+        own = [*keys, topics.done(run_id, instance), topics.status(run_id, instance), topics.alive(run_id, instance)]
+        rules.append({"id": f"own:{user}", "permission": "allow", "flows": ["ingress"],
+                      "messages": ["put", "delete", "liveliness_token"], "key_exprs": sorted(set(own))})
+        subjects.append({"id": user, "usernames": [user]})
+        policies.append({"rules": ["forward", "listen", f"own:{user}"], "subjects": [user]})
+    return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects, "policies": policies}
