@@ -111,6 +111,8 @@ class Collision(Block):
 class Failure(Block):
     service: str
     reason: str
+    detected_at_ns: int | None = Field(None, description="Wall clock (time.time_ns) when the runner knew")
+    stop_s: float | None = Field(None, description="From then until every service it started had ended")
 
 
 class RunSummary(Block):

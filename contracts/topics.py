@@ -15,13 +15,15 @@ from dataclasses import dataclass
 
 PREFIX = "usvcosim"
 NONE = "_"
-_SEGMENT = re.compile(r"^[A-Za-z0-9_\-]+$")
+_SEGMENT = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_\-]*$")
 
 
 def check_segment(value: str, what: str) -> str:
-    """A name usable as one key segment (no '/', '*', '$', '@', '.', spaces)."""
+    """A name usable as one key segment (no '/', '*', '$', '@', '.', spaces), as a file name and as a
+    command-line word: letters, digits, '_' and '-', starting with a letter or digit ('_' alone is the
+    segment for "no vessel")."""
     if not _SEGMENT.match(value):
-        raise ValueError(f"{what} {value!r} may only contain letters, digits, '_' and '-'")
+        raise ValueError(f"{what} {value!r}: use letters, digits, '_' and '-', starting with a letter or digit")
     return value
 
 
@@ -108,6 +110,11 @@ def instance_segment(instance: str) -> str:
 
 def instance_from_segment(segment: str) -> str:
     return segment.replace(".", "@", 1)
+
+
+def ping(run: str, instance: str) -> str:
+    """A service's queryable that answers while its process runs (the supervisor's "are you there")."""
+    return key(run, instance_segment(instance), "ping")
 
 
 def alive(run: str, instance: str) -> str:

@@ -156,15 +156,33 @@ class PlantFmu(ABC):
             s.freeInstance()
 
 
+#: FMI 2.0 logs by instance name: fmpy's native logger proxy (which formats the variadic message) holds
+#: one Python logger per process, so every instance shares one that files each message under its name.
+_FMI2_LOGS: dict[str, list[str]] = {}
+_FMI2_LOGGER: list[Any] = []  # the one ctypes callback, kept alive
+
+
+def _fmi2_logger() -> Any:
+    if not _FMI2_LOGGER:
+        from fmpy.fmi2 import fmi2CallbackLoggerTYPE
+
+        def log(env: Any, name: bytes, status: int, category: bytes, message: bytes) -> None:
+            key = name.decode(errors="replace") if name else ""
+            _FMI2_LOGS.setdefault(key, []).append(f"[{status}] {message.decode(errors='replace')}")
+
+        _FMI2_LOGGER.append(fmi2CallbackLoggerTYPE(log))
+    return _FMI2_LOGGER[0]
+
+
 class Fmi2Plant(PlantFmu):
     def _instantiate(self, kwargs: dict[str, Any]) -> None:
-        from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+        from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions
         from fmpy.logging import addLoggerProxy
 
+        self.log = _FMI2_LOGS[self.instance_name] = []
         self._slave = FMU2Slave(**kwargs)
         self._callbacks = fmi2CallbackFunctions()
-        self._logger = fmi2CallbackLoggerTYPE(lambda env, name, status, category, message: self._log(status, message))
-        self._callbacks.logger = self._logger
+        self._callbacks.logger = _fmi2_logger()
         addLoggerProxy(ctypes.byref(self._callbacks))
         self._slave.instantiate(callbacks=self._callbacks)
 

@@ -74,6 +74,10 @@ def write_summary(out_dir: str | Path, summary: RunSummary) -> Path:
     """summary.json, replaced atomically."""
     path = Path(out_dir) / "summary.json"
     tmp = path.with_suffix(".json.part")
-    tmp.write_text(summary.model_dump_json(indent=2) + "\n")
-    tmp.replace(path)
+    try:
+        tmp.write_text(summary.model_dump_json(indent=2) + "\n")
+        tmp.replace(path)
+    except OSError:
+        tmp.unlink(missing_ok=True)  # never an empty .part beside the old summary
+        raise
     return path

@@ -102,6 +102,9 @@ class ServiceAdapter:
                                  for p in patterns]
         self._runner_watch = session.liveliness().declare_subscriber(
             topics.alive(run_id, "runner"), lambda s: self._on_runner(s.kind))
+        # answered on a Zenoh thread without the core's lock: a process that runs answers, a frozen one cannot
+        self._ping = session.declare_queryable(topics.ping(run_id, core.instance),
+                                               lambda q: q.reply(q.key_expr, b"here"))
         # declared last: the runner counts this service as up only once it can hear and speak
         self._token = session.liveliness().declare_token(topics.alive(run_id, core.instance))
 
@@ -268,7 +271,7 @@ class ServiceAdapter:
                     del self._sent[old]
             self.last_tick = msg
         if msg.resend:
-            self._resend_until = time.monotonic() + 5.0
+            self._resend_until = time.monotonic() + 0.5  # its duplicates come within milliseconds
             self._resend(msg.header.step)
 
     def _try_step(self) -> None:
@@ -368,6 +371,7 @@ class ServiceAdapter:
             for s in self._subscribers:
                 s.undeclare()
             self._runner_watch.undeclare()
+            self._ping.undeclare()
 
 
 def _die_with_parent() -> None:

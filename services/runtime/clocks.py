@@ -60,6 +60,9 @@ class TickSender:
 
 class LockstepClock:
     STALL_S = 0.5
+    #: Step 0 waits for everyone once; a message published before its route was up is the usual stall
+    #: there, so the resend comes sooner.
+    FIRST_STALL_S = 0.1
 
     def __init__(self, tick: TickSender, supervisor: Supervisor, sim: Simulation, everyone: list[str],
                  barrier: list[str]):
@@ -83,13 +86,18 @@ class LockstepClock:
             waiting = set(members) - early.pop(target, set())
             deadline = time.monotonic() + self.sim.barrier_timeout_s
             while waiting:
-                done = self.supervisor.next_done(self.STALL_S)
+                done = self.supervisor.next_done(self.FIRST_STALL_S if target == 0 else self.STALL_S)
                 if done is None:  # a stall: ask everyone to publish again from the last confirmed step on
                     self.tick(max(confirmed, 0), "lockstep", horizon, every, resend=True)
                     self.stats.resends += 1
                     if time.monotonic() > deadline:
-                        raise RunFailed(sorted(waiting)[0], f"no answer to step {target} within "
-                                        f"{self.sim.barrier_timeout_s} s (lockstep barrier timeout)")
+                        # name who does not answer at all (frozen, or an observer whose full queue holds
+                        # everyone up), else the first of those waited for
+                        silent = self.supervisor.unresponsive(sorted(waiting) + [
+                            i for i in self.everyone if i not in waiting])
+                        raise RunFailed((silent or sorted(waiting))[0], f"no answer to step {target} within "
+                                        f"{self.sim.barrier_timeout_s} s (lockstep barrier timeout"
+                                        f"{'; its process does not answer' if silent else ''})")
                     continue
                 if done.header.step == target:
                     waiting.discard(done.service)

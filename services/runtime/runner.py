@@ -192,7 +192,8 @@ def sigterm_as_interrupt() -> Iterator[None]:
 
 
 def _interrupted(exc: KeyboardInterrupt) -> Failure:
-    return Failure(service="runner", reason="terminated (SIGTERM)" if isinstance(exc, Terminated) else "interrupted")
+    return Failure(service="runner", reason="terminated (SIGTERM)" if isinstance(exc, Terminated) else "interrupted",
+                   detected_at_ns=time.time_ns())
 
 
 # --- in-process ------------------------------------------------------------------------------------
@@ -239,13 +240,18 @@ def run_distributed(p: Plan, progress: Progress | None = None) -> Outcome:
     listen = {i: f"tcp/127.0.0.1:{free_port()}" for i in internal} if security else {}
 
     def run_info(**state: Any) -> None:
+        """run.json, for tools that join the bus; replaced atomically, best effort (a full disk)."""
         tmp = p.out / "run.json.part"
-        tmp.write_text(json.dumps(
-            {"run_id": p.run_id, "endpoint": endpoint, "services": instances, "external": list(p.external),
-             "mode": sim.mode, "scenario": str(scenario_json),
-             "credentials": {i: str(p.out / "credentials" / f"{topics.instance_segment(i)}.json")
-                             for i in p.external} if security else {}, **state}, indent=2))
-        tmp.replace(p.out / "run.json")
+        try:
+            tmp.write_text(json.dumps(
+                {"run_id": p.run_id, "endpoint": endpoint, "services": instances, "external": list(p.external),
+                 "mode": sim.mode, "scenario": str(scenario_json),
+                 "credentials": {i: str(p.out / "credentials" / f"{topics.instance_segment(i)}.json")
+                                 for i in p.external} if security else {}, **state}, indent=2))
+            tmp.replace(p.out / "run.json")
+        except OSError as exc:
+            tmp.unlink(missing_ok=True)
+            print(f"usvcosim: warning: cannot write {p.out / 'run.json'}: {exc.strerror or exc}", file=sys.stderr)
 
     failure: Failure | None = None
     procs: list[launcher.ServiceProcess] = []
@@ -286,7 +292,7 @@ def run_distributed(p: Plan, progress: Progress | None = None) -> Outcome:
                 t0 = time.perf_counter()
                 clock.run(progress)
             except RunFailed as exc:
-                failure = Failure(service=exc.service, reason=exc.reason)
+                failure = Failure(service=exc.service, reason=exc.reason, detected_at_ns=time.time_ns())
             except KeyboardInterrupt as exc:
                 failure = _interrupted(exc)
             finally:
@@ -322,8 +328,14 @@ def _stop(supervisor: Supervisor, procs: list[launcher.ServiceProcess], failure:
     except KeyboardInterrupt as exc:
         failure = failure or _interrupted(exc)
     launcher.stop_all(procs, grace_s=STOP_ON_FAILURE_S if failure else 5.0, term_s=STOP_ON_FAILURE_S)
+    if failure is not None and failure.detected_at_ns is not None:
+        failure = failure.model_copy(update={"stop_s": round((time.time_ns() - failure.detected_at_ns) / 1e9, 3)})
+    supervisor.collect()
     if failure is None:
         failure = supervisor.incomplete(observers)
+    elif failure.service in observers and (st := supervisor.statuses.get(failure.service)) is not None:
+        failure = failure.model_copy(update={"reason": f"{failure.reason}; it recorded {st.report.steps} of "
+                                                       f"{supervisor.final_steps} steps"})
     return failure
 
 

@@ -119,6 +119,9 @@ def access_control(run_id: str, owned: Mapping[str, list[str]]) -> dict[str, Any
         own = [*keys, topics.done(run_id, instance), topics.status(run_id, instance), topics.alive(run_id, instance)]
         rules.append({"id": f"own:{user}", "permission": "allow", "flows": ["ingress"],
                       "messages": ["put", "delete", "liveliness_token"], "key_exprs": sorted(set(own))})
+        ping = topics.ping(run_id, instance)
+        rules.append({"id": f"ping:{user}", "permission": "allow", "flows": ["ingress"],
+                      "messages": ["declare_queryable", "reply"], "key_exprs": [ping]})
         subjects.append({"id": user, "usernames": [user]})
-        policies.append({"rules": ["forward", "listen", f"own:{user}"], "subjects": [user]})
+        policies.append({"rules": ["forward", "listen", f"own:{user}", f"ping:{user}"], "subjects": [user]})
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects, "policies": policies}

@@ -65,13 +65,16 @@ class Supervisor:
         if now - self._last_proc_check < 0.25:
             return
         self._last_proc_check = now
-        if self.router is not None and not list(self.session.info.routers_zid()):
-            raise RunFailed("router", f"lost the Zenoh router at {self.router}")
+        self._check_router()
         for name, p in self.procs.items():
             code = p.exited()
             if code is not None and name not in self.statuses:
                 tail = p.log_tail()
                 raise RunFailed(name, f"process exited with code {code}" + (f"; log:\n{tail}" if tail else ""))
+
+    def _check_router(self) -> None:
+        if self.router is not None and not list(self.session.info.routers_zid()):
+            raise RunFailed("router", f"lost the Zenoh router at {self.router}")
 
     def _handle(self, ev: tuple[str, str, Any]) -> StepDone | None:
         kind, key, data = ev
@@ -80,6 +83,7 @@ class Supervisor:
             if data == zenoh.SampleKind.PUT:
                 self.alive.add(inst)
             elif inst in self.instances and self.completed_steps < self.final_steps:
+                self._check_router()  # every token goes when the router does: name the router, not a service
                 status = self._final_status(inst)
                 detail = status.detail if status and status.detail else "liveliness lost (process died?)"
                 raise RunFailed(inst, detail)
@@ -174,6 +178,28 @@ class Supervisor:
                 last_heard = time.monotonic()
             try:
                 self._handle(ev)
+            except RunFailed:
+                pass
+
+    def unresponsive(self, names: list[str], timeout_s: float = 0.5) -> list[str]:
+        """Of `names`, those whose process does not answer a ping (frozen, or gone) within timeout_s: a
+        stalled barrier names them rather than the members merely waiting for their inputs."""
+        answered: set[str] = set()
+        pending = [(n, self.session.get(topics.ping(self.run_id, n), timeout=timeout_s)) for n in names]
+        for name, replies in pending:
+            for reply in replies:
+                if reply.ok is not None:
+                    answered.add(name)
+        return [n for n in names if n not in answered]
+
+    def collect(self, wait_s: float = 0.3) -> None:
+        """Take the statuses that arrived meanwhile (a service's last words while it was being stopped)."""
+        deadline = time.monotonic() + wait_s
+        while (remaining := deadline - time.monotonic()) > 0:
+            try:
+                self._handle(self.events.get(timeout=remaining))
+            except queue.Empty:
+                return
             except RunFailed:
                 pass
 

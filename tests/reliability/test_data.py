@@ -1,0 +1,182 @@
+"""A run that says `completed` has all its data; one that does not says who and what it has, and leaves
+what was written readable: a stalled or frozen recorder, a full disk, SIGTERM and Ctrl-C."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from usvcosim.services.results.recording import is_complete, read_messages
+from usvcosim.services.results.timeseries import read_timeseries
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENARIO = ROOT / "scenarios" / "autopilot-step.toml"
+
+
+def start(out: Path, *extra: str, env: dict | None = None) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "usvcosim", "run", str(SCENARIO), "--out", str(out), "--quiet",
+                             "--no-plots", *extra], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=env)
+
+
+def pid_of(out: Path, instance: str, timeout_s: float = 60.0) -> int:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if (out / "run.json").exists():
+            run_id = json.loads((out / "run.json").read_text() or "{}").get("run_id")
+            for proc in Path("/proc").iterdir():
+                if proc.name.isdigit():
+                    try:
+                        words = (proc / "cmdline").read_bytes().split(b"\0")
+                    except OSError:
+                        continue
+                    if instance.encode() in words and f"--run={run_id}".encode() in words:
+                        return int(proc.name)
+        time.sleep(0.05)
+    raise AssertionError(f"{instance} did not start")
+
+
+def wait_ready(out: Path, proc: subprocess.Popen, timeout_s: float = 60.0) -> None:
+    """Until every service is up and the clock runs (run.json says ready)."""
+    deadline = time.monotonic() + timeout_s
+    while not (out / "run.json").exists() or not json.loads((out / "run.json").read_text() or "{}").get("ready"):
+        assert time.monotonic() < deadline and proc.poll() is None, proc.poll()
+        time.sleep(0.02)
+
+
+def rows(out: Path) -> int:
+    return len(read_timeseries(out / "timeseries.csv")["t_s"])
+
+
+def summary(out: Path) -> dict:
+    return json.loads((out / "summary.json").read_text())
+
+
+def test_a_recorder_frozen_to_the_end_fails_the_run_naming_it_and_its_rows(tmp_path):
+    out = tmp_path / "run"
+    proc = start(out, "--set", "simulation.duration_s=600")
+    try:
+        pid = pid_of(out, "recorder")
+        wait_ready(out, proc)
+        os.kill(pid, signal.SIGSTOP)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1, err
+    s = summary(out)
+    assert not s["completed"] and s["failure"]["service"] == "recorder"
+    assert "of 6000 steps" in s["failure"]["reason"], s["failure"]
+    have = s["services"]["recorder"]["steps"]
+    assert have is not None and have < 6000 and rows(out) == have  # the summary says what the file holds
+    assert is_complete(out / "recording.mcap")  # woken and stopped, it closed its files
+
+
+def test_a_recorder_frozen_for_a_while_catches_up_and_the_run_completes(tmp_path):
+    out = tmp_path / "run"
+    proc = start(out, "--set", "simulation.duration_s=600")
+    try:
+        pid = pid_of(out, "recorder")
+        wait_ready(out, proc)
+        os.kill(pid, signal.SIGSTOP)
+        time.sleep(3.0)  # the plant/controller loop runs on without it
+        os.kill(pid, signal.SIGCONT)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    s = summary(out)
+    assert s["completed"] and s["services"]["recorder"]["steps"] == 6000 and rows(out) == 6000
+    assert is_complete(out / "recording.mcap")
+
+
+def test_a_full_disk_fails_the_run_naming_the_recorder_and_leaves_the_files_readable(tmp_path):
+    out = tmp_path / "run"
+    env = dict(os.environ, USVCOSIM_FAULTS="recorder:disk_full_after=300")
+    proc = start(out, "--set", "simulation.duration_s=60", env=env)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1 and "Traceback" not in err, err
+    s = summary(out)
+    assert s["failure"]["service"] == "recorder" and "No space left on device" in s["failure"]["reason"]
+    assert 300 >= rows(out) > 0 and sum(1 for _ in read_messages(out / "recording.mcap")) > 0
+
+
+@pytest.fixture
+def tiny_disk(tmp_path):
+    """A 400 kB tmpfs (needs root and the right to mount, else skipped: the injected fault above still runs)."""
+    mount = tmp_path / "tiny"
+    mount.mkdir()
+    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=400k", "tmpfs", str(mount)],
+                                           capture_output=True).returncode != 0:
+        pytest.skip("cannot mount a tmpfs here")
+    try:
+        yield mount
+    finally:
+        subprocess.run(["umount", "-l", str(mount)], capture_output=True)
+
+
+def test_a_really_full_disk_gives_a_one_line_reason_and_readable_files(tiny_disk):
+    out = tiny_disk / "run"
+    proc = start(out, "--set", "simulation.duration_s=600")
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1 and "Traceback" not in err, err
+    assert "No space left on device" in err
+    assert not (out / "summary.json.part").exists()
+    if (out / "summary.json").exists():
+        assert summary(out)["failure"]["service"] == "recorder"
+    assert rows(out) > 0  # the rows that reached the disk read back
+    sum(1 for _ in read_messages(out / "recording.mcap"))  # and the recording's whole chunks do
+
+
+def test_sigterm_stops_the_run_like_ctrl_c_with_a_summary_and_exit_143(tmp_path):
+    out = tmp_path / "run"
+    proc = start(out, "--set", "simulation.duration_s=100000")
+    try:
+        wait_ready(out, proc)
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 143 and "Traceback" not in err, err
+    s = summary(out)
+    assert (s["failure"]["service"], s["failure"]["reason"]) == ("runner", "terminated (SIGTERM)")
+    info = json.loads((out / "run.json").read_text())
+    assert info["ready"] is False and info["finished"] is True
+    assert rows(out) == s["steps"] > 0  # the file and the summary agree
+
+
+def test_ctrl_c_during_start_up_is_a_message_not_a_traceback(tmp_path):
+    out = tmp_path / "run"
+    proc = start(out)
+    time.sleep(0.8)  # inside the plan / the router's opening
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "Traceback" not in err, err
+
+
+def test_the_runs_temporary_folder_is_gone_even_after_a_plant_was_killed(tmp_path):
+    out = tmp_path / "run"
+    proc = start(out, "--set", "simulation.duration_s=100000")
+    try:
+        pid = pid_of(out, "plant@odin")
+        wait_ready(out, proc)
+        os.kill(pid, signal.SIGKILL)
+        proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    run_id = summary(out)["run_id"]
+    leftovers = [p for p in Path(os.environ.get("TMPDIR", "/tmp")).glob(f"usvcosim-{run_id}-*")]
+    assert proc.returncode == 1 and leftovers == []
+    shutil.rmtree(out, ignore_errors=True)

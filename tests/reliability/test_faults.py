@@ -1,0 +1,149 @@
+"""Each service kind in turn - and the router - killed, frozen or slowed in a running run: the run ends
+in a failure that names it, everything stops within 3 s of the moment the runner knew, no service is
+left behind, and the files open. A slow service changes the wall time, never the numbers."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from test_data import pid_of, wait_ready
+
+from usvcosim.services.results.recording import read_messages
+from usvcosim.services.results.timeseries import read_timeseries
+
+ROOT = Path(__file__).resolve().parents[2]
+DEFAULT = ROOT / "scenarios" / "default.toml"
+#: The requirement: once a failure is known, the run is over within 3 s.
+STOP_WITHIN_S = 3.0
+#: How long a frozen service may go unnoticed: the barrier timeout set below, or the Zenoh session's
+#: lease (10 s) for an observer outside the barrier, plus a second for the check.
+BARRIER_TIMEOUT_S = 3.0
+LEASE_S = 10.0
+
+
+def start(out: Path, *extra: str, env: dict | None = None) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "usvcosim", "run", str(DEFAULT), "--out", str(out), "--quiet",
+                             "--no-plots", "--set", "simulation.duration_s=100000", "--set",
+                             f"simulation.barrier_timeout_s={BARRIER_TIMEOUT_S}", *extra], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+
+
+def running(out: Path, proc: subprocess.Popen, rows: int = 100, timeout_s: float = 60.0) -> None:
+    """Until the run has recorded `rows` rows (well past start-up)."""
+    wait_ready(out, proc)
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            have = len((out / "timeseries.csv").read_text().splitlines()) - 1
+        except OSError:
+            have = 0
+        if have >= rows:
+            return
+        assert time.monotonic() < deadline and proc.poll() is None
+        time.sleep(0.05)
+
+
+def services_of(run_id: str) -> list[int]:
+    pids = []
+    for proc in Path("/proc").iterdir():
+        if proc.name.isdigit():
+            try:
+                words = (proc / "cmdline").read_bytes().split(b"\0")
+            except OSError:
+                continue
+            if b"service" in words and f"--run={run_id}".encode() in words:
+                pids.append(int(proc.name))
+    return pids
+
+
+def check_ended(out: Path, proc: subprocess.Popen, who: str, injected_ns: int, detect_within_s: float) -> dict:
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1 and "Traceback" not in err, err
+    s = json.loads((out / "summary.json").read_text())
+    f = s["failure"]
+    assert f["service"] == who, f
+    assert (f["detected_at_ns"] - injected_ns) / 1e9 <= detect_within_s, f
+    assert f["stop_s"] <= STOP_WITHIN_S, f
+    assert services_of(s["run_id"]) == []
+    assert len(read_timeseries(out / "timeseries.csv")["t_s"]) > 0
+    assert sum(1 for _ in read_messages(out / "recording.mcap")) > 0
+    return s
+
+
+KINDS = ["plant@odin", "controller@frigg", "colav", "traffic", "recorder"]
+
+
+@pytest.mark.parametrize("who", KINDS)
+def test_a_killed_service_is_named_and_the_run_stops(tmp_path, who):
+    out = tmp_path / "run"
+    proc = start(out)
+    try:
+        pid = pid_of(out, who)
+        running(out, proc)
+        injected = time.time_ns()
+        os.kill(pid, signal.SIGKILL)
+        check_ended(out, proc, who, injected, detect_within_s=2.0)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
+@pytest.mark.parametrize("who", KINDS)
+def test_a_frozen_service_is_named_and_the_run_stops(tmp_path, who):
+    out = tmp_path / "run"
+    proc = start(out)
+    try:
+        pid = pid_of(out, who)
+        running(out, proc)
+        injected = time.time_ns()
+        os.kill(pid, signal.SIGSTOP)
+        # a barrier member is missed by the barrier; the recorder (an observer) stalls the loop through
+        # its full queue until its lease runs out
+        check_ended(out, proc, who, injected, detect_within_s=max(BARRIER_TIMEOUT_S, LEASE_S) + 2.0)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
+def test_the_router_going_away_is_named_and_the_run_stops(tmp_path):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        endpoint = f"tcp/127.0.0.1:{s.getsockname()[1]}"
+    router = subprocess.Popen([sys.executable, str(Path(__file__).with_name("zenoh_router.py")), endpoint],
+                              stdout=subprocess.PIPE, text=True)
+    out = tmp_path / "run"
+    try:
+        assert router.stdout.readline().strip() == "up"
+        proc = start(out, "--connect", endpoint)
+        try:
+            running(out, proc)
+            injected = time.time_ns()
+            router.kill()
+            check_ended(out, proc, "router", injected, detect_within_s=2.0)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+    finally:
+        router.kill()
+
+
+@pytest.mark.parametrize("who", ["plant@odin", "controller@odin", "colav", "traffic", "recorder"])
+def test_a_slow_service_changes_the_wall_time_not_the_numbers(tmp_path, who):
+    short = ("--set", "simulation.duration_s=30")
+    env = dict(os.environ, USVCOSIM_FAULTS=f"{who}:slow_ms=5")
+    runs = {}
+    for name, e in (("normal", None), ("slow", env)):
+        out = tmp_path / name
+        proc = subprocess.run([sys.executable, "-m", "usvcosim", "run", str(DEFAULT), "--out", str(out), "--quiet",
+                               "--no-plots", *short], cwd=ROOT, capture_output=True, text=True, env=e, timeout=180)
+        assert proc.returncode == 0, proc.stderr
+        runs[name] = (out / "timeseries.csv").read_bytes()
+    assert runs["slow"] == runs["normal"]

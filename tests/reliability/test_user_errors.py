@@ -1,0 +1,180 @@
+"""A user's mistake is a message and exit 2, before anything starts, never a traceback; what a run
+writes stays where it belongs (issue: names, ids, FMUs, output folders, endpoints)."""
+
+from __future__ import annotations
+
+import json
+import re
+import socket
+import subprocess
+import sys
+import time
+import zipfile
+from pathlib import Path
+
+import pytest
+from conftest import rewrite_model_description
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENARIO = ROOT / "scenarios" / "autopilot-step.toml"
+SHORT = ("--set", "simulation.duration_s=2")
+
+
+def usvcosim(*args: str, cwd: Path = ROOT, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "usvcosim", *args], capture_output=True, text=True, cwd=cwd,
+                          timeout=timeout)
+
+
+def refused(proc: subprocess.CompletedProcess, *needles: str) -> None:
+    """exit 2, a one-message error naming what is wrong, no traceback."""
+    assert proc.returncode == 2, (proc.returncode, proc.stderr)
+    assert "Traceback" not in proc.stderr and "usvcosim: error:" in proc.stderr, proc.stderr
+    for n in needles:
+        assert n in proc.stderr, (n, proc.stderr)
+
+
+def nothing_started(out: Path) -> None:
+    assert not (out / "logs").exists() and not (out / "summary.json").exists()
+
+
+@pytest.mark.parametrize("assignment, named", [
+    ("=1", "<empty>: not a key path"),
+    ("..=1", "..: not a key path"),
+    ("vessels[x].east_m=1", "vessels[x].east_m: not a key path"),
+    ("simulation.duration_s", "expected key=value"),
+    ("vessels[7].east_m=1", "vessels[7].east_m: no such key path"),
+])
+def test_bad_overrides_are_named(tmp_path, assignment, named):
+    refused(usvcosim("run", str(SCENARIO), "--out", str(tmp_path / "o"), "--set", assignment), named)
+    refused(usvcosim("validate", str(SCENARIO), "--set", assignment), named)
+    nothing_started(tmp_path / "o")
+
+
+def test_a_run_shorter_than_one_step_is_refused(tmp_path):
+    refused(usvcosim("run", str(SCENARIO), "--out", str(tmp_path / "o"), "--set", "simulation.step_s=0.5",
+                     "--set", "simulation.duration_s=0.2"), "shorter than one step")
+
+
+@pytest.mark.parametrize("run_id, why", [("-x", "run id '-x'"), ("a/b", "run id 'a/b'"), ("a b", "run id 'a b'")])
+def test_bad_run_ids_are_refused_before_anything_starts(tmp_path, run_id, why):
+    t0 = time.monotonic()
+    proc = usvcosim("run", str(SCENARIO), "--out", str(tmp_path / "o"), f"--run-id={run_id}", *SHORT)
+    refused(proc, why)
+    assert time.monotonic() - t0 < 10.0  # refused at once, not after the services timed out (11.5 s before)
+    nothing_started(tmp_path / "o")
+
+
+@pytest.mark.parametrize("name", ["#1 give way", "/x/y", "../../../x", "-rf"])
+def test_any_scenario_name_runs_into_runs_under_a_safe_folder_name(tmp_path, name):
+    doc = SCENARIO.read_text().replace('name = "autopilot-step"', f"name = {json.dumps(name)}")
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(doc)
+    work = tmp_path / "work"
+    work.mkdir()
+    proc = usvcosim("run", str(scenario), "--quiet", "--no-plots", *SHORT, cwd=work)
+    assert proc.returncode == 0, proc.stderr
+    [made] = list((work / "runs").iterdir())
+    assert re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_-]*", made.name) and (made / "summary.json").exists()
+    assert json.loads((made / "summary.json").read_text())["scenario"] == name
+    assert sorted(p.name for p in work.iterdir()) == ["runs"]  # nothing written beside runs/
+
+
+def test_connect_to_a_bad_or_dead_endpoint_fails_fast_naming_it(tmp_path):
+    refused(usvcosim("run", str(SCENARIO), "--out", str(tmp_path / "a"), "--connect", "foo"), "'foo' is not a Zenoh")
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        dead = f"tcp/127.0.0.1:{s.getsockname()[1]}"
+    t0 = time.monotonic()
+    refused(usvcosim("run", str(SCENARIO), "--out", str(tmp_path / "b"), "--connect", dead), dead)
+    assert time.monotonic() - t0 < 15.0  # not 71 s, and not blaming a service
+    nothing_started(tmp_path / "b")
+
+
+def test_a_service_by_hand_with_a_bad_name_or_endpoint_is_a_message(tmp_path):
+    refused(usvcosim("service", "nosuch", "--connect", "tcp/127.0.0.1:1", "--run", "r1", "--scenario", str(SCENARIO)),
+            "'nosuch' is not a service of this scenario")
+    refused(usvcosim("service", "plant@odin", "--connect", "bar", "--run", "r1", "--scenario", str(SCENARIO)),
+            "'bar' is not a Zenoh endpoint")
+
+
+def test_an_output_path_under_a_file_is_refused(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    refused(usvcosim("run", str(SCENARIO), "--out", str(blocker / "run"), *SHORT), "is a file")
+    refused(usvcosim("run", str(SCENARIO), "--out", "/proc/usvcosim-run", *SHORT), "/proc/usvcosim-run")
+
+
+def test_a_non_empty_output_folder_is_kept_unless_overwrite_which_clears_it(tmp_path):
+    out = tmp_path / "run"
+    assert usvcosim("run", str(SCENARIO), "--out", str(out), "--quiet", *SHORT).returncode == 0
+    (out / "plots" / "stale.png").write_bytes(b"old")
+    refused(usvcosim("run", str(SCENARIO), "--out", str(out), "--quiet", *SHORT), "not empty", "--overwrite")
+    assert (out / "plots" / "stale.png").exists()  # nothing lost
+    proc = usvcosim("run", str(SCENARIO), "--out", str(out), "--quiet", "--no-plots", "--overwrite", *SHORT)
+    assert proc.returncode == 0, proc.stderr
+    assert not (out / "plots").exists() and (out / "summary.json").exists()  # old plots gone with the old run
+    other = tmp_path / "notes"
+    other.mkdir()
+    (other / "thesis.tex").write_text("precious")
+    refused(usvcosim("run", str(SCENARIO), "--out", str(other), "--overwrite", *SHORT), "holds no usvcosim run")
+    assert (other / "thesis.tex").read_text() == "precious"
+
+
+# --- FMUs --------------------------------------------------------------------------------------------
+
+def _edit_zip(src: str, dst: Path, drop: str | None = None, garbage_binary: bool = False) -> Path:
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for item in zin.infolist():
+            if drop and item.filename.startswith(drop):
+                continue
+            data = zin.read(item.filename)
+            if garbage_binary and item.filename.endswith(".so"):
+                data = b"\x7fELF garbage"
+            zout.writestr(item, data)
+    return dst
+
+
+@pytest.fixture(scope="module")
+def broken_fmus(base_fmu, tmp_path_factory) -> dict[str, Path]:
+    d = tmp_path_factory.mktemp("fmus")
+    return {
+        "no binary": _edit_zip(base_fmu, d / "nobin.fmu", drop="binaries/"),
+        "garbage binary": _edit_zip(base_fmu, d / "garbage.fmu", garbage_binary=True),
+        "identifier": rewrite_model_description(base_fmu, d / "ident.fmu", lambda x: x.replace(
+            'modelIdentifier="odin_frigg_3dof"', 'modelIdentifier="other_model"')),
+        "fmi1": rewrite_model_description(base_fmu, d / "fmi1.fmu", lambda x: x.replace(
+            'fmiVersion="2.0"', 'fmiVersion="1.0"')),
+    }
+
+
+@pytest.mark.parametrize("which, named", [
+    ("no binary", "no binary for this platform"),
+    ("garbage binary", "does not load"),
+    ("identifier", "binaries/linux64/other_model.so is missing"),
+    ("fmi1", "FMI 1.0 is not supported"),
+])
+def test_a_broken_fmu_is_refused_by_validate_fmu_and_by_run(broken_fmus, tmp_path, which, named):
+    fmu = str(broken_fmus[which])
+    refused(usvcosim("validate-fmu", fmu), named)
+    for extra in ((), ("--in-process",)):
+        out = tmp_path / f"out{len(extra)}"
+        refused(usvcosim("run", str(SCENARIO), "--out", str(out), "--set", f'plant.fmu="{fmu}"', *extra), named)
+        nothing_started(out)
+
+
+def test_an_unknown_plant_parameter_is_named_by_validate_and_run(tmp_path):
+    refused(usvcosim("validate", str(SCENARIO), "--set", "plant.parameters.warp_drive=1"),
+            "plant.parameters.warp_drive")
+    refused(usvcosim("run", str(SCENARIO), "--out", str(tmp_path / "o"), "--set", "plant.parameters.warp_drive=1"),
+            "plant.parameters.warp_drive")
+
+
+@pytest.mark.parametrize("extra", [(), ("--in-process",)], ids=["distributed", "in-process"])
+def test_a_non_finite_state_is_reported_with_the_fmus_first_word_on_it(tmp_path, extra):
+    """Positive quadratic damping blows the surge up: the reason quotes the FMU's own message about it,
+    not what it said to the calls after."""
+    proc = usvcosim("run", str(SCENARIO), "--out", str(tmp_path), "--quiet", "--no-plots",
+                    "--set", "plant.parameters.X_uu=1e6", *extra)
+    assert proc.returncode == 1
+    reason = json.loads((tmp_path / "summary.json").read_text())["failure"]["reason"]
+    assert "state became non-finite at t=" in reason and "outside step mode" not in reason
