@@ -329,7 +329,8 @@ class Scenario(Section):
         return self
 
 
-def _loc(loc: tuple[Any, ...]) -> str:
+def key_path(loc: tuple[Any, ...]) -> str:
+    """A pydantic error location as the key path users write: `vessels[0].plan[1].at_s`."""
     out = ""
     for part in loc:
         if isinstance(part, int):
@@ -364,7 +365,13 @@ def apply_override(doc: dict[str, Any], assignment: str) -> None:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw
-    parts = _parse_path(path.strip())
+    set_key(doc, path.strip(), value)
+
+
+def set_key(doc: dict[str, Any], path: str, value: Any) -> None:
+    """Set `key.path[i].name` to value in place (tables on the way are made); ScenarioError if a list
+    index or a key in the way does not exist."""
+    parts = _parse_path(path)
     node: Any = doc
     for i, part in enumerate(parts[:-1]):
         nxt = parts[i + 1]
@@ -386,7 +393,7 @@ def validate_scenario(doc: dict[str, Any], source: str = "<scenario>", source_di
     try:
         return Scenario.model_validate({**doc, "source_dir": source_dir})
     except ValidationError as exc:
-        problems = [f"{_loc(e['loc'])}: {e['msg']}" for e in exc.errors()]
+        problems = [f"{key_path(e['loc'])}: {e['msg']}" for e in exc.errors()]
         raise ScenarioError(source, problems) from None
 
 
@@ -409,3 +416,22 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scena
 def scenario_document(scenario: Scenario) -> dict[str, Any]:
     """The fully-defaulted scenario as a plain dict (recorded in summary.json and MCAP metadata)."""
     return scenario.model_dump(mode="json")
+
+
+def _without_none(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _without_none(v) for k, v in x.items() if v is not None}
+    if isinstance(x, list):
+        return [_without_none(v) for v in x]
+    return x
+
+
+def standalone_document(scenario: Scenario) -> dict[str, Any]:
+    """The fully-defaulted scenario as a document that loads the same from any folder: a plant FMU given
+    by a relative path is made absolute; no None (TOML has none; every such key defaults to None)."""
+    doc = _without_none(scenario_document(scenario))
+    fmu = scenario.plant.fmu
+    if fmu.endswith(".fmu") and not Path(fmu).is_absolute():
+        doc["plant"]["fmu"] = str((Path(scenario.source_dir) / fmu).resolve())
+    return doc
+

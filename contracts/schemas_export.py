@@ -12,6 +12,7 @@ from pathlib import Path
 
 from usvcosim.contracts.messages import MESSAGE_TYPES, SCHEMA_VERSION
 from usvcosim.contracts.plant import interface_as_json
+from usvcosim.contracts.campaign import Campaign
 from usvcosim.contracts.scenario import Scenario
 from usvcosim.contracts.summary import RunSummary
 
@@ -36,6 +37,7 @@ def schema_documents() -> dict[str, str]:
     summary = RunSummary.model_json_schema()
     summary["$id"] = f"usvcosim/summary/v{SCHEMA_VERSION}/RunSummary"
     docs["RunSummary.json"] = _dump(summary)
+    docs["Campaign.json"] = _dump(Campaign.model_json_schema())
     docs["plant_interface.json"] = _dump(interface_as_json())
     return docs
 

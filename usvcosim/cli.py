@@ -5,6 +5,9 @@
     usvcosim validate-fmu PATH                      check an FMU against the plant interface
     usvcosim build-fmus [--force]                   build the built-in plant FMUs (FMI 2.0 and 3.0)
     usvcosim export-schemas [--check]               write / check contracts/schemas/*.json
+    usvcosim campaign FILE|imazu|thesis [--out DIR] [--workers N | --scheduler ADDR] [--resume]
+    usvcosim report DIR                             rebuild a campaign's report.html
+    usvcosim study latency SCENARIO --link L --delays ... --out DIR   a latency campaign
     usvcosim service NAME --connect EP --run ID --scenario FILE --out DIR   one service, by hand
 """
 
@@ -128,24 +131,83 @@ def cmd_export_schemas(args: argparse.Namespace) -> int:
     return 0
 
 
+def _campaign_error(exc: Exception) -> int:
+    print(f"usvcosim: error: {exc}", file=sys.stderr)
+    return 2
+
+
+def _campaign_done(result, name: str) -> int:
+    failed = result.failed
+    print(f"usvcosim: campaign {name}: {len(result.rows)} runs ({result.ran} ran now, {result.skipped} already "
+          f"done) in {result.wall_s:.1f} s, {len(failed)} failed; {result.out / 'report.html'}", file=sys.stderr)
+    for r in failed[:10]:
+        print(f"  failed: {r['name']}: {r.get('failed_service')}: {r.get('failure')}", file=sys.stderr)
+    return 0 if not failed else 1
+
+
+def cmd_campaign(args: argparse.Namespace) -> int:
+    from usvcosim.contracts.campaign import CampaignError
+    from usvcosim.services.studies.campaign import (
+        CampaignInputError,
+        check_out_dir,
+        expand,
+        load_campaign,
+        run_campaign,
+    )
+
+    if args.workers is not None and args.workers < 1:
+        return _campaign_error(ValueError("--workers: need at least 1"))
+    try:
+        campaign, where = load_campaign(args.campaign)
+        runs = expand(campaign, where)
+        out = Path(args.out) if args.out else Path("campaigns") / campaign.name
+        check_out_dir(out, campaign, args.resume, args.overwrite)
+    except (CampaignError, CampaignInputError) as exc:
+        return _campaign_error(exc)
+    try:
+        result = run_campaign(campaign, runs, out, workers=args.workers, scheduler=args.scheduler,
+                              resume=args.resume, overwrite=args.overwrite, progress=not args.quiet,
+                              retry_failed=args.retry_failed)
+    except CampaignInputError as exc:  # the scheduler cannot be reached
+        return _campaign_error(exc)
+    return _campaign_done(result, campaign.name)
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from usvcosim.services.studies.report import write_report
+
+    out = Path(args.dir)
+    if not (out / "campaign.json").is_file() or not (out / "runs.parquet").is_file():
+        return _campaign_error(ValueError(f"{out}: not a campaign folder (no campaign.json / runs.parquet)"))
+    print(write_report(out))
+    return 0
+
+
 def cmd_study(args: argparse.Namespace) -> int:
     from usvcosim.contracts.scenario import ScenarioError, load_scenario
-    from usvcosim.services.studies.latency import latency_study
+    from usvcosim.services.studies.campaign import CampaignInputError, check_out_dir
+    from usvcosim.services.studies.latency import latency_campaign, latency_study
 
     try:
         load_scenario(args.scenario)
         delays = [float(x) for x in args.delays.split(",") if x.strip()]
-    except (ScenarioError, ValueError) as exc:
-        print(f"usvcosim: error: {exc}", file=sys.stderr)
-        return 2
-    rows = latency_study(args.scenario, args.link, delays, Path(args.out), jitter=args.jitter, loss=args.loss,
-                         repeat=args.repeat, distributed=args.distributed, seed=args.seed)
-    for r in rows:
-        print(f"delay {r['delay_s']:6.2f} s  repeat {r['repeat']}  min obstacle {r['min_obstacle_distance_m']} m  "
-              f"formation {r['max_formation_error_m']} m  cross-track {r['max_cross_track_error_m']} m  "
-              f"same turn {r['same_turn']}")
-    print(f"{Path(args.out) / 'study.csv'}, {Path(args.out) / 'study.png'}")
-    return 0 if all(r["completed"] for r in rows) else 1
+        if not delays or args.repeat < 1:
+            raise ValueError("--delays needs at least one delay and --repeat at least 1")
+        c = latency_campaign(args.scenario, args.link, delays, args.jitter, args.loss, args.repeat, args.distributed,
+                             args.seed)
+        check_out_dir(Path(args.out), c, False, args.overwrite)
+    except (ScenarioError, ValueError, CampaignInputError) as exc:
+        return _campaign_error(exc)
+    result = latency_study(args.scenario, args.link, delays, Path(args.out), jitter=args.jitter, loss=args.loss,
+                           repeat=args.repeat, distributed=args.distributed, seed=args.seed, workers=args.workers,
+                           overwrite=args.overwrite, progress=not args.quiet)
+    key = f"param.links.{args.link}.delay_s"
+    for r in result.rows:
+        print(f"delay {r.get(key)!s:>6} s  seed {r.get('seed')}  clearance {r.get('min_clearance_m')} m  "
+              f"formation {r.get('max_formation_error_m')} m  cross-track {r.get('max_cross_track_error_m')} m  "
+              f"same turn {r.get('same_turn')}")
+    print(f"{Path(args.out) / 'runs.csv'}, {Path(args.out) / 'study.png'}, {Path(args.out) / 'report.html'}")
+    return _campaign_done(result, c.name)
 
 
 def cmd_service(args: argparse.Namespace) -> int:
@@ -235,8 +297,27 @@ def build_parser() -> argparse.ArgumentParser:
     lat.add_argument("--repeat", type=int, default=1, help="runs per delay (seeds seed..seed+N-1)")
     lat.add_argument("--seed", type=int, default=0)
     lat.add_argument("--distributed", action="store_true", help="every run multi-process (default in-process)")
+    lat.add_argument("--workers", type=int, help="Dask workers (default: one per core)")
+    lat.add_argument("--overwrite", action="store_true", help="replace a study in --out")
+    lat.add_argument("--quiet", action="store_true", help="no progress bar")
     lat.add_argument("--out", required=True)
     lat.set_defaults(func=cmd_study)
+
+    c = sub.add_parser("campaign", help="many runs on Dask: a campaign file, or a built-in (imazu, thesis)")
+    c.add_argument("campaign", help="campaign TOML, or imazu | thesis")
+    c.add_argument("--out", help="output folder (default campaigns/<campaign name>)")
+    where = c.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, help="LocalCluster worker processes (default: one per core)")
+    where.add_argument("--scheduler", metavar="ADDR", help="a running Dask scheduler, e.g. tcp://HOST:8786")
+    c.add_argument("--resume", action="store_true", help="skip the runs already finished in --out")
+    c.add_argument("--retry-failed", action="store_true", help="with --resume: run the failed ones again")
+    c.add_argument("--overwrite", action="store_true", help="start again in a campaign folder")
+    c.add_argument("--quiet", action="store_true", help="no progress bar")
+    c.set_defaults(func=cmd_campaign)
+
+    rep = sub.add_parser("report", help="rebuild the report of a campaign folder")
+    rep.add_argument("dir")
+    rep.set_defaults(func=cmd_report)
 
     s = sub.add_parser("service", help="run one service (as the runner does, or by hand)")
     s.add_argument("name", help="plant | controller@VESSEL | recorder")

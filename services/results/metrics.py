@@ -49,6 +49,24 @@ def path_and_formation(d: Series, scenario: Scenario) -> tuple[PathSummary | Non
     return path, formation
 
 
+def body_parts(scenario: Scenario) -> list[str]:
+    """The names of the formation body's parts, by the index clearance_series gives."""
+    vessels = [v.name for v in scenario.vessels]
+    return vessels + [f"sweep:{a}-{b}" for a, b in zip(vessels, vessels[1:], strict=False)]
+
+
+def clearances(d: Series, scenario: Scenario) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per obstacle (scenario order): its clearance to the formation body per row, and the index of the
+    nearest part (body_parts)."""
+    vessels = [v.name for v in scenario.vessels]
+    hulls_n = np.vstack([d[f"{v}_north_m"] for v in vessels])
+    hulls_e = np.vstack([d[f"{v}_east_m"] for v in vessels])
+    sweep = scenario.formation.sweep == "segment"
+    return {o.name: clearance_series(hulls_n, hulls_e, scenario.colav.hull_radius_m, sweep,
+                                     d[f"{o.name}_north_m"], d[f"{o.name}_east_m"], o.radius_m)
+            for o in scenario.obstacles}
+
+
 def obstacles(d: Series, scenario: Scenario, encounters: list[EncounterRecord]
               ) -> tuple[bool | None, list[Collision] | None, dict[str, ObstacleSummary] | None]:
     """`collision`, `collisions` and `obstacles`: the clearance of every obstacle to the formation body
@@ -58,18 +76,15 @@ def obstacles(d: Series, scenario: Scenario, encounters: list[EncounterRecord]
         return None, None, None
     t = d["t_s"]
     end_t = float(t[-1])
-    hull = scenario.colav.hull_radius_m
     vessels = [v.name for v in scenario.vessels]
-    parts = vessels + [f"sweep:{a}-{b}" for a, b in zip(vessels, vessels[1:], strict=False)]
+    parts = body_parts(scenario)
     hulls_n = np.vstack([d[f"{v}_north_m"] for v in vessels])
     hulls_e = np.vstack([d[f"{v}_east_m"] for v in vessels])
     bn, be = barycenter(d, vessels)
     collisions: list[Collision] = []
     out: dict[str, ObstacleSummary] = {}
-    for o in scenario.obstacles:
+    for o, (clearance, nearest) in zip(scenario.obstacles, clearances(d, scenario).values(), strict=True):
         on, oe = d[f"{o.name}_north_m"], d[f"{o.name}_east_m"]
-        clearance, nearest = clearance_series(hulls_n, hulls_e, hull, scenario.formation.sweep == "segment",
-                                              on, oe, o.radius_m)
         k = int(np.argmin(clearance))
         touching = np.nonzero(clearance <= 0.0)[0]
         if len(touching):

@@ -242,7 +242,9 @@ class ServiceAdapter:
     def _admit(self, key: str, msg: Message) -> bool | None:
         """Defence in depth behind the router's access control: a message of another run, one that claims
         a sender other than its key's owner, or a message received before (a replay) is refused and
-        counted (None). A barrier resend's duplicates pass (False: not new); a new message is True."""
+        counted (None). A barrier resend's duplicates pass (False: not new): those within 0.5 s of a resend
+        tick, or stamped for the step in progress or the one before (another service may resend before
+        this one hears the tick); a new message is True."""
         h = msg.header
         if h.run_id != self.run_id:
             self._refuse("foreign_run", key, h.run_id)
@@ -253,7 +255,10 @@ class ServiceAdapter:
             return None
         seen = self._seen.setdefault(key, set())
         if h.seq in seen:
-            if isinstance(msg, ClockTick) or time.monotonic() < self._resend_until:
+            tick = self.last_tick
+            if (isinstance(msg, ClockTick) or time.monotonic() < self._resend_until
+                    or (tick is not None and h.step >= tick.header.step - 1)):
+                # a barrier resend: its duplicates can arrive before the resend tick itself does
                 return False
             self._refuse("replayed", key, f"seq {h.seq} again")
             return None

@@ -208,6 +208,8 @@ def run_in_process(p: Plan, progress: Progress | None = None) -> Outcome:
     t0 = time.perf_counter()
     try:
         run.run(n, (lambda k: progress(k, n)) if progress else None)
+    except RunFailed as exc:  # the deadline
+        failure = Failure(service=exc.service, reason=exc.reason, detected_at_ns=time.time_ns())
     except KeyboardInterrupt as exc:
         failure = _interrupted(exc)
     except Exception as exc:  # a core raised: name it
@@ -339,8 +341,29 @@ def _stop(supervisor: Supervisor, procs: list[launcher.ServiceProcess], failure:
     return failure
 
 
-def execute(p: Plan, progress: Progress | None = None, plots: bool | None = None) -> RunResult:
-    """Run a plan; writes timeseries.csv, recording.mcap, summary.json, plots/."""
+def with_deadline(progress: Progress | None, timeout_s: float | None) -> Progress | None:
+    """`progress`, and a run that is still stepping `timeout_s` of wall time after its first step fails
+    (RunFailed from the runner, like any other failure: the files hold what was done)."""
+    if timeout_s is None:
+        return progress
+    state: dict[str, float] = {}
+
+    def check(k: int, n: int) -> None:
+        if progress:
+            progress(k, n)
+        now = time.perf_counter()
+        if now - state.setdefault("t0", now) > timeout_s:
+            raise RunFailed("runner", f"timed out: still stepping after {timeout_s:g} s of wall time "
+                                      f"(step {k} of {n})")
+
+    return check
+
+
+def execute(p: Plan, progress: Progress | None = None, plots: bool | None = None,
+            timeout_s: float | None = None) -> RunResult:
+    """Run a plan; writes timeseries.csv, recording.mcap, summary.json, plots/. With `timeout_s`, a run
+    still stepping after that much wall time stops as failed (a campaign's runs)."""
+    progress = with_deadline(progress, timeout_s)
     if p.overwrite and p.out.exists():
         for child in p.out.iterdir():
             shutil.rmtree(child) if child.is_dir() and not child.is_symlink() else child.unlink()
@@ -368,7 +391,7 @@ def execute(p: Plan, progress: Progress | None = None, plots: bool | None = None
 def run_scenario(scenario: Scenario, out_dir: str | Path, in_process: bool = False,
                  progress: Progress | None = None, plots: bool | None = None,
                  external: list[str] | None = None, connect: str | None = None, run_id: str | None = None,
-                 overwrite: bool = False) -> RunResult:
+                 overwrite: bool = False, timeout_s: float | None = None) -> RunResult:
     """plan, then execute."""
     return execute(plan(scenario, out_dir, in_process=in_process, external=external, connect=connect,
-                        run_id=run_id, overwrite=overwrite), progress, plots)
+                        run_id=run_id, overwrite=overwrite), progress, plots, timeout_s)

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from usvcosim.contracts.campaign import ENCOUNTER_ROLES, Encounters
 from usvcosim.contracts.scenario import Scenario, validate_scenario
 
 #: Course difference own - target (5.17) per role, radians: (low, high).
@@ -30,37 +31,7 @@ ROLE_SECTORS: dict[str, tuple[float, float]] = {
     "overtaken": (-math.pi / 8, math.pi / 8),  # (5.24), the target faster
 }
 ROLES = tuple(ROLE_SECTORS)
-
-
-@dataclass(frozen=True)
-class EncounterSpec:
-    """What to draw (the campaign file's [encounters] table)."""
-
-    count: int = 100
-    seed: int = 0
-    roles: tuple[str, ...] = ROLES
-    own_speed_mps: tuple[float, float] = (4.0, 6.0)
-    target_speed_mps: tuple[float, float] = (1.5, 6.0)
-    targets: tuple[int, int] = (1, 3)
-    give_way_share: float = 0.5
-    tcpa_s: tuple[float, float] = (100.0, 200.0)
-    dcpa_m: tuple[float, float] = (0.0, 20.0)
-    stagger_s: float = 40.0  # later targets reach their CPA within this of the first
-    after_cpa_s: float = 150.0  # simulated after the last CPA
-    base: dict[str, Any] | None = None  # scenario keys every encounter gets (colav, formation, ...)
-
-    def __post_init__(self) -> None:
-        unknown = sorted(set(self.roles) - set(ROLES))
-        if unknown:
-            raise ValueError(f"encounters.roles: unknown role(s) {', '.join(unknown)}; roles are {', '.join(ROLES)}")
-        if not 1 <= self.targets[0] <= self.targets[1] <= 5:
-            raise ValueError("encounters.targets: need 1 <= min <= max <= 5")
-        for name in ("own_speed_mps", "target_speed_mps", "tcpa_s", "dcpa_m"):
-            lo, hi = getattr(self, name)
-            if not 0.0 <= lo <= hi:
-                raise ValueError(f"encounters.{name}: need 0 <= min <= max")
-        if not 0.0 <= self.give_way_share <= 1.0:
-            raise ValueError("encounters.give_way_share: need a share in [0, 1]")
+assert ROLES == ENCOUNTER_ROLES  # the campaign contract names the same roles, in the same order
 
 
 @dataclass(frozen=True)
@@ -84,6 +55,7 @@ class Encounter:
     own_speed_mps: float
     targets: tuple[Target, ...]
     duration_s: float
+    label: str = "random encounter"
 
     def document(self, base: dict[str, Any] | None = None) -> dict[str, Any]:
         """The scenario as a TOML-like document."""
@@ -91,7 +63,7 @@ class Encounter:
         route_end = u * self.duration_s + 2000.0
         doc: dict[str, Any] = {
             "name": self.name,
-            "description": "random encounter: " + ", ".join(
+            "description": f"{self.label}: " + ", ".join(
                 f"{t.role} ({t.behaviour}, {t.speed_mps:.1f} m/s, TCPA {t.tcpa_s:.0f} s)" for t in self.targets),
             "simulation": {"duration_s": round(self.duration_s, 1), "step_s": 0.1},
             "mission": {"waypoints": [[0.0, 0.0], [route_end, 0.0]], "speed_mps": u},
@@ -112,11 +84,22 @@ class Encounter:
         return validate_scenario(self.document(base), f"encounter {self.name}")
 
 
+def start_of(own_speed: float, course: float, speed: float, tcpa: float, dcpa: float) -> tuple[float, float]:
+    """Where a target of this course [rad] and speed starts so that, the barycenter sailing north from the
+    origin at own_speed, its closest approach is dcpa (signed, across the relative velocity) at tcpa."""
+    vn, ve = speed * math.cos(course), speed * math.sin(course)
+    rn, re = vn - own_speed, ve
+    rel = math.hypot(rn, re)
+    across = (-re / rel, rn / rel) if rel > 1e-9 else (0.0, 1.0)
+    cn, ce = own_speed * tcpa + dcpa * across[0], dcpa * across[1]
+    return cn - vn * tcpa, ce - ve * tcpa
+
+
 def _uniform(rng: np.random.Generator, bounds: tuple[float, float]) -> float:
     return float(rng.uniform(bounds[0], bounds[1])) if bounds[1] > bounds[0] else float(bounds[0])
 
 
-def draw(spec: EncounterSpec, index: int) -> Encounter:
+def draw(spec: Encounters, index: int) -> Encounter:
     """Encounter `index` of `spec` (a pure function of spec.seed and index)."""
     rng = np.random.default_rng([spec.seed, index, 0x5EA])
     u = _uniform(rng, spec.own_speed_mps)
@@ -140,13 +123,7 @@ def draw(spec: EncounterSpec, index: int) -> Encounter:
         tcpa = max(tcpa, 30.0)
         dcpa = _uniform(rng, spec.dcpa_m) * (1.0 if rng.random() < 0.5 else -1.0)
         course = -dchi  # own course is 0 (north): chi_o = chi_b - dchi
-        vn, ve = speed * math.cos(course), speed * math.sin(course)
-        # at t_CPA the barycenter is at (u tcpa, 0); the target is dcpa across the relative velocity
-        rn, re = vn - u, ve
-        rel = math.hypot(rn, re)
-        across = (-re / rel, rn / rel) if rel > 1e-9 else (0.0, 1.0)
-        cn, ce = u * tcpa + dcpa * across[0], dcpa * across[1]
-        north, east = cn - vn * tcpa, ce - ve * tcpa
+        north, east = start_of(u, course, speed, tcpa, dcpa)
         behaviour = "colregs" if rng.random() < spec.give_way_share else "keep"
         targets.append(Target(role, dchi, speed, tcpa, abs(dcpa), behaviour, north, east,
                               math.degrees(course) % 360.0, math.degrees(math.atan2(east, north))))
@@ -154,6 +131,6 @@ def draw(spec: EncounterSpec, index: int) -> Encounter:
     return Encounter(f"encounter-{spec.seed}-{index:05d}", index, u, tuple(targets), duration)
 
 
-def encounters(spec: EncounterSpec) -> Iterator[Encounter]:
+def encounters(spec: Encounters) -> Iterator[Encounter]:
     for i in range(spec.count):
         yield draw(spec, i)

@@ -10,10 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from usvcosim.contracts.campaign import Encounters
 from usvcosim.contracts.scenario import validate_scenario
 from usvcosim.services.results.timeseries import read_timeseries
 from usvcosim.services.runtime.runner import run_scenario
-from usvcosim.services.studies.encounters import EncounterSpec, draw
+from usvcosim.services.studies.encounters import draw
 
 #: The clearance the campaign goal asks of every encounter's 5th percentile (issue: p05 >= 40 m).
 CLEARANCE_GOAL_M = 40.0
@@ -90,7 +91,7 @@ def test_the_logged_avoidance_course_is_the_course_followed(tmp_path):
     assert np.allclose(d["avoidance_course_rad"][steady], d["path_angle_rad"][steady], atol=1e-12)
 
 
-SPEC = EncounterSpec(count=24, seed=2026, targets=(1, 1), give_way_share=0.5)
+SPEC = Encounters(count=24, seed=2026, targets=(1, 1), give_way_share=0.5)
 
 
 @pytest.fixture(scope="module")

@@ -33,6 +33,10 @@ RESTRICTED = {
     "zenoh": ("usvcosim.services.runtime",),
     "fmpy": ("usvcosim.services.plant", "usvcosim.contracts.plant", "usvcosim.fmus"),
     "matplotlib": ("usvcosim.services.results", "usvcosim.services.studies"),
+    "distributed": ("usvcosim.services.studies",),  # campaigns run on Dask; nothing below knows it
+    "dask": ("usvcosim.services.studies",),
+    "pyarrow": ("usvcosim.services.studies",),
+    "rich": ("usvcosim.services.studies",),
     "numpy": ("usvcosim.services", "usvcosim.fmus"),  # never in contracts
 }
 OLD_NAMES = ("services", "contracts", "fmus")

@@ -12,11 +12,12 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from usvcosim.contracts.campaign import Encounters
 from usvcosim.services.algorithms.angles import wrap_pi
 from usvcosim.services.algorithms.caa import Body, classify, cpa, merge_cones, on_collision_course, vision_cone
 from usvcosim.services.algorithms.colav import Colav, ColavParameters, free_course
 from usvcosim.services.algorithms.formation_body import FormationBody, clearance_series, point_segment_distance
-from usvcosim.services.studies.encounters import ROLE_SECTORS, EncounterSpec, draw
+from usvcosim.services.studies.encounters import ROLE_SECTORS, draw
 
 DEG = math.pi / 180.0
 
@@ -204,7 +205,7 @@ def test_a_colregs_target_gives_way_by_the_rules(role, start, velocity, acts):
 def test_the_generator_puts_every_target_on_its_requested_cpa_and_role():
     """An independent oracle: the CPA (5.29)-(5.30) of the drawn start positions and velocities, and the
     COLREGs class (5.17)-(5.24) of the drawn geometry, are what was asked for."""
-    spec = EncounterSpec(count=60, seed=7)
+    spec = Encounters(count=60, seed=7)
     seen = set()
     for i in range(spec.count):
         enc = draw(spec, i)
@@ -224,7 +225,7 @@ def test_the_generator_puts_every_target_on_its_requested_cpa_and_role():
 
 
 def test_bad_generator_settings_are_refused_by_name():
-    with pytest.raises(ValueError, match="encounters.roles: unknown role"):
-        EncounterSpec(roles=("head-on", "ramming"))
-    with pytest.raises(ValueError, match="encounters.give_way_share"):
-        EncounterSpec(give_way_share=1.5)
+    with pytest.raises(ValueError, match="roles"):
+        Encounters(roles=["head-on", "ramming"])
+    with pytest.raises(ValueError, match="give_way_share"):
+        Encounters(give_way_share=1.5)

@@ -1,0 +1,63 @@
+"""Campaign throughput on Dask: the same random-encounter campaign with 1 and with 2 LocalCluster
+workers (and optionally against a running scheduler), wall time, runs per minute, the speed-up, and
+that every configuration produced the same rows (same seeds, same numbers).
+
+    python benchmarks/bench_campaign.py [--count 1000] [--seed 42] [--workers 1,2] [--scheduler ADDR]
+
+Also prints what the encounters left: hits, clearance percentiles, critical mode, mean scores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from usvcosim.contracts.campaign import Campaign, Encounters
+from usvcosim.services.studies.campaign import expand, run_campaign
+from usvcosim.services.studies.report import targets_of
+from usvcosim.services.studies.store import MACHINE_COLUMNS
+
+
+def numbers(rows: list[dict]) -> list[dict]:
+    return [{k: v for k, v in r.items() if k not in MACHINE_COLUMNS} for r in sorted(rows, key=lambda r: r["index"])]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--count", type=int, default=1000)
+    parser.add_argument("--seed", type=int, default=42)
+    parser.add_argument("--workers", default="1,2", help="LocalCluster sizes to compare")
+    parser.add_argument("--scheduler", help="also run on this scheduler (e.g. tcp://127.0.0.1:8786)")
+    args = parser.parse_args()
+    c = Campaign(name="bench", encounters=Encounters(count=args.count, seed=args.seed))
+    runs = expand(c, Path.cwd())
+    results = {}
+    configs = [(f"LocalCluster x{n}", int(n), None) for n in args.workers.split(",")]
+    if args.scheduler:
+        configs.append((f"scheduler {args.scheduler}", None, args.scheduler))
+    for label, n, scheduler in configs:
+        with tempfile.TemporaryDirectory() as tmp:
+            r = run_campaign(c, runs, Path(tmp) / "out", workers=n, scheduler=scheduler, progress=False,
+                             show=lambda msg: None)
+        results[label] = r
+        print(f"{label:28s} {len(r.rows)} runs in {r.wall_s:7.1f} s  {60 * len(r.rows) / r.wall_s:6.1f} runs/min  "
+              f"({r.workers} workers, {len(r.failed)} failed)")
+    base = next(iter(results.values()))
+    for label, r in results.items():
+        same = numbers(r.rows) == numbers(base.rows)
+        print(f"{label:28s} speed-up {base.wall_s / r.wall_s:4.2f}x  same rows: {same}")
+    targets = targets_of(base.rows)
+    clear = np.array([t["min_clearance_m"] for t in targets if t.get("min_clearance_m") is not None])
+    hits = [r for r in base.rows if r.get("collision")]
+    print(f"{args.count} encounters (seed {args.seed}), {len(targets)} targets: hits in {len(hits)} "
+          f"({100 * len(hits) / args.count:.1f} %), clearance p01 {np.percentile(clear, 1):.1f} m, "
+          f"p05 {np.percentile(clear, 5):.1f} m, median {np.median(clear):.1f} m; critical mode in "
+          f"{sum(bool(r.get('critical_mode')) for r in base.rows)}; mean score "
+          f"{np.nanmean([t['rule'] if t.get('rule') is not None else np.nan for t in targets]):.3f}")
+
+
+if __name__ == "__main__":
+    main()

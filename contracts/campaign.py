@@ -1,0 +1,190 @@
+"""The campaign file (TOML): many runs of one study, validated before anything starts.
+
+A campaign names where its scenarios come from and what varies over them:
+
+- `[[cases]]`: explicit scenarios (a file, or a built-in name such as `thesis/head-on`);
+- `[encounters]`: the seeded random encounter generator (services.studies.encounters);
+- `[imazu]`: the 22 situations of Imazu's set, scaled to this formation (services.studies.imazu);
+- `base`: the one scenario used when none of the above is given;
+- `[[sweep]]`: grids over any scenario key (the `--set` paths), each point with `repeat` seeds, applied
+  to every scenario above (the runs are sources x grid points x repeats);
+- `set`: overrides every run gets;
+- `[scores]`: the parameters of the COLREGs scores (services.algorithms.colregs_scores).
+
+A wrong key or value is a `CampaignError` naming the key path, like a scenario's.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import Field, ValidationError, field_validator, model_validator
+
+from usvcosim.contracts.scenario import Section, key_path
+
+#: The COLREGs roles the random generator can draw (thesis 5.18-5.24; `overtaken`: the target overtakes).
+EncounterRole = Literal["head-on", "give-way", "stand-on", "overtaking", "overtaken"]
+ENCOUNTER_ROLES: tuple[EncounterRole, ...] = ("head-on", "give-way", "stand-on", "overtaking", "overtaken")
+
+
+class CampaignError(ValueError):
+    """The campaign is invalid; `problems` holds one 'key.path: reason' line per problem."""
+
+    def __init__(self, source: str, problems: list[str]):
+        self.problems = problems
+        super().__init__(f"invalid campaign {source}:\n  " + "\n  ".join(problems))
+
+
+def _range(v: Any) -> Any:
+    if isinstance(v, list | tuple) and len(v) == 2 and v[0] <= v[1]:
+        return tuple(v)
+    raise ValueError("expected [min, max] with min <= max")
+
+
+class Case(Section):
+    """One explicit scenario: a file (relative to the campaign file) or a built-in (`default`,
+    `thesis/head-on`, ...), with overrides of its own."""
+
+    name: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
+    scenario: str
+    set: list[str] = Field(default_factory=list)
+
+
+class Sweep(Section):
+    """A grid: every combination of the values of `grid` (scenario key path -> values), each run
+    `repeat` times with seeds simulation.seed + 0 .. repeat-1."""
+
+    grid: dict[str, list[Any]] = Field(default_factory=dict)
+    repeat: int = Field(1, ge=1, le=10_000)
+
+    @field_validator("grid")
+    @classmethod
+    def _values(cls, v: dict[str, list[Any]]) -> dict[str, list[Any]]:
+        for key, values in v.items():
+            if not values:
+                raise ValueError(f"{key}: needs at least one value")
+        return v
+
+
+class Encounters(Section):
+    """The random encounter generator (services.studies.encounters): each encounter is a pure function
+    of (seed, index)."""
+
+    count: int = Field(100, ge=1, le=1_000_000)
+    seed: int = Field(0, ge=0)
+    roles: list[EncounterRole] = Field(
+        default_factory=lambda: list(ENCOUNTER_ROLES), min_length=1)
+    own_speed_mps: tuple[float, float] = (4.0, 6.0)
+    target_speed_mps: tuple[float, float] = (1.5, 6.0)
+    targets: tuple[int, int] = (1, 3)
+    give_way_share: float = Field(0.5, ge=0.0, le=1.0, description="share of targets that give way by the rules")
+    tcpa_s: tuple[float, float] = (100.0, 200.0)
+    dcpa_m: tuple[float, float] = (0.0, 20.0)
+    stagger_s: float = Field(40.0, ge=0.0)
+    after_cpa_s: float = Field(150.0, ge=0.0)
+
+    _ranges = field_validator("own_speed_mps", "target_speed_mps", "targets", "tcpa_s", "dcpa_m",
+                              mode="before")(_range)
+
+    @model_validator(mode="after")
+    def _bounds(self) -> Encounters:
+        if not 1 <= self.targets[0] <= self.targets[1] <= 5:
+            raise ValueError("targets: need 1 <= min <= max <= 5")
+        for name in ("own_speed_mps", "target_speed_mps", "tcpa_s", "dcpa_m"):
+            if getattr(self, name)[0] < 0.0:
+                raise ValueError(f"{name}: need min >= 0")
+        return self
+
+
+class Imazu(Section):
+    """Imazu's 22 situations (one to three targets, all on collision course with the own ship), scaled
+    to this formation: every target reaches the formation's barycenter at `tcpa_s`."""
+
+    cases: list[int] = Field(default_factory=lambda: list(range(1, 23)), min_length=1)
+    tcpa_s: float = Field(300.0, gt=0.0, description="300 s: 3 km apart head-on, 260 m for the 10 deg converging "
+                          "ones (the relative speed sets the range)")
+    own_speed_mps: float = Field(5.0, gt=0.0)
+    target_speed_mps: float = Field(5.0, gt=0.0)
+    slow_speed_mps: float = Field(2.5, gt=0.0, description="the targets the formation overtakes")
+    after_cpa_s: float = Field(150.0, ge=0.0)
+    behaviour: Literal["keep", "colregs"] = "keep"
+
+    @field_validator("cases")
+    @classmethod
+    def _known(cls, v: list[int]) -> list[int]:
+        bad = [c for c in v if not 1 <= c <= 22]
+        if bad:
+            raise ValueError(f"Imazu's cases are 1..22, not {bad}")
+        return v
+
+
+class Scores(Section):
+    """COLREGs score parameters (services.algorithms.colregs_scores), scaled to a 10.5 m formation of two
+    hulls 40 m apart at 4-6 m/s. Ranges are clearances to the formation body (hulls and sweep) except the
+    detection and act ranges, which are barycenter-to-target distances."""
+
+    detect_range_m: float = Field(600.0, gt=0.0, description="COLREGs apply inside this (Woerner's r_detect)")
+    act_range_m: float = Field(300.0, gt=0.0, description="stand-on may act inside this (rule 17(a)(ii), stage 3)")
+    safe_range_m: float = Field(50.0, gt=0.0, description="r_min: clearance with a full safety score")
+    near_miss_range_m: float = Field(20.0, ge=0.0, description="r_nm")
+    collision_range_m: float = Field(0.0, ge=0.0, description="r_col: no safety at or below this clearance")
+    gamma_near_miss: float = Field(0.4, ge=0.0, le=1.0, description="safety lost from r_min to r_nm")
+    gamma_collision: float = Field(0.6, ge=0.0, le=1.0, description="safety lost from r_nm to r_col")
+    course_detectable_deg: float = Field(5.0, gt=0.0, description="the least course change seen as a manoeuvre")
+    course_apparent_deg: float = Field(30.0, gt=0.0, description="a readily apparent course change (rule 8(b))")
+    speed_detectable_mps: float = Field(0.3, gt=0.0, description="the least speed change seen as a manoeuvre")
+    speed_apparent_ratio: float = Field(0.5, gt=0.0, le=1.0, description="a readily apparent speed reduction, "
+                                        "as a share of the speed at detection")
+    starboard_deg: float = Field(15.0, gt=0.0, description="a course change to starboard at least this large "
+                                 "counts fully for rule 14")
+    ahead_range_m: float = Field(200.0, gt=0.0, description="crossing the other's track ahead of it closer than "
+                                 "this is passing ahead (rules 13, 15)")
+    gamma_delay: float = Field(0.5, ge=0.0, le=1.0, description="weight of the late-action penalty (rule 8)")
+    gamma_not_apparent: float = Field(0.5, ge=0.0, le=1.0, description="weight of the not-apparent penalty (rule 8)")
+    gamma_not_starboard: float = Field(0.3, ge=0.0, le=1.0, description="rule 14: no turn to starboard")
+    gamma_starboard_passing: float = Field(0.3, ge=0.0, le=1.0, description="rule 14: passing starboard to starboard")
+    gamma_ahead: float = Field(0.3, ge=0.0, le=1.0, description="rules 13 and 15: passing ahead")
+    gamma_stand_on: float = Field(0.5, ge=0.0, le=1.0, description="rule 17: course or speed changed too early")
+    gamma_port_turn: float = Field(0.3, ge=0.0, le=1.0, description="rule 17(c): turning to port for a vessel "
+                                   "on the own port side")
+    static_speed_mps: float = Field(0.2, ge=0.0, description="targets slower than this are static")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Scores:
+        if not self.collision_range_m < self.near_miss_range_m < self.safe_range_m:
+            raise ValueError("need collision_range_m < near_miss_range_m < safe_range_m")
+        if self.course_detectable_deg >= self.course_apparent_deg:
+            raise ValueError("need course_detectable_deg < course_apparent_deg")
+        return self
+
+
+class Campaign(Section):
+    name: str = Field("campaign", pattern=r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
+    description: str = ""
+    base: str = Field("default", description="the scenario swept when no cases, encounters or imazu are given")
+    set: list[str] = Field(default_factory=list, description="overrides every run gets")
+    cases: list[Case] = Field(default_factory=list)
+    encounters: Encounters | None = None
+    imazu: Imazu | None = None
+    sweep: list[Sweep] = Field(default_factory=list)
+    scores: Scores = Field(default_factory=Scores)
+    mode: Literal["in-process", "distributed"] = Field(
+        "in-process", description="in-process: every run in its Dask worker; distributed: each run starts the "
+        "Zenoh services on its worker's host (give each worker one thread)")
+    timeout_s: float = Field(1800.0, gt=0.0, description="a run still stepping after this much wall time fails")
+    worst: int = Field(10, ge=0, le=1000, description="how many of the worst runs the report shows")
+
+    @model_validator(mode="after")
+    def _unique(self) -> Campaign:
+        names = [c.name for c in self.cases]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ValueError(f"cases: names must be unique ({', '.join(dup)})")
+        return self
+
+
+def validate_campaign(doc: dict[str, Any], source: str = "<campaign>") -> Campaign:
+    try:
+        return Campaign.model_validate(doc)
+    except ValidationError as exc:
+        raise CampaignError(source, [f"{key_path(e['loc'])}: {e['msg']}" for e in exc.errors()]) from None

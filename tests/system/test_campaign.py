@@ -1,0 +1,201 @@
+"""A small campaign end to end on Dask: a LocalCluster of two workers runs three short random encounters
+and one run that cannot finish in the campaign's timeout; every run has its row, the failure has its
+reason, --resume skips what is done and redoes what is missing with the same numbers, a worst run's
+TOML reproduces it, the report loads in a real headless browser without an error, and a separately
+started `dask scheduler` + `dask worker` gives the same rows."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+from usvcosim.services.studies.campaign import MACHINE_COLUMNS
+
+ENCOUNTERS = """
+[encounters]
+count = 3
+seed = 11
+targets = [1, 1]
+tcpa_s = [40.0, 50.0]
+after_cpa_s = 20.0
+"""
+CAMPAIGN = f"""
+name = "small"
+timeout_s = 4.0
+worst = 2
+[[cases]]
+name = "endless"
+scenario = "default"
+set = ["simulation.duration_s = 100000.0"]
+{ENCOUNTERS}
+"""
+
+
+def cli(*args: str, timeout: float = 300.0) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "usvcosim", *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def table(out: Path) -> dict[str, dict]:
+    return {r["name"]: r for r in pq.read_table(out / "runs.parquet").to_pylist()}
+
+
+def numbers(row: dict) -> dict:
+    return {k: v for k, v in row.items() if k not in (*MACHINE_COLUMNS, "index")}
+
+
+@pytest.fixture(scope="module")
+def done(tmp_path_factory) -> Path:
+    base = tmp_path_factory.mktemp("campaign")
+    (base / "small.toml").write_text(CAMPAIGN)
+    out = base / "out"
+    p = cli("campaign", str(base / "small.toml"), "--out", str(out), "--workers", "2", "--quiet")
+    assert p.returncode == 1, p.stderr  # one run failed
+    assert "dashboard http://" in p.stderr and "1 failed" in p.stderr
+    return out
+
+
+def test_every_run_has_a_row_and_the_failing_one_its_reason(done):
+    rows = table(done)
+    assert set(rows) == {"endless", "encounter-11-00000", "encounter-11-00001", "encounter-11-00002"}
+    bad = rows["endless"]
+    assert bad["completed"] is False and bad["timed_out"] is True and bad["failed_service"] == "runner"
+    assert "timed out" in bad["failure"] and 0 < bad["steps"] < 1_000_000
+    for name, r in rows.items():
+        if name == "endless":
+            continue
+        assert r["completed"] is True and r["failure"] is None and r["steps"] == r["sim_time_s"] * 10
+        assert r["o0.name"] == "t0" and r["o0.min_clearance_m"] == r["min_clearance_m"]
+        assert r["o0.role"] in ("head-on", "give-way", "stand-on", "overtaking", "overtaken")
+        assert 0.0 <= r["o0.rule"] <= 1.0 and 0.0 <= r["o0.safety"] <= 1.0
+        assert r["o0.clearance_p05_m"] >= r["o0.min_clearance_m"]
+        assert (done / "tracks" / f"{name}.npz").exists()
+    csv_lines = (done / "runs.csv").read_text().splitlines()
+    assert len(csv_lines) == 1 + len(rows)
+    meta = json.loads((done / "campaign.json").read_text())
+    assert meta["last"]["ran"] == 4 and meta["last"]["workers"] == 2
+    assert sorted(p.name for p in (done / "worst").glob("*.toml")) == sorted(
+        f"{r['name']}.toml" for r in sorted((r for r in rows.values() if r["completed"]),
+                                            key=lambda r: r["min_clearance_m"])[:2])
+    assert (done / "failed" / "endless.toml").exists()
+
+
+def test_resume_skips_what_is_done_and_redoes_what_is_missing_with_the_same_numbers(done, tmp_path):
+    out = tmp_path / "resumed"
+    shutil.copytree(done, out)
+    before = table(out)
+    campaign = out.parent / "small.toml"
+    campaign.write_text(CAMPAIGN)
+    p = cli("campaign", str(campaign), "--out", str(out), "--workers", "1", "--resume", "--quiet")
+    assert p.returncode == 1 and "(0 ran now, 4 already done)" in p.stderr, p.stderr
+    lines = (out / "rows.jsonl").read_text().splitlines()
+    kept = [ln for ln in lines if json.loads(ln)["name"] != "encounter-11-00001"]
+    (out / "rows.jsonl").write_text("\n".join(kept) + "\n")
+    p = cli("campaign", str(campaign), "--out", str(out), "--workers", "1", "--resume", "--quiet")
+    assert "(1 ran now, 3 already done)" in p.stderr, p.stderr
+    after = table(out)
+    assert numbers(after["encounter-11-00001"]) == numbers(before["encounter-11-00001"])
+    again = cli("campaign", str(campaign), "--out", str(out), "--quiet")
+    assert again.returncode == 2 and "--resume to continue it" in again.stderr
+    changed = out.parent / "changed.toml"
+    changed.write_text(CAMPAIGN.replace("seed = 11", "seed = 12"))
+    p = cli("campaign", str(changed), "--out", str(out), "--resume", "--quiet")
+    assert p.returncode == 2 and "holds a different campaign" in p.stderr
+
+
+def test_a_worst_run_reproduces_from_its_toml(done, tmp_path):
+    toml = sorted((done / "worst").glob("*.toml"))[0]
+    row = table(done)[toml.stem]
+    p = cli("run", str(toml), "--in-process", "--no-plots", "--quiet", "--out", str(tmp_path / "again"))
+    assert p.returncode == 0, p.stderr
+    s = json.loads((tmp_path / "again" / "summary.json").read_text())
+    assert s["obstacles"]["t0"]["min_clearance_m"] == row["o0.min_clearance_m"]
+    assert s["steps"] == row["steps"] and s["collision"] == row["collision"]
+    rebuilt = cli("report", str(done))
+    assert rebuilt.returncode == 0 and (done / "report.html").exists()
+
+
+def test_the_report_loads_in_a_headless_browser_with_every_image_and_no_error(done):
+    from playwright.sync_api import sync_playwright
+
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    assert chromium, "the report test needs Debian's chromium (apt-get install chromium)"
+    errors: list[str] = []
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=chromium, args=["--no-sandbox"])
+        try:
+            page = browser.new_page()
+            page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+            page.on("pageerror", lambda e: errors.append(str(e)))
+            page.goto((done / "report.html").as_uri())
+            page.wait_for_load_state("load")
+            images = page.eval_on_selector_all("img", "els => els.map(e => [e.alt, e.complete, e.naturalWidth])")
+            text = page.inner_text("body")
+        finally:
+            browser.close()
+    assert errors == []
+    alts = [a for a, _, _ in images]
+    assert len(images) >= 5 and all(ok and width > 0 for _, ok, width in images), images
+    assert "Least clearance of every target" in alts and any(a.startswith("trajectories of") for a in alts)
+    assert "Failed runs (1)" in text and "endless" in text and "timed out" in text
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_a_separately_started_scheduler_and_worker_give_the_same_rows(done, tmp_path):
+    (tmp_path / "enc.toml").write_text(f'name = "small-enc"\ntimeout_s = 60.0\n{ENCOUNTERS}')
+    port = _free_port()
+    addr = f"tcp://127.0.0.1:{port}"
+    dask = [sys.executable, "-m", "distributed.cli.dask_scheduler"]
+    procs = [subprocess.Popen([*dask, "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)]
+    try:
+        procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", addr, "--nthreads", "1",
+                                       "--no-dashboard"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                      start_new_session=True))
+        p = cli("campaign", str(tmp_path / "enc.toml"), "--out", str(tmp_path / "out"), "--scheduler", addr,
+                "--quiet", timeout=240)
+        assert p.returncode == 0, p.stderr
+        theirs = table(tmp_path / "out")
+    finally:
+        for proc in procs:
+            os.killpg(proc.pid, signal.SIGTERM)
+        for proc in procs:
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait(5)
+    ours = table(done)
+    assert set(theirs) == {n for n in ours if n != "endless"}
+    for name, row in theirs.items():
+        assert numbers(row) == {k: v for k, v in numbers(ours[name]).items() if k in numbers(row)}, name
+
+
+def test_an_unreachable_scheduler_and_a_bad_campaign_exit_2_before_anything_runs(tmp_path):
+    (tmp_path / "c.toml").write_text(CAMPAIGN)
+    t0 = time.perf_counter()
+    p = cli("campaign", str(tmp_path / "c.toml"), "--out", str(tmp_path / "o"), "--scheduler",
+            f"tcp://127.0.0.1:{_free_port()}", "--quiet", timeout=120)
+    assert p.returncode == 2 and "cannot reach it" in p.stderr and "Traceback" not in p.stderr
+    assert time.perf_counter() - t0 < 60
+    (tmp_path / "bad.toml").write_text('[encounters]\ncount = "many"\n')
+    p = cli("campaign", str(tmp_path / "bad.toml"), "--out", str(tmp_path / "o2"))
+    assert p.returncode == 2 and "encounters.count" in p.stderr and not (tmp_path / "o2").exists()
+    p = cli("campaign", "imazoo", "--out", str(tmp_path / "o3"))
+    assert p.returncode == 2 and "built-in campaigns: imazu, thesis" in p.stderr
