@@ -10,9 +10,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from usvcosim.contracts.campaign import Campaign
 from usvcosim.contracts.messages import MESSAGE_TYPES, SCHEMA_VERSION
 from usvcosim.contracts.plant import interface_as_json
-from usvcosim.contracts.campaign import Campaign
 from usvcosim.contracts.scenario import Scenario
 from usvcosim.contracts.summary import RunSummary
 

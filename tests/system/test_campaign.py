@@ -18,7 +18,7 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 
-from usvcosim.services.studies.campaign import MACHINE_COLUMNS
+from usvcosim.services.studies.store import MACHINE_COLUMNS
 
 ENCOUNTERS = """
 [encounters]
