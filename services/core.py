@@ -19,8 +19,7 @@ from __future__ import annotations
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
-from dataclasses import dataclass
-from typing import ClassVar
+from typing import ClassVar, NamedTuple
 
 from usvcosim.contracts.messages import CoreReport, Header, Message
 from usvcosim.contracts.scenario import Scenario
@@ -28,10 +27,9 @@ from usvcosim.contracts.scenario import Scenario
 Outputs = list[tuple[str, Message]]
 
 
-@dataclass(frozen=True)
-class Need:
+class Need(NamedTuple):
     """At step k, read the message on `key` stamped `stamp`; it arrives in `inputs[name or key]` (a core
-    that reads two stamps of one key names the second)."""
+    that reads two stamps of one key names the second). A tuple: cores make several every step."""
 
     key: str
     stamp: int
@@ -82,7 +80,7 @@ class Core(ABC):
     def step(self, k: int, inputs: Mapping[str, Message | None]) -> Outputs:
         """Compute step k from `inputs` (key -> message; None where nothing arrived yet in realtime)."""
 
-    def observe(self, key: str, message: Message, payload: bytes) -> None:  # noqa: B027 (optional hook)
+    def observe(self, key: str, message: Message, payload: bytes | None) -> None:  # noqa: B027 (optional hook)
         """Every message received on the subscriptions, as it arrives (the recorder logs them all)."""
 
     def initial_outputs(self) -> Outputs:

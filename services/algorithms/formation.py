@@ -4,6 +4,7 @@ surge and heading references for each vessel's autopilot (thesis 6.1.2-6.3). Pur
 One step: barycenter and path errors (6.23-6.24) -> LOS course (6.33-6.34) and barycenter velocity
 (6.32) -> NSB composition (6.9) -> per-vessel course and speed (6.10) -> surge reduced ahead of
 large turns and crab-angle compensated heading (6.11) -> path parameter update (6.29-6.30).
+Plain floats, like algorithms.nsb.
 """
 
 from __future__ import annotations
@@ -12,10 +13,8 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import numpy as np
-
 from usvcosim.services.algorithms.angles import wrap_pi
-from usvcosim.services.algorithms.nsb import NullSpaceController, rot
+from usvcosim.services.algorithms.nsb import NullSpaceController
 from usvcosim.services.algorithms.path import Line, PathGenerator
 
 
@@ -29,13 +28,13 @@ class Kinematics:
     surge_mps: float
     sway_mps: float
 
-    def velocity_ned(self) -> np.ndarray:
+    def velocity_ned(self) -> tuple[float, float]:
         c, s = math.cos(self.heading_rad), math.sin(self.heading_rad)
-        return np.array([self.surge_mps * c - self.sway_mps * s, self.surge_mps * s + self.sway_mps * c])  # (3.8)
+        return self.surge_mps * c - self.sway_mps * s, self.surge_mps * s + self.sway_mps * c  # (3.8)
 
     def course(self) -> float:
-        v = self.velocity_ned()
-        return math.atan2(v[1], v[0]) if float(np.hypot(*v)) > 0.1 else self.heading_rad
+        vn, ve = self.velocity_ned()
+        return math.atan2(ve, vn) if math.hypot(vn, ve) > 0.1 else self.heading_rad
 
 
 @dataclass
@@ -68,15 +67,27 @@ class FormationTelemetry:
     avoiding: bool
 
 
-def default_offsets(n: int, cross_track_offset_m: float) -> np.ndarray:
-    """Vessels side by side across the path, in scenario order from port (-) to starboard (+);
-    for two vessels (6.17a): [0, -d_f] and [0, +d_f]."""
-    cross = np.linspace(-cross_track_offset_m, cross_track_offset_m, n) if n > 1 else np.zeros(1)
-    return np.c_[np.zeros(n), cross]
+def barycenter(vessels: Sequence[Kinematics]) -> tuple[float, float]:
+    """p_b (6.24), summed left to right (not sum(), whose float algorithm changed in Python 3.12)."""
+    n_sum = e_sum = 0.0
+    for v in vessels:
+        n_sum += v.north_m
+        e_sum += v.east_m
+    return n_sum / len(vessels), e_sum / len(vessels)
+
+
+def default_offsets(n: int, cross_track_offset_m: float) -> list[tuple[float, float]]:
+    """Vessels side by side across the path, in scenario order from port (-) to starboard (+), evenly
+    spaced; for two vessels (6.17a): (0, -d_f) and (0, +d_f)."""
+    if n == 1:
+        return [(0.0, 0.0)]
+    d = cross_track_offset_m
+    step = 2.0 * d / (n - 1)
+    return [(0.0, d if i == n - 1 else -d + i * step) for i in range(n)]
 
 
 class FormationGuidance:
-    def __init__(self, waypoints: Sequence[Sequence[float]], speed_mps: float, offsets: np.ndarray,
+    def __init__(self, waypoints: Sequence[Sequence[float]], speed_mps: float, offsets: Sequence[Sequence[float]],
                  gains_path_frame: tuple[float, float], inter_vessel_min_m: float, inter_vessel_gain: float,
                  lookahead_mu: float, k_theta: float, inscribed_radius_m: float, circle_frequency: float,
                  step_s: float, rotation_feedforward: bool = True):
@@ -101,7 +112,7 @@ class FormationGuidance:
         the straight segment a `course` that differs from it starts a new turn (COLAV changes the held
         course only when it leads into the cone again). A new `episode` (another obstacle, turning
         direction or critical mode) starts a new turn too."""
-        bary = (sum(v.north_m for v in vessels) / len(vessels), sum(v.east_m for v in vessels) / len(vessels))
+        bary = barycenter(vessels)
         if ca_mode and course is not None:
             segment = self.path.segment
             if not self.avoiding or episode != self._episode or (
@@ -118,39 +129,44 @@ class FormationGuidance:
 
     def step(self, t_s: float, vessels: Sequence[Kinematics]) -> tuple[list[Reference], FormationTelemetry]:
         n = len(vessels)
-        p = np.array([c for v in vessels for c in (v.north_m, v.east_m)])
-        pb = p.reshape(n, 2).mean(axis=0)  # (6.24)
+        p = [c for v in vessels for c in (v.north_m, v.east_m)]
+        pb_n, pb_e = barycenter(vessels)
         sample = self.path.sample()
         gamma = sample.angle
-        x_pb, y_pb = rot(gamma).T @ (pb - np.array(sample.point))  # (6.23)
+        cg, sg = math.cos(gamma), math.sin(gamma)
+        dn, de = pb_n - sample.point[0], pb_e - sample.point[1]
+        x_pb, y_pb = cg * dn + sg * de, -sg * dn + cg * de  # (6.23): R(gamma)^T (p_b - p_p)
         delta = math.sqrt(self.mu + x_pb * x_pb + y_pb * y_pb)  # (6.34)
         chi_bd = gamma - math.atan(y_pb / delta)  # (6.33)
-        v_bd = self.speed * np.array([math.cos(chi_bd), math.sin(chi_bd)])  # (6.32)
+        v_bd = (self.speed * math.cos(chi_bd), self.speed * math.sin(chi_bd))  # (6.32)
         # gamma_dot = kappa * (path speed): for the optional formation-rotation feed-forward
         turn_rate = sample.curvature * self._last_theta_dot if self.rotation_feedforward else 0.0
         out = self.nsb.step(p, gamma, v_bd, turn_rate)
         refs = []
+        along = 0.0
         for i, v in enumerate(vessels):
-            vi = out.velocity[2 * i: 2 * i + 2]
-            U = float(np.hypot(*vi))  # (6.10a)
-            chi = math.atan2(vi[1], vi[0])  # (6.10b)
-            u_d = U * (1.0 + math.cos(wrap_pi(chi - v.course()))) / 2.0  # (6.11a)
+            vn, ve = out.velocity[2 * i], out.velocity[2 * i + 1]
+            U = math.hypot(vn, ve)  # (6.10a)
+            chi = math.atan2(ve, vn)  # (6.10b)
+            course = v.course()
+            u_d = U * (1.0 + math.cos(wrap_pi(chi - course))) / 2.0  # (6.11a)
             psi_d = chi - math.atan2(v.sway_mps, max(u_d, 0.1))  # (6.11b)
             refs.append(Reference(u_d, wrap_pi(psi_d), chi, U))
+            along += math.hypot(*v.velocity_ned()) * math.cos(course - gamma)
         # path parameter update (6.29)-(6.30), then segment switching
-        along = sum(math.hypot(*v.velocity_ned()) * math.cos(v.course() - gamma) for v in vessels) / n
-        theta_dot = along + self.k_theta * x_pb / math.sqrt(1.0 + x_pb * x_pb)
+        theta_dot = along / n + self.k_theta * x_pb / math.sqrt(1.0 + x_pb * x_pb)
         self._last_theta_dot = theta_dot
-        sep = rot(gamma).T @ (p[-2:] - p[:2])
-        pairs = [float(np.hypot(*(p[2 * i: 2 * i + 2] - p[2 * j: 2 * j + 2])))
+        sn, se = p[-2] - p[0], p[-1] - p[1]
+        pairs = [math.hypot(p[2 * i] - p[2 * j], p[2 * i + 1] - p[2 * j + 1])
                  for i in range(n) for j in range(i + 1, n)]
         tel = FormationTelemetry(
             theta=self.path.theta, path_north_m=sample.point[0], path_east_m=sample.point[1], path_angle_rad=gamma,
-            segment=sample.kind, barycenter_north_m=float(pb[0]), barycenter_east_m=float(pb[1]),
-            along_track_error_m=float(x_pb), cross_track_error_m=float(y_pb), los_course_rad=wrap_pi(chi_bd),
-            formation_along_m=float(sep[0]), formation_cross_m=float(sep[1]), inter_vessel_distance_m=min(pairs),
-            collision_task_active=out.collision_active, waypoints_reached=len(self.path.reached) - 1,
-            next_waypoint=self.path.next_waypoint, route_finished=self.path.finished, avoiding=self.avoiding)
-        self.path.advance(theta_dot, self.h, t_s, (float(pb[0]), float(pb[1])))
+            segment=sample.kind, barycenter_north_m=pb_n, barycenter_east_m=pb_e,
+            along_track_error_m=x_pb, cross_track_error_m=y_pb, los_course_rad=wrap_pi(chi_bd),
+            formation_along_m=cg * sn + sg * se, formation_cross_m=-sg * sn + cg * se,
+            inter_vessel_distance_m=min(pairs), collision_task_active=out.collision_active,
+            waypoints_reached=len(self.path.reached) - 1, next_waypoint=self.path.next_waypoint,
+            route_finished=self.path.finished, avoiding=self.avoiding)
+        self.path.advance(theta_dot, self.h, t_s, (pb_n, pb_e))
         self.last_telemetry = tel
         return refs, tel

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from operator import attrgetter
 from typing import Protocol
 
 from usvcosim.contracts import topics
@@ -55,7 +56,17 @@ def formation_values(states: list[VesselState], f: FormationStatus) -> list[floa
             float(f.collision_task_active)]
 
 
+# attrgetter of two or more names returns a tuple (of one name, the bare value)
+assert min(map(len, (STATE_FIELDS, COMMAND_FIELDS, AUTOPILOT_FIELDS, OBSTACLE_FIELDS))) > 1
+_state_values = attrgetter(*STATE_FIELDS)
+_command_values = attrgetter(*COMMAND_FIELDS)
+_autopilot_values = attrgetter(*AUTOPILOT_FIELDS)
+_obstacle_values = attrgetter(*OBSTACLE_FIELDS)
+
+
 def fmt(x: float | None) -> str:
+    if x.__class__ is float:  # the common case first: repr is the shortest text that round-trips
+        return repr(x)
     return "" if x is None else repr(float(x))
 
 
@@ -63,7 +74,7 @@ class RecordingSink(Protocol):
     """Where the recorder's rows and messages go (services.recorder.writer.RecordingWriter)."""
 
     def row(self, values: list[str]) -> None: ...
-    def message(self, key: str, message: Message, payload: bytes) -> None: ...
+    def message(self, key: str, message: Message, payload: bytes | None) -> None: ...
     def close(self) -> None: ...
 
 
@@ -83,6 +94,9 @@ class RecorderCore(Core):
         self._truth_key = topics.tracks(run_id, ground_truth=True) if self.obstacles else None
         self._colav_key = (topics.colav(run_id, colav_for(scenario, primary_controller(scenario)))
                            if colav_enabled(scenario) else None)
+        self._row_keys = [*self._state_keys, *self._command_keys]
+        self._row_keys += [key for key in (self._formation_key, self._truth_key, self._colav_key) if key]
+        self._next_keys = [(key, f"{key}#next") for key in self._state_keys]
         self._pending: list[tuple[int, list[str]]] = []  # rows computed, not yet confirmed
         self.rows = 0
 
@@ -93,28 +107,26 @@ class RecorderCore(Core):
         return []
 
     def needs(self, k: int) -> list[Need]:
-        keys = [*self._state_keys, *self._command_keys]
-        keys += [key for key in (self._formation_key, self._truth_key, self._colav_key) if key]
         # the command the plant applied over [t_k, t_k+1) comes with its state stamped k+1
-        return [Need(key, k) for key in keys] + [Need(key, k + 1, f"{key}#next") for key in self._state_keys]
+        return [Need(key, k) for key in self._row_keys] + [Need(key, k + 1, nxt) for key, nxt in self._next_keys]
 
     def step(self, k: int, inputs: Mapping[str, Message | None]) -> Outputs:
         """Row k. The command columns are what the plant applied over [t_k, t_k+1), from its state stamped
         k+1 (realtime has no such state yet when row k is written: there, what the controller sent)."""
         values = [fmt(round(k * self.step_s, 9))]
-        for skey, ckey in zip(self._state_keys, self._command_keys, strict=True):
+        for (skey, nkey), ckey in zip(self._next_keys, self._command_keys, strict=True):
             state, cmd = inputs.get(skey), inputs.get(ckey)
-            after = inputs.get(f"{skey}#next")
+            after = inputs.get(nkey)
             if isinstance(state, VesselState):
-                values += [fmt(getattr(state, f)) for f in STATE_FIELDS]
+                values += map(fmt, _state_values(state))
             else:
                 values += [""] * len(STATE_FIELDS)
             if isinstance(cmd, ActuatorCommand):
                 applied = after if isinstance(after, VesselState) and after.applied_throttle is not None else None
                 values += ([fmt(applied.applied_throttle), fmt(applied.applied_nozzle)] if applied is not None
-                           else [fmt(getattr(cmd, f)) for f in COMMAND_FIELDS])
+                           else map(fmt, _command_values(cmd)))
                 ap = cmd.autopilot
-                values += [fmt(getattr(ap, f)) if ap else "" for f in AUTOPILOT_FIELDS]
+                values += map(fmt, _autopilot_values(ap)) if ap else [""] * len(AUTOPILOT_FIELDS)
             else:
                 values += [""] * (len(COMMAND_FIELDS) + len(AUTOPILOT_FIELDS))
         if self._formation_key:
@@ -129,7 +141,7 @@ class RecorderCore(Core):
             by_name = {t.name: t for t in tracks.tracks} if isinstance(tracks, ObstacleTracks) else {}
             for o in self.obstacles:
                 t = by_name.get(o)
-                values += [fmt(getattr(t, f)) for f in OBSTACLE_FIELDS] if t else [""] * len(OBSTACLE_FIELDS)
+                values += map(fmt, _obstacle_values(t)) if t else [""] * len(OBSTACLE_FIELDS)
         if self._colav_key:
             c = inputs.get(self._colav_key)
             if isinstance(c, ColavStatus):
@@ -147,7 +159,7 @@ class RecorderCore(Core):
             self.sink.row(self._pending.pop(0)[1])
             self.rows += 1
 
-    def observe(self, key: str, message: Message, payload: bytes) -> None:
+    def observe(self, key: str, message: Message, payload: bytes | None) -> None:
         self.sink.message(key, message, payload)
         if isinstance(message, ClockTick):
             self._write(message.header.step)

@@ -1,16 +1,49 @@
 """The recorder's files: timeseries.csv (flushed at least every FLUSH_S of wall time, so a run that
 dies loses at most that much) and recording.mcap (every bus message, JSON channels with their JSON
-Schema, opens in Foxglove)."""
+Schema, opens in Foxglove).
+
+The MCAP is written by the Foxglove SDK's writer (Rust; 1.6 µs a message against 4.7 µs for the
+pure-Python `mcap` writer, its zstd compression on a thread of its own) into a Python file object
+of ours, so a write error (a full disk) is seen here: the SDK itself does not report one."""
 
 from __future__ import annotations
 
 import json
 import time
 from pathlib import Path
+from typing import Any, BinaryIO
 
-from usvcosim.contracts.messages import Message
+from usvcosim.contracts.messages import Message, encode
 
 FLUSH_S = 0.2  # a flush per row cost 127 µs, a third of the recorder's time per step
+CHUNK_BYTES = 256 * 1024
+
+
+class _Watched:
+    """The file the SDK writes into: remembers the first OSError (the SDK swallows it)."""
+
+    def __init__(self, f: BinaryIO):
+        self.f = f
+        self.error: OSError | None = None
+
+    def _guard(self, fn: Any, *args: Any) -> Any:
+        try:
+            return fn(*args)
+        except OSError as exc:
+            self.error = self.error or exc
+            raise
+
+    def write(self, data: bytes) -> int:
+        return self._guard(self.f.write, data)
+
+    def seek(self, *args: Any) -> int:
+        return self._guard(self.f.seek, *args)
+
+    def flush(self) -> None:
+        self._guard(self.f.flush)
+
+    def tell(self) -> int:
+        return self.f.tell()
 
 
 class RecordingWriter:
@@ -22,18 +55,21 @@ class RecordingWriter:
         self._csv.write(",".join(columns) + "\n")
         self._csv.flush()
         self._flushed = time.monotonic()
-        self._mcap_file = None
-        self._writer = None
-        self._schemas: dict[type, int] = {}
-        self._channels: dict[str, int] = {}
+        self._file: _Watched | None = None
+        self._writer: Any = None
+        self._schemas: dict[type, Any] = {}
+        self._channels: dict[str, Any] = {}
         if mcap:
-            from mcap.writer import Writer
+            import foxglove
+            from foxglove.mcap import MCAPWriteOptions
 
-            self._mcap_file = open(self.out / "recording.mcap", "wb")
-            self._writer = Writer(self._mcap_file, chunk_size=256 * 1024)
-            self._writer.start(profile="", library="usvcosim")
+            self._fox = foxglove
+            self._context = foxglove.Context()  # this recording's own: several runs may share a process
+            self._file = _Watched(open(self.out / "recording.mcap", "wb"))
+            self._writer = foxglove.open_mcap(self._file, context=self._context,
+                                              writer_options=MCAPWriteOptions(chunk_size=CHUNK_BYTES))
             if metadata:
-                self._writer.add_metadata("usvcosim", metadata)
+                self._writer.write_metadata("usvcosim", metadata)
 
     def row(self, values: list[str]) -> None:
         self._csv.write(",".join(values) + "\n")
@@ -42,22 +78,24 @@ class RecordingWriter:
             self._csv.flush()
             self._flushed = now
 
-    def message(self, key: str, message: Message, payload: bytes) -> None:
+    def message(self, key: str, message: Message, payload: bytes | None) -> None:
+        """`payload`: the message's JSON as it crossed the bus (None in-process: encoded here)."""
         if self._writer is None:
             return
-        cls = type(message)
-        schema_id = self._schemas.get(cls)
-        if schema_id is None:
-            schema = json.dumps(cls.model_json_schema()).encode()
-            schema_id = self._writer.register_schema(name=cls.__name__, encoding="jsonschema", data=schema)
-            self._schemas[cls] = schema_id
-        channel_id = self._channels.get(key)
-        if channel_id is None:
-            channel_id = self._writer.register_channel(topic=key, message_encoding="json", schema_id=schema_id)
-            self._channels[key] = channel_id
-        h = message.header
-        self._writer.add_message(channel_id=channel_id, log_time=int(round(h.sim_time_s * 1e9)),
-                                 publish_time=h.sent_ns, data=payload, sequence=h.seq % (1 << 32))
+        if self._file is not None and self._file.error is not None:
+            raise self._file.error
+        channel = self._channels.get(key)
+        if channel is None:
+            cls = type(message)
+            schema = self._schemas.get(cls)
+            if schema is None:
+                schema = self._fox.Schema(name=cls.__name__, encoding="jsonschema",
+                                          data=json.dumps(cls.model_json_schema()).encode())
+                self._schemas[cls] = schema
+            channel = self._fox.Channel(key, schema=schema, message_encoding="json", context=self._context)
+            self._channels[key] = channel
+        channel.log(payload if payload is not None else encode(message),
+                    log_time=int(round(message.header.sim_time_s * 1e9)))
 
     def close(self) -> None:
         """Finish the MCAP (its summary and footer) and close both files; each is tried even when the
@@ -73,10 +111,14 @@ class RecordingWriter:
 
     def _finish_mcap(self) -> None:
         writer, self._writer = self._writer, None
-        f, self._mcap_file = self._mcap_file, None
+        watched, self._file = self._file, None
         try:
             if writer is not None:
-                writer.finish()
+                writer.close()
+                for channel in self._channels.values():
+                    channel.close()
         finally:
-            if f is not None:
-                f.close()
+            if watched is not None:
+                watched.f.close()  # raises what its last flush met
+                if watched.error is not None:
+                    raise watched.error

@@ -105,7 +105,7 @@ class FailingCore(Core):
         self.steps = self.inner.steps
         return out
 
-    def observe(self, key: str, message: Message, payload: bytes) -> None:
+    def observe(self, key: str, message: Message, payload: bytes | None) -> None:
         self.inner.observe(key, message, payload)
 
     def initial_outputs(self) -> Outputs:
@@ -148,7 +148,7 @@ class DiskFullSink:
         self.left -= 1
         self.sink.row(values)
 
-    def message(self, key: str, message: Message, payload: bytes) -> None:
+    def message(self, key: str, message: Message, payload: bytes | None) -> None:
         if self.left <= 0:
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
         self.sink.message(key, message, payload)

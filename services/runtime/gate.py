@@ -16,6 +16,7 @@ from usvcosim.services.core import Core
 from usvcosim.services.runtime.links import LinkPolicy, history_window
 
 Inputs = dict[str, Message | None]
+PURGE_EVERY = 16  # steps between forgetting the stamps older than the window
 
 
 class StepGate:
@@ -26,10 +27,14 @@ class StepGate:
         self.inbox: dict[tuple[str, int], Message] = {}
         self.latest: dict[str, Message] = {}
         self.next_step = 0
+        self._stamps: dict[int, list[str]] = {}  # stamp -> keys in the inbox with it (to forget by stamp)
 
     def put(self, key: str, msg: Message) -> None:
         """A message has arrived (lockstep: every message; realtime: once its link delay has passed)."""
-        self.inbox[(key, msg.header.step)] = msg
+        stamp = msg.header.step
+        if (key, stamp) not in self.inbox:
+            self._stamps.setdefault(stamp, []).append(key)
+        self.inbox[(key, stamp)] = msg
         self.latest[key] = msg
 
     def lockstep_inputs(self, k: int) -> Inputs | None:
@@ -60,9 +65,10 @@ class StepGate:
         """Step k is done: the next one is k + 1, and history older than the window is forgotten."""
         self.next_step = k + 1
         oldest = k - self.window
-        if oldest > 1:
-            for ks in [ks for ks in self.inbox if 0 < ks[1] < oldest]:
-                del self.inbox[ks]
+        if oldest > 1 and k % PURGE_EVERY == 0:  # a stamp kept a few steps longer is never read
+            for stamp in [s for s in self._stamps if 0 < s < oldest]:
+                for key in self._stamps.pop(stamp):
+                    self.inbox.pop((key, stamp), None)
 
 
 def gate_for(core: Core, scenario: Scenario) -> StepGate:

@@ -9,7 +9,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from usvcosim.contracts import topics
-from usvcosim.contracts.messages import CoreReport, Message, encode
+from usvcosim.contracts.messages import CoreReport, Message
 from usvcosim.contracts.scenario import Scenario
 from usvcosim.services.core import Core
 from usvcosim.services.kinds import build_core, check_schedule, service_instances, sort_cores
@@ -39,12 +39,9 @@ class InProcessRun:
         if receivers is None:  # which cores subscribe to a key is worked out once per key
             receivers = self._receivers[key] = [g for g, subs in self._subs
                                                 if any(topics.matches(p, key) for p in subs)]
-        payload = None
         for gate in receivers:
             gate.put(key, msg)
-            if payload is None:
-                payload = encode(msg)
-            gate.core.observe(key, msg, payload)
+            gate.core.observe(key, msg, None)  # no bus, no payload: an observer encodes what it needs
 
     def run(self, steps: int, progress: Callable[[int], None] | None = None) -> int:
         for core in self.cores:

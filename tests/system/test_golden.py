@@ -19,7 +19,8 @@ GOLDEN = json.loads((ROOT / "tests" / "golden_timeseries.json").read_text())
 
 
 def test_every_shipped_scenario_has_a_golden_hash():
-    shipped = {str(p.relative_to(ROOT / "scenarios")) for p in (ROOT / "scenarios").rglob("*.toml")}
+    shipped = {str(p.relative_to(ROOT / "scenarios")) for p in (ROOT / "scenarios").rglob("*.toml")
+               if "campaigns" not in p.relative_to(ROOT / "scenarios").parts}
     assert shipped == set(GOLDEN)
 
 

@@ -169,6 +169,8 @@ def test_not_toml_and_missing_file(tmp_path):
 
 def test_shipped_scenarios_are_valid():
     for p in (ROOT / "scenarios").rglob("*.toml"):
+        if "campaigns" in p.relative_to(ROOT / "scenarios").parts:  # campaign files, tested with campaigns
+            continue
         load_scenario(p)
 
 

@@ -24,17 +24,19 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_formation_jacobian_is_6_21_and_JJt_is_half_identity():
-    J = formation_jacobian(2)
+    J = np.array(formation_jacobian(2))
     np.testing.assert_array_equal(J, 0.5 * np.array([[1, 0, -1, 0], [0, 1, 0, -1]]))
     np.testing.assert_allclose(J @ J.T, 0.5 * np.eye(2))  # (6.22)
-    assert np.linalg.matrix_rank(formation_jacobian(4)) == 6  # full row rank for N = 4 too
+    assert np.linalg.matrix_rank(np.array(formation_jacobian(4))) == 6  # full row rank for N = 4 too
 
 
 def test_formation_and_barycenter_tasks_are_orthogonal():
     for n in (2, 3, 5):
         J_f, J_b = formation_jacobian(n), barycenter_jacobian(n)
-        np.testing.assert_allclose(J_f @ pinv_full_row_rank(J_b), 0.0, atol=1e-15)  # (6.50)
-        np.testing.assert_allclose(J_b @ pinv_full_row_rank(J_f), 0.0, atol=1e-15)
+        np.testing.assert_allclose(np.array(J_f) @ np.array(pinv_full_row_rank(J_b)), 0.0, atol=1e-15)  # (6.50)
+        np.testing.assert_allclose(np.array(J_b) @ np.array(pinv_full_row_rank(J_f)), 0.0, atol=1e-15)
+        # the plain-float pseudo-inverse is numpy's, to rounding
+        np.testing.assert_allclose(pinv_full_row_rank(J_f), np.linalg.pinv(np.array(J_f)), atol=1e-14)
 
 
 def test_null_space_projection_removes_the_conflicting_component():
@@ -42,9 +44,10 @@ def test_null_space_projection_removes_the_conflicting_component():
     rng = np.random.default_rng(0)
     for _ in range(20):
         v = rng.normal(size=4)
-        np.testing.assert_allclose(nsb.J_f @ (nsb.N_f @ v), 0.0, atol=1e-12)
+        J_f, N_f = np.array(nsb.J_f), np.array(nsb.N_f)
+        np.testing.assert_allclose(J_f @ (N_f @ v), 0.0, atol=1e-12)
         # what survives the projection is pure barycenter motion: both vessels move alike
-        w = nsb.N_f @ v
+        w = N_f @ v
         np.testing.assert_allclose(w[:2], w[2:], atol=1e-12)
 
 
@@ -55,7 +58,7 @@ def test_highest_priority_task_is_met_exactly_when_vessels_are_too_close():
     assert out.collision_active
     J_o, e_o = inter_vessel_tasks(p, 20.0)
     # perfect tracking of v_d fulfils task 1 whatever the lower tasks ask: J_o v_d = Lambda_o (d_o - sigma)
-    np.testing.assert_allclose(J_o @ out.velocity, 0.1 * e_o, atol=1e-12)
+    np.testing.assert_allclose(np.array(J_o) @ np.array(out.velocity), 0.1 * np.array(e_o), atol=1e-12)
     assert out.velocity[1] < 0 < out.velocity[3]  # they move apart across the path
     far = nsb.step(np.array([0.0, -20.0, 0.0, 20.0]), 0.0, np.array([5.0, 0.0]))
     assert not far.collision_active
@@ -69,7 +72,7 @@ def test_formation_task_corrects_in_the_path_frame():
     g = math.pi / 4
     right = np.array([-math.sin(g), math.cos(g)])
     p = np.r_[-22.0 * right, 20.0 * right]
-    v, err = nsb.formation_task(p, g)
+    v, err = (np.array(x) for x in nsb.formation_task(p, g))
     # sigma_f = 1/2 (p1 - p2) = -21 right; desired -20 right -> error +1 across (in the path frame)
     np.testing.assert_allclose(err, [0.0, 1.0], atol=1e-12)
     np.testing.assert_allclose(v[:2], 0.1 * right, atol=1e-12)  # J_f^+ = 2 J_f^T: v_1 = R Lambda e
