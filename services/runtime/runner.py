@@ -49,8 +49,11 @@ from usvcosim.services.runtime.supervisor import RunFailed, Supervisor
 
 #: Files that make a folder recognisably a run's (only such a folder is cleared by --overwrite).
 RUN_FILES = ("summary.json", "run.json", "scenario.json", "timeseries.csv", "recording.mcap")
-#: Once a failure is known, how long the services get before they are killed (each).
+#: Once a failure is known, how long the services get to answer the stop, then to exit, then to close
+#: their files after SIGTERM, before they are killed. The sum stays inside the 3 s a failed run may take
+#: to end (issue 13), with room for the detection itself.
 STOP_ON_FAILURE_S = 1.0
+EXIT_ON_FAILURE_S = 0.3
 
 
 class InputError(ValueError):
@@ -329,7 +332,7 @@ def _stop(supervisor: Supervisor, procs: list[launcher.ServiceProcess], failure:
                             progress_timeout_s=None if failure else 15.0)
     except KeyboardInterrupt as exc:
         failure = failure or _interrupted(exc)
-    launcher.stop_all(procs, grace_s=STOP_ON_FAILURE_S if failure else 5.0, term_s=STOP_ON_FAILURE_S)
+    launcher.stop_all(procs, grace_s=EXIT_ON_FAILURE_S if failure else 5.0, term_s=STOP_ON_FAILURE_S)
     if failure is not None and failure.detected_at_ns is not None:
         failure = failure.model_copy(update={"stop_s": round((time.time_ns() - failure.detected_at_ns) / 1e9, 3)})
     supervisor.collect()
