@@ -51,7 +51,9 @@ class ServiceKind:
     this kind's instance on `vessel` (None: a central instance). `prepare(scenario)` runs in the
     runner before anything starts: it checks what the kind needs (the plant's FMU) and may return
     the scenario with resolved values (the FMU's path) for every process to use; it raises
-    ValueError (or a subclass) naming the problem.
+    ValueError (or a subclass) naming the problem. `recorded(out_dir)` (observers that write files)
+    counts the steps its files hold, read from disk once its process has ended: when it could not
+    report how it ended, the summary says what the files hold, not its last status.
     """
 
     core: type[Core]
@@ -60,6 +62,7 @@ class ServiceKind:
     build: Callable[[BuildContext], Core]
     links: Callable[[str | None, Key, Scenario], tuple[str, ...]] = no_links
     prepare: Callable[[Scenario], Scenario] | None = None
+    recorded: Callable[[Path], int | None] | None = None
     description: str = field(default="", compare=False)
 
     @property

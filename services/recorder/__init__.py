@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from usvcosim.contracts.timeseries import timeseries_columns
 from usvcosim.contracts.topology import recorder_instances
 from usvcosim.services.kinds import BuildContext, ServiceKind
 from usvcosim.services.recorder.core import RecorderCore
-from usvcosim.services.recorder.writer import RecordingWriter
+from usvcosim.services.recorder.writer import RecordingWriter, count_rows
 
 
 def build(ctx: BuildContext) -> RecorderCore:
@@ -16,5 +18,11 @@ def build(ctx: BuildContext) -> RecorderCore:
     return RecorderCore(ctx.scenario, ctx.run_id, writer, ctx.instance)
 
 
-KIND = ServiceKind(core=RecorderCore, order=90, instances=recorder_instances, build=build,
+def recorded(out_dir: Path) -> int | None:
+    """The whole rows of its timeseries.csv (one per step), or None without one."""
+    csv = out_dir / "timeseries.csv"
+    return count_rows(csv) if csv.exists() else None
+
+
+KIND = ServiceKind(core=RecorderCore, order=90, instances=recorder_instances, build=build, recorded=recorded,
                    description="timeseries.csv and recording.mcap (an observer)")

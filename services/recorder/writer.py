@@ -8,6 +8,7 @@ of ours, so a write error (a full disk) is seen here: the SDK itself does not re
 
 from __future__ import annotations
 
+import csv
 import json
 import time
 from pathlib import Path
@@ -122,3 +123,11 @@ class RecordingWriter:
                 watched.f.close()  # raises what its last flush met
                 if watched.error is not None:
                     raise watched.error
+
+
+def count_rows(path: str | Path) -> int:
+    """How many whole rows the file holds (the header and a last row cut short not counted)."""
+    with open(path, newline="") as f:
+        reader = csv.reader(f)
+        header = next(reader, None)
+        return 0 if header is None else sum(1 for r in reader if len(r) == len(header))

@@ -303,7 +303,7 @@ def run_distributed(p: Plan, progress: Progress | None = None) -> Outcome:
             finally:
                 wall = clock.stats.wall_s if sim.mode == "realtime" and failure is None else time.perf_counter() - t0
                 observers = [i for i in instances if kinds.kind_of(i).observer]
-                failure = _stop(supervisor, procs, failure, observers)
+                failure = _stop(supervisor, procs, failure, observers, p.out)
                 st = clock.stats
                 measured = Measured(steps=supervisor.completed_steps, wall_s=wall, step_wall_ns=st.step_wall_ns,
                                     tick_jitter_ns=st.tick_jitter_ns, deadline_misses=st.deadline_misses,
@@ -321,7 +321,7 @@ def run_distributed(p: Plan, progress: Progress | None = None) -> Outcome:
 
 
 def _stop(supervisor: Supervisor, procs: list[launcher.ServiceProcess], failure: Failure | None,
-          observers: list[str]) -> Failure | None:
+          observers: list[str], out: Path) -> Failure | None:
     """The stop protocol. A completed run waits for every service (the recorder works through its queue
     to the last step; it is named if it stalls); once a failure is known, everything that does not
     answer within STOP_ON_FAILURE_S is killed."""
@@ -336,6 +336,9 @@ def _stop(supervisor: Supervisor, procs: list[launcher.ServiceProcess], failure:
     if failure is not None and failure.detected_at_ns is not None:
         failure = failure.model_copy(update={"stop_s": round((time.time_ns() - failure.detected_at_ns) / 1e9, 3)})
     supervisor.collect()
+    for name in (o for o in observers if o in supervisor.procs):  # its files are on this host
+        if (recorded := kinds.kind_of(name).recorded) is not None and (n := recorded(out)) is not None:
+            supervisor.files_hold(name, n)
     if failure is None:
         failure = supervisor.incomplete(observers)
     elif failure.service in observers and (st := supervisor.statuses.get(failure.service)) is not None:

@@ -203,6 +203,17 @@ class Supervisor:
             except RunFailed:
                 pass
 
+    def files_hold(self, name: str, steps: int) -> None:
+        """What a service's files hold, read from disk after it ended without reporting `stopped`:
+        its summary and the failure that names it say that, not its last status."""
+        st = self.statuses.get(name)
+        if st is not None and st.state == "stopped":
+            return
+        if st is None:
+            h = Header(run_id=self.run_id, source=name, seq=0, step=steps, sim_time_s=0.0, sent_ns=time.time_ns())
+            st = ServiceStatus(header=h, service=name, pid=0, state="failed", detail="never reported how it ended")
+        self.statuses[name] = st.model_copy(update={"report": st.report.model_copy(update={"steps": steps})})
+
     def incomplete(self, observers: list[str]) -> Failure | None:
         """After a completed run: an observer (the recorder) that did not write every completed step and
         close its files fails the run, naming it and what it has (barrier members: the clock saw them
