@@ -1,54 +1,125 @@
-"""Realtime middleware figures: the latency a message sees (transport: publish to receive; emulated
-link: publish to release), what the link emulation adds on top, and the realtime tick jitter at
-20 Hz and 50 Hz, in one process run by run (the 20 Hz run is the baseline of the ratios).
+"""Realtime middleware figures against the raw Zenoh floor, in one run.
 
-    python benchmarks/bench_links.py [--duration 10]
+For each rate (20, 50, 100 Hz):
+- floor: two zenoh-python processes on loopback, configured like the services (peers, a direct
+  link, the same publisher settings), one 400-byte message per period stamped with time.time_ns()
+  just before the put; one-way latency = receive time - stamp (same host, same clock);
+- usvcosim: the give-way scenario in realtime with 8 processes (runner, 2 plants, traffic, 2 COLAV,
+  2 controllers, recorder) and a zero-delay radio link: the transport latency of the radio link
+  (a message's header stamp to its arrival in the receiving service), tick jitter, deadline misses;
+- emulated: the same with a 10 ms radio delay: what comes back (link latency) against 10 ms +
+  transport.
+
+    python benchmarks/bench_links.py [--duration 10] [--rates 20,50,100]
 """
 
 from __future__ import annotations
 
 import argparse
+import multiprocessing as mp
 import tempfile
+import time
 from pathlib import Path
 
 from usvcosim.contracts.scenario import load_scenario
 from usvcosim.services.runtime.runner import run_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
+PAYLOAD = 400  # bytes: about a VesselState
 
 
-def measure(rate_hz: float, duration: float, tmp: Path) -> dict:
+def _pct(values: list[float], q: float) -> float:
+    v = sorted(values)
+    return v[min(len(v) - 1, int(round(q / 100 * (len(v) - 1))))] if v else float("nan")
+
+
+def _receiver(listen: str, sender: str, ready: mp.Event, out: mp.Queue, n: int) -> None:  # type: ignore[type-arg]
+    import zenoh
+
+    from usvcosim.services.runtime.session import configure_runtime, peer_config
+
+    configure_runtime()
+    got: list[float] = []
+    with zenoh.open(peer_config(sender, listen=listen)) as s:
+        def on(sample: zenoh.Sample) -> None:
+            now = time.time_ns()
+            sent = int.from_bytes(sample.payload.to_bytes()[:8], "little")
+            got.append((now - sent) / 1e6)
+
+        sub = s.declare_subscriber("floor/data", on)
+        ready.set()
+        deadline = time.monotonic() + 120
+        while len(got) < n and time.monotonic() < deadline:
+            time.sleep(0.05)
+        sub.undeclare()
+    out.put(got[:n])
+
+
+def floor(rate_hz: float, n: int) -> tuple[float, float]:
+    """One-way latency p50, p99 [ms] of one message per period between two peer processes."""
+    import zenoh
+
+    from usvcosim.services.runtime.session import configure_runtime, free_port, peer_config, publisher
+
+    ctx = mp.get_context("spawn")
+    listen, sender = f"tcp/127.0.0.1:{free_port()}", f"tcp/127.0.0.1:{free_port()}"
+    ready, out = ctx.Event(), ctx.Queue()
+    p = ctx.Process(target=_receiver, args=(listen, sender, ready, out, n))
+    p.start()
+    ready.wait(30)
+    configure_runtime()
+    with zenoh.open(peer_config(listen, listen=sender)) as s:
+        pub = publisher(s, "floor/data")
+        time.sleep(0.5)  # routes
+        period = 1.0 / rate_hz
+        start = time.perf_counter() + 0.05
+        pad = bytes(PAYLOAD - 8)
+        for k in range(n + 20):
+            target = start + k * period
+            while (left := target - time.perf_counter()) > 0:
+                time.sleep(min(left, 0.0005) if left > 0.001 else 0)
+            pub.put(time.time_ns().to_bytes(8, "little") + pad)
+        got = out.get(timeout=60)
+    p.join(10)
+    return _pct(got, 50), _pct(got, 99)
+
+
+def measure(rate_hz: float, duration: float, tmp: Path, delay_s: float = 0.0) -> dict:
     sc = load_scenario(ROOT / "scenarios" / "thesis" / "give-way.toml", [
         'simulation.mode="realtime"', f"simulation.step_s={1.0 / rate_hz}", f"simulation.duration_s={duration}",
         "simulation.real_time_factor=1.0", 'formation.placement="per-vessel"', 'colav.placement="per-vessel"',
-        "links.radio.delay_s=0.0"])
-    s = run_scenario(sc, tmp / f"rt{rate_hz:g}", plots=False).summary
-    radio = s["links"]["radio"]
-    return {"jitter_p50": s["timing"]["tick_jitter_p50_ms"], "jitter_p99": s["timing"]["tick_jitter_p99_ms"],
-            "misses": s["timing"]["deadline_misses"], "transport_p50": radio["transport_p50_ms"],
-            "transport_p99": radio["transport_p99_ms"], "link_p50": radio["latency_p50_ms"],
-            "link_p99": radio["latency_p99_ms"], "steps": s["steps"]}
+        f"links.radio.delay_s={delay_s}"])
+    s = run_scenario(sc, tmp / f"rt{rate_hz:g}-{delay_s:g}", plots=False).summary
+    radio = (s.links or {})["radio"]
+    return {"jitter_p99": s.timing.tick_jitter_p99_ms, "misses": s.timing.deadline_misses,
+            "transport_p50": radio.transport_p50_ms, "transport_p99": radio.transport_p99_ms,
+            "link_p50": radio.latency_p50_ms, "link_p99": radio.latency_p99_ms, "steps": s.steps,
+            "completed": s.completed}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=10.0)
+    parser.add_argument("--rates", default="20,50,100")
     args = parser.parse_args()
+    rates = [float(r) for r in args.rates.split(",")]
+    rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        results = {hz: measure(hz, args.duration, Path(tmp)) for hz in (20.0, 50.0)}
-    base = results[20.0]
-    print("realtime, give-way scenario, 8 processes (runner, 2 plants, traffic, 2 COLAV, 2 controllers, recorder)")
-    print(f"{'':28s}{'20 Hz':>10s}{'50 Hz':>10s}{'ratio':>8s}")
-    rows = [("tick jitter p50 [ms]", "jitter_p50"), ("tick jitter p99 [ms]", "jitter_p99"),
-            ("deadline misses", "misses"), ("transport p50 [ms]", "transport_p50"),
-            ("transport p99 [ms]", "transport_p99"), ("radio link p50 [ms]", "link_p50"),
-            ("radio link p99 [ms]", "link_p99")]
-    for label, key in rows:
-        a, b = base[key], results[50.0][key]
-        ratio = f"{b / a:8.2f}" if a else f"{'-':>8s}"
-        print(f"  {label:26s}{a:10.3f}{b:10.3f}{ratio}")
-    for hz, r in results.items():
-        print(f"  emulation adds (link - transport, p50) at {hz:g} Hz: {r['link_p50'] - r['transport_p50']:.3f} ms")
+        for hz in rates:
+            n = int(min(2000, max(200, hz * args.duration)))
+            f50, f99 = floor(hz, n)
+            r = measure(hz, args.duration, Path(tmp))
+            e = measure(hz, args.duration, Path(tmp), delay_s=0.010)
+            rows.append((hz, f50, f99, r, e))
+    print("realtime, give-way scenario, 8 processes; floor: raw zenoh-python one-way, same rate, 400 B")
+    print(f"{'rate':>6s} {'floor p50':>10s} {'floor p99':>10s} {'transp p50':>11s} {'transp p99':>11s} "
+          f"{'x p50':>6s} {'x p99':>6s} {'jitter p99':>11s} {'misses':>7s} {'10ms link p50':>14s}")
+    for hz, f50, f99, r, e in rows:
+        print(f"{hz:6.0f} {f50:10.3f} {f99:10.3f} {r['transport_p50']:11.3f} {r['transport_p99']:11.3f} "
+              f"{r['transport_p50'] / f50:6.2f} {r['transport_p99'] / f99:6.2f} {r['jitter_p99']:11.3f} "
+              f"{r['misses']:7d} {e['link_p50']:14.3f}")
+    print("(ms; x = usvcosim transport / floor; misses: barrier members' steps not done by the next tick,"
+          f" over {args.duration:g} s)")
 
 
 if __name__ == "__main__":

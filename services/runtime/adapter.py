@@ -110,11 +110,14 @@ class ServiceAdapter:
 
     # --- publishing --------------------------------------------------------------------------------
     def _publish(self, outputs: Outputs, step: int) -> None:
+        """Put each output; its header's send time is stamped here, just before it is encoded and put, so
+        the transport measured at the receiver is the bus's, not the rest of the step's compute."""
         cache = self._sent.setdefault(step, [])
         for key, msg in outputs:
             pub = self._pubs.get(key)
             if pub is None:
                 raise ServiceFailed(f"{self.core.instance} published on undeclared key {key}")
+            msg.header.sent_ns = time.time_ns()
             payload = encode(msg)
             pub.put(payload)
             cache.append((pub, payload))
@@ -153,13 +156,15 @@ class ServiceAdapter:
                 self._wake.set()
 
     def _on_sample(self, key: str, payload: bytes) -> None:
-        """A sample, on a Zenoh thread: handle it and run every step that may run now."""
+        """A sample, on a Zenoh thread: handle it and run every step that may run now. Its arrival is
+        stamped first, before the lock and the decoding (the transport ends where Zenoh hands it over)."""
+        arrived_ns = time.time_ns()
         with self._lock:
             if self._closed or self._failure is not None:
                 return
             self._last_rx = time.monotonic()
             try:
-                self._handle(key, payload)
+                self._handle(key, payload, arrived_ns)
                 self._advance()
             except BaseException as exc:
                 self._failure = exc
@@ -191,7 +196,7 @@ class ServiceAdapter:
         for sub in self._subscribers:
             while n < limit and not self._terminated and (sample := sub.try_recv()) is not None:
                 n += 1
-                self._handle(str(sample.key_expr), sample.payload.to_bytes())
+                self._handle(str(sample.key_expr), sample.payload.to_bytes(), time.time_ns())
                 self._advance()
         if n:
             self._last_rx = time.monotonic()
@@ -209,7 +214,7 @@ class ServiceAdapter:
             info = self._key_info[key] = (topic, observed)
         return info
 
-    def _handle(self, key: str, payload: bytes) -> None:
+    def _handle(self, key: str, payload: bytes, arrived_ns: int) -> None:
         topic, observed = self._classify(key)
         try:
             msg = decode(topic, payload)
@@ -228,7 +233,7 @@ class ServiceAdapter:
             self.stop_steps = msg.completed_steps
         elif (self.gate.links is not None and self.last_tick is not None and self.last_tick.mode == "realtime"
               and (ch := self.gate.links.channel(key)) is not None):
-            self._held.hold(key, msg, ch, time.time_ns())
+            self._held.hold(key, msg, ch, arrived_ns)
         else:
             self.gate.put(key, msg)
 
