@@ -270,6 +270,13 @@ class Link(Section):
 class Output(Section):
     plots: bool = True
     mcap: bool = True
+    scene_hz: float = Field(2.0, ge=0.0, le=100.0, description="Scenes (foxglove.SceneUpdate, channel /scene) per "
+                            "second of simulated time in recording.mcap, for replay in Foxglove; 0: none")
+    live: bool = Field(False, description="A Foxglove live server (services.live), an observer on the bus")
+    live_host: str = Field("127.0.0.1", description="Where the live server listens (0.0.0.0: every interface)")
+    live_port: int = Field(8765, ge=1, le=65535, description="Its WebSocket port: ws://live_host:live_port")
+    live_rate_hz: float = Field(10.0, gt=0.0, le=100.0, description="Scenes and messages per key per second "
+                                "of wall time the viewer gets at most (lockstep runs far faster)")
 
 
 class Scenario(Section):

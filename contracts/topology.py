@@ -72,6 +72,11 @@ def recorder_instances(scenario: Scenario) -> list[str]:
     return ["recorder"]
 
 
+def live_instances(scenario: Scenario) -> list[str]:
+    """The live view's observer, when the scenario asks for one (`output.live`, `usvcosim run --live`)."""
+    return ["live"] if scenario.output.live else []
+
+
 def state_link(receiver_vessel: str | None, state_vessel: str) -> tuple[str, ...]:
     """The logical link a vessel's state crosses to a controller or COLAV: `nav` to its own vessel's
     (or a central) instance, `radio` to another vessel's."""

@@ -54,6 +54,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     overrides = list(args.set or [])
     if args.mode:
         overrides.append(f'simulation.mode="{args.mode}"')
+    if args.live or args.live_port is not None:
+        overrides.append("output.live=true")
+    if args.live_port is not None:
+        overrides.append(f"output.live_port={args.live_port}")
     try:
         scenario = load_scenario(args.scenario, overrides)
         out = Path(args.out) if args.out else Path("runs") / safe_name(scenario.name)
@@ -66,6 +70,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     mode = "in-process lockstep" if args.in_process else scenario.simulation.mode
     print(f"usvcosim: {scenario.name}: {scenario.simulation.steps} steps of {scenario.simulation.step_s} s, "
           f"{mode}, output in {out}", file=sys.stderr)
+    if scenario.output.live:
+        print(f"usvcosim: live view on ws://{scenario.output.live_host}:{scenario.output.live_port} (open it in "
+              "Foxglove or Lichtblick: Open connection, Foxglove WebSocket)", file=sys.stderr)
     result = execute(p, progress=None if args.quiet else _progress_printer(), plots=False if args.no_plots else None)
     s = result.summary
     if s.completed:
@@ -261,6 +268,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--in-process", action="store_true", help="all cores in one process, no Zenoh (lockstep)")
     r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario value")
     r.add_argument("--no-plots", action="store_true")
+    r.add_argument("--live", action="store_true", help="serve the run live to Foxglove / Lichtblick (output.live)")
+    r.add_argument("--live-port", type=int, metavar="PORT", help="the live server's port (8765; implies --live)")
     r.add_argument("--external", action="append", metavar="SERVICE",
                    help="do not start SERVICE (e.g. controller@odin, comma lists, or 'all'): wait for it to join")
     r.add_argument("--connect", metavar="ENDPOINT", help="use the Zenoh router at ENDPOINT instead of hosting one")

@@ -17,6 +17,8 @@ from collections.abc import Mapping
 from operator import attrgetter
 from typing import Protocol
 
+from foxglove.messages import SceneUpdate
+
 from usvcosim.contracts import topics
 from usvcosim.contracts.messages import (
     ActuatorCommand,
@@ -39,6 +41,7 @@ from usvcosim.contracts.timeseries import (
 )
 from usvcosim.contracts.topology import colav_enabled, colav_for, primary_controller
 from usvcosim.services.core import Core, Need, Outputs
+from usvcosim.services.scene import SceneBuilder
 
 
 def formation_values(states: list[VesselState], f: FormationStatus) -> list[float]:
@@ -75,6 +78,7 @@ class RecordingSink(Protocol):
 
     def row(self, values: list[str]) -> None: ...
     def message(self, key: str, message: Message, payload: bytes | None) -> None: ...
+    def scene(self, update: SceneUpdate, sim_time_s: float) -> None: ...
     def close(self) -> None: ...
 
 
@@ -98,6 +102,9 @@ class RecorderCore(Core):
         self._row_keys += [key for key in (self._formation_key, self._truth_key, self._colav_key) if key]
         self._next_keys = [(key, f"{key}#next") for key in self._state_keys]
         self._pending: list[tuple[int, list[str]]] = []  # rows computed, not yet confirmed
+        out = scenario.output
+        self._scenes = SceneBuilder(scenario) if out.mcap and out.scene_hz > 0 else None
+        self._scene_every = max(1, round(1.0 / (out.scene_hz * self.step_s))) if out.scene_hz > 0 else 0
         self.rows = 0
 
     def subscriptions(self) -> list[str]:
@@ -136,8 +143,14 @@ class RecorderCore(Core):
                 values += [fmt(x) for x in formation_values(states, f)]  # type: ignore[arg-type]
             else:
                 values += [""] * len(FORMATION_COLUMNS)
+        tracks = inputs.get(self._truth_key) if self._truth_key else None
+        if self._scenes is not None and k % self._scene_every == 0:
+            c = inputs.get(self._colav_key) if self._colav_key else None
+            t = round(k * self.step_s, 9)
+            states = [s if isinstance(s := inputs.get(key), VesselState) else None for key in self._state_keys]
+            self.sink.scene(self._scenes.build(t, states, tracks.tracks if isinstance(tracks, ObstacleTracks) else [],
+                                               c if isinstance(c, ColavStatus) else None), t)
         if self._truth_key:
-            tracks = inputs.get(self._truth_key)
             by_name = {t.name: t for t in tracks.tracks} if isinstance(tracks, ObstacleTracks) else {}
             for o in self.obstacles:
                 t = by_name.get(o)

@@ -9,12 +9,15 @@ of ours, so a write error (a full disk) is seen here: the SDK itself does not re
 from __future__ import annotations
 
 import csv
-import json
 import time
 from pathlib import Path
 from typing import Any, BinaryIO
 
+from foxglove.channels import SceneUpdateChannel
+from foxglove.messages import SceneUpdate
+
 from usvcosim.contracts.messages import Message, encode
+from usvcosim.services.scene import SCENE_TOPIC, json_schema
 
 FLUSH_S = 0.2  # a flush per row cost 127 µs, a third of the recorder's time per step
 CHUNK_BYTES = 256 * 1024
@@ -60,6 +63,7 @@ class RecordingWriter:
         self._writer: Any = None
         self._schemas: dict[type, Any] = {}
         self._channels: dict[str, Any] = {}
+        self._scene: Any = None
         if mcap:
             import foxglove
             from foxglove.mcap import MCAPWriteOptions
@@ -90,13 +94,19 @@ class RecordingWriter:
             cls = type(message)
             schema = self._schemas.get(cls)
             if schema is None:
-                schema = self._fox.Schema(name=cls.__name__, encoding="jsonschema",
-                                          data=json.dumps(cls.model_json_schema()).encode())
-                self._schemas[cls] = schema
+                schema = self._schemas[cls] = json_schema(cls)
             channel = self._fox.Channel(key, schema=schema, message_encoding="json", context=self._context)
             self._channels[key] = channel
         channel.log(payload if payload is not None else encode(message),
                     log_time=int(round(message.header.sim_time_s * 1e9)))
+
+    def scene(self, update: SceneUpdate, sim_time_s: float) -> None:
+        """The scene (services.scene) on /scene, stamped with its simulated time like every message."""
+        if self._writer is None:
+            return
+        if self._scene is None:
+            self._scene = SceneUpdateChannel(SCENE_TOPIC, context=self._context)
+        self._scene.log(update, log_time=int(round(sim_time_s * 1e9)))
 
     def close(self) -> None:
         """Finish the MCAP (its summary and footer) and close both files; each is tried even when the
@@ -116,7 +126,7 @@ class RecordingWriter:
         try:
             if writer is not None:
                 writer.close()
-                for channel in self._channels.values():
+                for channel in [*self._channels.values(), *([self._scene] if self._scene else [])]:
                     channel.close()
         finally:
             if watched is not None:

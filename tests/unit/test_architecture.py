@@ -20,8 +20,8 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("runtime", ("usvcosim.services.runtime",)),
     ("results", ("usvcosim.services.results",)),
     ("services", ("usvcosim.services.plant", "usvcosim.services.controller", "usvcosim.services.colav",
-                  "usvcosim.services.traffic", "usvcosim.services.recorder")),
-    ("kinds", ("usvcosim.services.kinds", "usvcosim.services.core", "usvcosim.fmus")),
+                  "usvcosim.services.traffic", "usvcosim.services.recorder", "usvcosim.services.live")),
+    ("kinds", ("usvcosim.services.kinds", "usvcosim.services.core", "usvcosim.services.scene", "usvcosim.fmus")),
     ("algorithms", ("usvcosim.services.algorithms",)),
     ("contracts", ("usvcosim.contracts",)),
     ("package", ("usvcosim.services", "usvcosim")),  # the docstring-only package roots

@@ -142,6 +142,17 @@ def test_in_process_is_deterministic(tmp_path):
     assert (a / "timeseries.csv").read_bytes() == (b / "timeseries.csv").read_bytes()
 
 
+def decode_protobuf(schema, data: bytes):
+    """A protobuf message decoded with the FileDescriptorSet its MCAP schema carries (no generated code)."""
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+    pool = descriptor_pool.DescriptorPool()
+    for f in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file:
+        pool.Add(f)
+    cls = message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
+    return cls.FromString(data)
+
+
 def test_recording_is_readable_and_complete(tmp_path):
     from mcap.reader import make_reader
 
@@ -151,13 +162,24 @@ def test_recording_is_readable_and_complete(tmp_path):
         summary = reader.get_summary()
         topics_seen = {c.topic for c in summary.channels.values()}
         schemas = {s.name: s.encoding for s in summary.schemas.values()}
-        count = sum(1 for _ in reader.iter_messages())
+        scenes = [(schema, m) for schema, channel, m in reader.iter_messages() if channel.topic == "/scene"]
+        count = sum(1 for _ in reader.iter_messages()) - len(scenes)
     assert topics.state("r", "odin") in topics_seen and topics.command("r", "frigg") in topics_seen
-    assert schemas == {"VesselState": "jsonschema", "ActuatorCommand": "jsonschema"}
+    assert schemas == {"VesselState": "jsonschema", "ActuatorCommand": "jsonschema",
+                       "foxglove.SceneUpdate": "protobuf"}
     assert count == 2 * 51 + 2 * 50  # states 0..50, commands 0..49
     with open(tmp_path / "timeseries.csv") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 50 and rows[0]["odin_east_m"] == "-20.0"
+    # the scene, every 0.5 s of simulated time (output.scene_hz = 2), decoded with its own schema: the
+    # hulls where the CSV has them (x = north, y = -east), to scale
+    assert [m.log_time for _, m in scenes] == [int(k * 1e8) for k in range(0, 50, 5)]
+    update = decode_protobuf(scenes[-1][0], scenes[-1][1].data)
+    row = rows[45]
+    odin = next(e for e in update.entities if e.id == "vessel/odin")
+    cube = odin.cubes[0]
+    assert (cube.pose.position.x, -cube.pose.position.y) == (float(row["odin_north_m"]), float(row["odin_east_m"]))
+    assert (cube.size.x, cube.size.y) == (10.5, 3.5)
 
 
 def test_a_vessel_that_starts_at_speed_starts_at_the_trim_shaft_speed(tmp_path):
