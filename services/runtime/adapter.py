@@ -44,6 +44,8 @@ from usvcosim.services.runtime.session import publisher
 log = logging.getLogger("usvcosim.service")
 
 OBSERVER_POLL_S = 0.005
+#: Sequence numbers kept per key against replays (a per-publisher counter: older ones are refused).
+REPLAY_WINDOW = 4096
 OBSERVER_FIFO = 1 << 20  # samples an observer may have queued (a bounded channel would stall the sender)
 
 
@@ -65,7 +67,8 @@ class ServiceAdapter:
         self.dropped_messages = 0
         self.refused: dict[str, int] = {}  # reason -> messages refused (see _admit)
         self.owners = owners or {}
-        self._seen: dict[str, set[int]] = {}  # key -> sequence numbers received
+        self._seen: dict[str, set[int]] = {}  # key -> the newest sequence numbers received
+        self._floor: dict[str, int] = {}  # key -> the oldest sequence number still in _seen after a purge
         self._resend_until = 0.0  # duplicates are expected until then (a barrier resend)
         self.resends = 0
         self._held = HeldMessages()
@@ -267,10 +270,14 @@ class ServiceAdapter:
                 return False
             self._refuse("replayed", key, f"seq {h.seq} again")
             return None
+        if seen and h.seq < self._floor.get(key, 0):  # older than the window kept: a replay of something old
+            self._refuse("replayed", key, f"seq {h.seq} is older than the last {REPLAY_WINDOW} kept")
+            return None
         seen.add(h.seq)
-        if len(seen) > 50_000:  # keep the newest; a replay of something that old is long harmless
-            for s in sorted(seen)[:25_000]:
-                seen.discard(s)
+        if len(seen) > 2 * REPLAY_WINDOW:  # keep the newest REPLAY_WINDOW (memory stays flat over a long run)
+            newest = sorted(seen)[-REPLAY_WINDOW:]
+            self._seen[key] = set(newest)
+            self._floor[key] = newest[0]
         return True
 
     def _on_tick(self, msg: ClockTick) -> None:
