@@ -153,5 +153,10 @@ class DiskFullSink:
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
         self.sink.message(key, message, payload)
 
+    def scene(self, update: Any, sim_time_s: float) -> None:
+        if self.left <= 0:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        self.sink.scene(update, sim_time_s)
+
     def close(self) -> None:
         self.sink.close()

@@ -85,6 +85,7 @@ class Supervisor:
             elif inst in self.instances and self.completed_steps < self.final_steps:
                 self._check_router()  # every token goes when the router does: name the router, not a service
                 status = self._final_status(inst)
+                self._check_router()  # under load the session may learn of the router's loss a moment later
                 detail = status.detail if status and status.detail else "liveliness lost (process died?)"
                 raise RunFailed(inst, detail)
             return None
