@@ -8,14 +8,13 @@ from __future__ import annotations
 
 import logging
 import time
-from typing import Any
 
 import foxglove
 from foxglove.channels import SceneUpdateChannel
 from foxglove.messages import SceneUpdate
 
-from usvcosim.contracts.messages import Message, encode
-from usvcosim.services.scene import SCENE_TOPIC, json_schema
+from usvcosim.contracts.messages import Message
+from usvcosim.services.scene import SCENE_TOPIC, BusChannels
 
 log = logging.getLogger("usvcosim.live")
 
@@ -29,8 +28,7 @@ class LiveServer:
         log.info("live view on %s (Foxglove or Lichtblick: open a connection to it)", self.address)
         self._period_s = 1.0 / rate_hz
         self._scene = SceneUpdateChannel(SCENE_TOPIC, context=self._context)
-        self._channels: dict[str, Any] = {}
-        self._schemas: dict[type, foxglove.Schema] = {}
+        self._bus = BusChannels(self._context)
         self._last: dict[str, float] = {}
         self.sent = 0
 
@@ -44,16 +42,7 @@ class LiveServer:
     def message(self, key: str, message: Message, payload: bytes | None) -> None:
         if not self._due(key):
             return
-        channel = self._channels.get(key)
-        if channel is None:
-            cls = type(message)
-            schema = self._schemas.get(cls)
-            if schema is None:
-                schema = self._schemas[cls] = json_schema(cls)
-            channel = self._channels[key] = foxglove.Channel(key, schema=schema, message_encoding="json",
-                                                             context=self._context)
-        channel.log(payload if payload is not None else encode(message),
-                    log_time=int(round(message.header.sim_time_s * 1e9)))
+        self._bus.log(key, message, payload)
         self.sent += 1
 
     def scene_due(self) -> bool:

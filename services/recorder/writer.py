@@ -16,8 +16,8 @@ from typing import Any, BinaryIO
 from foxglove.channels import SceneUpdateChannel
 from foxglove.messages import SceneUpdate
 
-from usvcosim.contracts.messages import Message, encode
-from usvcosim.services.scene import SCENE_TOPIC, json_schema
+from usvcosim.contracts.messages import Message
+from usvcosim.services.scene import SCENE_TOPIC, BusChannels
 
 FLUSH_S = 0.2  # a flush per row cost 127 µs, a third of the recorder's time per step
 CHUNK_BYTES = 256 * 1024
@@ -61,15 +61,13 @@ class RecordingWriter:
         self._flushed = time.monotonic()
         self._file: _Watched | None = None
         self._writer: Any = None
-        self._schemas: dict[type, Any] = {}
-        self._channels: dict[str, Any] = {}
         self._scene: Any = None
         if mcap:
             import foxglove
             from foxglove.mcap import MCAPWriteOptions
 
-            self._fox = foxglove
             self._context = foxglove.Context()  # this recording's own: several runs may share a process
+            self._bus = BusChannels(self._context)
             self._file = _Watched(open(self.out / "recording.mcap", "wb"))
             self._writer = foxglove.open_mcap(self._file, context=self._context,
                                               writer_options=MCAPWriteOptions(chunk_size=CHUNK_BYTES))
@@ -89,16 +87,7 @@ class RecordingWriter:
             return
         if self._file is not None and self._file.error is not None:
             raise self._file.error
-        channel = self._channels.get(key)
-        if channel is None:
-            cls = type(message)
-            schema = self._schemas.get(cls)
-            if schema is None:
-                schema = self._schemas[cls] = json_schema(cls)
-            channel = self._fox.Channel(key, schema=schema, message_encoding="json", context=self._context)
-            self._channels[key] = channel
-        channel.log(payload if payload is not None else encode(message),
-                    log_time=int(round(message.header.sim_time_s * 1e9)))
+        self._bus.log(key, message, payload)
 
     def scene(self, update: SceneUpdate, sim_time_s: float) -> None:
         """The scene (services.scene) on /scene, stamped with its simulated time like every message."""
@@ -126,8 +115,9 @@ class RecordingWriter:
         try:
             if writer is not None:
                 writer.close()
-                for channel in [*self._channels.values(), *([self._scene] if self._scene else [])]:
-                    channel.close()
+                self._bus.close()
+                if self._scene is not None:
+                    self._scene.close()
         finally:
             if watched is not None:
                 watched.f.close()  # raises what its last flush met
