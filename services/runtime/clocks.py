@@ -9,9 +9,11 @@ publisher reaches them). A barrier silent for 0.5 s is asked to re-send (`resend
 published before a peer route existed is recovered, receivers keep one message per stamp; silent
 for barrier_timeout_s, the run fails naming who is missing.
 
-Realtime: tick k is sent at t0 + k * step_s / real_time_factor (sleep, then spin the last 0.5 ms);
-measured: tick jitter, step wall time (tick to last done), deadline misses (a barrier member not
-done with step k when tick k+1 is due).
+Realtime: step 0 runs as in lockstep, with everyone (observers too) and resends, so that no state
+is published before its route to the recorder and the live view exists; then tick k (k >= 1) is sent
+at t0 + k * step_s / real_time_factor (sleep, then spin the last 0.5 ms); measured: tick jitter, step
+wall time (tick to last done), deadline misses (a barrier member not done with step k when tick k+1
+is due).
 """
 
 from __future__ import annotations
@@ -58,6 +60,35 @@ class TickSender:
                                        horizon=horizon, report_every=report_every, resend=resend)))
 
 
+
+def await_dones(tick: TickSender, supervisor: Supervisor, sim: Simulation, stats: ClockStats, everyone: list[str],
+                waiting: set[str], target: int, tick_step: int, horizon: int, every: int, stall_s: float,
+                early: dict[int, set[str]]) -> None:
+    """Wait for the `done` of step `target` from everyone in `waiting`. A silence of `stall_s` asks
+    everyone to publish again from the last confirmed step on (a message sent before a peer route
+    existed is recovered); after barrier_timeout_s the run fails naming who is missing. A `done` of a
+    later report step is kept in `early`."""
+    final = sim.steps - 1
+    deadline = time.monotonic() + sim.barrier_timeout_s
+    while waiting:
+        done = supervisor.next_done(stall_s)
+        if done is None:
+            tick(tick_step, "lockstep", horizon, every, resend=True)
+            stats.resends += 1
+            if time.monotonic() > deadline:
+                # name who does not answer at all (frozen, or an observer whose full queue holds
+                # everyone up), else the first of those waited for
+                silent = supervisor.unresponsive(sorted(waiting) + [i for i in everyone if i not in waiting])
+                raise RunFailed((silent or sorted(waiting))[0], f"no answer to step {target} within "
+                                f"{sim.barrier_timeout_s} s (lockstep barrier timeout"
+                                f"{'; its process does not answer' if silent else ''})")
+            continue
+        if done.header.step == target:
+            waiting.discard(done.service)
+        elif done.header.step > target and ClockTick.is_report_step(done.header.step, every, final):
+            early.setdefault(done.header.step, set()).add(done.service)
+
+
 class LockstepClock:
     STALL_S = 0.5
     #: Step 0 waits for everyone once; a message published before its route was up is the usual stall
@@ -83,26 +114,9 @@ class LockstepClock:
         while confirmed < final:
             self.tick(max(confirmed, 0), "lockstep", horizon, every)
             members = self.everyone if target == 0 else self.barrier
-            waiting = set(members) - early.pop(target, set())
-            deadline = time.monotonic() + self.sim.barrier_timeout_s
-            while waiting:
-                done = self.supervisor.next_done(self.FIRST_STALL_S if target == 0 else self.STALL_S)
-                if done is None:  # a stall: ask everyone to publish again from the last confirmed step on
-                    self.tick(max(confirmed, 0), "lockstep", horizon, every, resend=True)
-                    self.stats.resends += 1
-                    if time.monotonic() > deadline:
-                        # name who does not answer at all (frozen, or an observer whose full queue holds
-                        # everyone up), else the first of those waited for
-                        silent = self.supervisor.unresponsive(sorted(waiting) + [
-                            i for i in self.everyone if i not in waiting])
-                        raise RunFailed((silent or sorted(waiting))[0], f"no answer to step {target} within "
-                                        f"{self.sim.barrier_timeout_s} s (lockstep barrier timeout"
-                                        f"{'; its process does not answer' if silent else ''})")
-                    continue
-                if done.header.step == target:
-                    waiting.discard(done.service)
-                elif done.header.step > target and ClockTick.is_report_step(done.header.step, every, final):
-                    early.setdefault(done.header.step, set()).add(done.service)
+            await_dones(self.tick, self.supervisor, self.sim, self.stats, self.everyone,
+                        set(members) - early.pop(target, set()), target, max(confirmed, 0), horizon, every,
+                        self.FIRST_STALL_S if target == 0 else self.STALL_S, early)
             now = time.perf_counter_ns()
             window = target - confirmed
             self.stats.step_wall_ns.extend([(now - t_prev) // window] * window)  # mean step wall per window
@@ -120,10 +134,12 @@ class LockstepClock:
 class RealtimeClock:
     SPIN_S = 0.0005
 
-    def __init__(self, tick: TickSender, supervisor: Supervisor, sim: Simulation, barrier: list[str]):
+    def __init__(self, tick: TickSender, supervisor: Supervisor, sim: Simulation, everyone: list[str],
+                 barrier: list[str]):
         self.tick = tick
         self.supervisor = supervisor
         self.sim = sim
+        self.everyone = everyone
         self.barrier = barrier
         self.stats = ClockStats()
         self._outstanding: dict[int, set[str]] = {}
@@ -145,8 +161,16 @@ class RealtimeClock:
     def run(self, progress: Progress | None = None) -> ClockStats:
         n = self.sim.steps
         period = self.sim.step_s / self.sim.real_time_factor
-        start = time.perf_counter() + 0.05
-        for k in range(n):
+        t0 = time.perf_counter_ns()
+        self.tick(0, "lockstep", 0, 1)  # step 0 with everyone: every route is up before the pacing starts
+        await_dones(self.tick, self.supervisor, self.sim, self.stats, self.everyone, set(self.everyone), 0, 0, 0, 1,
+                    LockstepClock.FIRST_STALL_S, {})
+        self.stats.step_wall_ns.append(time.perf_counter_ns() - t0)
+        self.stats.steps_done = self.supervisor.completed_steps = 1
+        if progress:
+            progress(1, n)
+        start = time.perf_counter()  # tick k is due k periods after step 0 was confirmed
+        for k in range(1, n):
             target = start + k * period
             self._drain(target - self.SPIN_S)
             while time.perf_counter() < target:  # spin the last half millisecond

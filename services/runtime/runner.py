@@ -279,7 +279,7 @@ def run_distributed(p: Plan, progress: Progress | None = None) -> Outcome:
             barrier = kinds.barrier_instances(scenario)
             clock: LockstepClock | RealtimeClock = (
                 LockstepClock(tick, supervisor, sim, instances, barrier) if sim.mode == "lockstep"
-                else RealtimeClock(tick, supervisor, sim, barrier))
+                else RealtimeClock(tick, supervisor, sim, instances, barrier))
             t0 = time.perf_counter()
             try:
                 for n, inst in enumerate(internal):

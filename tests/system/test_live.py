@@ -130,12 +130,13 @@ def test_a_realtime_run_is_live_and_what_arrives_is_what_the_files_hold(tmp_path
         for v in recorded:
             if ch.topic == topics.state(run_id, v):
                 recorded[v][json.loads(m.data)["header"]["step"]] = m.data
-    # (known defect, not the live view's: a realtime recording can miss the first few states, sent before
-    # the peer route to the recorder exists; those steps are left out of the comparison, no other)
-    first = min(recorded["odin"])
-    compared = [p for _, p in states if json.loads(p)["header"]["step"] >= first]
-    assert len(compared) >= len(states) - first - 1
-    for payload in compared:
+    # and the recording misses none: realtime step 0 waits for every route, so each vessel's states run
+    # from stamp 0 to the last without a gap (a plant that skipped a tick would be a deadline miss)
+    summary = json.loads((out / "summary.json").read_text())
+    for v in recorded:
+        missing = set(range(summary["steps"])) - set(recorded[v])
+        assert 0 in recorded[v] and len(missing) <= summary["timing"]["deadline_misses"], (v, sorted(missing))
+    for _, payload in states:
         assert payload == recorded["odin"][json.loads(payload)["header"]["step"]]
     # the scene of tick k draws each hull at the state that was the latest at that tick (stamped k - 1,
     # k or k + 1 in realtime), x = north, y = -east, to scale; the sweep, the target and COLAV are drawn

@@ -13,6 +13,7 @@ import time
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
 import pytest
 from conftest import rewrite_model_description
 
@@ -302,6 +303,9 @@ def test_realtime_run_is_paced_and_measured(tmp_path):
     assert t["tick_jitter_p99_ms"] is not None
     d = read_timeseries(tmp_path / "timeseries.csv")
     assert len(d["t_s"]) == 200 and d["odin_surge_mps"][-1] > 3.0
+    # step 0 waits for every route (as in lockstep): no row starts empty, the first state is recorded
+    for v in ("odin", "frigg"):
+        assert not np.isnan(d[f"{v}_north_m"]).any() and not np.isnan(d[f"{v}_throttle"]).any(), v
 
 
 def test_services_end_and_files_stay_readable_when_the_runner_is_killed(tmp_path):
