@@ -170,6 +170,65 @@ class StepDone(Message):
     compute_ns: int = Field(ge=0)
 
 
+class StepTiming(Strict):
+    """One step of one service, as its adapter timed it (wall clock of the service's host)."""
+
+    step: int = Field(ge=0)
+    t_s: Finite = Field(ge=0.0, description="Its simulated time")
+    compute_ms: float = Field(ge=0.0, description="Wall time of the core's step()")
+    wait_ms: float = Field(ge=0.0, description="Lockstep: from when the clock let the step run (and the step "
+                           "before was done) until its last input was in. Realtime: from the tick's send (the "
+                           "runner's clock) to the step's start: the tick's transport and the queue before it")
+
+
+class Delivery(Strict):
+    """One message delivered to a service over an emulated link (services.runtime.links)."""
+
+    link: str = Field(description="The logical link(s) crossed, e.g. 'radio' or 'sensor+radio'")
+    key: str
+    stamp: int = Field(ge=0, description="The step the message is stamped with")
+    step: int = Field(ge=0, description="The receiver's step it was delivered for (realtime: the latest tick)")
+    t_s: Finite = Field(ge=0.0, description="That step's simulated time")
+    latency_ms: float = Field(description="Lockstep: its age when used, in simulated ms. Realtime: send to "
+                              "release, wall clock (transport + the emulated delay)")
+    transport_ms: float | None = Field(None, description="Realtime: send to arrival, before the emulated delay")
+
+
+class Telemetry(Message):
+    """A service's timing since its last report: every step's compute and input wait, and every message
+    it got over an emulated link. Sent with `done` (realtime: every TELEMETRY_EVERY steps); the recorder
+    and the live view turn it into one record per step (services.telemetry)."""
+
+    topic: ClassVar[str] = "telemetry"
+    service: str
+    host: str
+    steps: list[StepTiming] = Field(default_factory=list)
+    deliveries: list[Delivery] = Field(default_factory=list)
+
+
+class HostClock(Strict):
+    """One service's clock seen from the runner by a ping exchange (NTP's offset estimate)."""
+
+    service: str
+    host: str
+    offset_ms: float = Field(description="Its clock minus the runner's: t_service - (t_sent + t_received) / 2")
+    rtt_ms: float = Field(ge=0.0, description="Round trip of the exchange; the offset is known to +- rtt / 2")
+
+
+class ClockOffsets(Message):
+    """The runner's clock probe, at the start and every few seconds: how far each service's clock is off."""
+
+    topic: ClassVar[str] = "clock_offset"
+    clocks: list[HostClock]
+
+
+class DeadlineMiss(Message):
+    """Realtime: when tick step + 1 was due, these barrier members had not reported step `header.step`."""
+
+    topic: ClassVar[str] = "deadline_miss"
+    services: list[str]
+
+
 class LinkSamples(Strict):
     """What one receiver saw of one logical link (lockstep: the age of what each step used, in
     simulated ms; realtime: wall-clock delivery latency and the transport's own latency)."""
@@ -227,7 +286,7 @@ class RunControl(Message):
 MESSAGE_TYPES: dict[str, type[Message]] = {
     m.topic: m
     for m in (VesselState, ActuatorCommand, FormationStatus, ObstacleTracks, ColavStatus, ClockTick, StepDone,
-              ServiceStatus, RunControl)
+              ServiceStatus, RunControl, Telemetry, ClockOffsets, DeadlineMiss)
 }
 
 

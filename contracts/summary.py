@@ -51,6 +51,9 @@ class Timing(Block):
     barrier_resends: int = 0
     tick_jitter_p50_ms: float | None = Field(None, description="Realtime only")
     tick_jitter_p99_ms: float | None = Field(None, description="Realtime only")
+    clock_offset_max_ms: float | None = Field(None, description="The largest |clock offset| of a service to the "
+                                              "runner the clock probe measured (services.runtime.probe)")
+    clock_probes: int = Field(0, ge=0, description="Clock probes published (at the start, then every 5 s)")
 
 
 class LinkSummary(Block):

@@ -104,6 +104,19 @@ def control(run: str) -> str:
     return key(run, "runner", "control")
 
 
+def telemetry(run: str, instance: str) -> str:
+    """A service's step timing and link deliveries (contracts.messages.Telemetry)."""
+    return key(run, instance_segment(instance), "telemetry")
+
+
+def clock_offset(run: str) -> str:
+    return key(run, "runner", "clock_offset")
+
+
+def deadline_miss(run: str) -> str:
+    return key(run, "clock", "deadline_miss")
+
+
 def instance_segment(instance: str) -> str:
     return instance.replace("@", ".")
 

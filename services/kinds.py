@@ -125,13 +125,15 @@ def owned_keys(scenario: Scenario, run_id: str) -> dict[str, list[str]]:
 
 def owners(scenario: Scenario, run_id: str) -> dict[str, str]:
     """Key -> the instance whose messages it carries (header.source must say so): every published key,
-    and each instance's done and status; the clock's ticks and the runner's control."""
+    and each instance's done, status and telemetry; the clock's ticks and deadline misses, the runner's
+    control and clock offsets."""
     out = {key: i for i, keys in owned_keys(scenario, run_id).items() for key in keys}
     for i in service_instances(scenario):
         out[topics.done(run_id, i)] = i
         out[topics.status(run_id, i)] = i
-    out[topics.tick(run_id)] = "clock"
-    out[topics.control(run_id)] = "runner"
+        out[topics.telemetry(run_id, i)] = i
+    out[topics.tick(run_id)] = out[topics.deadline_miss(run_id)] = "clock"
+    out[topics.control(run_id)] = out[topics.clock_offset(run_id)] = "runner"
     return out
 
 

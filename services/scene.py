@@ -12,11 +12,9 @@ expects), so a heading psi (NED, clockwise from north) is a yaw of -psi about z.
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Sequence
 
-import foxglove
 from foxglove.messages import (
     Color,
     CubePrimitive,
@@ -33,7 +31,7 @@ from foxglove.messages import (
     Vector3,
 )
 
-from usvcosim.contracts.messages import ColavStatus, Message, ObstacleTrack, VesselState, encode
+from usvcosim.contracts.messages import ColavStatus, ObstacleTrack, VesselState
 from usvcosim.contracts.scenario import Scenario
 from usvcosim.contracts.vessel import ODIN_FRIGG
 
@@ -48,38 +46,6 @@ _ROUTE = Color(r=0.6, g=0.6, b=0.6, a=1.0)
 _CONE = Color(r=1.0, g=0.85, b=0.0, a=0.9)
 _CRITICAL = Color(r=1.0, g=0.2, b=0.8, a=0.9)
 _COURSE = Color(r=0.1, g=0.9, b=0.3, a=1.0)
-
-
-def json_schema(cls: type[Message]) -> foxglove.Schema:
-    """A bus message type's JSON Schema as a Foxglove channel schema (the MCAP's and the live view's)."""
-    return foxglove.Schema(name=cls.__name__, encoding="jsonschema", data=json.dumps(cls.model_json_schema()).encode())
-
-
-class BusChannels:
-    """One Foxglove JSON channel per bus key in `context`, made on the key's first message with its type's
-    JSON Schema; a message is logged at its simulated time (the recording's and the live view's clock)."""
-
-    def __init__(self, context: foxglove.Context):
-        self._context = context
-        self._channels: dict[str, foxglove.Channel] = {}
-        self._schemas: dict[type, foxglove.Schema] = {}
-
-    def log(self, key: str, message: Message, payload: bytes | None) -> None:
-        """`payload`: the message's JSON as it crossed the bus (None in-process: encoded here)."""
-        channel = self._channels.get(key)
-        if channel is None:
-            cls = type(message)
-            schema = self._schemas.get(cls)
-            if schema is None:
-                schema = self._schemas[cls] = json_schema(cls)
-            channel = self._channels[key] = foxglove.Channel(key, schema=schema, message_encoding="json",
-                                                             context=self._context)
-        channel.log(payload if payload is not None else encode(message),
-                    log_time=int(round(message.header.sim_time_s * 1e9)))
-
-    def close(self) -> None:
-        for channel in self._channels.values():
-            channel.close()
 
 
 def point(north_m: float, east_m: float, z: float = 0.0) -> Point3:

@@ -13,8 +13,9 @@ import foxglove
 from foxglove.channels import SceneUpdateChannel
 from foxglove.messages import SceneUpdate
 
-from usvcosim.contracts.messages import Message
-from usvcosim.services.scene import SCENE_TOPIC, BusChannels
+from usvcosim.contracts.messages import DeadlineMiss, Message
+from usvcosim.services.channels import BusChannels
+from usvcosim.services.scene import SCENE_TOPIC
 
 log = logging.getLogger("usvcosim.live")
 
@@ -40,7 +41,7 @@ class LiveServer:
         return True
 
     def message(self, key: str, message: Message, payload: bytes | None) -> None:
-        if not self._due(key):
+        if not isinstance(message, DeadlineMiss) and not self._due(key):  # an event is never left out
             return
         self._bus.log(key, message, payload)
         self.sent += 1

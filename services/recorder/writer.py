@@ -17,7 +17,8 @@ from foxglove.channels import SceneUpdateChannel
 from foxglove.messages import SceneUpdate
 
 from usvcosim.contracts.messages import Message
-from usvcosim.services.scene import SCENE_TOPIC, BusChannels
+from usvcosim.services.channels import BusChannels
+from usvcosim.services.scene import SCENE_TOPIC
 
 FLUSH_S = 0.2  # a flush per row cost 127 µs, a third of the recorder's time per step
 CHUNK_BYTES = 256 * 1024

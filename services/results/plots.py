@@ -11,6 +11,7 @@ import numpy as np
 
 from usvcosim.contracts.scenario import Scenario
 from usvcosim.contracts.vessel import ODIN_FRIGG
+from usvcosim.services.results.recording import TimingRecord, read_timing
 from usvcosim.services.results.timeseries import barycenter, read_timeseries
 
 
@@ -114,7 +115,39 @@ def make_plots(out_dir: str | Path, scenario: Scenario) -> list[Path]:
         if f"{o.name}_north_m" in d:
             written.append(_encounter_plot(t, d, scenario, o.name, o.radius_m, plots / f"encounter_{o.name}.png"))
             written.append(_distance_plot(t, d, scenario, o.name, plots / f"distance_{o.name}.png"))
+    if (out / "recording.mcap").exists():
+        timing = read_timing(out / "recording.mcap")
+        if timing.services:
+            written.append(_timing_plot(timing, scenario, plots / "timing.png"))
     return written
+
+
+def _timing_plot(timing: TimingRecord, scenario: Scenario, path: Path) -> Path:
+    """Per service over the run: the compute time of step() and the wait for its inputs (telemetry,
+    services.channels), the deadline misses as vertical lines (realtime)."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
+    for i, (service, st) in enumerate(timing.services.items()):
+        axes[0].plot(st.t_s, st.compute_ms, lw=0.8, color=f"C{i % 10}", label=service)
+        axes[1].plot(st.t_s, st.wait_ms, lw=0.8, color=f"C{i % 10}", label=service)
+    for j, (t, late) in enumerate(timing.misses):
+        for ax in axes:
+            ax.axvline(t, color="red", lw=0.8, alpha=0.6, label="deadline miss" if j == 0 and ax is axes[0] else None)
+        if j < 20:  # who was late, for the first misses
+            axes[0].annotate(", ".join(late), (t, 1.0), xycoords=("data", "axes fraction"), rotation=90, fontsize=6,
+                             color="red", va="top", ha="right")
+    axes[0].set_ylabel("step() compute [ms]")
+    axes[1].set_ylabel("input wait [ms]")
+    axes[1].set_xlabel("t [s] (simulated)")
+    for ax in axes:
+        ax.set_yscale("symlog", linthresh=1.0)
+        ax.set_ylim(bottom=0.0)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=7, ncol=3)
+    misses = f", {len(timing.misses)} deadline misses" if timing.misses else ""
+    fig.suptitle(f"{scenario.name}: step timing per service ({scenario.simulation.mode}{misses})")
+    return _save(fig, path)
 
 
 def _obstacle_distance(d: dict[str, np.ndarray], scenario: Scenario, name: str) -> np.ndarray:

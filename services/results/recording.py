@@ -3,7 +3,9 @@ message of the chunks that were written whole, in order."""
 
 from __future__ import annotations
 
+import json
 from collections.abc import Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +28,45 @@ def read_messages(path: str | Path) -> Iterator[tuple[Channel, Message]]:
                     yield channels[record.channel_id], record
         except (McapError, EOFError, ValueError, OSError):
             return
+
+
+@dataclass
+class ServiceTiming:
+    """One service's step timing as recorded (`/timing/<service>`), in step order."""
+
+    t_s: list[float] = field(default_factory=list)
+    compute_ms: list[float] = field(default_factory=list)
+    wait_ms: list[float] = field(default_factory=list)
+
+
+@dataclass
+class TimingRecord:
+    services: dict[str, ServiceTiming] = field(default_factory=dict)
+    misses: list[tuple[float, list[str]]] = field(default_factory=list)  # (t_s, services late)
+
+
+def read_timing(path: str | Path) -> TimingRecord:
+    """The timing telemetry of a recording (services.channels): per service and step the compute time and
+    the input wait, and the deadline-miss events."""
+    from usvcosim.services.channels import TIMING_PREFIX
+
+    out = TimingRecord()
+    rows: dict[str, list[tuple[int, float, float, float]]] = {}
+    for channel, message in read_messages(path):
+        if channel.topic.startswith(TIMING_PREFIX):
+            r = json.loads(message.data)
+            rows.setdefault(channel.topic[len(TIMING_PREFIX):], []).append(
+                (r["step"], r["t_s"], r["compute_ms"], r["wait_ms"]))
+        elif channel.topic.endswith("/deadline_miss"):
+            r = json.loads(message.data)
+            out.misses.append((r["header"]["sim_time_s"], list(r["services"])))
+    for service, values in sorted(rows.items()):
+        st = out.services[service] = ServiceTiming()
+        for _, t, c, w in sorted(set(values)):
+            st.t_s.append(t)
+            st.compute_ms.append(c)
+            st.wait_ms.append(w)
+    return out
 
 
 def is_complete(path: str | Path) -> bool:

@@ -27,6 +27,8 @@ class Measured:
     tick_jitter_ns: Sequence[int] = ()
     deadline_misses: int = 0
     resends: int = 0
+    clock_offset_max_ms: float | None = None
+    clock_probes: int = 0
 
 
 def _ms(values_ns: Sequence[float], q: float) -> float | None:
@@ -40,7 +42,8 @@ def timing(m: Measured, mode: str) -> Timing:
                   steps_per_s=round(m.steps / m.wall_s, 1) if m.wall_s > 0 else None,
                   deadline_misses=m.deadline_misses, barrier_resends=m.resends,
                   tick_jitter_p50_ms=_ms(jitter, 50) if mode == "realtime" else None,
-                  tick_jitter_p99_ms=_ms(jitter, 99) if mode == "realtime" else None)
+                  tick_jitter_p99_ms=_ms(jitter, 99) if mode == "realtime" else None,
+                  clock_offset_max_ms=m.clock_offset_max_ms, clock_probes=m.clock_probes)
 
 
 def build_summary(scenario: Scenario, run_id: str, out_dir: Path, plant: PlantFmuInfo, measured: Measured,

@@ -12,9 +12,11 @@ timeout, and (realtime) the release times of link-delayed messages.
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import signal
+import socket
 import threading
 import time
 from collections.abc import Callable
@@ -26,11 +28,14 @@ from usvcosim.contracts import topics
 from usvcosim.contracts.messages import (
     ClockTick,
     CoreReport,
+    Delivery,
     MalformedMessage,
     Message,
     RunControl,
     ServiceStatus,
     StepDone,
+    StepTiming,
+    Telemetry,
     decode,
     encode,
 )
@@ -47,6 +52,9 @@ OBSERVER_POLL_S = 0.005
 #: Sequence numbers kept per key against replays (a per-publisher counter: older ones are refused).
 REPLAY_WINDOW = 4096
 OBSERVER_FIFO = 1 << 20  # samples an observer may have queued (a bounded channel would stall the sender)
+#: Realtime: steps per Telemetry message (one message a second at 10 Hz; lockstep: one per `done`).
+TELEMETRY_EVERY = 10
+HOST = socket.gethostname()
 
 
 class ServiceFailed(RuntimeError):
@@ -87,6 +95,13 @@ class ServiceAdapter:
         self._pubs = {k: faults.wrap_publisher(publisher(session, k)) for k in core.publications()}
         self._done_key = topics.done(run_id, core.instance)
         self._done_pub = publisher(session, self._done_key)
+        self._telemetry_key = topics.telemetry(run_id, core.instance)
+        self._telemetry_pub = publisher(session, self._telemetry_key)
+        self._timings: list[tuple[int, int, int]] = []  # (step, compute ns, wait ns) since the last Telemetry
+        self._realtime_deliveries: list[tuple[str, str, int, int, float, float]] = []
+        self._eligible_ns: int | None = None  # lockstep: when the clock let the next step run
+        if gate.links is not None:
+            gate.links.deliveries = []
         self._status_key = topics.status(run_id, core.instance)
         self._status_pub = publisher(session, self._status_key)
         self._sent: dict[int, list[tuple[Any, bytes]]] = {}  # step -> (publisher, payload) (-1: initial outputs)
@@ -106,8 +121,7 @@ class ServiceAdapter:
         self._runner_watch = session.liveliness().declare_subscriber(
             topics.alive(run_id, "runner"), lambda s: self._on_runner(s.kind))
         # answered on a Zenoh thread without the core's lock: a process that runs answers, a frozen one cannot
-        self._ping = session.declare_queryable(topics.ping(run_id, core.instance),
-                                               lambda q: q.reply(q.key_expr, b"here"))
+        self._ping = session.declare_queryable(topics.ping(run_id, core.instance), _answer_ping)
         # declared last: the runner counts this service as up only once it can hear and speak
         self._token = session.liveliness().declare_token(topics.alive(run_id, core.instance))
 
@@ -130,6 +144,30 @@ class ServiceAdapter:
         payload = encode(StepDone(header=h, service=self.core.instance, compute_ns=compute_ns))
         self._done_pub.put(payload)
         self._sent.setdefault(k, []).append((self._done_pub, payload))
+
+    def _telemetry(self, k: int) -> None:
+        """Publish the steps timed and the link deliveries since the last Telemetry (kept for a barrier
+        resend like every output: a first one sent before its route existed is recovered)."""
+        h = self.step_s
+        steps = [StepTiming(step=s, t_s=round(s * h, 9), compute_ms=c / 1e6, wait_ms=w / 1e6)
+                 for s, c, w in self._timings]
+        deliveries = [Delivery(link=link, key=key, stamp=used, step=step, t_s=round(step * h, 9), latency_ms=ms)
+                      for link, key, used, step, ms in (self.gate.links.deliveries or [])] if self.gate.links else []
+        deliveries += [Delivery(link=link, key=key, stamp=stamp, step=step, t_s=round(step * h, 9), latency_ms=ms,
+                                transport_ms=tr) for link, key, stamp, step, ms, tr in self._realtime_deliveries]
+        self._timings.clear()
+        self._realtime_deliveries.clear()
+        if self.gate.links is not None:
+            self.gate.links.deliveries = []
+        msg = Telemetry(header=self.core.header(self._telemetry_key, k), service=self.core.instance, host=HOST,
+                        steps=steps, deliveries=deliveries)
+        payload = encode(msg)
+        self._telemetry_pub.put(payload)
+        self._sent.setdefault(k, []).append((self._telemetry_pub, payload))
+
+    @property
+    def step_s(self) -> float:
+        return self.core.step_s
 
     def _resend(self, k: int) -> None:
         """Answer a stalled barrier: publish again what this service produced from step k-1 on."""
@@ -176,11 +214,16 @@ class ServiceAdapter:
     def _advance(self) -> None:
         if self._held:
             now = time.time_ns()
-            for key, msg in self._held.due(now):
+            links = self.gate.links
+            for key, msg, transport_ms in self._held.due(now):
                 self.gate.latest[key] = msg
-                ch = self.gate.links.channel(key) if self.gate.links else None
-                if ch is not None:
-                    ch.stats.latencies_ms.append(round((now - msg.header.sent_ns) / 1e6, 4))
+                ch = links.channel(key) if links else None
+                if ch is not None and links is not None:
+                    latency_ms = round((now - msg.header.sent_ns) / 1e6, 4)
+                    ch.stats.latencies_ms.append(latency_ms)
+                    step = self.last_tick.header.step if self.last_tick is not None else msg.header.step
+                    self._realtime_deliveries.append((links.label(key), key, msg.header.step, step, latency_ms,
+                                                      transport_ms))
         if not self.stopped:
             self._try_step()
         if self.stopped or self._held:
@@ -307,18 +350,31 @@ class ServiceAdapter:
             if tick.mode == "lockstep":
                 if k > tick.final_step or k > tick.horizon:
                     return
+                if self._eligible_ns is None:  # the clock lets k run and k - 1 is done: from here it waits
+                    self._eligible_ns = time.perf_counter_ns()
                 inputs = gate.lockstep_inputs(k)
                 if inputs is None:
                     return
+                t0 = time.perf_counter_ns()
+                wait_ns = t0 - self._eligible_ns
             else:
                 if k > tick.header.step:
                     return
                 k = tick.header.step  # skip ticks we were too slow for
                 inputs = gate.realtime_inputs(k)
-            t0 = time.perf_counter_ns()
-            self._publish(self.core.step(k, inputs), k)
-            if k == 0 or (not self.core.observer and tick.is_report_step(k, tick.report_every, tick.final_step)):
-                self._done(k, time.perf_counter_ns() - t0)  # observers too at 0: proves every route to them
+                t0 = time.perf_counter_ns()
+                wait_ns = max(0, time.time_ns() - tick.header.sent_ns)  # the tick's transport and our queue
+            self._eligible_ns = None
+            outputs = self.core.step(k, inputs)
+            compute_ns = time.perf_counter_ns() - t0
+            self._publish(outputs, k)
+            self._timings.append((k, compute_ns, wait_ns))
+            report = tick.is_report_step(k, tick.report_every, tick.final_step)
+            if k == 0 or (not self.core.observer and report):
+                self._done(k, compute_ns)  # observers too at 0: proves every route to them
+            if report and (tick.mode == "lockstep" or k == 0 or k == tick.final_step
+                           or len(self._timings) >= TELEMETRY_EVERY):
+                self._telemetry(k)
             gate.stepped(k)
 
     def run(self) -> None:
@@ -389,6 +445,12 @@ class ServiceAdapter:
                 s.undeclare()
             self._runner_watch.undeclare()
             self._ping.undeclare()
+
+
+def _answer_ping(query: zenoh.Query) -> None:
+    """On a Zenoh thread, without the core's lock (a process that runs answers, a frozen one cannot):
+    this host's name and its clock, for the runner's clock-offset probe (services.runtime.probe)."""
+    query.reply(query.key_expr, json.dumps({"host": HOST, "time_ns": time.time_ns()}).encode())
 
 
 def _die_with_parent() -> None:

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import zenoh
 
 from usvcosim.contracts import topics
-from usvcosim.contracts.messages import ClockTick, Header, encode
+from usvcosim.contracts.messages import ClockTick, DeadlineMiss, Header, encode
 from usvcosim.contracts.scenario import Simulation
 from usvcosim.services.runtime.session import publisher
 from usvcosim.services.runtime.supervisor import RunFailed, Supervisor
@@ -44,18 +44,28 @@ class ClockStats:
 
 
 class TickSender:
-    """The clock's publisher: ClockTicks with the clock's own sequence numbers."""
+    """The clock's publisher: ClockTicks with the clock's own sequence numbers, and deadline misses."""
 
     def __init__(self, session: zenoh.Session, run_id: str, sim: Simulation):
         self.run_id = run_id
         self.sim = sim
         self._pub = publisher(session, topics.tick(run_id))
+        self._miss_pub = publisher(session, topics.deadline_miss(run_id))
         self._seq = 0
+        self._miss_seq = 0
+
+    def _header(self, seq: int, k: int) -> Header:
+        return Header(run_id=self.run_id, source="clock", seq=seq, step=k, sim_time_s=round(k * self.sim.step_s, 9),
+                      sent_ns=time.time_ns())
+
+    def missed(self, k: int, services: list[str]) -> None:
+        """An event on the bus (recorded, live): these barrier members were not done with step k in time."""
+        self._miss_seq += 1
+        self._miss_pub.put(encode(DeadlineMiss(header=self._header(self._miss_seq, k), services=services)))
 
     def __call__(self, k: int, mode: str, horizon: int, report_every: int = 1, resend: bool = False) -> None:
         self._seq += 1
-        h = Header(run_id=self.run_id, source="clock", seq=self._seq, step=k,
-                   sim_time_s=round(k * self.sim.step_s, 9), sent_ns=time.time_ns())
+        h = self._header(self._seq, k)
         self._pub.put(encode(ClockTick(header=h, mode=mode, final_step=self.sim.steps - 1,  # type: ignore[arg-type]
                                        horizon=horizon, report_every=report_every, resend=resend)))
 
@@ -177,8 +187,10 @@ class RealtimeClock:
                 pass
             now = time.perf_counter()
             self.stats.tick_jitter_ns.append(int((now - target) * 1e9))
-            for s in [s for s in self._outstanding if s < k]:
-                self.stats.deadline_misses += len(self._outstanding.pop(s))
+            for s in sorted(s for s in self._outstanding if s < k):
+                late = self._outstanding.pop(s)
+                self.stats.deadline_misses += len(late)
+                self.tick.missed(s, sorted(late))
             self._sent_at[k] = time.perf_counter_ns()
             self.tick(k, "realtime", k)
             self._outstanding[k] = set(self.barrier)
@@ -188,5 +200,7 @@ class RealtimeClock:
         self._drain(start + n * period)
         self.stats.wall_s = time.perf_counter() - start
         self._drain(time.perf_counter() + 0.5)
-        self.stats.deadline_misses += sum(len(w) for w in self._outstanding.values())
+        for s, late in sorted(self._outstanding.items()):
+            self.stats.deadline_misses += len(late)
+            self.tick.missed(s, sorted(late))
         return self.stats

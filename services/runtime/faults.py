@@ -6,7 +6,7 @@
 * `fail_build`: building the core fails (a service that cannot start);
 * `lose_first`: the first put of each of the service's data publishers never reaches the wire (the
   barrier's resend must recover it);
-* `slow_ms=N`: every step takes N ms longer (a slow service);
+* `slow_ms=N`: every step takes N ms longer (a slow service); with `slow_at=K` only step K does;
 * `disk_full_after=N`: the recorder's files refuse to grow after N rows (ENOSPC), as a full disk does.
 
 Read once, when a service starts (`from_environment`).
@@ -33,6 +33,7 @@ class Faults:
     fail_build: bool = False
     lose_first: bool = False
     slow_ms: float = 0.0
+    slow_at: int | None = None
     disk_full_after: int | None = None
 
     def check_build(self) -> None:
@@ -47,7 +48,7 @@ class Faults:
         # the wrapper is of the wrapped core's kind (kind, stamp offset, observer are class attributes)
         cls = type(f"Faulty{type(core).__name__}", (FailingCore,),
                    {"kind": core.kind, "stamp_offset": core.stamp_offset, "observer": core.observer})
-        return cls(core, self.fail_at, self.slow_ms)
+        return cls(core, self.fail_at, self.slow_ms, self.slow_at)
 
     def wrap_publisher(self, pub: Any) -> Any:
         return LoseFirstPut(pub) if self.lose_first else pub
@@ -61,7 +62,7 @@ def parse(spec: str, instance: str) -> Faults:
         if who != instance:
             continue
         name, _, value = what.partition("=")
-        if name in ("fail_at", "disk_full_after"):
+        if name in ("fail_at", "disk_full_after", "slow_at"):
             found[name] = int(value)
         elif name == "slow_ms":
             found[name] = float(value)
@@ -69,7 +70,7 @@ def parse(spec: str, instance: str) -> Faults:
             found[name] = True
         else:
             raise ValueError(f"{ENV}: unknown fault {name!r} (fail_at=K, fail_build, lose_first, slow_ms=N, "
-                             "disk_full_after=N)")
+                             "slow_at=K, disk_full_after=N)")
     return Faults(**found)
 
 
@@ -78,14 +79,15 @@ def from_environment(instance: str) -> Faults:
 
 
 class FailingCore(Core):
-    """A core that raises in step `at` (or is `slow_ms` slower every step); everything else is the
-    wrapped core's."""
+    """A core that raises in step `at` (or is `slow_ms` slower every step, or in step `slow_at` only);
+    everything else is the wrapped core's."""
 
-    def __init__(self, inner: Core, at: int | None, slow_ms: float = 0.0):
+    def __init__(self, inner: Core, at: int | None, slow_ms: float = 0.0, slow_at: int | None = None):
         super().__init__(inner.instance, inner.run_id, inner.step_s)
         self.inner = inner
         self.at = at
         self.slow_s = slow_ms / 1000.0
+        self.slow_at = slow_at
 
     def subscriptions(self) -> list[str]:
         return self.inner.subscriptions()
@@ -99,7 +101,7 @@ class FailingCore(Core):
     def step(self, k: int, inputs: Mapping[str, Message | None]) -> Outputs:
         if k == self.at:
             raise RuntimeError(f"injected fault at step {k}")
-        if self.slow_s:
+        if self.slow_s and (self.slow_at is None or k == self.slow_at):
             time.sleep(self.slow_s)
         out = self.inner.step(k, inputs)
         self.steps = self.inner.steps

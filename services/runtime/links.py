@@ -177,10 +177,21 @@ class LinkPolicy:
         self.step_s = scenario.simulation.step_s
         self.seed = scenario.simulation.seed
         self._channels: dict[str, KeyChannel | None] = {}
+        self._labels: dict[str, str] = {}
+        #: (link, key, stamp used, step, latency ms) per delivery, while a telemetry reader wants them
+        #: (the Zenoh adapter turns them into contracts.messages.Delivery; None: not kept)
+        self.deliveries: list[tuple[str, str, int, int, float]] | None = None
 
     def names(self, key: str) -> list[str]:
         """The configured links a message on `key` crosses to this receiver."""
         return [n for n in link_names(self.receiver, topics.parse(key), self.scenario) if n in self.scenario.links]
+
+    def label(self, key: str) -> str:
+        """The link name(s) of `key`, `sensor+radio` for a composed path."""
+        label = self._labels.get(key)
+        if label is None:
+            label = self._labels[key] = "+".join(self.names(key))
+        return label
 
     def channel(self, key: str) -> KeyChannel | None:
         if key not in self._channels:
@@ -198,7 +209,10 @@ class LinkPolicy:
         """Telemetry once per executed step: the age of what was used, in simulated ms."""
         ch = self.channel(key)
         if ch is not None:
-            ch.stats.latencies_ms.append(round((wanted - used) * self.step_s * 1000.0, 6))
+            age_ms = round((wanted - used) * self.step_s * 1000.0, 6)
+            ch.stats.latencies_ms.append(age_ms)
+            if self.deliveries is not None:
+                self.deliveries.append((self.label(key), key, used, wanted, age_ms))
 
     def samples(self) -> dict[str, LinkSamples]:
         """Per link name (`sensor+radio` for a composed path): messages, dropped, latency samples (ms)."""
@@ -206,7 +220,7 @@ class LinkPolicy:
         for key, ch in self._channels.items():
             if ch is None:
                 continue
-            agg = out.setdefault("+".join(self.names(key)), LinkStats())
+            agg = out.setdefault(self.label(key), LinkStats())
             agg.messages += ch.stats.messages
             agg.dropped += ch.stats.dropped
             agg.latencies_ms += ch.stats.latencies_ms
@@ -219,7 +233,7 @@ class HeldMessages:
     Without reordering a key's release times never decrease, so its messages leave in order."""
 
     def __init__(self) -> None:
-        self._heap: list[tuple[int, int, str, Message]] = []
+        self._heap: list[tuple[int, int, str, Message, float]] = []
         self._n = 0
         self._last_release: dict[str, int] = {}
 
@@ -228,7 +242,8 @@ class HeldMessages:
 
     def hold(self, key: str, msg: Message, ch: KeyChannel, now_ns: int) -> None:
         """Measure the transport, draw the emulated fate and keep the message (or drop it)."""
-        ch.stats.transport_ms.append(round((now_ns - msg.header.sent_ns) / 1e6, 4))
+        transport_ms = round((now_ns - msg.header.sent_ns) / 1e6, 4)
+        ch.stats.transport_ms.append(transport_ms)
         delay = ch.realtime(msg.header.step)
         if delay is None:
             return
@@ -237,15 +252,15 @@ class HeldMessages:
             release = max(release, self._last_release.get(key, 0))
             self._last_release[key] = release
         self._n += 1
-        heapq.heappush(self._heap, (release, self._n, key, msg))
+        heapq.heappush(self._heap, (release, self._n, key, msg, transport_ms))
 
     def next_release_ns(self) -> int | None:
         return self._heap[0][0] if self._heap else None
 
-    def due(self, now_ns: int) -> list[tuple[str, Message]]:
-        """The messages whose release time has come, oldest first."""
+    def due(self, now_ns: int) -> list[tuple[str, Message, float]]:
+        """The messages whose release time has come, oldest first, with their transport latency (ms)."""
         out = []
         while self._heap and self._heap[0][0] <= now_ns:
-            _, _, key, msg = heapq.heappop(self._heap)
-            out.append((key, msg))
+            _, _, key, msg, transport_ms = heapq.heappop(self._heap)
+            out.append((key, msg, transport_ms))
         return out

@@ -36,6 +36,7 @@ from usvcosim.services import kinds
 from usvcosim.services.results.summary import Measured, build_summary, write_summary
 from usvcosim.services.runtime import launcher
 from usvcosim.services.runtime.clocks import LockstepClock, Progress, RealtimeClock, TickSender
+from usvcosim.services.runtime.probe import ClockProbe
 from usvcosim.services.runtime.security import BusSecurity, access_control
 from usvcosim.services.runtime.session import (
     check_endpoint,
@@ -280,6 +281,7 @@ def run_distributed(p: Plan, progress: Progress | None = None) -> Outcome:
             clock: LockstepClock | RealtimeClock = (
                 LockstepClock(tick, supervisor, sim, instances, barrier) if sim.mode == "lockstep"
                 else RealtimeClock(tick, supervisor, sim, instances, barrier))
+            probe = ClockProbe(session, p.run_id, instances, sim.step_s, lambda: supervisor.completed_steps)
             t0 = time.perf_counter()
             try:
                 for n, inst in enumerate(internal):
@@ -294,6 +296,7 @@ def run_distributed(p: Plan, progress: Progress | None = None) -> Outcome:
                           f"{endpoint} (credentials in {p.out / 'credentials'})", file=sys.stderr)
                 supervisor.wait_up(sim.startup_timeout_s)
                 run_info(ready=True)
+                probe.start()
                 t0 = time.perf_counter()
                 clock.run(progress)
             except RunFailed as exc:
@@ -301,13 +304,15 @@ def run_distributed(p: Plan, progress: Progress | None = None) -> Outcome:
             except KeyboardInterrupt as exc:
                 failure = _interrupted(exc)
             finally:
+                probe.stop()
                 wall = clock.stats.wall_s if sim.mode == "realtime" and failure is None else time.perf_counter() - t0
                 observers = [i for i in instances if kinds.kind_of(i).observer]
                 failure = _stop(supervisor, procs, failure, observers, p.out)
                 st = clock.stats
                 measured = Measured(steps=supervisor.completed_steps, wall_s=wall, step_wall_ns=st.step_wall_ns,
                                     tick_jitter_ns=st.tick_jitter_ns, deadline_misses=st.deadline_misses,
-                                    resends=st.resends)
+                                    resends=st.resends, clock_offset_max_ms=probe.max_abs_offset_ms,
+                                    clock_probes=probe.probes)
                 services = supervisor.service_summaries(list(p.external))
                 reports = {name: s.report for name, s in supervisor.statuses.items()}
                 supervisor.close()

@@ -10,7 +10,7 @@ access control, generated from the scenario's topology.
   can only reach the run through the router.
 * The router's access control (`access_control`, default deny): every participant may subscribe to
   the run; each may put only on the keys it owns (what its kind publishes, its own done / status /
-  liveliness); the router forwards. A put on a key not allowed is dropped by the router.
+  telemetry / liveliness); the router forwards. A put on a key not allowed is dropped by the router.
 
 The secrets live in a private folder (0700, files 0600) that the runner removes at the end;
 external participants get theirs in `<out>/credentials/<instance>.json` (0600). The trust boundary
@@ -105,7 +105,7 @@ class BusSecurity:
 def access_control(run_id: str, owned: Mapping[str, list[str]]) -> dict[str, Any]:
     """The router's `access_control`: every participant may subscribe to the run and receive what the
     router forwards; each may put only on its own keys (`owned`: instance -> keys it publishes, to
-    which its done, status and liveliness keys are added)."""
+    which its done, status, telemetry and liveliness keys are added)."""
     run = f"{topics.PREFIX}/{run_id}/**"
     rules: list[dict[str, Any]] = [
         {"id": "forward", "permission": "allow", "flows": ["egress"], "messages": list(ALL_MESSAGES),
@@ -116,7 +116,8 @@ def access_control(run_id: str, owned: Mapping[str, list[str]]) -> dict[str, Any
     subjects, policies = [], []
     for instance, keys in owned.items():
         user = user_of(instance)
-        own = [*keys, topics.done(run_id, instance), topics.status(run_id, instance), topics.alive(run_id, instance)]
+        own = [*keys, topics.done(run_id, instance), topics.status(run_id, instance), topics.alive(run_id, instance),
+               topics.telemetry(run_id, instance)]
         rules.append({"id": f"own:{user}", "permission": "allow", "flows": ["ingress"],
                       "messages": ["put", "delete", "liveliness_token"], "key_exprs": sorted(set(own))})
         ping = topics.ping(run_id, instance)

@@ -118,6 +118,9 @@ def test_a_realtime_run_is_live_and_what_arrives_is_what_the_files_hold(tmp_path
     scene_channel = client.channels["/scene"]
     assert (scene_channel["schemaName"], scene_channel["encoding"]) == ("foxglove.SceneUpdate", "protobuf")
     assert client.channels[state_topic]["schemaName"] == "VesselState"
+    # the timing telemetry is live too: a StepTiming channel per service, the clock probe per service
+    assert client.channels["/timing/plant@odin"]["schemaName"] == "StepTiming"
+    assert client.channels["/clock/plant@odin"]["schemaName"] == "HostClock"
     assert json.loads(client.channels[state_topic]["schema"])["title"] == "VesselState"  # its JSON Schema
     states, scenes = client.received.get(state_topic, []), client.received.get("/scene", [])
     assert len(states) >= 5 and len(scenes) >= 5  # 4 s at up to 10 per second each

@@ -21,7 +21,8 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("results", ("usvcosim.services.results",)),
     ("services", ("usvcosim.services.plant", "usvcosim.services.controller", "usvcosim.services.colav",
                   "usvcosim.services.traffic", "usvcosim.services.recorder", "usvcosim.services.live")),
-    ("kinds", ("usvcosim.services.kinds", "usvcosim.services.core", "usvcosim.services.scene", "usvcosim.fmus")),
+    ("kinds", ("usvcosim.services.kinds", "usvcosim.services.core", "usvcosim.services.scene",
+               "usvcosim.services.channels", "usvcosim.fmus")),
     ("algorithms", ("usvcosim.services.algorithms",)),
     ("contracts", ("usvcosim.contracts",)),
     ("package", ("usvcosim.services", "usvcosim")),  # the docstring-only package roots

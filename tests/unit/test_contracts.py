@@ -38,7 +38,7 @@ def test_message_round_trip_is_exact():
 
 def test_every_topic_has_a_message_type_and_schema_file():
     assert set(MESSAGE_TYPES) == {"state", "command", "formation", "tracks", "colav", "tick", "done", "status",
-                                  "control"}
+                                  "control", "telemetry", "clock_offset", "deadline_miss"}
     for cls in MESSAGE_TYPES.values():
         assert (ROOT / "contracts" / "schemas" / f"{cls.__name__}.json").exists()
 
