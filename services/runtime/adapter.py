@@ -30,7 +30,6 @@ from usvcosim.contracts.messages import (
     CoreReport,
     Delivery,
     MalformedMessage,
-    Message,
     RunControl,
     ServiceStatus,
     StepDone,
@@ -40,6 +39,7 @@ from usvcosim.contracts.messages import (
     encode,
 )
 from usvcosim.services.core import Core, Outputs
+from usvcosim.services.runtime.admission import Admission
 from usvcosim.services.runtime.faults import Faults
 from usvcosim.services.runtime.gate import StepGate
 from usvcosim.services.runtime.launcher import Bus
@@ -49,8 +49,6 @@ from usvcosim.services.runtime.session import publisher
 log = logging.getLogger("usvcosim.service")
 
 OBSERVER_POLL_S = 0.005
-#: Sequence numbers kept per key against replays (a per-publisher counter: older ones are refused).
-REPLAY_WINDOW = 4096
 OBSERVER_FIFO = 1 << 20  # samples an observer may have queued (a bounded channel would stall the sender)
 #: Realtime: steps per Telemetry message (one message a second at 10 Hz; lockstep: one per `done`).
 TELEMETRY_EVERY = 10
@@ -72,12 +70,7 @@ class ServiceAdapter:
         self.last_tick: ClockTick | None = None
         self.stop_steps: int | None = None  # the steps the run completed, once the runner said stop
         self.stopped = False
-        self.dropped_messages = 0
-        self.refused: dict[str, int] = {}  # reason -> messages refused (see _admit)
-        self.owners = owners or {}
-        self._seen: dict[str, set[int]] = {}  # key -> the newest sequence numbers received
-        self._floor: dict[str, int] = {}  # key -> the oldest sequence number still in _seen after a purge
-        self._resend_until = 0.0  # duplicates are expected until then (a barrier resend)
+        self.admission = Admission(core.instance, run_id, owners)
         self.resends = 0
         self._held = HeldMessages()
         self._initial_sent = False
@@ -179,9 +172,9 @@ class ServiceAdapter:
     def report(self) -> CoreReport:
         """The core's report with what the transport counted."""
         links = self.gate.links.samples() if self.gate.links is not None else {}
-        return self.core.report().model_copy(update={"dropped_messages": self.dropped_messages,
-                                                      "resends": self.resends, "links": links,
-                                                      "refused": dict(self.refused)})
+        a = self.admission
+        return self.core.report().model_copy(update={"dropped_messages": a.dropped, "resends": self.resends,
+                                                      "links": links, "refused": dict(a.refused)})
 
     def status(self, state: str, detail: str = "") -> None:
         h = self.core.header(self._status_key, self.core.steps)
@@ -265,9 +258,9 @@ class ServiceAdapter:
         try:
             msg = decode(topic, payload)
         except MalformedMessage as exc:
-            self._refuse("malformed", key, str(exc))
+            self.admission.refuse("malformed", key, str(exc))
             return
-        fresh = self._admit(key, msg)
+        fresh = self.admission.admit(key, msg, self.last_tick)
         if fresh is None:
             return
         if observed and fresh:  # a barrier resend's duplicates are not recorded twice
@@ -283,46 +276,6 @@ class ServiceAdapter:
         else:
             self.gate.put(key, msg)
 
-    def _refuse(self, reason: str, key: str, detail: str = "") -> None:
-        self.dropped_messages += 1
-        self.refused[reason] = self.refused.get(reason, 0) + 1
-        if self.refused[reason] <= 10:  # the first few of each reason go to the log, then only the count
-            log.warning("%s: refused a message on %s (%s)%s", self.core.instance, key, reason,
-                        f": {detail}" if detail else "")
-
-    def _admit(self, key: str, msg: Message) -> bool | None:
-        """Defence in depth behind the router's access control: a message of another run, one that claims
-        a sender other than its key's owner, or a message received before (a replay) is refused and
-        counted (None). A barrier resend's duplicates pass (False: not new): those within 0.5 s of a resend
-        tick, or stamped for the step in progress or the one before (another service may resend before
-        this one hears the tick); a new message is True."""
-        h = msg.header
-        if h.run_id != self.run_id:
-            self._refuse("foreign_run", key, h.run_id)
-            return None
-        owner = self.owners.get(key)
-        if owner is not None and h.source != owner:
-            self._refuse("wrong_source", key, f"claims {h.source!r}, the key is {owner!r}'s")
-            return None
-        seen = self._seen.setdefault(key, set())
-        if h.seq in seen:
-            tick = self.last_tick
-            if (isinstance(msg, ClockTick) or time.monotonic() < self._resend_until
-                    or (tick is not None and h.step >= tick.header.step - 1)):
-                # a barrier resend: its duplicates can arrive before the resend tick itself does
-                return False
-            self._refuse("replayed", key, f"seq {h.seq} again")
-            return None
-        if seen and h.seq < self._floor.get(key, 0):  # older than the window kept: a replay of something old
-            self._refuse("replayed", key, f"seq {h.seq} is older than the last {REPLAY_WINDOW} kept")
-            return None
-        seen.add(h.seq)
-        if len(seen) > 2 * REPLAY_WINDOW:  # keep the newest REPLAY_WINDOW (memory stays flat over a long run)
-            newest = sorted(seen)[-REPLAY_WINDOW:]
-            self._seen[key] = set(newest)
-            self._floor[key] = newest[0]
-        return True
-
     def _on_tick(self, msg: ClockTick) -> None:
         last = self.last_tick
         if last is None or (msg.horizon, msg.header.step) >= (last.horizon, last.header.step):
@@ -331,7 +284,7 @@ class ServiceAdapter:
                     del self._sent[old]
             self.last_tick = msg
         if msg.resend:
-            self._resend_until = time.monotonic() + 0.5  # its duplicates come within milliseconds
+            self.admission.resend_seen()
             self._resend(msg.header.step)
 
     def _try_step(self) -> None:
