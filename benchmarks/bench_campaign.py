@@ -16,7 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from usvcosim.contracts.campaign import Campaign, Encounters
-from usvcosim.services.studies.campaign import expand, run_campaign
+from usvcosim.services.studies.campaign import run_campaign
+from usvcosim.services.studies.expand import expand
 from usvcosim.services.studies.report import targets_of
 from usvcosim.services.studies.store import MACHINE_COLUMNS
 

@@ -154,13 +154,8 @@ def _campaign_done(result, name: str) -> int:
 
 def cmd_campaign(args: argparse.Namespace) -> int:
     from usvcosim.contracts.campaign import CampaignError
-    from usvcosim.services.studies.campaign import (
-        CampaignInputError,
-        check_out_dir,
-        expand,
-        load_campaign,
-        run_campaign,
-    )
+    from usvcosim.services.studies.campaign import check_out_dir, run_campaign
+    from usvcosim.services.studies.expand import CampaignInputError, expand, load_campaign
 
     if args.workers is not None and args.workers < 1:
         return _campaign_error(ValueError("--workers: need at least 1"))
@@ -192,7 +187,8 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 def cmd_study(args: argparse.Namespace) -> int:
     from usvcosim.contracts.scenario import ScenarioError, load_scenario
-    from usvcosim.services.studies.campaign import CampaignInputError, check_out_dir
+    from usvcosim.services.studies.campaign import check_out_dir
+    from usvcosim.services.studies.expand import CampaignInputError
     from usvcosim.services.studies.latency import latency_campaign, latency_study
 
     try:

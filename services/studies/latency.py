@@ -16,7 +16,8 @@ from pathlib import Path
 from typing import Any
 
 from usvcosim.contracts.campaign import Campaign, Sweep
-from usvcosim.services.studies.campaign import CampaignResult, expand, run_campaign
+from usvcosim.services.studies.campaign import CampaignResult, run_campaign
+from usvcosim.services.studies.expand import expand
 
 
 def latency_campaign(scenario: str | Path, link: str, delays: list[float], jitter: float = 0.0, loss: float = 0.0,

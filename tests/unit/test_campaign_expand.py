@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from usvcosim.contracts.campaign import CampaignError, Imazu, validate_campaign
-from usvcosim.services.studies.campaign import CampaignInputError, expand, load_campaign
+from usvcosim.services.studies.expand import CampaignInputError, expand, load_campaign
 from usvcosim.services.studies.imazu import SITUATIONS, situations
 
 
