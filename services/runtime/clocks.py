@@ -71,39 +71,8 @@ class TickSender:
 
 
 
-def await_dones(tick: TickSender, supervisor: Supervisor, sim: Simulation, stats: ClockStats, everyone: list[str],
-                waiting: set[str], target: int, tick_step: int, horizon: int, every: int, stall_s: float,
-                early: dict[int, set[str]]) -> None:
-    """Wait for the `done` of step `target` from everyone in `waiting`. A silence of `stall_s` asks
-    everyone to publish again from the last confirmed step on (a message sent before a peer route
-    existed is recovered); after barrier_timeout_s the run fails naming who is missing. A `done` of a
-    later report step is kept in `early`."""
-    final = sim.steps - 1
-    deadline = time.monotonic() + sim.barrier_timeout_s
-    while waiting:
-        done = supervisor.next_done(stall_s)
-        if done is None:
-            tick(tick_step, "lockstep", horizon, every, resend=True)
-            stats.resends += 1
-            if time.monotonic() > deadline:
-                # name who does not answer at all (frozen, or an observer whose full queue holds
-                # everyone up), else the first of those waited for
-                silent = supervisor.unresponsive(sorted(waiting) + [i for i in everyone if i not in waiting])
-                raise RunFailed((silent or sorted(waiting))[0], f"no answer to step {target} within "
-                                f"{sim.barrier_timeout_s} s (lockstep barrier timeout"
-                                f"{'; its process does not answer' if silent else ''})")
-            continue
-        if done.header.step == target:
-            waiting.discard(done.service)
-        elif done.header.step > target and ClockTick.is_report_step(done.header.step, every, final):
-            early.setdefault(done.header.step, set()).add(done.service)
-
-
-class LockstepClock:
-    STALL_S = 0.5
-    #: Step 0 waits for everyone once; a message published before its route was up is the usual stall
-    #: there, so the resend comes sooner.
-    FIRST_STALL_S = 0.1
+class _Clock:
+    """What both clocks share: the tick sender, the supervisor's `done`s, who is waited for."""
 
     def __init__(self, tick: TickSender, supervisor: Supervisor, sim: Simulation, everyone: list[str],
                  barrier: list[str]):
@@ -113,6 +82,41 @@ class LockstepClock:
         self.everyone = everyone
         self.barrier = barrier
         self.stats = ClockStats()
+
+    def _await(self, waiting: set[str], target: int, tick_step: int, horizon: int, every: int, stall_s: float,
+               early: dict[int, set[str]]) -> None:
+        """Wait for the `done` of step `target` from everyone in `waiting`. A silence of `stall_s` asks
+        everyone to publish again from the last confirmed step on (a message sent before a peer route
+        existed is recovered); after barrier_timeout_s the run fails naming who is missing. A `done` of a
+        later report step is kept in `early`."""
+        sim = self.sim
+        final = sim.steps - 1
+        deadline = time.monotonic() + sim.barrier_timeout_s
+        while waiting:
+            done = self.supervisor.next_done(stall_s)
+            if done is None:
+                self.tick(tick_step, "lockstep", horizon, every, resend=True)
+                self.stats.resends += 1
+                if time.monotonic() > deadline:
+                    # name who does not answer at all (frozen, or an observer whose full queue holds
+                    # everyone up), else the first of those waited for
+                    silent = self.supervisor.unresponsive(sorted(waiting) + [
+                        i for i in self.everyone if i not in waiting])
+                    raise RunFailed((silent or sorted(waiting))[0], f"no answer to step {target} within "
+                                    f"{sim.barrier_timeout_s} s (lockstep barrier timeout"
+                                    f"{'; its process does not answer' if silent else ''})")
+                continue
+            if done.header.step == target:
+                waiting.discard(done.service)
+            elif done.header.step > target and ClockTick.is_report_step(done.header.step, every, final):
+                early.setdefault(done.header.step, set()).add(done.service)
+
+
+class LockstepClock(_Clock):
+    STALL_S = 0.5
+    #: Step 0 waits for everyone once; a message published before its route was up is the usual stall
+    #: there, so the resend comes sooner.
+    FIRST_STALL_S = 0.1
 
     def run(self, progress: Progress | None = None) -> ClockStats:
         n = self.sim.steps
@@ -124,8 +128,7 @@ class LockstepClock:
         while confirmed < final:
             self.tick(max(confirmed, 0), "lockstep", horizon, every)
             members = self.everyone if target == 0 else self.barrier
-            await_dones(self.tick, self.supervisor, self.sim, self.stats, self.everyone,
-                        set(members) - early.pop(target, set()), target, max(confirmed, 0), horizon, every,
+            self._await(set(members) - early.pop(target, set()), target, max(confirmed, 0), horizon, every,
                         self.FIRST_STALL_S if target == 0 else self.STALL_S, early)
             now = time.perf_counter_ns()
             window = target - confirmed
@@ -141,17 +144,12 @@ class LockstepClock:
         return self.stats
 
 
-class RealtimeClock:
+class RealtimeClock(_Clock):
     SPIN_S = 0.0005
 
     def __init__(self, tick: TickSender, supervisor: Supervisor, sim: Simulation, everyone: list[str],
                  barrier: list[str]):
-        self.tick = tick
-        self.supervisor = supervisor
-        self.sim = sim
-        self.everyone = everyone
-        self.barrier = barrier
-        self.stats = ClockStats()
+        super().__init__(tick, supervisor, sim, everyone, barrier)
         self._outstanding: dict[int, set[str]] = {}
         self._sent_at: dict[int, int] = {}
 
@@ -173,8 +171,7 @@ class RealtimeClock:
         period = self.sim.step_s / self.sim.real_time_factor
         t0 = time.perf_counter_ns()
         self.tick(0, "lockstep", 0, 1)  # step 0 with everyone: every route is up before the pacing starts
-        await_dones(self.tick, self.supervisor, self.sim, self.stats, self.everyone, set(self.everyone), 0, 0, 0, 1,
-                    LockstepClock.FIRST_STALL_S, {})
+        self._await(set(self.everyone), 0, 0, 0, 1, LockstepClock.FIRST_STALL_S, {})
         self.stats.step_wall_ns.append(time.perf_counter_ns() - t0)
         self.stats.steps_done = self.supervisor.completed_steps = 1
         if progress:

@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
+from procs import pid_of
 
 from usvcosim.services.results.recording import is_complete, read_messages
 from usvcosim.services.results.timeseries import read_timeseries
@@ -25,23 +26,6 @@ def start(out: Path, *extra: str, env: dict | None = None) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "usvcosim", "run", str(SCENARIO), "--out", str(out), "--quiet",
                              "--no-plots", *extra], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, env=env)
-
-
-def pid_of(out: Path, instance: str, timeout_s: float = 60.0) -> int:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if (out / "run.json").exists():
-            run_id = json.loads((out / "run.json").read_text() or "{}").get("run_id")
-            for proc in Path("/proc").iterdir():
-                if proc.name.isdigit():
-                    try:
-                        words = (proc / "cmdline").read_bytes().split(b"\0")
-                    except OSError:
-                        continue
-                    if instance.encode() in words and f"--run={run_id}".encode() in words:
-                        return int(proc.name)
-        time.sleep(0.05)
-    raise AssertionError(f"{instance} did not start")
 
 
 def wait_ready(out: Path, proc: subprocess.Popen, timeout_s: float = 60.0) -> None:

@@ -14,7 +14,8 @@ import time
 from pathlib import Path
 
 import pytest
-from test_data import pid_of, wait_ready
+from procs import pid_of, service_pids
+from test_data import wait_ready
 
 from usvcosim.services.results.recording import read_messages
 from usvcosim.services.results.timeseries import read_timeseries
@@ -51,19 +52,6 @@ def running(out: Path, proc: subprocess.Popen, rows: int = 100, timeout_s: float
         time.sleep(0.05)
 
 
-def services_of(run_id: str) -> list[int]:
-    pids = []
-    for proc in Path("/proc").iterdir():
-        if proc.name.isdigit():
-            try:
-                words = (proc / "cmdline").read_bytes().split(b"\0")
-            except OSError:
-                continue
-            if b"service" in words and f"--run={run_id}".encode() in words:
-                pids.append(int(proc.name))
-    return pids
-
-
 def check_ended(out: Path, proc: subprocess.Popen, who: str, injected_ns: int, detect_within_s: float) -> dict:
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 1 and "Traceback" not in err, err
@@ -72,7 +60,7 @@ def check_ended(out: Path, proc: subprocess.Popen, who: str, injected_ns: int, d
     assert f["service"] == who, f
     assert (f["detected_at_ns"] - injected_ns) / 1e9 <= detect_within_s, f
     assert f["stop_s"] <= STOP_WITHIN_S, f
-    assert services_of(s["run_id"]) == []
+    assert service_pids(s["run_id"]) == []
     assert len(read_timeseries(out / "timeseries.csv")["t_s"]) > 0
     assert sum(1 for _ in read_messages(out / "recording.mcap")) > 0
     return s

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import rewrite_model_description
+from procs import service_pids
 
 from usvcosim.services.results.timeseries import read_timeseries
 
@@ -39,21 +40,6 @@ def summary(out: Path) -> dict:
 
 def no_service_left(run_id: str) -> bool:
     return not [p for p in service_pids(run_id)]
-
-
-def service_pids(run_id: str, instance: str | None = None) -> list[int]:
-    pids = []
-    for proc in Path("/proc").iterdir():
-        if not proc.name.isdigit():
-            continue
-        try:
-            cmd = (proc / "cmdline").read_bytes().split(b"\0")
-        except OSError:
-            continue
-        words = [w.decode(errors="replace") for w in cmd]
-        if "service" in words and f"--run={run_id}" in words and (instance is None or instance in words):
-            pids.append(int(proc.name))
-    return pids
 
 
 @pytest.fixture(scope="module")
