@@ -2,7 +2,7 @@
 workers (and optionally against a running scheduler), wall time, runs per minute, the speed-up, and
 that every configuration produced the same rows (same seeds, same numbers).
 
-    python benchmarks/bench_campaign.py [--count 1000] [--seed 42] [--workers 1,2] [--scheduler ADDR]
+    python benchmarks/bench_campaign.py [--count 1000] [--seed 42] [--workers 1,2] [--scheduler ADDR] [--keep DIR]
 
 Also prints what the encounters left: hits, clearance percentiles, critical mode, mean scores.
 """
@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import tempfile
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +33,8 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=42)
     parser.add_argument("--workers", default="1,2", help="LocalCluster sizes to compare")
     parser.add_argument("--scheduler", help="also run on this scheduler (e.g. tcp://127.0.0.1:8786)")
+    parser.add_argument("--keep", type=Path, help="keep the first configuration's campaign folder here (rows, "
+                        "report.html, worst/ to reproduce the worst runs)")
     args = parser.parse_args()
     c = Campaign(name="bench", encounters=Encounters(count=args.count, seed=args.seed))
     runs = expand(c, Path.cwd())
@@ -39,10 +42,11 @@ def main() -> None:
     configs = [(f"LocalCluster x{n}", int(n), None) for n in args.workers.split(",")]
     if args.scheduler:
         configs.append((f"scheduler {args.scheduler}", None, args.scheduler))
-    for label, n, scheduler in configs:
+    for i, (label, n, scheduler) in enumerate(configs):
         with tempfile.TemporaryDirectory() as tmp:
-            r = run_campaign(c, runs, Path(tmp) / "out", workers=n, scheduler=scheduler, progress=False,
-                             show=lambda msg: None)
+            out = args.keep if args.keep is not None and i == 0 else Path(tmp) / "out"
+            r = run_campaign(c, runs, out, workers=n, scheduler=scheduler, progress=False, show=lambda msg: None,
+                             overwrite=True)
         results[label] = r
         print(f"{label:28s} {len(r.rows)} runs in {r.wall_s:7.1f} s  {60 * len(r.rows) / r.wall_s:6.1f} runs/min  "
               f"({r.workers} workers, {len(r.failed)} failed)")
@@ -58,6 +62,11 @@ def main() -> None:
           f"p05 {np.percentile(clear, 5):.1f} m, median {np.median(clear):.1f} m; critical mode in "
           f"{sum(bool(r.get('critical_mode')) for r in base.rows)}; mean score "
           f"{np.nanmean([t['rule'] if t.get('rule') is not None else np.nan for t in targets]):.3f}")
+    hit = Counter((t.get("drawn_role"), t.get("behaviour")) for t in targets
+                  if t.get("min_clearance_m") is not None and t["min_clearance_m"] <= 0.0)
+    drawn = Counter((t.get("drawn_role"), t.get("behaviour")) for t in targets)
+    for (role, behaviour), n in hit.most_common():
+        print(f"  hit: drawn role {role}, behaviour {behaviour}: {n} of {drawn[(role, behaviour)]} such targets")
 
 
 if __name__ == "__main__":
