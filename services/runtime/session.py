@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import random
 import re
 import socket
 from collections.abc import Sequence
@@ -32,9 +33,36 @@ def configure_runtime() -> None:
     os.environ.setdefault("ZENOH_RUNTIME", RUNTIME_ENV)
 
 
+#: Where free_port looks when the kernel's ephemeral range cannot be read (Linux's default range).
+DEFAULT_EPHEMERAL = (32768, 60999)
+
+
+def _ephemeral_range() -> tuple[int, int]:
+    try:
+        lo, hi = (int(x) for x in open("/proc/sys/net/ipv4/ip_local_port_range").read().split())
+        return lo, hi
+    except (OSError, ValueError):
+        return DEFAULT_EPHEMERAL
+
+
 def free_port() -> int:
-    """A TCP port free on loopback right now (a fresh one per run)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+    """A TCP port free on loopback right now (a fresh one per run), outside the kernel's ephemeral range:
+    a port that bind(0) hands out can be taken, before the service that was given it listens, by any
+    outgoing connection of the run's other sessions (seen: "Address already in use" for a plant's
+    listener under load); the kernel never picks a port outside that range for a connection."""
+    lo, hi = _ephemeral_range()
+    spans = [(s, e) for s, e in ((10000, lo - 1), (hi + 1, 65535)) if e - s >= 1000]
+    rng = random.SystemRandom()
+    for _ in range(200):
+        start, end = rng.choice(spans) if spans else (1024, 65535)
+        port = rng.randint(start, end)
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            try:
+                s.bind((LOCALHOST, port))
+            except OSError:
+                continue
+            return port
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:  # a crowded machine: any free port
         s.bind((LOCALHOST, 0))
         return s.getsockname()[1]
 

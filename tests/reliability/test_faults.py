@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -19,6 +18,7 @@ from test_data import wait_ready
 
 from usvcosim.services.results.recording import read_messages
 from usvcosim.services.results.timeseries import read_timeseries
+from usvcosim.services.runtime.session import free_port
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT = ROOT / "scenarios" / "default.toml"
@@ -102,9 +102,7 @@ def test_a_frozen_service_is_named_and_the_run_stops(tmp_path, who):
 
 
 def test_the_router_going_away_is_named_and_the_run_stops(tmp_path):
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        endpoint = f"tcp/127.0.0.1:{s.getsockname()[1]}"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
     router = subprocess.Popen([sys.executable, str(Path(__file__).with_name("zenoh_router.py")), endpoint],
                               stdout=subprocess.PIPE, text=True)
     out = tmp_path / "run"

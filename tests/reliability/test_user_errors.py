@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import re
-import socket
 import subprocess
 import sys
 import time
@@ -14,6 +13,8 @@ from pathlib import Path
 
 import pytest
 from conftest import rewrite_model_description
+
+from usvcosim.services.runtime.session import free_port
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = ROOT / "scenarios" / "autopilot-step.toml"
@@ -81,9 +82,7 @@ def test_any_scenario_name_runs_into_runs_under_a_safe_folder_name(tmp_path, nam
 
 def test_connect_to_a_bad_or_dead_endpoint_fails_fast_naming_it(tmp_path):
     refused(usvcosim("run", str(SCENARIO), "--out", str(tmp_path / "a"), "--connect", "foo"), "'foo' is not a Zenoh")
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        dead = f"tcp/127.0.0.1:{s.getsockname()[1]}"
+    dead = f"tcp/127.0.0.1:{free_port()}"
     t0 = time.monotonic()
     refused(usvcosim("run", str(SCENARIO), "--out", str(tmp_path / "b"), "--connect", dead), dead)
     assert time.monotonic() - t0 < 15.0  # not 71 s, and not blaming a service

@@ -18,6 +18,7 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 
+from usvcosim.services.runtime.session import free_port
 from usvcosim.services.studies.store import MACHINE_COLUMNS
 
 ENCOUNTERS = """
@@ -149,17 +150,9 @@ def test_the_report_loads_in_a_headless_browser_with_every_image_and_no_error(do
     assert "Failed runs (1)" in text and "endless" in text and "timed out" in text
 
 
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def test_a_separately_started_scheduler_and_worker_give_the_same_rows(done, tmp_path):
     (tmp_path / "enc.toml").write_text(f'name = "small-enc"\ntimeout_s = 60.0\n{ENCOUNTERS}')
-    port = _free_port()
+    port = free_port()
     addr = f"tcp://127.0.0.1:{port}"
     dask = [sys.executable, "-m", "distributed.cli.dask_scheduler"]
     procs = [subprocess.Popen([*dask, "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
@@ -191,7 +184,7 @@ def test_an_unreachable_scheduler_and_a_bad_campaign_exit_2_before_anything_runs
     (tmp_path / "c.toml").write_text(CAMPAIGN)
     t0 = time.perf_counter()
     p = cli("campaign", str(tmp_path / "c.toml"), "--out", str(tmp_path / "o"), "--scheduler",
-            f"tcp://127.0.0.1:{_free_port()}", "--quiet", timeout=120)
+            f"tcp://127.0.0.1:{free_port()}", "--quiet", timeout=120)
     assert p.returncode == 2 and "cannot reach it" in p.stderr and "Traceback" not in p.stderr
     assert time.perf_counter() - t0 < 60
     (tmp_path / "bad.toml").write_text('[encounters]\ncount = "many"\n')

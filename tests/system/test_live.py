@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import base64
 import json
-import socket
 import struct
 import subprocess
 import sys
@@ -23,17 +22,12 @@ pytest.importorskip("google.protobuf")
 from usvcosim.contracts import topics  # noqa: E402
 from usvcosim.services.results.recording import read_messages  # noqa: E402
 from usvcosim.services.results.timeseries import read_timeseries  # noqa: E402
+from usvcosim.services.runtime.session import free_port  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 #: What the Foxglove app offers: the SDK's protocol (foxglove-sdk >= 0.x speaks it) and the original v1.
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 MESSAGE_DATA = 0x01
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def start(scenario: Path, out: Path, port: int, *extra: str) -> subprocess.Popen:
