@@ -28,13 +28,10 @@ from usvcosim.contracts import topics
 from usvcosim.contracts.messages import (
     ClockTick,
     CoreReport,
-    Delivery,
     MalformedMessage,
     RunControl,
     ServiceStatus,
     StepDone,
-    StepTiming,
-    Telemetry,
     decode,
     encode,
 )
@@ -45,13 +42,12 @@ from usvcosim.services.runtime.gate import StepGate
 from usvcosim.services.runtime.launcher import Bus
 from usvcosim.services.runtime.links import HeldMessages
 from usvcosim.services.runtime.session import publisher
+from usvcosim.services.runtime.telemetry import StepTelemetry
 
 log = logging.getLogger("usvcosim.service")
 
 OBSERVER_POLL_S = 0.005
 OBSERVER_FIFO = 1 << 20  # samples an observer may have queued (a bounded channel would stall the sender)
-#: Realtime: steps per Telemetry message (one message a second at 10 Hz; lockstep: one per `done`).
-TELEMETRY_EVERY = 10
 HOST = socket.gethostname()
 
 
@@ -90,11 +86,8 @@ class ServiceAdapter:
         self._done_pub = publisher(session, self._done_key)
         self._telemetry_key = topics.telemetry(run_id, core.instance)
         self._telemetry_pub = publisher(session, self._telemetry_key)
-        self._timings: list[tuple[int, int, int]] = []  # (step, compute ns, wait ns) since the last Telemetry
-        self._realtime_deliveries: list[tuple[str, str, int, int, float, float]] = []
+        self.telemetry = StepTelemetry(core.instance, HOST, core.step_s, gate.links)
         self._eligible_ns: int | None = None  # lockstep: when the clock let the next step run
-        if gate.links is not None:
-            gate.links.deliveries = []
         self._status_key = topics.status(run_id, core.instance)
         self._status_pub = publisher(session, self._status_key)
         self._sent: dict[int, list[tuple[Any, bytes]]] = {}  # step -> (publisher, payload) (-1: initial outputs)
@@ -139,28 +132,11 @@ class ServiceAdapter:
         self._sent.setdefault(k, []).append((self._done_pub, payload))
 
     def _telemetry(self, k: int) -> None:
-        """Publish the steps timed and the link deliveries since the last Telemetry (kept for a barrier
-        resend like every output: a first one sent before its route existed is recovered)."""
-        h = self.step_s
-        steps = [StepTiming(step=s, t_s=round(s * h, 9), compute_ms=c / 1e6, wait_ms=w / 1e6)
-                 for s, c, w in self._timings]
-        deliveries = [Delivery(link=link, key=key, stamp=used, step=step, t_s=round(step * h, 9), latency_ms=ms)
-                      for link, key, used, step, ms in (self.gate.links.deliveries or [])] if self.gate.links else []
-        deliveries += [Delivery(link=link, key=key, stamp=stamp, step=step, t_s=round(step * h, 9), latency_ms=ms,
-                                transport_ms=tr) for link, key, stamp, step, ms, tr in self._realtime_deliveries]
-        self._timings.clear()
-        self._realtime_deliveries.clear()
-        if self.gate.links is not None:
-            self.gate.links.deliveries = []
-        msg = Telemetry(header=self.core.header(self._telemetry_key, k), service=self.core.instance, host=HOST,
-                        steps=steps, deliveries=deliveries)
-        payload = encode(msg)
+        """Publish what the telemetry gathered since the last time (kept for a barrier resend like every
+        output: a first one sent before its route existed is recovered)."""
+        payload = encode(self.telemetry.take(self.core.header(self._telemetry_key, k)))
         self._telemetry_pub.put(payload)
         self._sent.setdefault(k, []).append((self._telemetry_pub, payload))
-
-    @property
-    def step_s(self) -> float:
-        return self.core.step_s
 
     def _resend(self, k: int) -> None:
         """Answer a stalled barrier: publish again what this service produced from step k-1 on."""
@@ -212,11 +188,9 @@ class ServiceAdapter:
                 self.gate.latest[key] = msg
                 ch = links.channel(key) if links else None
                 if ch is not None and links is not None:
-                    latency_ms = round((now - msg.header.sent_ns) / 1e6, 4)
-                    ch.stats.latencies_ms.append(latency_ms)
                     step = self.last_tick.header.step if self.last_tick is not None else msg.header.step
-                    self._realtime_deliveries.append((links.label(key), key, msg.header.step, step, latency_ms,
-                                                      transport_ms))
+                    links.delivered(ch, key, msg.header.step, step, round((now - msg.header.sent_ns) / 1e6, 4),
+                                    transport_ms)
         if not self.stopped:
             self._try_step()
         if self.stopped or self._held:
@@ -321,12 +295,11 @@ class ServiceAdapter:
             outputs = self.core.step(k, inputs)
             compute_ns = time.perf_counter_ns() - t0
             self._publish(outputs, k)
-            self._timings.append((k, compute_ns, wait_ns))
+            self.telemetry.stepped(k, compute_ns, wait_ns)
             report = tick.is_report_step(k, tick.report_every, tick.final_step)
             if k == 0 or (not self.core.observer and report):
                 self._done(k, compute_ns)  # observers too at 0: proves every route to them
-            if report and (tick.mode == "lockstep" or k == 0 or k == tick.final_step
-                           or len(self._timings) >= TELEMETRY_EVERY):
+            if report and self.telemetry.due(tick.mode == "realtime", k, tick.final_step):
                 self._telemetry(k)
             gate.stepped(k)
 

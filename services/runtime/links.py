@@ -178,9 +178,9 @@ class LinkPolicy:
         self.seed = scenario.simulation.seed
         self._channels: dict[str, KeyChannel | None] = {}
         self._labels: dict[str, str] = {}
-        #: (link, key, stamp used, step, latency ms) per delivery, while a telemetry reader wants them
-        #: (the Zenoh adapter turns them into contracts.messages.Delivery; None: not kept)
-        self.deliveries: list[tuple[str, str, int, int, float]] | None = None
+        #: (link, key, stamp used, step, latency ms, transport ms) per delivery, while a telemetry reader
+        #: wants them (services.runtime.telemetry turns them into contracts.messages.Delivery; None: not kept)
+        self.deliveries: list[tuple[str, str, int, int, float, float | None]] | None = None
 
     def names(self, key: str) -> list[str]:
         """The configured links a message on `key` crosses to this receiver."""
@@ -209,10 +209,15 @@ class LinkPolicy:
         """Telemetry once per executed step: the age of what was used, in simulated ms."""
         ch = self.channel(key)
         if ch is not None:
-            age_ms = round((wanted - used) * self.step_s * 1000.0, 6)
-            ch.stats.latencies_ms.append(age_ms)
-            if self.deliveries is not None:
-                self.deliveries.append((self.label(key), key, used, wanted, age_ms))
+            self.delivered(ch, key, used, wanted, round((wanted - used) * self.step_s * 1000.0, 6))
+
+    def delivered(self, ch: KeyChannel, key: str, stamp: int, step: int, latency_ms: float,
+                  transport_ms: float | None = None) -> None:
+        """One delivery (lockstep: the age of what step `step` used; realtime: a held message released):
+        into the link's samples, and into the telemetry log while it is kept."""
+        ch.stats.latencies_ms.append(latency_ms)
+        if self.deliveries is not None:
+            self.deliveries.append((self.label(key), key, stamp, step, latency_ms, transport_ms))
 
     def samples(self) -> dict[str, LinkSamples]:
         """Per link name (`sensor+radio` for a composed path): messages, dropped, latency samples (ms)."""
