@@ -210,6 +210,9 @@ class Colav(Section):
                                    "after leaving it (unless it is within d_critical on collision course)")
     retarget_margin_deg: float = Field(1.0, ge=0.0, description="Turn again when the held avoidance course leads "
                                        "this far into the cone")
+    predict_turn_deg: float = Field(60.0, ge=0.0, le=180.0, description="A way out needing a larger turn is checked "
+                                    "against the predicted motion (the turn on R_c, then straight)")
+    predict_horizon_s: float = Field(120.0, gt=0.0, le=600.0, description="How far ahead that prediction looks")
 
     @model_validator(mode="after")
     def _critical_inside(self) -> Colav:

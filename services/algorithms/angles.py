@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 TWO_PI = 2.0 * math.pi
 
 
@@ -13,3 +15,9 @@ def wrap_pi(a: float) -> float:
     if w <= 0.0:
         w += TWO_PI
     return w - math.pi
+
+
+def wrap_pi_array(a: np.ndarray) -> np.ndarray:
+    """wrap_pi element-wise, to the same bits (the same C fmod, the same branch)."""
+    w = np.fmod(a + math.pi, TWO_PI)
+    return np.where(w <= 0.0, w + TWO_PI, w) - math.pi

@@ -26,6 +26,14 @@ decides"):
   way too: CA mode is not entered again for the same obstacle within `reentry_delay_s` of leaving
   it, unless it is within d_critical on collision course.
 
+* The way out (`_free`): never past the reverse of the formation's course; where it needs a turn of
+  more than 60 deg or no course clears the cones (targets faster than the formation), checked against
+  the predicted motion (the turn on R_c, 6.58, then straight) and replaced by the course of the side
+  with the most predicted clearance if it would pass closer than `cpa_margin_m`. While turning, a
+  route that clears only on the far side of the cone is not turned back to (5.13)-(5.15).
+* Not to port for a head-on or crossing vessel (rules 14, 15, 17(c)): a port turn chosen for an
+  overtaken or static obstacle becomes a starboard one when such a vessel takes part or joins.
+
 Several obstacles (5.6): every obstacle within reach gets a cone; overlapping cones, and cones
 whose gap is narrower than the formation, are merged. When the dynamic obstacles of the merged cone
 the desired course points into disagree on their COLREGs role, one role is applied to all of them:
@@ -37,9 +45,12 @@ ones defer to the dynamic role. Critical mode overrides every role.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
-from usvcosim.services.algorithms.angles import wrap_pi
+import numpy as np
+
+from usvcosim.services.algorithms.angles import wrap_pi, wrap_pi_array
 from usvcosim.services.algorithms.caa import (
     ROLE_PRIORITY,
     Body,
@@ -74,6 +85,10 @@ class ColavParameters:
     exit_margin_rad: float = math.radians(2.0)
     reentry_delay_s: float = 15.0
     retarget_margin_rad: float = math.radians(1.0)
+    turn_radius_m: float = 125.0  # R_c (6.58): the formation's path turns on this circle
+    predict_turn_rad: float = math.radians(60.0)  # a course needing a larger turn is checked against the motion
+    predict_horizon_s: float = 120.0
+    predict_step_s: float = 1.0
 
 
 @dataclass
@@ -113,6 +128,21 @@ class _Active:
     @property
     def turn(self) -> str:
         return {1: "port", 2: "starboard", None: "none"}[self.j]
+
+
+#: Roles of vessels for which the formation does not turn to port (COLREG rules 14, 15 and 17(c)):
+#: head-on, one crossing from starboard (give way to starboard, not ahead of it), one crossing from port.
+CROSSING_ROLES = ("head-on", "give-way", "stand-on")
+
+
+def _starboard_for_crossing(j: int | None, roles: Iterable[str]) -> int | None:
+    """A turn to port (j = 1, chosen for an overtaken or a static obstacle) becomes one to starboard when
+    a crossing or head-on vessel takes part: rule 14 (head-on: alter to starboard), rule 15 (avoid
+    crossing ahead of a vessel on the starboard side), rule 17(c) (not to port for a vessel on the port
+    side). Other values pass through."""
+    if j == 1 and any(r in CROSSING_ROLES for r in roles):
+        return 2
+    return j
 
 
 def _distance(a: Body, b: Body) -> float:
@@ -248,7 +278,8 @@ class Colav:
         members = [near[i] for i in merged.members]
         primary = min(members, key=lambda n: _distance(system, obstacles[n]))
         role, roles = self._role(system, obstacles, members)
-        j = turning_edge(role, _edges(merged), system.course, self.p.tie_band_rad, self.p.epsilon_overtake_rad)
+        j = _starboard_for_crossing(turning_edge(role, _edges(merged), system.course, self.p.tie_band_rad,
+                                                 self.p.epsilon_overtake_rad), roles.values())
         if j is not None:  # rule 2 (good seamanship): not round the far side of several cones if the other side is near
             intervals = self._intervals(system, obstacles, members, False, course)
             way = abs(wrap_pi(self._free(system, obstacles, members, course, j, False, intervals) - course))
@@ -280,11 +311,22 @@ class Colav:
             if a.j is None and not a.critical and ROLE_PRIORITY.index(role) < ROLE_PRIORITY.index(a.role):
                 merged = self._threat(system, obstacles, a.members, doing)
                 a.role = role
-                a.j = turning_edge(role, _edges(merged), system.course, self.p.tie_band_rad,
-                                   self.p.epsilon_overtake_rad) if merged else None
+                edge = turning_edge(role, _edges(merged), system.course, self.p.tie_band_rad,
+                                    self.p.epsilon_overtake_rad) if merged else None
+                a.j = _starboard_for_crossing(edge, roles.values())
                 a.course = None if a.j is not None else (system.course if role == "stand-on" else None)
                 for enc in a.encounters.values():
                     enc.turn = a.turn
+            elif a.j == 1 and not a.critical and _starboard_for_crossing(1, [roles[n] for n in joining]) == 2:
+                # a crossing or head-on vessel joined a turn to port: to starboard instead, where that way
+                # out is within 90 deg of the course (rule 2, as at entry: not a sharp turn across the
+                # obstacle the formation is already going round)
+                intervals = self._intervals(system, obstacles, a.members, False, course)
+                way = self._free(system, obstacles, a.members, course, 2, False, intervals)
+                if abs(wrap_pi(way - system.course)) <= math.pi / 2:
+                    a.j, a.course = 2, None
+                    for enc in a.encounters.values():
+                        enc.turn = a.turn
             a.hold_until = max(a.hold_until, t + max(cpa(system, obstacles[n])[0] for n in joining))
         members = a.members
         if not a.critical and self._critical_now(system, obstacles, members, course):
@@ -295,7 +337,13 @@ class Colav:
             # the route on side j; then it is held, and turned again only when it leads into a cone (the
             # target manoeuvred, another joined, the formation's speed changed)
             if turning or a.course is None:
-                a.course = self._free(system, obstacles, members, course, a.j, a.critical, intervals)
+                target = self._free(system, obstacles, members, course, a.j, a.critical, intervals)
+                if a.course is not None and abs(wrap_pi(target - course)) < 1e-9 and not self._turn_back_clear(
+                        system, obstacles, members, course, a.course, intervals, a.critical):
+                    # the route is clear, but only on the far side of the cone: going back to it would cross
+                    # the obstacle's path ahead of it (5.13)-(5.15) - keep to side j
+                    target = self._free(system, obstacles, members, a.course, a.j, a.critical, intervals)
+                a.course = target
             elif self._leads_in(system, obstacles, members, a.course, a.critical, self.p.retarget_margin_rad):
                 a.course = self._free(system, obstacles, members, a.course, a.j, a.critical, intervals)
         # leaving (5.13)-(5.15) once the CPA hysteresis (5.29) has run out: the desired course is clear of
@@ -323,23 +371,84 @@ class Colav:
         """The first course from `start` towards side j that leads into no cone: free_course over the
         compensated edges (5.10), and where that still leads into an obstacle's cone (an obstacle
         faster than the formation, for which the compensated interval is not the set of courses that
-        lead in) the first such course found by turning further, to 0.01 deg. When no course at all
-        clears the cones (an obstacle faster than the formation has no way out of a wide cone) the
-        widest safety angle that leaves one is used: the critical one, alpha_o, then none."""
-        c = free_course(start, j, intervals)
-        if not self._leads_in(system, obstacles, members, c, critical, 1e-6):  # an edge of (5.10) is outside
-            return c
-        for alpha in dict.fromkeys([self.p.alpha_critical_rad if critical else self.p.alpha_o_rad,
-                                    self.p.alpha_o_rad, 0.0]):
-            found = self._sweep(system, obstacles, members, c, j, alpha)
-            if found is not None:
-                return found
-        return c  # surrounded: keep the edge
+        lead in) the first such course found by turning further, to 0.01 deg - never past the reverse
+        of the formation's course on side j (a search that went on round the circle commanded a turn
+        through the other side, into the obstacle it was avoiding); the wanted safety angle first,
+        then alpha_o.
+
+        The cone is a straight-line, constant-velocity test: it assumes the formation is on the new
+        course at once. Where the course found needs a turn of more than `predict_turn_rad` (the
+        formation turns on a circle of radius R_c, 6.58: a 90 deg turn takes some 40 s at 5 m/s), or
+        it was found by turning on (an obstacle faster than the formation), or no course clears (one
+        closing from astern has no way out of a wide cone), the course is checked against the
+        predicted motion (`predicted_clearance`: the turn on R_c, then the straight course, the
+        obstacles at constant velocity): if it would
+        pass closer than `cpa_margin_m` and another course of side j would keep more clearance, the
+        course of side j with the most predicted clearance is taken instead."""
+        edge = free_course(start, j, intervals)
+        c: float | None = edge
+        if self._within(system, edge, j) and not self._leads_in(system, obstacles, members, edge, critical, 1e-6):
+            if abs(wrap_pi(edge - system.course)) <= self.p.predict_turn_rad:
+                return edge  # an edge of (5.10), outside the cone, a turn the cone's straight-line view holds for
+        else:
+            c = None
+            origin = start
+            for alpha in dict.fromkeys([self.p.alpha_critical_rad if critical else self.p.alpha_o_rad,
+                                        self.p.alpha_o_rad]):
+                c = self._sweep(system, obstacles, members, origin, j, alpha)
+                if c is not None:
+                    break
+        courses = [start, *self._trials(system, start, j)]
+        clearance = self.predicted_clearance(system, [obstacles[n] for n in members], courses)
+        best = int(np.argmax(clearance))
+        if c is None:
+            return courses[best]
+        own = float(self.predicted_clearance(system, [obstacles[n] for n in members], [c])[0])
+        return c if own >= min(float(clearance[best]), self.p.cpa_margin_m) else courses[best]
+
+    def predicted_clearance(self, system: Body, others: list[Body], courses: list[float]) -> np.ndarray:
+        """Per course, the least predicted clearance (centre distance minus both radii) to any of `others`
+        over `predict_horizon_s`: the formation turns from its course onto the course the short way on a
+        circle of radius R_c (6.58) at the commanded speed U_d, then holds it; the others keep their
+        velocity (3.20)."""
+        u, r = self._speed(system), self.p.turn_radius_m
+        t = np.arange(0.0, self.p.predict_horizon_s + 1e-9, self.p.predict_step_s)[None, :]
+        chi0 = system.course
+        turn = wrap_pi_array(np.asarray(courses, dtype=float) - chi0)[:, None]
+        sign = np.where(turn >= 0.0, 1.0, -1.0)
+        t_turn = np.abs(turn) * r / u
+        on_arc = t < t_turn
+        heading = chi0 + sign * (u / r) * np.minimum(t, t_turn)  # the heading reached so far
+        # on the circle: n = n0 + s R (sin h - sin chi0), e = e0 - s R (cos h - cos chi0); then straight
+        n_arc = sign * r * (np.sin(heading) - math.sin(chi0))
+        e_arc = -sign * r * (np.cos(heading) - math.cos(chi0))
+        after = np.maximum(t - t_turn, 0.0)
+        north = system.north_m + n_arc + np.where(on_arc, 0.0, u * after * np.cos(heading))
+        east = system.east_m + e_arc + np.where(on_arc, 0.0, u * after * np.sin(heading))
+        least = np.full(len(courses), np.inf)
+        for o in others:
+            d = np.hypot(o.north_m + o.velocity_north * t - north, o.east_m + o.velocity_east * t - east)
+            least = np.minimum(least, d.min(axis=1) - system.radius_m - o.radius_m)
+        return least
+
+    def _within(self, system: Body, course: float, j: int) -> bool:
+        """`course` is reached from the formation's course by turning to side j at most to its reverse
+        (or back to the other side by at most 90 deg: an edge that moved back as the cone shrank)."""
+        sign = 1.0 if j == 2 else -1.0
+        return wrap_pi(sign * (course - system.course)) >= -math.pi / 2
+
+    def _trials(self, system: Body, start: float, j: int, step: float = math.radians(2.0)) -> list[float]:
+        """Courses from `start` towards side j in steps of `step`, up to the reverse of the formation's course."""
+        sign = 1.0 if j == 2 else -1.0
+        turned = wrap_pi(sign * (start - system.course))
+        n = max(0, int((math.pi - turned) / step))
+        return [wrap_pi(start + sign * step * i) for i in range(1, n + 1)]
 
     def _sweep(self, system: Body, obstacles: dict[str, Body], members: list[str], start: float, j: int,
                alpha: float) -> float | None:
-        """Turn from `start` towards side j in 2 deg steps until the course leads into no member's cone
-        of safety angle `alpha` (then bisect to 0.01 deg); None if no course does."""
+        """Turn from `start` towards side j in 2 deg steps (up to the reverse of the formation's course)
+        until the course leads into no member's cone of safety angle `alpha` (then bisect to 0.01 deg);
+        None if no course does."""
         speed = self._speed(system)
 
         def leads_in(course: float) -> bool:
@@ -348,8 +457,7 @@ class Colav:
         sign = 1.0 if j == 2 else -1.0
         step = math.radians(2.0)
         inside = start
-        for i in range(1, 181):
-            trial = wrap_pi(start + sign * step * i)
+        for trial in self._trials(system, start, j):
             if not leads_in(trial):
                 lo, hi = 0.0, step  # between the last course inside and the first outside
                 for _ in range(8):
@@ -395,7 +503,7 @@ class Colav:
 
     def _enter_critical(self, t: float, system: Body, obstacles: dict[str, Body], members: list[str]) -> None:
         """(5.27): the nearest way out of the critical cones from the current course (starboard within
-        the tie band)."""
+        the tie band), among the ways out that the predicted motion says keep the cpa margin."""
         a = self.active
         assert a is not None
         a.critical = True
@@ -404,7 +512,24 @@ class Colav:
         port = self._free(system, obstacles, members, chi, 1, True, intervals)
         starboard = self._free(system, obstacles, members, chi, 2, True, intervals)
         to_port, to_starboard = abs(wrap_pi(port - chi)), abs(wrap_pi(starboard - chi))
-        a.j = 2 if to_starboard <= to_port + self.p.tie_band_rad else 1
+        # with a head-on or crossing vessel taking part, starboard, unless the predicted motion says it
+        # touches; else a side whose course clears the critical cones and keeps the cpa margin in the
+        # predicted motion (the turn on R_c) beats one that does not; of two that do, the nearer (5.27); of two that do
+        # not (an obstacle faster than the formation, a turn too long for the time left), the one with
+        # the more predicted clearance
+        others = [obstacles[n] for n in members]
+        predicted = self.predicted_clearance(system, others, [port, starboard])
+        good = [not self._leads_in(system, obstacles, members, c, True, 1e-6) and float(m) >= self.p.cpa_margin_m
+                for c, m in zip((port, starboard), predicted, strict=True)]
+        roles = [classify(system, obstacles[n], self.p.static_speed_mps, self._speed(system)) for n in members]
+        if _starboard_for_crossing(1, roles) == 2 and float(predicted[1]) > 0.0:
+            a.j = 2  # rules 14, 17(c): not to port for a head-on or crossing vessel - it may turn to starboard
+        elif good[0] != good[1]:
+            a.j = 2 if good[1] else 1
+        elif good[0]:
+            a.j = 2 if to_starboard <= to_port + self.p.tie_band_rad else 1
+        else:
+            a.j = 2 if predicted[1] >= predicted[0] else 1
         a.course = starboard if a.j == 2 else port
         for enc in a.encounters.values():
             enc.critical_mode = True

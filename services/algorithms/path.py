@@ -130,8 +130,14 @@ class PathGenerator:
         here = s.point(self.theta)
         if isinstance(s, Arc):
             target = self._target_angle(here)
-            if abs(wrap_pi(s.tangent_angle(self.theta) - target)) < self.epsilon:  # (6.60)
+            tangent = s.tangent_angle(self.theta)
+            ahead = wrap_pi(target - tangent)
+            if abs(ahead) < self.epsilon:  # (6.60)
                 self._start_line(here, target, self._turn_target)
+            elif ahead * s.direction < 0.0 and self.avoidance_angle is not None and self._turn_target is None:
+                # COLAV moved the avoidance angle back behind the turn: a circle the other way towards it
+                # (kept on, the arc went round the whole circle until its tangent met the angle again)
+                self._begin_turn(here, tangent, None)
             return
         if s.target is None or self.finished:
             return

@@ -42,7 +42,9 @@ def parameters(scenario: Scenario) -> ColavParameters:
         critical_extra_hysteresis_s=c.critical_extra_hysteresis_s,
         speed_mps=scenario.mission.speed_mps if scenario.mission else 5.0, t_ca_s=c.t_ca_s,
         cpa_margin_m=c.cpa_margin_m, stand_on_tcpa_s=c.stand_on_tcpa_s, exit_margin_rad=math.radians(c.exit_margin_deg),
-        reentry_delay_s=c.reentry_delay_s, retarget_margin_rad=math.radians(c.retarget_margin_deg))
+        reentry_delay_s=c.reentry_delay_s, retarget_margin_rad=math.radians(c.retarget_margin_deg),
+        turn_radius_m=scenario.trajectory.inscribed_radius_m, predict_turn_rad=math.radians(c.predict_turn_deg),
+        predict_horizon_s=c.predict_horizon_s)
 
 
 def formation_system(states: list[VesselState], hull_radius_m: float) -> Body:

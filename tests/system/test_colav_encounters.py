@@ -125,3 +125,26 @@ def test_random_single_target_encounters_are_met_by_the_rules(batch):
         if target.role in ("stand-on", "overtaken") and not o.critical_mode:
             assert o.turn == "none", (target, o)
     assert {enc.targets[0].role for enc, _ in batch} == {"head-on", "give-way", "stand-on", "overtaking", "overtaken"}
+
+
+#: Encounters of the seed-42 campaign of 1,000 (README, "Across the encounter space") in which a target
+#: touched a hull or the sweep before this round's multi-target fixes, one per way it went wrong:
+#: 174 - overtaking a slow target round to port, a vessel crossing from port joined and the turn went on
+#: to port into its path (rule 17(c)); 311 - a give-way target nearly as fast as the formation: while
+#: turning, the route cleared on the far side of its cone and the formation turned back across its bow;
+#: 316, 820 - overtaken by two targets faster than the formation: no course clears the critical cones and
+#: the search went on round the circle, commanding turns through the reverse course; 240 - the same, then
+#: a head-on target met while the formation looped; 617 - overtaken by a faster target with a head-on one
+#: ahead, critical mode took the nearer way, to port, towards the head-on target; 954 - critical mode for a
+#: slow overtaken target turned to port, towards a vessel crossing from port that gave way to starboard
+#: (rule 17(c)); 575 - COLAV moved the avoidance angle back while the entry circle turned, and the path's
+#: circle went on round until it met the angle again: a full loop, into a head-on target.
+CAMPAIGN_HITS = (174, 240, 311, 316, 575, 617, 820, 954)
+
+
+@pytest.mark.parametrize("index", CAMPAIGN_HITS)
+def test_the_campaign_encounters_that_hit_now_touch_no_hull_or_sweep(tmp_path, index):
+    enc = draw(Encounters(count=1000, seed=42), index)
+    s, _ = run(enc.document(), tmp_path)
+    assert s.collision is False, {n: o.min_clearance_m for n, o in s.obstacles.items()}
+    assert all(o.min_clearance_m > 0.0 for o in s.obstacles.values())

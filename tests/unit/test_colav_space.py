@@ -128,6 +128,7 @@ def test_the_held_course_is_turned_again_when_the_target_manoeuvres():
     assert first.colregs == "give-way" and first.turn == "starboard"
     held = colav.step(1.0, system, 0.0, {"x": crossing}, turning=False).avoidance_course
     assert held == first.avoidance_course
+    system = body(0.0, 0.0, 5.0 * math.cos(held), 5.0 * math.sin(held), 25.0)  # the formation sails it
     turned = body(250.0, 200.0, -2.6, -1.5)  # it turns south-west, towards the formation
     again = colav.step(2.0, system, 0.0, {"x": turned}, turning=False)
     assert again.ca_mode and again.avoidance_course > held + 1 * DEG
@@ -229,3 +230,62 @@ def test_bad_generator_settings_are_refused_by_name():
         Encounters(roles=["head-on", "ramming"])
     with pytest.raises(ValueError, match="give_way_share"):
         Encounters(give_way_share=1.5)
+
+
+# --- several targets: the side, the bound, the predicted motion ---------------------------------------
+
+def test_a_crossing_vessel_joining_a_port_overtaking_turn_makes_it_a_starboard_turn():
+    """Overtaking a slow target, the formation goes round it to port (5.25); a vessel crossing from port
+    that the port course leads into joins: rule 17(c) - not to port for a vessel on her own port side -
+    so the turn becomes one to starboard (before: on round to port, into the crossing vessel's path)."""
+    colav = logic()
+    system = body(0.0, 0.0, 5.0, 0.0, 25.0)
+    slow = body(300.0, 0.0, 2.0, 0.0)
+    first = colav.step(0.0, system, 0.0, {"slow": slow}, turning=True)
+    assert first.colregs == "overtaking" and first.turn == "port"
+    port_course = first.avoidance_course
+    crossing = body(250.0, -200.0, 0.0, 3.0)  # from port, eastward, within d_ca
+    assert on_collision_course(system, crossing, port_course, 5.0, 22.5 * DEG)  # the port course leads into it
+    again = colav.step(0.1, system, 0.0, {"slow": slow, "crossing": crossing}, turning=True)
+    assert again.ca_mode and again.turn == "starboard" and wrap_pi(again.avoidance_course) > 0.0
+
+
+def test_predicted_clearance_against_a_stepwise_simulation():
+    """The closed form (a turn on the circle R_c at U_d the short way, then straight) against an
+    independent explicit integration of the same motion at 1 ms."""
+    colav = logic(turn_radius_m=125.0, predict_horizon_s=60.0, predict_step_s=1.0)
+    system = body(10.0, -5.0, 5.0 * math.cos(0.3), 5.0 * math.sin(0.3), 25.0)
+    other = body(200.0, 150.0, -1.0, -2.5)
+    for course in (-2.0, -0.5, 0.3, 1.2, 2.9):
+        n, e, h, least = system.north_m, system.east_m, system.course, math.inf
+        turn = wrap_pi(course - h)
+        dt, t = 1e-3, 0.0
+        for k in range(60001):
+            t = k * dt
+            if k % 1000 == 0:
+                d = math.hypot(other.north_m + other.velocity_north * t - n, other.east_m + other.velocity_east * t - e)
+                least = min(least, d - 30.0)
+            step = math.copysign(min(5.0 / 125.0 * dt, abs(turn)), turn)  # turn rate U / R_c until on course
+            h_mid = h + 0.5 * step
+            n += 5.0 * math.cos(h_mid) * dt
+            e += 5.0 * math.sin(h_mid) * dt
+            h += step
+            turn -= step
+        assert colav.predicted_clearance(system, [other], [course])[0] == pytest.approx(least, abs=0.05)
+
+
+def test_overtaken_by_two_faster_targets_the_course_is_not_turned_past_the_reverse():
+    """Two targets 2.2 m/s faster than the formation closing from both quarters (a hit of the seed-42
+    campaign): no course clears the critical cones. Before, the search went on round the circle and
+    commanded 148 deg, a 135 deg turn on which the target astern on the starboard quarter came within
+    -8 m of Odin; now the course of the side with the most predicted clearance, which keeps at least
+    the cpa margin."""
+    colav = logic(speed_mps=6.0)
+    system = Body(651.6, 2.9, 5.82, 1.35, 25.0)
+    obstacles = {"t0": Body(547.4, -114.9, 8.21, -0.54, 5.0), "t1": Body(564.2, 143.4, 7.77, -2.80, 5.0)}
+    d = colav.step(108.8, system, 0.0, obstacles, turning=True)
+    assert d.ca_mode and d.critical_mode
+    j = 2 if d.turn == "starboard" else 1
+    assert colav._within(system, d.avoidance_course, j)
+    clearance = colav.predicted_clearance(system, list(obstacles.values()), [d.avoidance_course])[0]
+    assert clearance >= colav.p.cpa_margin_m

@@ -185,6 +185,27 @@ def test_avoidance_hooks_suggestions_1_and_2():
     assert path.segment.origin == (0.0, 0.0) and path.theta == pytest.approx(300.0)
 
 
+def test_an_avoidance_angle_moved_back_behind_the_turn_is_reached_the_short_way():
+    """COLAV re-targets while the entry circle turns (6.60). When the new angle lies behind the turn
+    (the arc has turned past it), the path turns back to it on a circle the other way; before, the
+    arc went on round the whole circle until its tangent met the angle again (a loop of the formation
+    found in a three-target encounter)."""
+    path = PathGenerator([(0.0, 0.0), (3000.0, 0.0)], 125.0, 0.01)
+    path.avoid(math.radians(60), "continue", (0.0, 0.0))
+    assert isinstance(path.segment, Arc) and path.segment.direction > 0
+    while path.sample().angle < math.radians(40):
+        path.advance(5.0, 0.1, 0.0, path.sample().point)
+    path.avoidance_angle = math.radians(10)  # the controller's update while the arc still turns
+    tangents = []
+    for _ in range(3000):
+        path.advance(5.0, 0.1, 0.0, path.sample().point)
+        tangents.append(path.sample().angle)
+        if isinstance(path.segment, Line):
+            break
+    assert isinstance(path.segment, Line) and path.segment.angle == pytest.approx(math.radians(10), abs=0.01)
+    assert max(tangents) < math.radians(40) + 0.05  # never further round than it was
+
+
 def _run(tmp_path: Path, overrides: list[str]) -> bytes:
     sc = load_scenario(ROOT / "scenarios" / "formation-route.toml", overrides)
     run = InProcessRun(sc, "r", tmp_path)
