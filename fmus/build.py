@@ -208,15 +208,17 @@ def build_fmu(
             raise BuildError(f"compiling {out.name} failed:\n{' '.join(cmd)}\n{proc.stderr}")
         if proc.stderr.strip():  # warnings are shown, never hidden (the sources compile -Wall -Wextra clean)
             print(f"warnings compiling {out.name}:\n{proc.stderr}", file=sys.stderr)
-        partial = out.with_suffix(".fmu.part")
+        partial = out.with_name(f"{out.name}.{os.getpid()}.part")  # its own per process: two may build at once
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as z:
             z.writestr("modelDescription.xml", model_description(model, fmi_version))
             z.write(lib, f"binaries/{_platform(fmi_version)}/{model.identifier}.so")
             for f in sorted(gen.iterdir()):
                 z.write(f, f"sources/{f.name}")
             z.writestr("documentation/index.html", _documentation(model))
-        partial.replace(out)
-    stamp.write_text(digest)
+        partial.replace(out)  # atomic: a reader sees the old file or the new one, never half of one
+    stamp_partial = stamp.with_name(f"{stamp.name}.{os.getpid()}.part")
+    stamp_partial.write_text(digest)
+    stamp_partial.replace(stamp)
     return out
 
 

@@ -3,8 +3,10 @@ interface; a broken FMU is rejected naming every bad variable."""
 
 from __future__ import annotations
 
+import multiprocessing
 import re
 import zipfile
+from pathlib import Path
 
 import pytest
 from conftest import rewrite_model_description
@@ -126,3 +128,29 @@ def test_fmu_state_get_set_and_serialize_restore_the_run(fmu_paths, version):
     assert run(5.0, 50) == first and first[3] > 0.5
     slave.terminate()
     slave.freeInstance()
+
+
+def _build_into(build_dir: str) -> str:
+    return str(build_fmu(BASE, 2, build_dir=Path(build_dir), force=True))
+
+
+def test_a_build_does_not_share_its_partial_file_with_another_builder(tmp_path):
+    """Two runs started together on a fresh checkout each build the FMU. Each must write its own partial
+    file and replace the target atomically: with one shared '.part' name the slower builder failed
+    ('No such file or directory') when the first had renamed the file under it. Another builder's
+    partial file, in the middle of being written, is here a directory that cannot be opened."""
+    target = build_fmu(BASE, 2, build_dir=tmp_path)
+    (tmp_path / (target.name + ".part")).mkdir()  # the shared name of the old code, busy
+    assert build_fmu(BASE, 2, build_dir=tmp_path, force=True) == target
+    with zipfile.ZipFile(target) as z:
+        assert z.testzip() is None and "modelDescription.xml" in z.namelist()
+
+
+def test_processes_building_the_same_fmu_at_once_all_get_a_whole_file(tmp_path):
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Pool(4) as pool:
+        paths = pool.map(_build_into, [str(tmp_path)] * 4)
+    assert len(set(paths)) == 1
+    with zipfile.ZipFile(paths[0]) as z:
+        assert z.testzip() is None and "modelDescription.xml" in z.namelist()
+    assert not list(tmp_path.glob("*.fmu.[0-9]*.part"))
