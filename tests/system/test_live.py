@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 websockets = pytest.importorskip("websockets.sync.client")
-from websockets.exceptions import InvalidHandshake  # noqa: E402
+from websockets.exceptions import ConnectionClosed, InvalidHandshake  # noqa: E402
 
 pytest.importorskip("google.protobuf")
 
@@ -59,6 +59,7 @@ class Client:
                 assert proc.poll() is None and time.monotonic() < deadline, "the live server never came up"
                 time.sleep(0.1)
         assert self.ws.subprotocol in SUBPROTOCOLS
+        self.proc = proc
         self.channels: dict[str, dict] = {}  # topic -> channel
         self.subscribed: dict[int, str] = {}  # subscription id -> topic
         self.received: dict[str, list[tuple[int, bytes]]] = {}  # topic -> (log time, payload)
@@ -70,6 +71,11 @@ class Client:
                 frame = self.ws.recv(timeout=left)
             except TimeoutError:
                 return
+            except ConnectionClosed as exc:  # the server dropped us: say what the run was doing then
+                running = self.proc.poll() is None
+                _, err = self.proc.communicate(timeout=120)
+                pytest.fail(f"the live server closed the connection ({exc}); the run was "
+                            f"{'still running' if running else 'over'}, exit {self.proc.returncode}:\n{err[-3000:]}")
             if isinstance(frame, str):
                 msg = json.loads(frame)
                 if msg["op"] == "advertise":
