@@ -274,13 +274,20 @@ class ServiceStatus(Message):
 
 
 class RunControl(Message):
-    """Runner to services: stop now (end of run, failure or Ctrl-C)."""
+    """Runner to services: stop now (end of run, failure or Ctrl-C).
+
+    A completed run stops in two phases: first the observers (`scope = "observers"`), which work
+    through what is still on its way to them while every barrier member stays up to deliver it (a
+    member that closed its session dropped what it had not yet sent to a recorder behind the clock),
+    then everyone (`scope = "all"`)."""
 
     topic: ClassVar[str] = "control"
     command: Literal["stop"]
     reason: str = ""
     completed_steps: int = Field(0, ge=0, description="Steps every barrier member finished; observers "
                                  "(the recorder) drain their inputs up to here before stopping")
+    scope: Literal["all", "observers"] = Field("all", description="Who stops: everyone, or the observers "
+                                               "only (barrier members stay up and keep their sessions)")
 
 
 MESSAGE_TYPES: dict[str, type[Message]] = {

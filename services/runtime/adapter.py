@@ -242,8 +242,9 @@ class ServiceAdapter:
         if isinstance(msg, ClockTick):
             self._on_tick(msg)
         elif isinstance(msg, RunControl):
-            self.stopped = True
-            self.stop_steps = msg.completed_steps
+            if msg.scope == "all" or self.core.observer:  # a barrier member outlasts the observers' stop
+                self.stopped = True
+                self.stop_steps = msg.completed_steps
         elif (self.gate.links is not None and self.last_tick is not None and self.last_tick.mode == "realtime"
               and (ch := self.gate.links.channel(key)) is not None):
             self._held.hold(key, msg, ch, arrived_ns)

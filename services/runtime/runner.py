@@ -327,12 +327,15 @@ def run_distributed(p: Plan, progress: Progress | None = None) -> Outcome:
 
 def _stop(supervisor: Supervisor, procs: list[launcher.ServiceProcess], failure: Failure | None,
           observers: list[str], out: Path) -> Failure | None:
-    """The stop protocol. A completed run waits for every service (the recorder works through its queue
-    to the last step; it is named if it stalls); once a failure is known, everything that does not
-    answer within STOP_ON_FAILURE_S is killed."""
+    """The stop protocol. A completed run stops the observers first and waits for them (the recorder
+    works through its queue to the last step while every member stays up to deliver what is still on
+    its way; it is named if it stalls), then everyone; once a failure is known, everything that does
+    not answer within STOP_ON_FAILURE_S is killed."""
     reason = "end of run" if failure is None else f"{failure.service} failed: {failure.reason}"
     try:
         with sigterm_as_interrupt():
+            if failure is None and observers:  # the observers first, while the members still deliver to them
+                supervisor.stop(reason, grace_s=120.0, progress_timeout_s=15.0, observers=observers)
             supervisor.stop(reason, grace_s=STOP_ON_FAILURE_S if failure else 120.0,
                             progress_timeout_s=None if failure else 15.0)
     except KeyboardInterrupt as exc:

@@ -145,10 +145,12 @@ class Supervisor:
                 raise RunFailed(missing[0], f"not up within {timeout_s} s (waiting for {', '.join(missing)})")
 
     # --- the stop protocol -------------------------------------------------------------------------
-    def stop(self, reason: str, grace_s: float = 30.0, progress_timeout_s: float | None = None) -> None:
-        """Tell every service to stop and collect the final statuses of those still alive, for up to
-        grace_s - or, with `progress_timeout_s`, for as long as some service that has not reported
-        shows it is working on (a recorder behind the clock sends a status every second while it drains).
+    def stop(self, reason: str, grace_s: float = 30.0, progress_timeout_s: float | None = None,
+             observers: list[str] | None = None) -> None:
+        """Tell every service to stop - or, with `observers`, only those (RunControl scope "observers") -
+        and collect the final statuses of those still alive, for up to grace_s - or, with
+        `progress_timeout_s`, for as long as some service that has not reported shows it is working on
+        (a recorder behind the clock sends a status every second while it drains).
 
         Observers (the recorder) work through their queue first: the stop reaches them after every
         message of the run, so they have written the last step when they report `stopped`."""
@@ -157,11 +159,12 @@ class Supervisor:
         h = Header(run_id=self.run_id, source="runner", seq=self._seq, step=self.completed_steps,
                    sim_time_s=round(self.completed_steps * self.step_s, 9), sent_ns=time.time_ns())
         self._control_pub.put(encode(RunControl(header=h, command="stop", reason=reason,
-                                                completed_steps=self.completed_steps)))
+                                                completed_steps=self.completed_steps,
+                                                scope="all" if observers is None else "observers")))
         start = time.monotonic()
         last_heard = start
-        expecting = {i for i in self.instances if (i not in self.procs or self.procs[i].exited() is None)
-                     and i in self.alive}
+        expecting = {i for i in (self.instances if observers is None else observers)
+                     if (i not in self.procs or self.procs[i].exited() is None) and i in self.alive}
 
         def settled() -> bool:
             return all(i in self.statuses and self.statuses[i].state in ("stopped", "failed")

@@ -164,3 +164,29 @@ def test_the_runs_temporary_folder_is_gone_even_after_a_plant_was_killed(tmp_pat
     leftovers = [p for p in Path(os.environ.get("TMPDIR", "/tmp")).glob(f"usvcosim-{run_id}-*")]
     assert proc.returncode == 1 and leftovers == []
     shutil.rmtree(out, ignore_errors=True)
+
+
+@pytest.mark.parametrize("duration_s", [60.0, 120.0])
+def test_a_recorder_frozen_across_the_end_of_the_run_still_gets_every_row(tmp_path, duration_s):
+    """The members finish the run while the recorder is frozen (less than Zenoh's 5 s block-before-close):
+    what they have not yet delivered to it waits in their sessions. The observers are stopped first and
+    the members keep their sessions until then (a member that closed at the stop dropped its backlog:
+    a recorder behind the clock had 6,246 of 7,000 rows)."""
+    out = tmp_path / "run"
+    proc = start(out, "--set", f"simulation.duration_s={duration_s}")
+    try:
+        pid = pid_of(out, "recorder")
+        wait_ready(out, proc)
+        os.kill(pid, signal.SIGSTOP)
+        time.sleep(4.0)  # the run's steps are done meanwhile (about a second of work)
+        os.kill(pid, signal.SIGCONT)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.kill(pid, signal.SIGCONT)
+            proc.kill()
+    steps = round(duration_s / 0.1)
+    assert proc.returncode == 0, err
+    s = summary(out)
+    assert s["completed"] and s["services"]["recorder"]["steps"] == steps and rows(out) == steps
+    assert is_complete(out / "recording.mcap")
