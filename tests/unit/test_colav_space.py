@@ -13,7 +13,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from usvcosim.contracts.campaign import Encounters
-from usvcosim.services.algorithms.angles import wrap_pi
+from usvcosim.services.algorithms.angles import wrap_pi, wrap_pi_array
 from usvcosim.services.algorithms.caa import Body, classify, cpa, merge_cones, on_collision_course, vision_cone
 from usvcosim.services.algorithms.colav import Colav, ColavParameters, free_course
 from usvcosim.services.algorithms.formation_body import FormationBody, clearance_series, point_segment_distance
@@ -289,3 +289,12 @@ def test_overtaken_by_two_faster_targets_the_course_is_not_turned_past_the_rever
     assert colav._within(system, d.avoidance_course, j)
     clearance = colav.predicted_clearance(system, list(obstacles.values()), [d.avoidance_course])[0]
     assert clearance >= colav.p.cpa_margin_m
+
+
+def test_the_array_wrap_gives_the_bits_of_wrap_pi():
+    """The prediction wraps candidate turns with numpy; a turn of exactly pi must keep wrap_pi's sign
+    (-pi, pi], or the formation is predicted to turn the other way round."""
+    x = np.concatenate([np.random.default_rng(7).uniform(-40.0, 40.0, 20000),
+                        [math.pi, -math.pi, 0.0, 3 * math.pi, -3 * math.pi, 2 * math.pi, -2 * math.pi]])
+    assert np.array_equal(wrap_pi_array(x), np.array([wrap_pi(v) for v in x]))
+    assert wrap_pi_array(np.array([-math.pi]))[0] == math.pi
