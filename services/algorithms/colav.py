@@ -50,7 +50,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from usvcosim.services.algorithms.angles import wrap_pi, wrap_pi_array
+from usvcosim.services.algorithms.angles import wrap_pi
 from usvcosim.services.algorithms.caa import (
     ROLE_PRIORITY,
     Body,
@@ -64,6 +64,7 @@ from usvcosim.services.algorithms.caa import (
     turning_edge,
     vision_cone,
 )
+from usvcosim.services.algorithms.prediction import predicted_clearance
 
 
 @dataclass(frozen=True)
@@ -399,37 +400,17 @@ class Colav:
                 if c is not None:
                     break
         courses = [start, *self._trials(system, start, j)]
-        clearance = self.predicted_clearance(system, [obstacles[n] for n in members], courses)
-        best = int(np.argmax(clearance))
+        clearance = self.predicted_clearance(system, [obstacles[n] for n in members],
+                                             courses if c is None else [*courses, c])  # one pass, c last
+        best = int(np.argmax(clearance[:len(courses)]))
         if c is None:
             return courses[best]
-        own = float(self.predicted_clearance(system, [obstacles[n] for n in members], [c])[0])
-        return c if own >= min(float(clearance[best]), self.p.cpa_margin_m) else courses[best]
+        return c if float(clearance[-1]) >= min(float(clearance[best]), self.p.cpa_margin_m) else courses[best]
 
     def predicted_clearance(self, system: Body, others: list[Body], courses: list[float]) -> np.ndarray:
-        """Per course, the least predicted clearance (centre distance minus both radii) to any of `others`
-        over `predict_horizon_s`: the formation turns from its course onto the course the short way on a
-        circle of radius R_c (6.58) at the commanded speed U_d, then holds it; the others keep their
-        velocity (3.20)."""
-        u, r = self._speed(system), self.p.turn_radius_m
-        t = np.arange(0.0, self.p.predict_horizon_s + 1e-9, self.p.predict_step_s)[None, :]
-        chi0 = system.course
-        turn = wrap_pi_array(np.asarray(courses, dtype=float) - chi0)[:, None]
-        sign = np.where(turn >= 0.0, 1.0, -1.0)
-        t_turn = np.abs(turn) * r / u
-        on_arc = t < t_turn
-        heading = chi0 + sign * (u / r) * np.minimum(t, t_turn)  # the heading reached so far
-        # on the circle: n = n0 + s R (sin h - sin chi0), e = e0 - s R (cos h - cos chi0); then straight
-        n_arc = sign * r * (np.sin(heading) - math.sin(chi0))
-        e_arc = -sign * r * (np.cos(heading) - math.cos(chi0))
-        after = np.maximum(t - t_turn, 0.0)
-        north = system.north_m + n_arc + np.where(on_arc, 0.0, u * after * np.cos(heading))
-        east = system.east_m + e_arc + np.where(on_arc, 0.0, u * after * np.sin(heading))
-        least = np.full(len(courses), np.inf)
-        for o in others:
-            d = np.hypot(o.north_m + o.velocity_north * t - north, o.east_m + o.velocity_east * t - east)
-            least = np.minimum(least, d.min(axis=1) - system.radius_m - o.radius_m)
-        return least
+        """prediction.predicted_clearance with this COLAV's U_d, R_c and horizon."""
+        return predicted_clearance(system, others, courses, self._speed(system), self.p.turn_radius_m,
+                                   self.p.predict_horizon_s, self.p.predict_step_s)
 
     def _within(self, system: Body, course: float, j: int) -> bool:
         """`course` is reached from the formation's course by turning to side j at most to its reverse
@@ -521,8 +502,8 @@ class Colav:
         predicted = self.predicted_clearance(system, others, [port, starboard])
         good = [not self._leads_in(system, obstacles, members, c, True, 1e-6) and float(m) >= self.p.cpa_margin_m
                 for c, m in zip((port, starboard), predicted, strict=True)]
-        roles = [classify(system, obstacles[n], self.p.static_speed_mps, self._speed(system)) for n in members]
-        if _starboard_for_crossing(1, roles) == 2 and float(predicted[1]) > 0.0:
+        if _starboard_for_crossing(1, self._role(system, obstacles, members)[1].values()) == 2 and float(
+                predicted[1]) > 0.0:
             a.j = 2  # rules 14, 17(c): not to port for a head-on or crossing vessel - it may turn to starboard
         elif good[0] != good[1]:
             a.j = 2 if good[1] else 1
