@@ -225,7 +225,10 @@ class Supervisor:
         for name in observers:
             st = self.statuses.get(name)
             if st is None or st.state != "stopped":
-                what = "did not stop cleanly" if st else "never reported how it ended"
+                # a failure it reported after the clock had finished (while it drained its queue) is
+                # its reason; the stop protocol collects such statuses without raising
+                what = ("never reported how it ended" if st is None else st.detail
+                        if st.state == "failed" and st.detail else "did not stop cleanly")
                 steps = f"; it had {st.report.steps} of {self.completed_steps} steps" if st else ""
                 return Failure(service=name, reason=f"{what}{steps} (its files may be incomplete)")
             if st.report.steps < self.completed_steps:

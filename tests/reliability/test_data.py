@@ -83,9 +83,13 @@ def test_a_recorder_frozen_for_a_while_catches_up_and_the_run_completes(tmp_path
     assert is_complete(out / "recording.mcap")
 
 
-def test_a_full_disk_fails_the_run_naming_the_recorder_and_leaves_the_files_readable(tmp_path):
+@pytest.mark.parametrize("when", ["while the clock runs", "after the clock finished"])
+def test_a_full_disk_fails_the_run_naming_the_recorder_and_leaves_the_files_readable(tmp_path, when):
     out = tmp_path / "run"
-    env = dict(os.environ, USVCOSIM_FAULTS="recorder:disk_full_after=300")
+    # 10 ms a row: the clock's 600 steps are done long before the recorder reaches row 300, so the disk
+    # fills while the recorder drains its queue in the stop protocol
+    slow = ";recorder:slow_ms=10" if when == "after the clock finished" else ""
+    env = dict(os.environ, USVCOSIM_FAULTS=f"recorder:disk_full_after=300{slow}")
     proc = start(out, "--set", "simulation.duration_s=60", env=env)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 1 and "Traceback" not in err, err
