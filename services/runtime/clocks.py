@@ -98,10 +98,12 @@ class _Clock:
                 self.tick(tick_step, "lockstep", horizon, every, resend=True)
                 self.stats.resends += 1
                 if time.monotonic() > deadline:
-                    # name who does not answer at all (frozen, or an observer whose full queue holds
-                    # everyone up), else the first of those waited for
-                    silent = self.supervisor.unresponsive(sorted(waiting) + [
-                        i for i in self.everyone if i not in waiting])
+                    # name who does not answer at all (frozen), else the first of those waited for. A
+                    # silent observer comes first: its full queue holds up the members that publish to
+                    # it, so they go silent too, while nothing a member does can hold an observer up
+                    observers = [i for i in self.everyone if i not in self.barrier]
+                    silent = self.supervisor.unresponsive(observers + sorted(waiting) + [
+                        i for i in self.barrier if i not in waiting])
                     raise RunFailed((silent or sorted(waiting))[0], f"no answer to step {target} within "
                                     f"{sim.barrier_timeout_s} s (lockstep barrier timeout"
                                     f"{'; its process does not answer' if silent else ''})")
