@@ -53,3 +53,17 @@ def timeseries_columns(scenario: Scenario) -> list[str]:
     if colav_enabled(scenario):
         cols += COLAV_COLUMNS
     return cols
+
+
+def whole_rows(raw: bytes) -> tuple[list[str], list[bytes]]:
+    """The header's column names and the whole rows of a timeseries.csv's bytes: a row is whole when
+    it ends with its newline and has one field per column, so a last row cut short by a crash or a
+    full disk is left out wherever the cut fell (the recorder ends every row with a newline; no field
+    is quoted). An empty file has no columns."""
+    lines = raw.split(b"\n")
+    lines.pop()  # what follows the last newline: b"" for a whole file, else a row cut short
+    if not lines:
+        return [], []
+    header = lines[0].decode().split(",")
+    commas = len(header) - 1
+    return header, [r for r in lines[1:] if r.count(b",") == commas]

@@ -8,7 +8,6 @@ of ours, so a write error (a full disk) is seen here: the SDK itself does not re
 
 from __future__ import annotations
 
-import csv
 import time
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -17,6 +16,7 @@ from foxglove.channels import SceneUpdateChannel
 from foxglove.messages import SceneUpdate
 
 from usvcosim.contracts.messages import Message
+from usvcosim.contracts.timeseries import whole_rows
 from usvcosim.services.channels import BusChannels
 from usvcosim.services.scene import SCENE_TOPIC
 
@@ -127,8 +127,6 @@ class RecordingWriter:
 
 
 def count_rows(path: str | Path) -> int:
-    """How many whole rows the file holds (the header and a last row cut short not counted)."""
-    with open(path, newline="") as f:
-        reader = csv.reader(f)
-        header = next(reader, None)
-        return 0 if header is None else sum(1 for r in reader if len(r) == len(header))
+    """How many whole rows the file holds (contracts.timeseries.whole_rows: the header and a last row
+    cut short not counted)."""
+    return len(whole_rows(Path(path).read_bytes())[1])

@@ -2,22 +2,32 @@
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.csv as pacsv
+
+from usvcosim.contracts.timeseries import whole_rows
 
 
 def read_timeseries(path: str | Path) -> dict[str, np.ndarray]:
-    """Every whole row (a last row cut short by a crash or a full disk is left out)."""
-    with open(path, newline="") as f:
-        reader = csv.reader(f)
-        header = next(reader)
-        rows = [r for r in reader if len(r) == len(header)]
-    data: dict[str, np.ndarray] = {}
-    for i, name in enumerate(header):
-        data[name] = np.array([float(r[i]) if r[i] != "" else np.nan for r in rows])
-    return data
+    """Every whole row (contracts.timeseries.whole_rows: a last row cut short by a crash or a full disk
+    is left out), one float64 array per column, NaN where a field is empty.
+
+    Parsed by Arrow's CSV reader (C++, correctly rounded like float(): the same bits, ~8x faster than
+    float() per field, which was ~10 % of a campaign run's wall time, read twice per run)."""
+    header, rows = whole_rows(Path(path).read_bytes())
+    if not header:
+        raise ValueError(f"{path}: no header row")
+    if not rows:
+        return {name: np.empty(0) for name in header}
+    table = pacsv.read_csv(
+        pa.py_buffer(b"\n".join(rows)),
+        read_options=pacsv.ReadOptions(column_names=header, use_threads=False),
+        convert_options=pacsv.ConvertOptions(column_types=dict.fromkeys(header, pa.float64()), null_values=[""],
+                                             strings_can_be_null=False))
+    return {name: table.column(name).to_numpy() for name in header}
 
 
 def barycenter(d: dict[str, np.ndarray], vessels: list[str]) -> tuple[np.ndarray, np.ndarray]:

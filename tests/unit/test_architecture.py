@@ -36,7 +36,7 @@ RESTRICTED = {
     "matplotlib": ("usvcosim.services.results", "usvcosim.services.studies"),
     "distributed": ("usvcosim.services.studies",),  # campaigns run on Dask; nothing below knows it
     "dask": ("usvcosim.services.studies",),
-    "pyarrow": ("usvcosim.services.studies",),
+    "pyarrow": ("usvcosim.services.results", "usvcosim.services.studies"),  # Parquet; the CSV reader
     "rich": ("usvcosim.services.studies",),
     "numpy": ("usvcosim.services", "usvcosim.fmus"),  # never in contracts
 }
