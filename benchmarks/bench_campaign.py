@@ -27,6 +27,16 @@ def numbers(rows: list[dict]) -> list[dict]:
     return [{k: v for k, v in r.items() if k not in MACHINE_COLUMNS} for r in sorted(rows, key=lambda r: r["index"])]
 
 
+def per_run(rows: list[dict]) -> tuple[float, float]:
+    """Mean seconds per run spent stepping (steps / steps_per_s) and outside it (the rest of the run's
+    wall_time_s on its worker)."""
+    ok = [r for r in rows if r.get("steps") and r.get("steps_per_s")]
+    if not ok:
+        return float("nan"), float("nan")
+    stepping = sum(r["steps"] / r["steps_per_s"] for r in ok)
+    return stepping / len(ok), (sum(r["wall_time_s"] for r in ok) - stepping) / len(ok)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--count", type=int, default=1000)
@@ -50,6 +60,9 @@ def main() -> None:
         results[label] = r
         print(f"{label:28s} {len(r.rows)} runs in {r.wall_s:7.1f} s  {60 * len(r.rows) / r.wall_s:6.1f} runs/min  "
               f"({r.workers} workers, {len(r.failed)} failed)")
+        stepping, outside = per_run(r.rows)
+        print(f"{'':28s} per run: {stepping:.3f} s stepping, {outside:.3f} s outside it (building the run, "
+              "its summary, metrics and row)")
     base = next(iter(results.values()))
     for label, r in results.items():
         same = numbers(r.rows) == numbers(base.rows)
