@@ -1,0 +1,65 @@
+"""Where an in-process step goes: each core's `step` and `observe` timed over a whole run, the rest
+(gates, in-process delivery) by difference, and what that makes the ceiling without the recorder
+and the middleware.
+
+    python benchmarks/bench_cores.py [SCENARIO] [--set key=value ...]
+
+The timers add ~1 µs a call, so the sum is a little above an untimed run (`usvcosim run
+--in-process`, summary.json's timing.steps_per_s).
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+from usvcosim.contracts.scenario import load_scenario
+from usvcosim.services.runtime.inprocess import InProcessRun
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _timed(fn: Any, acc: Counter, name: str) -> Any:
+    def wrapper(*args: Any) -> Any:
+        t = time.perf_counter_ns()
+        try:
+            return fn(*args)
+        finally:
+            acc[name] += time.perf_counter_ns() - t
+    return wrapper
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("scenario", nargs="?", default=str(ROOT / "scenarios" / "default.toml"))
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    args = parser.parse_args()
+    scenario = load_scenario(args.scenario, args.set)
+    acc: Counter = Counter()
+    with tempfile.TemporaryDirectory() as out:
+        run = InProcessRun(scenario, "bench-cores", out)
+        try:
+            for core in run.cores:
+                core.step = _timed(core.step, acc, core.instance)  # type: ignore[method-assign]
+                core.observe = _timed(core.observe, acc, f"{core.instance} (observe)")  # type: ignore[method-assign]
+            t0 = time.perf_counter_ns()
+            n = run.run(scenario.simulation.steps)
+            total = time.perf_counter_ns() - t0
+        finally:
+            run.finish()
+    print(f"{Path(args.scenario).name}: {n} steps, {total / n / 1e3:.1f} µs a step ({n / total * 1e9:,.0f} steps/s)")
+    for name, ns in acc.most_common():
+        print(f"  {name:32s} {ns / n / 1e3:8.1f} µs a step")
+    rest = total - sum(acc.values())
+    print(f"  {'gates and delivery (the rest)':32s} {rest / n / 1e3:8.1f} µs a step")
+    cores = sum(ns for name, ns in acc.items() if not name.startswith("recorder") and "(observe)" not in name)
+    print(f"the cores but the recorder: {cores / n / 1e3:.1f} µs a step, a ceiling of {n / cores * 1e9:,.0f} "
+          "steps/s with no recorder and no middleware")
+
+
+if __name__ == "__main__":
+    main()
