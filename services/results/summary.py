@@ -64,7 +64,7 @@ def build_summary(scenario: Scenario, run_id: str, out_dir: Path, plant: PlantFm
         services=dict(services), timing=timing(measured, mode), failure=failure, plots=list(plots),
         links=metrics.links(list(reports.values())))
     csv = out_dir / "timeseries.csv"
-    if csv.exists():
+    if csv.exists() and csv.stat().st_size > 0:  # empty: the recorder died before its header
         d = read_timeseries(csv)
         summary.path, summary.formation = metrics.path_and_formation(d, scenario)
         colav = primary_colav(scenario)
