@@ -13,7 +13,7 @@ from usvcosim.contracts.messages import CoreReport, Message
 from usvcosim.contracts.scenario import Scenario
 from usvcosim.services.core import Core
 from usvcosim.services.kinds import build_core, check_schedule, service_instances, sort_cores
-from usvcosim.services.runtime.gate import StepGate, gate_for
+from usvcosim.services.runtime.gate import gate_for
 
 
 class InProcessRun:
@@ -31,17 +31,26 @@ class InProcessRun:
         check_schedule(self.cores)
         self.gates = [gate_for(c, scenario) for c in self.cores]
         self._subs = [(g, c.subscriptions()) for g, c in zip(self.gates, self.cores, strict=True)]
-        self._receivers: dict[str, list[StepGate]] = {}
+        self._receivers: dict[str, list[Callable[[str, Message], None]]] = {}
         self.step_wall_ns: list[int] = []
+
+    def _deliveries(self, key: str) -> list[Callable[[str, Message], None]]:
+        """What a message on `key` is handed to, worked out once per key: each subscribing core's gate,
+        then its `observe` where the core has one (no bus, no payload: an observer encodes what it needs)."""
+        out: list[Callable[[str, Message], None]] = []
+        for gate, subs in self._subs:
+            if any(topics.matches(p, key) for p in subs):
+                out.append(gate.put)
+                if type(gate.core).observe is not Core.observe:
+                    out.append(lambda k, m, observe=gate.core.observe: observe(k, m, None))
+        return out
 
     def _publish(self, key: str, msg: Message) -> None:
         receivers = self._receivers.get(key)
-        if receivers is None:  # which cores subscribe to a key is worked out once per key
-            receivers = self._receivers[key] = [g for g, subs in self._subs
-                                                if any(topics.matches(p, key) for p in subs)]
-        for gate in receivers:
-            gate.put(key, msg)
-            gate.core.observe(key, msg, None)  # no bus, no payload: an observer encodes what it needs
+        if receivers is None:
+            receivers = self._receivers[key] = self._deliveries(key)
+        for deliver in receivers:
+            deliver(key, msg)
 
     def run(self, steps: int, progress: Callable[[int], None] | None = None) -> int:
         for core in self.cores:
