@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 
 from usvcosim.contracts import topics
@@ -42,7 +43,7 @@ class InProcessRun:
             if any(topics.matches(p, key) for p in subs):
                 out.append(gate.put)
                 if type(gate.core).observe is not Core.observe:
-                    out.append(lambda k, m, observe=gate.core.observe: observe(k, m, None))
+                    out.append(partial(gate.core.observe, payload=None))
         return out
 
     def _publish(self, key: str, msg: Message) -> None:
