@@ -218,9 +218,9 @@ def cmd_service(args: argparse.Namespace) -> int:
     from usvcosim.contracts.topics import check_run_id
     from usvcosim.services.kinds import build_core, owners, service_instances
     from usvcosim.services.runtime import faults
-    from usvcosim.services.runtime.adapter import serve
     from usvcosim.services.runtime.gate import gate_for
     from usvcosim.services.runtime.launcher import Bus
+    from usvcosim.services.runtime.service import serve
     from usvcosim.services.runtime.session import check_endpoint
 
     try:
