@@ -37,7 +37,10 @@ services:
               "--connect", "${ZENOH_ENDPOINT:-tcp/zenoh:7447}", "--run-id", "${RUN_ID:-compose-run}",
               "--external", "all", "--quiet"]
 
-  # one plant per vessel (plant.placement = "per-vessel"): each boat's simulator can sit on its own host
+  # one plant per vessel (plant.placement = "per-vessel"): each boat's simulator can sit on its own host.
+  # Services may share a container's process (they hand each other their messages in memory), e.g. a
+  # boat's plant and controller: command: ["service", "plant@odin", "controller@odin", ...] in one
+  # container instead of two (README, "Deployment": which services share a process).
   plant-odin:
     <<: *service
     command: ["service", "plant@odin", "--connect", "${ZENOH_ENDPOINT:-tcp/zenoh:7447}",

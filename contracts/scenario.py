@@ -282,6 +282,22 @@ class Output(Section):
                                 "of wall time the viewer gets at most (lockstep runs far faster)")
 
 
+class Deployment(Section):
+    """Which services of a distributed run share a process (an in-process run has one anyway). Services in
+    one process hand each other their messages in memory, under one lock, and still put every message on
+    the bus for the rest (the recorder, other hosts); each keeps its own session, credentials, liveliness
+    and status, so the run sees the same services. An observer (the recorder) always has a process of
+    its own."""
+
+    processes: Literal["per-service", "per-vessel", "shared"] = Field(
+        "per-service", description="per-service: one process each; per-vessel: a vessel's services (its plant, "
+        "controller, COLAV) in one process, central services one each; shared: every service but the "
+        "observers in one process")
+    groups: list[list[str]] = Field(default_factory=list, description="Explicit groups of service instances "
+                                    "(e.g. [\"plant@odin\", \"controller@odin\"]), one process each, instead of "
+                                    "`processes`; a service in no group has a process of its own")
+
+
 class Scenario(Section):
     name: str = "scenario"
     description: str = ""
@@ -298,6 +314,7 @@ class Scenario(Section):
     traffic: Traffic = Traffic()
     links: dict[str, Link] = Field(default_factory=dict, description=", ".join(LINK_NAMES))
     output: Output = Output()
+    deployment: Deployment = Deployment()
     source_dir: str = Field(".", exclude=True, description="Folder of the scenario file (for paths)")
 
     @field_validator("vessels")

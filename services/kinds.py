@@ -10,7 +10,7 @@ a kind of its own (mosaik's STARTERS table, as a plugin table).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cache
 from importlib.metadata import entry_points
@@ -112,6 +112,60 @@ def service_instances(scenario: Scenario) -> list[str]:
 def barrier_instances(scenario: Scenario) -> list[str]:
     """The instances the lockstep clock waits for after step 0 (all but the observers)."""
     return [i for k in kinds() if not k.observer for i in k.instances(scenario)]
+
+
+def check_group(instances: Sequence[str], scenario: Scenario, where: str = "") -> None:
+    """ValueError unless `instances` can share a process: services of this scenario, each once, and an
+    observer only alone (it drains its queue on its own thread and paces nothing)."""
+    known = service_instances(scenario)
+    at = f"{where}: " if where else ""
+    for i in instances:
+        if i not in known:
+            raise ValueError(f"{at}{i!r} is not a service of this scenario (its services: {', '.join(known)})")
+    dup = sorted({i for i in instances if list(instances).count(i) > 1})
+    if dup:
+        raise ValueError(f"{at}{', '.join(dup)} named twice")
+    observers = [i for i in instances if kind_of(i).observer]
+    if observers and len(instances) > 1:
+        raise ValueError(f"{at}{observers[0]} is an observer: it runs in a process of its own")
+
+
+def process_groups(scenario: Scenario, external: Sequence[str] = ()) -> list[tuple[str, ...]]:
+    """The processes a distributed run starts (contracts.scenario.Deployment): each a tuple of the
+    instances it serves, in step order, ordered by their first instance; external instances join by
+    themselves and are in none. ValueError naming the key path for groups that cannot be."""
+    instances = [i for i in service_instances(scenario) if i not in external]
+    dep = scenario.deployment
+    if dep.groups:
+        seen: dict[str, int] = {}
+        for n, group in enumerate(dep.groups):
+            where = f"deployment.groups[{n}]"
+            if not group:
+                raise ValueError(f"{where}: an empty group")
+            check_group(group, scenario, where)
+            for i in group:
+                if i in external:
+                    raise ValueError(f"{where}: {i} is external (--external): it joins by itself, in no group")
+                if i in seen:
+                    raise ValueError(f"{where}: {i} is in deployment.groups[{seen[i]}] already")
+                seen[i] = n
+        placed = [tuple(i for i in instances if i in group) for group in dep.groups]
+        placed += [(i,) for i in instances if i not in seen]
+    else:
+        def place(i: str) -> str:
+            if kind_of(i).observer or dep.processes == "per-service":
+                return i
+            if dep.processes == "shared":
+                return ""
+            vessel = split_instance(i)[1]
+            return i if vessel is None else f"@{vessel}"
+
+        by: dict[str, list[str]] = {}
+        for i in instances:
+            by.setdefault(place(i), []).append(i)
+        placed = [tuple(g) for g in by.values()]
+    order = {i: n for n, i in enumerate(instances)}
+    return sorted(placed, key=lambda g: order[g[0]])
 
 
 def owned_keys(scenario: Scenario, run_id: str) -> dict[str, list[str]]:

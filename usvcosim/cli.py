@@ -8,7 +8,7 @@
     usvcosim campaign FILE|imazu|thesis [--out DIR] [--workers N | --scheduler ADDR] [--resume]
     usvcosim report DIR                             rebuild a campaign's report.html
     usvcosim study latency SCENARIO --link L --delays ... --out DIR   a latency campaign
-    usvcosim service NAME --connect EP --run ID --scenario FILE --out DIR   one service, by hand
+    usvcosim service NAME... --connect EP --run ID --scenario FILE --out DIR   services, by hand
 """
 
 from __future__ import annotations
@@ -90,12 +90,13 @@ def cmd_validate(args: argparse.Namespace) -> int:
     from usvcosim.contracts.plant import PlantInterfaceError
     from usvcosim.contracts.scenario import ScenarioError, load_scenario
     from usvcosim.fmus.build import BuildError
-    from usvcosim.services.kinds import prepare
+    from usvcosim.services.kinds import prepare, process_groups
 
     try:
         sc = load_scenario(args.scenario, args.set or [])
         prepare(sc)
-    except (ScenarioError, PlantInterfaceError, FileNotFoundError, BuildError) as exc:
+        process_groups(sc)
+    except (ScenarioError, PlantInterfaceError, FileNotFoundError, BuildError, ValueError) as exc:
         print(f"usvcosim: error: {exc}", file=sys.stderr)
         return 2
     print(f"{args.scenario}: valid ({len(sc.vessels)} vessels, {sc.simulation.steps} steps)")
@@ -213,16 +214,28 @@ def cmd_study(args: argparse.Namespace) -> int:
     return _campaign_done(result, c.name)
 
 
+def _per_name(option: str, value: str | None, names: list[str]) -> list[str | None]:
+    """A comma list with one entry per service name (--credentials, --listen), or nothing."""
+    if not value:
+        return [None] * len(names)
+    items = value.split(",")
+    if len(items) != len(names):
+        raise ValueError(f"{option}: {len(items)} value(s) for {len(names)} service(s) ({', '.join(names)}): "
+                         "give one per service, in the same order")
+    return list(items)
+
+
 def cmd_service(args: argparse.Namespace) -> int:
     from usvcosim.contracts.scenario import ScenarioError, load_scenario, validate_scenario
     from usvcosim.contracts.topics import check_run_id
-    from usvcosim.services.kinds import build_core, owners, service_instances
+    from usvcosim.services.kinds import build_core, check_group, owners
     from usvcosim.services.runtime import faults
     from usvcosim.services.runtime.gate import gate_for
     from usvcosim.services.runtime.launcher import Bus
     from usvcosim.services.runtime.service import serve
     from usvcosim.services.runtime.session import check_endpoint
 
+    names: list[str] = args.name
     try:
         path = Path(args.scenario)
         if path.suffix == ".json":
@@ -234,23 +247,23 @@ def cmd_service(args: argparse.Namespace) -> int:
         else:
             scenario = load_scenario(path)
         check_run_id(args.run)
-        known = service_instances(scenario)
-        if args.name not in known:
-            raise ValueError(f"{args.name!r} is not a service of this scenario (its services: {', '.join(known)})")
-        for ep in (args.connect, args.listen, *(args.peers or "").split(",")):
+        check_group(names, scenario)
+        credentials = _per_name("--credentials", args.credentials, names)
+        listen = _per_name("--listen", args.listen, names)
+        for ep in (args.connect, *filter(None, listen), *(args.peers or "").split(",")):
             if ep:
                 check_endpoint(ep)
-        if args.credentials and not Path(args.credentials).is_file():
-            raise ValueError(f"--credentials {args.credentials}: no such file")
+        for c in filter(None, credentials):
+            if not Path(c).is_file():
+                raise ValueError(f"--credentials {c}: no such file")
     except (ScenarioError, ValueError) as exc:
         print(f"usvcosim: error: {exc}", file=sys.stderr)
         return 2
     out = Path(args.out)
-    bus = Bus(args.connect, Path(args.credentials) if args.credentials else None, args.listen,
-              tuple(p for p in (args.peers or "").split(",") if p))
-    return serve(args.name, bus, args.run, lambda: build_core(args.name, scenario, args.run, out),
-                 lambda core: gate_for(core, scenario), faults.from_environment(args.name),
-                 owners(scenario, args.run))
+    peers = tuple(p for p in (args.peers or "").split(",") if p)
+    buses = [Bus(args.connect, Path(c) if c else None, lst, peers) for c, lst in zip(credentials, listen, strict=True)]
+    return serve(names, buses, args.run, lambda name: build_core(name, scenario, args.run, out),
+                 lambda core: gate_for(core, scenario), faults.from_environment, owners(scenario, args.run))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -324,15 +337,19 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("dir")
     rep.set_defaults(func=cmd_report)
 
-    s = sub.add_parser("service", help="run one service (as the runner does, or by hand)")
-    s.add_argument("name", help="plant | controller@VESSEL | recorder")
+    s = sub.add_parser("service", help="run one service, or several in one process (as the runner does, or by hand)")
+    s.add_argument("name", nargs="+", help="plant@VESSEL | controller@VESSEL | colav | traffic | recorder ...; "
+                   "several: one process serves them, handing each other their messages in memory (an observer "
+                   "runs alone)")
     s.add_argument("--connect", required=True, help="Zenoh router endpoint, e.g. tcp/127.0.0.1:7447")
     s.add_argument("--run", required=True, help="run id")
     s.add_argument("--scenario", required=True, help="scenario file (.toml or the runner's scenario.json)")
     s.add_argument("--out", default=".", help="output folder (the recorder writes here)")
     s.add_argument("--credentials", help="JSON file with this service's user and password (the runner writes one "
-                   "per service; an external participant's is <out>/credentials/<instance>.json)")
-    s.add_argument("--listen", help="listen here as a peer (else a client of the router)")
+                   "per service; an external participant's is <out>/credentials/<instance>.json); several "
+                   "services: a comma list, one per service")
+    s.add_argument("--listen", help="listen here as a peer (else a client of the router); several services: a comma "
+                   "list, one per service")
     s.add_argument("--peers", help="comma list of endpoints of services to link to directly")
     s.set_defaults(func=cmd_service)
 

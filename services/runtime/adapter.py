@@ -18,6 +18,8 @@ import os
 import socket
 import threading
 import time
+from collections import deque
+from collections.abc import Sequence
 from typing import Any
 
 import zenoh
@@ -27,6 +29,7 @@ from usvcosim.contracts.messages import (
     ClockTick,
     CoreReport,
     MalformedMessage,
+    Message,
     RunControl,
     ServiceStatus,
     StepDone,
@@ -52,9 +55,54 @@ class ServiceFailed(RuntimeError):
     pass
 
 
+class Colocated:
+    """Services in one process (contracts.scenario.Deployment): one lock and one wake-up for all, and
+    what one publishes reaches the others in memory, the message object itself, in the order it was
+    published. They never subscribe to each other's keys on the bus, so a message is not received
+    twice; it is still put there for everyone else. Deliveries queue here and are worked off by
+    whichever thread holds the lock (a plant's state steps its controller, whose command steps the
+    plant, ...: a loop, never a recursion).
+
+    A delivery runs in the receiver's name: what it raises fails the receiver, not the sender."""
+
+    def __init__(self, cores: Sequence[Core]):
+        self.lock = threading.Lock()
+        self.wake = threading.Event()
+        self.local_keys = frozenset(k for c in cores for k in c.publications())
+        self.members: list[ServiceAdapter] = []
+        self._routes: dict[str, list[ServiceAdapter]] = {}
+        self._pending: deque[tuple[ServiceAdapter, str, Message, bytes]] = deque()
+        self._flushing = False
+
+    def route(self, key: str, msg: Message, payload: bytes) -> None:
+        receivers = self._routes.get(key)
+        if receivers is None:
+            receivers = self._routes[key] = [a for a in self.members
+                                             if any(topics.matches(p, key) for p in a.core.subscriptions())]
+        for a in receivers:
+            self._pending.append((a, key, msg, payload))
+
+    def join(self, adapter: ServiceAdapter) -> None:
+        self.members.append(adapter)
+        self._routes.clear()
+
+    def flush(self) -> None:
+        """Deliver what is queued, and what those deliveries publish, until nothing is (lock held)."""
+        if self._flushing:
+            return
+        self._flushing = True
+        try:
+            while self._pending:
+                a, key, msg, payload = self._pending.popleft()
+                a.deliver(key, msg, payload)
+        finally:
+            self._flushing = False
+
+
 class ServiceAdapter:
     def __init__(self, session: zenoh.Session, core: Core, run_id: str, gate: StepGate,
-                 idle_timeout_s: float = 120.0, faults: Faults | None = None, owners: dict[str, str] | None = None):
+                 idle_timeout_s: float = 120.0, faults: Faults | None = None, owners: dict[str, str] | None = None,
+                 group: Colocated | None = None):
         self.session = session
         self.core = core
         self.run_id = run_id
@@ -69,8 +117,10 @@ class ServiceAdapter:
         self._initial_sent = False
         self._key_info: dict[str, tuple[str, bool]] = {}
         self._data_patterns = core.subscriptions()
-        self._lock = threading.Lock()
-        self._wake = threading.Event()  # the main thread should look: stopped, failed, a held message is due
+        self._group = group
+        self._lock = group.lock if group else threading.Lock()
+        # the main thread should look: stopped, failed, a held message is due
+        self._wake = group.wake if group else threading.Event()
         self._failure: BaseException | None = None
         self._closed = False
         self._terminated = False  # SIGTERM seen: end at the next safe point (never mid-write)
@@ -89,15 +139,22 @@ class ServiceAdapter:
         self._status_pub = publisher(session, self._status_key)
         self._sent: dict[int, list[tuple[Any, bytes]]] = {}  # step -> (publisher, payload) (-1: initial outputs)
         # subscribers last but one: in a barrier member their callbacks step the core at once
-        patterns = list(self._data_patterns)
+        local = group.local_keys if group else frozenset()
+        patterns = [p for p in self._data_patterns if p not in local]  # a co-located service's: in memory
         for extra in (topics.tick(run_id), topics.control(run_id)):
             if not any(topics.matches(p, extra) for p in patterns):
                 patterns.append(extra)
         self._subscribers: list[Any]
         if self.inline:
             on_sample = self._on_sample
-            self._subscribers = [session.declare_subscriber(
-                p, lambda s: on_sample(str(s.key_expr), s.payload.to_bytes())) for p in patterns]
+            if local:  # a wildcard may match what a co-located service already delivered in memory
+                def on_remote(s: zenoh.Sample) -> None:
+                    if (key := str(s.key_expr)) not in local:
+                        on_sample(key, s.payload.to_bytes())
+                self._subscribers = [session.declare_subscriber(p, on_remote) for p in patterns]
+            else:
+                self._subscribers = [session.declare_subscriber(
+                    p, lambda s: on_sample(str(s.key_expr), s.payload.to_bytes())) for p in patterns]
         else:
             self._subscribers = [session.declare_subscriber(p, zenoh.handlers.FifoChannel(OBSERVER_FIFO))
                                  for p in patterns]
@@ -105,8 +162,18 @@ class ServiceAdapter:
             topics.alive(run_id, "runner"), lambda s: self._on_runner(s.kind))
         # answered on a Zenoh thread without the core's lock: a process that runs answers, a frozen one cannot
         self._ping = session.declare_queryable(topics.ping(run_id, core.instance), _answer_ping)
+        if group is not None:
+            group.join(self)
         # declared last: the runner counts this service as up only once it can hear and speak
         self._token = session.liveliness().declare_token(topics.alive(run_id, core.instance))
+
+    @property
+    def lock(self) -> threading.Lock:
+        return self._lock
+
+    @property
+    def wake(self) -> threading.Event:
+        return self._wake
 
     # --- publishing --------------------------------------------------------------------------------
     def _publish(self, outputs: Outputs, step: int) -> None:
@@ -121,6 +188,8 @@ class ServiceAdapter:
             payload = encode(msg)
             pub.put(payload)
             cache.append((pub, payload))
+            if self._group is not None:
+                self._group.route(key, msg, payload)
 
     def _done(self, k: int, compute_ns: int) -> None:
         h = self.core.header(self._done_key, k)
@@ -177,6 +246,18 @@ class ServiceAdapter:
                 self._failure = exc
                 self._wake.set()
 
+    def deliver(self, key: str, msg: Message, payload: bytes) -> None:
+        """A co-located service's message, in memory (Colocated; lock held): as if it had just arrived."""
+        if self._closed or self._failure is not None:
+            return
+        self._last_rx = time.monotonic()
+        try:
+            self._admit(key, msg, payload, time.time_ns(), observed=True)
+            self._advance()
+        except BaseException as exc:
+            self._failure = exc
+            self._wake.set()
+
     def _advance(self) -> None:
         if self._held:
             now = time.time_ns()
@@ -190,6 +271,8 @@ class ServiceAdapter:
                                     transport_ms)
         if not self.stopped:
             self._try_step()
+        if self._group is not None:
+            self._group.flush()
         if self.stopped or self._held:
             self._wake.set()
 
@@ -231,6 +314,9 @@ class ServiceAdapter:
         except MalformedMessage as exc:
             self.admission.refuse("malformed", key, str(exc))
             return
+        self._admit(key, msg, payload, arrived_ns, observed)
+
+    def _admit(self, key: str, msg: Message, payload: bytes, arrived_ns: int, observed: bool) -> None:
         fresh = self.admission.admit(key, msg, self.last_tick)
         if fresh is None:
             return
@@ -301,37 +387,30 @@ class ServiceAdapter:
                 self._telemetry(k)
             gate.stepped(k)
 
-    def run(self) -> None:
-        """Serve until the runner says stop (or goes away); raise what failed on a Zenoh thread."""
-        with self._lock:
-            self.status("ready")
-        while True:
-            with self._lock:
-                if not self.inline:
-                    self._drain_fifos()
-                    self._advance()
-                elif self._held:
-                    self._advance()
-                if self._terminated:
-                    raise SystemExit(143)
-                if self._failure is not None:
-                    raise self._failure
-                if self.stopped:
-                    break
-                if not self._held and time.monotonic() - self._last_rx >= self.idle_timeout_s:
-                    raise ServiceFailed(f"{self.core.instance}: nothing received for {self.idle_timeout_s} s")
-                wait = OBSERVER_POLL_S if not self.inline else 0.5
-                release = self._held.next_release_ns()
-                if release is not None:
-                    wait = max(0.0, min(wait, (release - time.time_ns()) / 1e9))
-                self._wake.clear()
-            if not self.inline:
-                time.sleep(wait)
-            else:
-                self._wake.wait(wait)
-        self._drain_after_stop()
+    def poll(self) -> float | None:
+        """One pass of the process's main loop (lock held): work off the observer's queue and the held
+        messages that are due; raise what failed on a Zenoh thread; None once the runner said stop
+        (or went away), else how long the main thread may wait for the next pass."""
+        if not self.inline:
+            self._drain_fifos()
+            self._advance()
+        elif self._held:
+            self._advance()
+        if self._terminated:
+            raise SystemExit(143)
+        if self._failure is not None:
+            raise self._failure
+        if self.stopped:
+            return None
+        if not self._held and time.monotonic() - self._last_rx >= self.idle_timeout_s:
+            raise ServiceFailed(f"{self.core.instance}: nothing received for {self.idle_timeout_s} s")
+        wait = OBSERVER_POLL_S if not self.inline else 0.5
+        release = self._held.next_release_ns()
+        if release is not None:
+            wait = max(0.0, min(wait, (release - time.time_ns()) / 1e9))
+        return wait
 
-    def _drain_after_stop(self, stall_s: float = 10.0) -> None:
+    def drain_after_stop(self, stall_s: float = 10.0) -> None:
         """An observer may get the stop before the last messages of other links, or be behind (a slow
         disk, many vessels): it works on through its queue to the last completed step, as long as it
         makes progress; the runner waits for it (and names it if it stalls)."""

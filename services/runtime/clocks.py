@@ -104,9 +104,10 @@ class _Clock:
                     observers = [i for i in self.everyone if i not in self.barrier]
                     silent = self.supervisor.unresponsive(observers + sorted(waiting) + [
                         i for i in self.barrier if i not in waiting])
-                    raise RunFailed((silent or sorted(waiting))[0], f"no answer to step {target} within "
-                                    f"{sim.barrier_timeout_s} s (lockstep barrier timeout"
-                                    f"{'; its process does not answer' if silent else ''})")
+                    who = (silent or sorted(waiting))[0]
+                    raise RunFailed(who, f"no answer to step {target} within {sim.barrier_timeout_s} s (lockstep "
+                                    f"barrier timeout{'; its process does not answer' if silent else ''})"
+                                    f"{self.supervisor.shared(who)}")
                 continue
             if done.header.step == target:
                 waiting.discard(done.service)

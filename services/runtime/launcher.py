@@ -19,9 +19,13 @@ from pathlib import Path
 
 @dataclass
 class ServiceProcess:
-    instance: str
+    instances: tuple[str, ...]  # the services it serves (several: contracts.scenario.Deployment)
     proc: subprocess.Popen
     log_path: Path
+
+    @property
+    def name(self) -> str:
+        return "+".join(self.instances)
 
     @property
     def pid(self) -> int:
@@ -48,32 +52,36 @@ class Bus:
     peers: tuple[str, ...] = ()  # the services it links to directly
 
 
-def service_command(instance: str, run_id: str, scenario_json: Path, out_dir: Path, bus: Bus) -> list[str]:
-    """The command a user types to run one service by hand (every value as --option=value, so a value
-    can never be read as an option)."""
-    cmd = [sys.executable, "-m", "usvcosim", "service", instance, f"--connect={bus.connect}", f"--run={run_id}",
+def service_command(instances: tuple[str, ...], run_id: str, scenario_json: Path, out_dir: Path,
+                    buses: list[Bus]) -> list[str]:
+    """The command a user types to run these services (one process) by hand (every value as
+    --option=value, so a value can never be read as an option). The buses differ only in each
+    service's credentials and listener."""
+    bus = buses[0]
+    cmd = [sys.executable, "-m", "usvcosim", "service", *instances, f"--connect={bus.connect}", f"--run={run_id}",
            f"--scenario={scenario_json}", f"--out={out_dir}"]
     if bus.credentials is not None:
-        cmd.append(f"--credentials={bus.credentials}")
+        cmd.append(f"--credentials={','.join(str(b.credentials) for b in buses)}")
     if bus.listen:
-        cmd.append(f"--listen={bus.listen}")
+        cmd.append(f"--listen={','.join(str(b.listen) for b in buses)}")
     if bus.peers:
         cmd.append(f"--peers={','.join(bus.peers)}")
     return cmd
 
 
-def start(instance: str, run_id: str, scenario_json: Path, out_dir: Path, bus: Bus,
+def start(instances: tuple[str, ...], run_id: str, scenario_json: Path, out_dir: Path, buses: list[Bus],
           env: dict[str, str] | None = None) -> ServiceProcess:
+    """One process serving `instances`, each on its bus; its log is <out>/logs/<a>+<b>....log."""
     logs = out_dir / "logs"
     logs.mkdir(parents=True, exist_ok=True)
-    log_path = logs / f"{instance.replace('@', '.')}.log"
+    log_path = logs / f"{'+'.join(i.replace('@', '.') for i in instances)}.log"
     fh = open(log_path, "wb")
     child_env = dict(os.environ, **(env or {}), PYTHONUNBUFFERED="1", USVCOSIM_PARENT_PID=str(os.getpid()))
-    proc = subprocess.Popen(service_command(instance, run_id, scenario_json, out_dir, bus),
+    proc = subprocess.Popen(service_command(instances, run_id, scenario_json, out_dir, buses),
                             stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=child_env,
                             start_new_session=True)
     fh.close()
-    return ServiceProcess(instance, proc, log_path)
+    return ServiceProcess(instances, proc, log_path)
 
 
 def stop_all(procs: list[ServiceProcess], grace_s: float = 10.0, term_s: float = 3.0) -> None:

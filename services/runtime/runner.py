@@ -98,6 +98,7 @@ class Plan:
     external: tuple[str, ...] = ()
     connect: str | None = None
     overwrite: bool = False
+    groups: tuple[tuple[str, ...], ...] = ()  # the processes a distributed run starts (kinds.process_groups)
 
 
 @dataclass
@@ -168,8 +169,12 @@ def plan(scenario: Scenario, out_dir: str | Path, *, in_process: bool = False, e
         why = reachable(connect)
         if why is not None:
             raise InputError(f"--connect: no Zenoh router answers at {connect} ({why})")
+    try:
+        groups = tuple(kinds.process_groups(scenario, ext))
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
     check_output(out, overwrite)
-    return Plan(prepare(scenario), out, rid, in_process, tuple(ext), connect, overwrite)
+    return Plan(prepare(scenario), out, rid, in_process, tuple(ext), connect, overwrite, groups)
 
 
 def _write_scenario(out_dir: Path, resolved: Scenario) -> Path:
@@ -284,10 +289,11 @@ def run_distributed(p: Plan, progress: Progress | None = None) -> Outcome:
             probe = ClockProbe(session, p.run_id, instances, sim.step_s, lambda: supervisor.completed_steps)
             t0 = time.perf_counter()
             try:
-                for n, inst in enumerate(internal):
-                    bus = launcher.Bus(endpoint, security.service_file(inst) if security else None,
-                                       listen.get(inst), tuple(listen[j] for j in internal[:n] if j in listen))
-                    proc = launcher.start(inst, p.run_id, scenario_json, p.out, bus, env={"TMPDIR": str(private)})
+                for n, group in enumerate(p.groups):
+                    peers = tuple(listen[j] for g in p.groups[:n] for j in g if j in listen)  # earlier processes'
+                    buses = [launcher.Bus(endpoint, security.service_file(i) if security else None, listen.get(i),
+                                          peers) for i in group]
+                    proc = launcher.start(group, p.run_id, scenario_json, p.out, buses, env={"TMPDIR": str(private)})
                     procs.append(proc)
                     supervisor.started(proc)
                 run_info(ready=False)

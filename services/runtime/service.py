@@ -1,6 +1,6 @@
-"""A service's process: open the Zenoh session, build the core, serve it through its adapter
-(services.runtime.adapter), report how it ended, and end with the runner that started it. What
-`usvcosim service INSTANCE ...` runs."""
+"""A service's process: open each service's Zenoh session, build its core, serve them through their
+adapters (services.runtime.adapter; several services of one process share a `Colocated`), report how
+each ended, and end with the runner that started them. What `usvcosim service INSTANCE... ` runs."""
 
 from __future__ import annotations
 
@@ -8,7 +8,8 @@ import logging
 import os
 import signal
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from contextlib import ExitStack
 from typing import Any
 
 import zenoh
@@ -16,7 +17,7 @@ import zenoh
 from usvcosim.contracts import topics
 from usvcosim.contracts.messages import ServiceStatus, encode
 from usvcosim.services.core import Core
-from usvcosim.services.runtime.adapter import ServiceAdapter
+from usvcosim.services.runtime.adapter import Colocated, ServiceAdapter
 from usvcosim.services.runtime.faults import Faults
 from usvcosim.services.runtime.gate import StepGate
 from usvcosim.services.runtime.launcher import Bus
@@ -41,50 +42,109 @@ def _die_with_parent() -> None:
         raise SystemExit(143)
 
 
-def serve(instance: str, bus: Bus, run_id: str, build: Callable[[], Core], gate: Callable[[Core], StepGate],
-          faults: Faults | None = None, owners: dict[str, str] | None = None) -> int:
-    """Open the session, build the core with `build()`, serve; the exit code says how it ended. A core
-    that cannot be built is reported as failed, with why, before the service exits."""
+def serve(instances: Sequence[str], buses: Sequence[Bus], run_id: str, build: Callable[[str], Core],
+          gate: Callable[[Core], StepGate], faults: Callable[[str], Faults] | None = None,
+          owners: dict[str, str] | None = None) -> int:
+    """Open a session per instance (its own bus credentials), build the cores with `build(instance)`,
+    serve them in this process; the exit code says how it ended (the first failure's). A core that
+    cannot be built is reported as failed, with why, before the process exits. Instances that share
+    the process (more than one) hand each other their messages in memory (Colocated); each still
+    ends on its own: a failed one reports and closes, the others serve on until the runner stops them,
+    as separate processes would."""
     from usvcosim.services.runtime.session import peer_config
 
+    name = "+".join(instances)
     serving: list[ServiceAdapter] = []
 
     def _term(signum: int, frame: Any) -> None:
         if serving:  # never raise into the middle of a step or an MCAP record
-            serving[0].terminate()
+            for a in serving:
+                a.terminate()
         else:
             raise SystemExit(143)
 
     signal.signal(signal.SIGTERM, _term)
     _die_with_parent()
-    logging.basicConfig(level=logging.INFO, format=f"%(asctime)s {instance} %(levelname)s %(message)s")
-    faults = faults or Faults()
-    code = 0
-    with zenoh.open(peer_config(bus.connect, bus.credentials, bus.listen, bus.peers)) as session:
-        try:
-            faults.check_build()
-            core = faults.wrap_core(build())
-        except Exception as exc:
-            detail = f"{type(exc).__name__}: {exc}"
-            log.error("%s failed to start: %s", instance, detail)
-            _report_failed_start(session, run_id, instance, detail)
-            return 1
-        adapter = ServiceAdapter(session, core, run_id, gate(core), faults=faults, owners=owners)
-        serving.append(adapter)
-        state, detail = "stopped", ""
-        try:
-            adapter.run()
-        except BaseException as exc:
-            state, detail = "failed", f"{type(exc).__name__}: {exc}"
-            code = exc.code if isinstance(exc, SystemExit) and isinstance(exc.code, int) else 1
-            log.error("%s failed: %s", instance, detail)
-        finally:
-            adapter.quiesce()
+    logging.basicConfig(level=logging.INFO, format=f"%(asctime)s {name} %(levelname)s %(message)s")
+    fault_of = faults or (lambda instance: Faults())
+    with ExitStack() as stack:
+        sessions = [stack.enter_context(zenoh.open(peer_config(b.connect, b.credentials, b.listen, b.peers)))
+                    for b in buses]
+        cores: list[Core] = []
+        for instance, session in zip(instances, sessions, strict=True):
             try:
-                core.finish(adapter.stop_steps)
+                fault_of(instance).check_build()
+                cores.append(fault_of(instance).wrap_core(build(instance)))
             except Exception as exc:
-                state, detail, code = "failed", f"finish: {type(exc).__name__}: {exc}", 1
-            adapter.close(state, detail)
+                detail = f"{type(exc).__name__}: {exc}"
+                log.error("%s failed to start: %s", instance, detail)
+                _report_failed_start(session, run_id, instance, detail)
+                for core in cores:
+                    core.finish()
+                return 1
+        group = Colocated(cores) if len(cores) > 1 else None
+        for session, core in zip(sessions, cores, strict=True):
+            serving.append(ServiceAdapter(session, core, run_id, gate(core), faults=fault_of(core.instance),
+                                          owners=owners, group=group))
+        return _serve(serving)
+
+
+def _serve(adapters: list[ServiceAdapter]) -> int:
+    """The main loop over the process's adapters (one lock, one wake-up when they share a process)."""
+    lock, wake = adapters[0].lock, adapters[0].wake
+    observer = any(not a.inline for a in adapters)  # alone in its process (kinds.check_group)
+    code = 0
+    live = list(adapters)
+    with lock:
+        for a in live:
+            a.status("ready")
+    while live:
+        ended: list[tuple[ServiceAdapter, BaseException | None]] = []
+        waits = []
+        with lock:
+            for a in live:
+                try:
+                    wait = a.poll()
+                except BaseException as exc:
+                    ended.append((a, exc))
+                    continue
+                if wait is None:
+                    ended.append((a, None))
+                else:
+                    waits.append(wait)
+            if not ended:
+                wake.clear()
+        for a, failure in ended:
+            live.remove(a)
+            ended_code = _end(a, failure)  # every one ends, whatever the first one's code
+            code = code or ended_code
+        if live and not ended:
+            if observer:
+                time.sleep(min(waits))
+            else:
+                wake.wait(min(waits))
+    return code
+
+
+def _end(a: ServiceAdapter, failure: BaseException | None) -> int:
+    """One service ends: an observer first works through its queue; then the core finishes and the
+    status says how it ended. Its exit code (0: stopped)."""
+    state, detail, code = "stopped", "", 0
+    if failure is None:
+        try:
+            a.drain_after_stop()
+        except BaseException as exc:
+            failure = exc
+    if failure is not None:
+        state, detail = "failed", f"{type(failure).__name__}: {failure}"
+        code = failure.code if isinstance(failure, SystemExit) and isinstance(failure.code, int) else 1
+        log.error("%s failed: %s", a.core.instance, detail)
+    a.quiesce()
+    try:
+        a.core.finish(a.stop_steps)
+    except Exception as e:
+        state, detail, code = "failed", f"finish: {type(e).__name__}: {e}", 1
+    a.close(state, detail)
     return code
 
 

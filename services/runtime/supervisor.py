@@ -56,7 +56,8 @@ class Supervisor:
         self._last_proc_check = 0.0
 
     def started(self, proc: launcher.ServiceProcess) -> None:
-        self.procs[proc.instance] = proc
+        for instance in proc.instances:
+            self.procs[instance] = proc
 
     # --- events ------------------------------------------------------------------------------------
     def check_processes(self) -> None:
@@ -70,7 +71,13 @@ class Supervisor:
             code = p.exited()
             if code is not None and name not in self.statuses:
                 tail = p.log_tail()
-                raise RunFailed(name, f"process exited with code {code}" + (f"; log:\n{tail}" if tail else ""))
+                raise RunFailed(name, f"process exited with code {code}{self.shared(name)}"
+                                + (f"; log:\n{tail}" if tail else ""))
+
+    def shared(self, name: str) -> str:
+        """Who else a failed service's process served (contracts.scenario.Deployment), for the reason."""
+        p = self.procs.get(name)
+        return f" (the process of {', '.join(p.instances)})" if p is not None and len(p.instances) > 1 else ""
 
     def _check_router(self) -> None:
         if self.router is not None and not list(self.session.info.routers_zid()):
@@ -86,7 +93,8 @@ class Supervisor:
                 self._check_router()  # every token goes when the router does: name the router, not a service
                 status = self._final_status(inst)
                 self._check_router()  # under load the session may learn of the router's loss a moment later
-                detail = status.detail if status and status.detail else "liveliness lost (process died?)"
+                detail = (status.detail if status and status.detail
+                          else f"liveliness lost (process died?){self.shared(inst)}")
                 raise RunFailed(inst, detail)
             return None
         try:

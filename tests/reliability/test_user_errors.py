@@ -96,6 +96,28 @@ def test_a_service_by_hand_with_a_bad_name_or_endpoint_is_a_message(tmp_path):
             "'bar' is not a Zenoh endpoint")
 
 
+def test_services_by_hand_that_cannot_share_a_process_are_a_message(tmp_path):
+    by_hand = ("--connect", "tcp/127.0.0.1:1", "--run", "r1", "--scenario", str(SCENARIO))
+    refused(usvcosim("service", "plant@odin", "recorder", *by_hand), "recorder is an observer")
+    refused(usvcosim("service", "plant@odin", "plant@odin", *by_hand), "plant@odin named twice")
+    refused(usvcosim("service", "plant@odin", "controller@odin", *by_hand, "--listen=tcp/127.0.0.1:0"),
+            "--listen: 1 value(s) for 2 service(s)")
+
+
+@pytest.mark.parametrize("groups, named", [
+    ('[["plant@odin", "recorder"]]', "deployment.groups[0]: recorder is an observer"),
+    ('[["plant@odin"], ["plant@odin"]]', "deployment.groups[1]: plant@odin is in deployment.groups[0] already"),
+    ('[["plant@odin", "nosuch"]]', "deployment.groups[0]: 'nosuch' is not a service of this scenario"),
+])
+def test_process_groups_that_cannot_be_are_refused_before_anything_starts(tmp_path, groups, named):
+    refused(usvcosim("run", str(SCENARIO), "--out", str(tmp_path / "o"), "--set", f"deployment.groups={groups}",
+                     *SHORT), named)
+    refused(usvcosim("validate", str(SCENARIO), "--set", f"deployment.groups={groups}"), named)
+    nothing_started(tmp_path / "o")
+    refused(usvcosim("run", str(SCENARIO), "--out", str(tmp_path / "o"), "--set", "deployment.processes=one"),
+            "deployment.processes")
+
+
 def test_an_output_path_under_a_file_is_refused(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("x")

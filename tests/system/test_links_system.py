@@ -42,6 +42,11 @@ def test_lockstep_links_are_deterministic_and_equal_in_process(tmp_path):
     other_seed = run(tmp_path / "seed1", *LOSSY, "--in-process", "--set", "simulation.seed=1")
     assert (tmp_path / "dist" / "timeseries.csv").read_bytes() == (tmp_path / "inproc" / "timeseries.csv").read_bytes()
     assert dist["links"] == inproc["links"]
+    # a vessel's services in one process (in-memory delivery) cross the same emulated links
+    grouped = run(tmp_path / "grouped", *LOSSY, "--set", 'deployment.processes="per-vessel"')
+    csv = (tmp_path / "inproc" / "timeseries.csv").read_bytes()
+    assert (tmp_path / "grouped" / "timeseries.csv").read_bytes() == csv
+    assert grouped["links"] == inproc["links"]
     assert dist["links"]["radio"]["dropped"] != other_seed["links"]["radio"]["dropped"]
     assert dist["links"]["radio"]["loss_ratio"] == pytest.approx(0.2, abs=0.05)
     assert dist["links"]["actuator"]["latency_p50_ms"] == 100.0
@@ -57,3 +62,15 @@ def test_realtime_delay_is_measured_back_and_loss_counted(tmp_path):
     assert radio["transport_p50_ms"] < 20.0
     assert radio["loss_ratio"] == pytest.approx(0.2, abs=0.05) and radio["messages"] > 1000
     assert s["timing"]["tick_jitter_p99_ms"] is not None
+
+
+def test_realtime_delay_between_services_sharing_a_process_is_held_like_any_other(tmp_path):
+    """controller -> plant of one vessel, in one process: handed over in memory, still held for the
+    actuator link's delay; the transport measured is the hand-over's."""
+    s = run(tmp_path, "--mode", "realtime", "--set", "simulation.real_time_factor=5",
+            "--set", "simulation.duration_s=30", "--set", "links.actuator.delay_s=0.05",
+            "--set", 'deployment.processes="per-vessel"')
+    actuator = s["links"]["actuator"]
+    assert abs(actuator["latency_p50_ms"] - 50.0 - actuator["transport_p50_ms"]) < 1.0
+    assert actuator["transport_p50_ms"] < 20.0 and actuator["messages"] > 500
+    assert len({s["services"][f"{k}@odin"]["pid"] for k in ("plant", "controller", "colav")}) == 1

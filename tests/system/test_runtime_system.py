@@ -77,16 +77,20 @@ def test_distributed_equals_in_process_byte_for_byte(distributed, in_process):
 
 
 @pytest.mark.parametrize("layout", [("simulation.report_every=1",), ("simulation.report_every=7",),
-                                    ('plant.placement="central"', 'formation.placement="central"')],
-                         ids=["barrier-every-step", "report-every-7", "central-plant-and-controller"])
+                                    ('plant.placement="central"', 'formation.placement="central"'),
+                                    ('deployment.processes="per-vessel"',),
+                                    ('deployment.processes="shared"', "simulation.report_every=7")],
+                         ids=["barrier-every-step", "report-every-7", "central-plant-and-controller",
+                              "a-process-per-vessel", "one-shared-process"])
 def test_results_do_not_depend_on_the_barrier_window_or_the_placement(in_process, tmp_path, layout):
-    """Only stamped inputs decide a step: the clock's window (7 does not divide the 1200 steps)
-    and how vessels share processes change the timing, never the numbers."""
+    """Only stamped inputs decide a step: the clock's window (7 does not divide the 1200 steps), how
+    vessels share cores and which services share a process (in-memory delivery between them) change
+    the timing, never the numbers."""
     proc = run(tmp_path, "--no-plots", *(a for kv in layout for a in ("--set", kv)))
     assert proc.returncode == 0, proc.stderr
     assert summary(tmp_path)["completed"]
     assert (tmp_path / "timeseries.csv").read_bytes() == (in_process / "timeseries.csv").read_bytes()
-    every = int(layout[0].split("=")[1]) if layout[0].startswith("simulation.report_every") else 50
+    every = next((int(kv.split("=")[1]) for kv in layout if kv.startswith("simulation.report_every")), 50)
     members = [name for name in summary(tmp_path)["services"] if name != "recorder"]
     assert_clock_released_every_step(tmp_path / "recording.mcap", every, len(members))
 
@@ -261,6 +265,43 @@ def test_a_core_that_raises_mid_run_ends_the_run_with_its_name(tmp_path):
     with open(tmp_path / "recording.mcap", "rb") as f:
         assert sum(1 for _ in make_reader(f).iter_messages()) > 1000
     assert no_service_left(s["run_id"])
+
+
+def test_a_core_that_raises_in_a_shared_process_names_it_and_the_others_stop_cleanly(tmp_path):
+    """Services in one process fail one by one, as separate processes do: the failed one reports why,
+    the others serve on until the runner stops them, and nothing is left behind."""
+    env = dict(os.environ, USVCOSIM_FAULTS="plant@frigg:fail_at=300")
+    proc = subprocess.run([sys.executable, "-m", "usvcosim", "run", str(SCENARIO), "--out", str(tmp_path),
+                           "--quiet", "--no-plots", "--set", 'deployment.processes="shared"'], capture_output=True,
+                          text=True, timeout=RUN_TIMEOUT_S, cwd=ROOT, env=env)
+    assert proc.returncode == 1 and "plant@frigg" in proc.stderr
+    s = summary(tmp_path)
+    assert s["failure"]["service"] == "plant@frigg" and "injected fault at step 300" in s["failure"]["reason"]
+    members = {"plant@odin", "plant@frigg", "controller@odin", "controller@frigg"}
+    assert len({s["services"][m]["pid"] for m in members}) == 1  # they did share a process
+    assert {m: s["services"][m]["state"] for m in members} == {
+        m: "failed" if m == "plant@frigg" else "stopped" for m in members}
+    assert 200 <= len(read_timeseries(tmp_path / "timeseries.csv")["t_s"]) <= 301
+    assert no_service_left(s["run_id"])
+
+
+def test_killing_a_shared_process_names_a_service_of_it_and_who_else_it_served(tmp_path):
+    out = tmp_path / "out"
+    proc, info = _start_long_run(out, "--set", 'deployment.processes="per-vessel"')
+    try:
+        _wait_rows(proc, out, 200)
+        [pid] = service_pids(info["run_id"], "controller@odin")
+        assert service_pids(info["run_id"], "plant@odin") == [pid]
+        os.kill(pid, signal.SIGKILL)
+        proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1
+    f = summary(out)["failure"]
+    assert f["service"] in ("controller@odin", "plant@odin"), f
+    assert "the process of controller@odin, plant@odin" in f["reason"], f
+    assert no_service_left(info["run_id"])
 
 
 def test_a_service_that_fails_at_start_is_named(tmp_path):

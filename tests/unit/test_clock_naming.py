@@ -30,6 +30,9 @@ class Silent:
         self.pinged = list(names)
         return [n for n in names if n in self.frozen]
 
+    def shared(self, name: str) -> str:
+        return ""
+
 
 def stall(frozen: set[str]) -> RunFailed:
     sim = Simulation(duration_s=10.0, step_s=0.1, barrier_timeout_s=0.01)

@@ -37,7 +37,9 @@ def test_compose_has_a_router_and_one_container_per_service():
             continue
         args = build_parser().parse_args([interpolate(a) for a in svc["command"]])
         assert args.command == "service"
-        started[args.name] = args
+        for instance in args.name:  # a container may serve several (one process)
+            assert instance not in started, instance
+            started[instance] = args
         assert svc["depends_on"] == ["zenoh"] and svc["environment"]["USVCOSIM_LISTEN_HOST"] == "0.0.0.0"
     assert sorted(started) == sorted(service_instances(scenario))
     assert {a.run for a in started.values()} == {"compose-run"}

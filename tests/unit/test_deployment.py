@@ -1,0 +1,115 @@
+"""Which services share a process (contracts.scenario.Deployment, services.kinds.process_groups), and
+how services in one process hand each other their messages (services.runtime.adapter.Colocated).
+No Zenoh: the placements are pure, and Colocated is driven by stand-in members."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from usvcosim.contracts.scenario import load_scenario
+from usvcosim.contracts.topology import split_instance
+from usvcosim.services import kinds
+from usvcosim.services.runtime.adapter import Colocated
+
+ROOT = Path(__file__).resolve().parents[2]
+DEFAULT = ROOT / "scenarios" / "default.toml"
+
+
+def scenario(*overrides: str):
+    return load_scenario(DEFAULT, list(overrides))
+
+
+def test_a_placement_serves_every_instance_once_and_observers_alone():
+    for processes in ("per-service", "per-vessel", "shared"):
+        s = scenario(f"deployment.processes={processes}")
+        groups = kinds.process_groups(s)
+        served = [i for g in groups for i in g]
+        assert sorted(served) == sorted(kinds.service_instances(s)), processes
+        for g in groups:
+            assert all(not kinds.kind_of(i).observer for i in g) or len(g) == 1, (processes, g)
+            order = kinds.service_instances(s)
+            assert list(g) == sorted(g, key=order.index), g  # in step order
+
+
+def test_per_vessel_puts_a_vessels_services_together_and_central_ones_alone():
+    s = scenario("deployment.processes=per-vessel")
+    groups = kinds.process_groups(s)
+    assert ("controller@odin", "plant@odin") in groups and ("controller@frigg", "plant@frigg") in groups
+    for g in groups:
+        vessels = {split_instance(i)[1] for i in g}
+        assert len(vessels) == 1 and (None not in vessels or len(g) == 1), g
+
+
+def test_per_vessel_with_colav_per_vessel_puts_it_with_its_vessel():
+    s = scenario("deployment.processes=per-vessel", "colav.placement=per-vessel")
+    assert ("colav@odin", "controller@odin", "plant@odin") in kinds.process_groups(s)
+
+
+def test_shared_puts_every_member_in_one_process():
+    s = scenario("deployment.processes=shared")
+    assert kinds.process_groups(s) == [tuple(kinds.barrier_instances(s)), ("recorder",)]
+
+
+def test_per_service_is_the_default():
+    s = scenario()
+    assert kinds.process_groups(s) == [(i,) for i in kinds.service_instances(s)]
+
+
+def test_explicit_groups_in_step_order_and_the_rest_alone():
+    s = scenario('deployment.groups=[["plant@odin", "controller@odin", "colav"]]')
+    groups = kinds.process_groups(s)
+    assert ("colav", "controller@odin", "plant@odin") in groups
+    assert [g for g in groups if len(g) > 1] == [("colav", "controller@odin", "plant@odin")]
+
+
+def test_external_services_are_in_no_group():
+    s = scenario("deployment.processes=per-vessel")
+    groups = kinds.process_groups(s, external=["plant@odin"])
+    assert ("controller@odin",) in groups and not any("plant@odin" in g for g in groups)
+
+
+@pytest.mark.parametrize("groups, external, message", [
+    ('[["plant@odin", "recorder"]]', [], "deployment.groups[0]: recorder is an observer"),
+    ('[["plant@odin"], ["nosuch"]]', [], "deployment.groups[1]: 'nosuch' is not a service of this scenario"),
+    ('[["plant@odin"], ["controller@odin", "plant@odin"]]', [], "deployment.groups[1]: plant@odin is in "
+                                                                "deployment.groups[0] already"),
+    ('[["plant@odin", "plant@odin"]]', [], "deployment.groups[0]: plant@odin named twice"),
+    ('[[]]', [], "deployment.groups[0]: an empty group"),
+    ('[["plant@odin", "controller@odin"]]', ["plant@odin"], "deployment.groups[0]: plant@odin is external"),
+])
+def test_groups_that_cannot_be_are_named_by_their_key_path(groups, external, message):
+    with pytest.raises(ValueError) as exc:
+        kinds.process_groups(scenario(f"deployment.groups={groups}"), external)
+    assert message in str(exc.value)
+
+
+class Member:
+    """A stand-in adapter: subscribes to `subs`; each delivery is logged and may publish again."""
+
+    def __init__(self, group: Colocated, name: str, subs: list[str], reply: str | None, limit: int):
+        self.group, self.name, self.reply, self.limit = group, name, reply, limit
+        self.core = type("C", (), {"subscriptions": staticmethod(lambda: subs)})()
+        self.got: list[tuple[str, int]] = []
+        group.join(self)  # type: ignore[arg-type]
+
+    def deliver(self, key: str, msg, payload: bytes) -> None:
+        self.got.append((key, msg))
+        if self.reply is not None and msg < self.limit:
+            self.group.route(self.reply, msg + 1, b"")
+            self.group.flush()  # as _advance does: a nested flush must not recurse
+
+
+def test_a_loop_of_deliveries_is_worked_off_in_order_without_recursion():
+    """plant state -> controller -> command -> plant -> ...: 10,000 hand-overs deep, far beyond Python's
+    recursion limit, each in publication order."""
+    g = Colocated([])
+    plant = Member(g, "plant", ["cmd"], "state", 10_000)
+    controller = Member(g, "controller", ["state"], "cmd", 10_000)
+    observer = Member(g, "other", ["state", "cmd"], None, 0)
+    g.route("state", 0, b"")
+    g.flush()
+    assert [m for _, m in controller.got] == list(range(0, 10_001, 2))
+    assert [m for _, m in plant.got] == list(range(1, 10_001, 2))
+    assert observer.got == [("state" if m % 2 == 0 else "cmd", m) for m in range(10_001)]
