@@ -5,12 +5,13 @@ For each rate (20, 50, 100 Hz):
   link, the same publisher settings), one 400-byte message per period stamped with time.time_ns()
   just before the put; one-way latency = receive time - stamp (same host, same clock);
 - usvcosim: the give-way scenario in realtime with 8 processes (runner, 2 plants, traffic, 2 COLAV,
-  2 controllers, recorder) and a zero-delay radio link: the transport latency of the radio link
+  2 controllers, recorder; --processes per-vessel: 4, each vessel's plant, controller and COLAV in
+  one) and a zero-delay radio link: the transport latency of the radio link
   (a message's header stamp to its arrival in the receiving service), tick jitter, deadline misses;
 - emulated: the same with a 10 ms radio delay: what comes back (link latency) against 10 ms +
   transport.
 
-    python benchmarks/bench_links.py [--duration 10] [--rates 20,50,100]
+    python benchmarks/bench_links.py [--duration 10] [--rates 20,50,100] [--processes per-service|per-vessel]
 """
 
 from __future__ import annotations
@@ -84,23 +85,26 @@ def floor(rate_hz: float, n: int) -> tuple[float, float]:
     return _pct(got, 50), _pct(got, 99)
 
 
-def measure(rate_hz: float, duration: float, tmp: Path, delay_s: float = 0.0) -> dict:
+def measure(rate_hz: float, duration: float, tmp: Path, delay_s: float = 0.0, processes: str = "per-service") -> dict:
     sc = load_scenario(ROOT / "scenarios" / "thesis" / "give-way.toml", [
         'simulation.mode="realtime"', f"simulation.step_s={1.0 / rate_hz}", f"simulation.duration_s={duration}",
         "simulation.real_time_factor=1.0", 'formation.placement="per-vessel"', 'colav.placement="per-vessel"',
-        f"links.radio.delay_s={delay_s}"])
-    s = run_scenario(sc, tmp / f"rt{rate_hz:g}-{delay_s:g}", plots=False).summary
+        f"links.radio.delay_s={delay_s}", f'deployment.processes="{processes}"'])
+    s = run_scenario(sc, tmp / f"rt{rate_hz:g}-{delay_s:g}-{processes}", plots=False).summary
     radio = (s.links or {})["radio"]
     return {"jitter_p99": s.timing.tick_jitter_p99_ms, "misses": s.timing.deadline_misses,
             "transport_p50": radio.transport_p50_ms, "transport_p99": radio.transport_p99_ms,
             "link_p50": radio.latency_p50_ms, "link_p99": radio.latency_p99_ms, "steps": s.steps,
-            "completed": s.completed}
+            "completed": s.completed, "processes": len({v.pid for v in s.services.values()}) + 1}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=10.0)
     parser.add_argument("--rates", default="20,50,100")
+    parser.add_argument("--processes", default="per-service", choices=["per-service", "per-vessel"],
+                        help="deployment.processes: per-vessel puts each vessel's plant, controller and COLAV in one "
+                        "process (the radio link between the vessels still crosses the bus)")
     args = parser.parse_args()
     rates = [float(r) for r in args.rates.split(",")]
     rows = []
@@ -108,10 +112,11 @@ def main() -> None:
         for hz in rates:
             n = int(min(2000, max(200, hz * args.duration)))
             f50, f99 = floor(hz, n)
-            r = measure(hz, args.duration, Path(tmp))
-            e = measure(hz, args.duration, Path(tmp), delay_s=0.010)
+            r = measure(hz, args.duration, Path(tmp), processes=args.processes)
+            e = measure(hz, args.duration, Path(tmp), delay_s=0.010, processes=args.processes)
             rows.append((hz, f50, f99, r, e))
-    print("realtime, give-way scenario, 8 processes; floor: raw zenoh-python one-way, same rate, 400 B")
+    print(f"realtime, give-way scenario, {args.processes}: {rows[0][3]['processes']} processes with the runner; "
+          "floor: raw zenoh-python one-way, same rate, 400 B")
     print(f"{'rate':>6s} {'floor p50':>10s} {'floor p99':>10s} {'transp p50':>11s} {'transp p99':>11s} "
           f"{'x p50':>6s} {'x p99':>6s} {'jitter p99':>11s} {'misses':>7s} {'10ms link p50':>14s}")
     for hz, f50, f99, r, e in rows:

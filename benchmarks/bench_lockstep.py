@@ -1,13 +1,15 @@
-"""Lockstep throughput: distributed (one process per service over Zenoh) vs --in-process, in one
-run, plus the cost of contract encode/decode.
+"""Lockstep throughput: distributed, for each way the services share processes
+(deployment.processes), against --in-process, interleaved in one run, plus the cost of contract
+encode/decode.
 
-    python benchmarks/bench_lockstep.py [--steps 3000] [--repeat 3] [--variants]
+    python benchmarks/bench_lockstep.py [--scenario autopilot|default|formation] [--steps 3000]
+                                        [--repeat 3] [--processes per-service,per-vessel,shared] [--variants]
 
-Prints steps/s of the two-vessel autopilot scenario distributed (median, min and max of --repeat
-runs: a 2-core VM's scheduling makes single runs vary by +-15 %) and in-process, their ratio, and
-µs per message for pydantic JSON encode/decode of the hot-path messages. --variants adds the
-designs this one was measured against: the strict barrier (step k only after every service
-reported k-1), one plant process for both vessels.
+Prints steps/s (median, min and max of --repeat runs: a 2-core VM's scheduling makes single runs
+vary by +-15 %), the ratio to in-process and to one process per service, whether each run's
+timeseries.csv is byte-identical to in-process, and µs per message for pydantic JSON encode/decode
+of the hot-path messages. --variants adds the designs the default was measured against: the strict
+barrier (step k only after every service reported k-1), one plant process for both vessels.
 """
 
 from __future__ import annotations
@@ -61,53 +63,59 @@ def bench_codec(n: int = 20000) -> dict[str, tuple[float, float]]:
     return out
 
 
-def distributed(overrides: list[str], repeat: int, out: Path) -> tuple[list[float], RunSummary]:
-    sc = load_scenario(ROOT / "scenarios" / "autopilot-step.toml", overrides)
-    rates: list[float] = []
-    summaries = [run_scenario(sc, out / str(i), plots=False).summary for i in range(repeat)]
-    for s in summaries:
-        assert s.completed and s.timing.steps_per_s is not None
-        rates.append(s.timing.steps_per_s)
-    return rates, summaries[-1]
+SCENARIOS = {"autopilot": "autopilot-step.toml", "default": "default.toml", "formation": "formation-route.toml"}
 
 
-def line(name: str, rates: list[float], base: float) -> str:
+def line(name: str, rates: list[float], base: float, first: float | None) -> str:
     med = statistics.median(rates)
-    return (f"  {name:34s}: {med:8.1f} steps/s (min {min(rates):.0f}, max {max(rates):.0f}; "
-            f"{med / base:.3f} x in-process)")
+    vs = f", {med / first:.2f} x per-service" if first else ""
+    return (f"  {name:36s}: {med:8.1f} steps/s (min {min(rates):.0f}, max {max(rates):.0f}; "
+            f"{med / base:.3f} x in-process{vs})")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", choices=sorted(SCENARIOS), default="autopilot")
     parser.add_argument("--steps", type=int, default=3000)
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--processes", default="per-service,per-vessel,shared",
+                        help="comma list of deployment.processes to run distributed")
     parser.add_argument("--variants", action="store_true")
     args = parser.parse_args()
+    path = ROOT / "scenarios" / SCENARIOS[args.scenario]
     length = [f"simulation.duration_s={args.steps * 0.1}"]
+    layouts = {f"distributed, {p}": [f'deployment.processes="{p}"'] for p in args.processes.split(",")}
+    if args.variants:
+        layouts["strict barrier (report_every=1)"] = ["simulation.report_every=1"]
+        layouts["one plant for both vessels"] = ['plant.placement="central"']
+    rates: dict[str, list[float]] = {"in-process": [], **{name: [] for name in layouts}}
+    identical: dict[str, bool] = {}
+    last: dict[str, RunSummary] = {}
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
-        sc = load_scenario(ROOT / "scenarios" / "autopilot-step.toml", length)
-        inproc = run_scenario(sc, tmp / "inproc", in_process=True, plots=False).summary
-        rates, dist = distributed(length, args.repeat, tmp / "dist")
-        same = (tmp / "dist" / "0" / "timeseries.csv").read_bytes() == (
-            tmp / "inproc" / "timeseries.csv").read_bytes()
-        variants = {}
-        if args.variants:
-            variants["strict barrier (report_every=1)"] = distributed(
-                [*length, "simulation.report_every=1"], args.repeat, tmp / "every-step")[0]
-            variants["one plant for both vessels"] = distributed(
-                [*length, 'plant.placement="central"'], args.repeat, tmp / "central-plant")[0]
-    i = inproc.timing.steps_per_s
-    d = statistics.median(rates)
-    print(f"two vessels, {args.steps} lockstep steps, {args.repeat} runs: plant@odin, plant@frigg, "
-          "controller@odin, controller@frigg, recorder (CSV + MCAP on)")
-    print(f"  in-process                        : {i:8.1f} steps/s (baseline)")
-    print(line("distributed (default)", rates, i))
-    print(f"      step wall p50 {dist.timing.step_wall_p50_ms} ms, p99 {dist.timing.step_wall_p99_ms} ms "
-          f"(per-window means); identical timeseries.csv: {same}")
-    for name, r in variants.items():
-        print(line(name, r, i))
-    print(f"  target >= 1500 steps/s distributed: {'met' if d >= 1500 else 'NOT met'} (median)")
+        for r in range(args.repeat):  # interleaved: the VM's speed drifts through a day
+            out = tmp / f"inproc-{r}"
+            s = run_scenario(load_scenario(path, length), out, in_process=True, plots=False).summary
+            rates["in-process"].append(s.timing.steps_per_s or 0.0)
+            reference = (out / "timeseries.csv").read_bytes()
+            for n, (name, extra) in enumerate(layouts.items()):
+                out = tmp / f"{n}-{r}"
+                s = run_scenario(load_scenario(path, [*length, *extra]), out, plots=False).summary
+                assert s.completed and s.timing.steps_per_s is not None, name
+                rates[name].append(s.timing.steps_per_s)
+                identical[name] = identical.get(name, True) and (out / "timeseries.csv").read_bytes() == reference
+                last[name] = s
+    base = statistics.median(rates["in-process"])
+    first = next(iter(layouts), None)
+    print(f"{path.name}, {args.steps} lockstep steps, {args.repeat} interleaved runs each (CSV + MCAP on), median:")
+    print(f"  {'in-process':36s}: {base:8.1f} steps/s (min {min(rates['in-process']):.0f}, "
+          f"max {max(rates['in-process']):.0f}; baseline)")
+    for name in layouts:
+        print(line(name, rates[name], base, statistics.median(rates[first]) if first and name != first else None))
+        t = last[name].timing
+        procs = len({v.pid for v in last[name].services.values()})
+        print(f"      {procs} service processes; step wall p50 {t.step_wall_p50_ms} ms, p99 {t.step_wall_p99_ms} ms "
+              f"(per-window means); timeseries.csv identical to in-process: {identical[name]}")
     print("contract codec (pydantic JSON), µs per message:")
     for topic, (enc, dec, size) in bench_codec().items():
         print(f"  {topic:8s} encode {enc:6.2f}  decode {dec:6.2f}  ({size} bytes)")

@@ -63,16 +63,39 @@ class Colocated:
     whichever thread holds the lock (a plant's state steps its controller, whose command steps the
     plant, ...: a loop, never a recursion).
 
+    The runner's messages (ticks, stop) reach the process once, through the group's own subscriber,
+    and each member in step order, each only once what the one before it published has been
+    delivered: in realtime a tick steps COLAV, then the controller with that COLAV output, then the
+    plant with that command (one Zenoh wake-up per tick for the process, not one per service).
+
     A delivery runs in the receiver's name: what it raises fails the receiver, not the sender."""
 
-    def __init__(self, cores: Sequence[Core]):
+    def __init__(self, cores: Sequence[Core], run_id: str):
         self.lock = threading.Lock()
         self.wake = threading.Event()
         self.local_keys = frozenset(k for c in cores for k in c.publications())
+        self.relayed_keys = frozenset((topics.tick(run_id), topics.control(run_id)))
         self.members: list[ServiceAdapter] = []
         self._routes: dict[str, list[ServiceAdapter]] = {}
         self._pending: deque[tuple[ServiceAdapter, str, Message, bytes]] = deque()
+        self._relayed: deque[tuple[ServiceAdapter, str, Message, bytes]] = deque()
         self._flushing = False
+        self._subscribers: list[Any] = []
+
+    def listen(self, session: zenoh.Session) -> None:
+        """Subscribe to the runner's messages for every member (before any member is up)."""
+        self._subscribers = [session.declare_subscriber(k, self._on_runner) for k in sorted(self.relayed_keys)]
+
+    def _on_runner(self, sample: zenoh.Sample) -> None:
+        key, payload = str(sample.key_expr), sample.payload.to_bytes()
+        try:
+            msg = decode(topics.parse(key).topic, payload)
+        except (MalformedMessage, ValueError) as exc:
+            log.warning("refused a message on %s (malformed): %s", key, exc)
+            return
+        with self.lock:
+            self._relayed.extend((a, key, msg, payload) for a in self.members)
+            self.flush()
 
     def route(self, key: str, msg: Message, payload: bytes) -> None:
         receivers = self._routes.get(key)
@@ -87,16 +110,22 @@ class Colocated:
         self._routes.clear()
 
     def flush(self) -> None:
-        """Deliver what is queued, and what those deliveries publish, until nothing is (lock held)."""
+        """Deliver what is queued, and what those deliveries publish, until nothing is (lock held): what
+        the members published first, the next member's share of a runner's message after that."""
         if self._flushing:
             return
         self._flushing = True
         try:
-            while self._pending:
-                a, key, msg, payload = self._pending.popleft()
+            while self._pending or self._relayed:
+                a, key, msg, payload = (self._pending or self._relayed).popleft()
                 a.deliver(key, msg, payload)
         finally:
             self._flushing = False
+
+    def close(self) -> None:
+        for sub in self._subscribers:
+            sub.undeclare()
+        self._subscribers = []
 
 
 class ServiceAdapter:
@@ -139,10 +168,11 @@ class ServiceAdapter:
         self._status_pub = publisher(session, self._status_key)
         self._sent: dict[int, list[tuple[Any, bytes]]] = {}  # step -> (publisher, payload) (-1: initial outputs)
         # subscribers last but one: in a barrier member their callbacks step the core at once
-        local = group.local_keys if group else frozenset()
-        patterns = [p for p in self._data_patterns if p not in local]  # a co-located service's: in memory
+        # a co-located service's keys come in memory, the runner's through the group (Colocated)
+        local = group.local_keys | group.relayed_keys if group else frozenset()
+        patterns = [p for p in self._data_patterns if p not in local]
         for extra in (topics.tick(run_id), topics.control(run_id)):
-            if not any(topics.matches(p, extra) for p in patterns):
+            if group is None and not any(topics.matches(p, extra) for p in patterns):
                 patterns.append(extra)
         self._subscribers: list[Any]
         if self.inline:
@@ -247,12 +277,13 @@ class ServiceAdapter:
                 self._wake.set()
 
     def deliver(self, key: str, msg: Message, payload: bytes) -> None:
-        """A co-located service's message, in memory (Colocated; lock held): as if it had just arrived."""
+        """A co-located service's message or the runner's, in memory (Colocated; lock held): as if it had
+        just arrived."""
         if self._closed or self._failure is not None:
             return
         self._last_rx = time.monotonic()
         try:
-            self._admit(key, msg, payload, time.time_ns(), observed=True)
+            self._admit(key, msg, payload, time.time_ns(), observed=self._classify(key)[1])
             self._advance()
         except BaseException as exc:
             self._failure = exc

@@ -82,7 +82,10 @@ def serve(instances: Sequence[str], buses: Sequence[Bus], run_id: str, build: Ca
                 for core in cores:
                     core.finish()
                 return 1
-        group = Colocated(cores) if len(cores) > 1 else None
+        group = Colocated(cores, run_id) if len(cores) > 1 else None
+        if group is not None:
+            group.listen(sessions[0])
+            stack.callback(group.close)
         for session, core in zip(sessions, cores, strict=True):
             serving.append(ServiceAdapter(session, core, run_id, gate(core), faults=fault_of(core.instance),
                                           owners=owners, group=group))

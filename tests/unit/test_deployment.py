@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from usvcosim.contracts import topics
 from usvcosim.contracts.scenario import load_scenario
 from usvcosim.contracts.topology import split_instance
 from usvcosim.services import kinds
@@ -104,7 +105,7 @@ class Member:
 def test_a_loop_of_deliveries_is_worked_off_in_order_without_recursion():
     """plant state -> controller -> command -> plant -> ...: 10,000 hand-overs deep, far beyond Python's
     recursion limit, each in publication order."""
-    g = Colocated([])
+    g = Colocated([], "r1")
     plant = Member(g, "plant", ["cmd"], "state", 10_000)
     controller = Member(g, "controller", ["state"], "cmd", 10_000)
     observer = Member(g, "other", ["state", "cmd"], None, 0)
@@ -113,3 +114,38 @@ def test_a_loop_of_deliveries_is_worked_off_in_order_without_recursion():
     assert [m for _, m in controller.got] == list(range(0, 10_001, 2))
     assert [m for _, m in plant.got] == list(range(1, 10_001, 2))
     assert observer.got == [("state" if m % 2 == 0 else "cmd", m) for m in range(10_001)]
+
+
+class Stage:
+    """A stand-in member on a tick: publishes its output; logs what it had when the tick reached it."""
+
+    def __init__(self, group: Colocated, name: str, reads: str | None, log: list):
+        self.group, self.name, self.reads, self.log = group, name, reads, log
+        self.core = type("C", (), {"subscriptions": staticmethod(lambda: [reads] if reads else [])})()
+        self.have: set[str] = set()
+        group.join(self)  # type: ignore[arg-type]
+
+    def deliver(self, key: str, msg, payload: bytes) -> None:
+        if key == topics.tick("r1"):
+            self.log.append((self.name, sorted(self.have)))
+            self.group.route(self.name, msg, b"")
+        else:
+            self.have.add(key)
+
+
+def test_a_tick_reaches_each_member_in_step_order_after_what_the_one_before_published():
+    """Realtime freshness within one process: COLAV's output of tick k is in before the controller's
+    tick k, the controller's command before the plant's."""
+    from usvcosim.contracts.messages import ClockTick, Header, encode
+
+    log: list = []
+    g = Colocated([], "r1")
+    Stage(g, "colav", None, log)
+    Stage(g, "controller", "colav", log)
+    Stage(g, "plant", "controller", log)
+    h = Header(run_id="r1", source="clock", seq=1, step=0, sim_time_s=0.0, sent_ns=1)
+    payload = encode(ClockTick(header=h, mode="realtime", final_step=10, horizon=0, report_every=1))
+    sample = type("S", (), {"key_expr": topics.tick("r1"),
+                            "payload": type("P", (), {"to_bytes": staticmethod(lambda: payload)})()})()
+    g._on_runner(sample)  # type: ignore[arg-type]
+    assert log == [("colav", []), ("controller", ["colav"]), ("plant", ["controller"])]
