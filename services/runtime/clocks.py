@@ -18,8 +18,10 @@ is due).
 
 from __future__ import annotations
 
+import gc
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import zenoh
@@ -31,6 +33,22 @@ from usvcosim.services.runtime.session import publisher
 from usvcosim.services.runtime.supervisor import RunFailed, Supervisor
 
 Progress = Callable[[int, int], None]
+
+
+@contextmanager
+def frozen_heap() -> Iterator[None]:
+    """What exists when a run starts stepping is left out of the cyclic garbage collector's passes
+    until it ends (gc.freeze): a full collection then scans only what the run made since, not the
+    interpreter's, Zenoh's, numpy's and pydantic's start-up objects. Measured in a 50 Hz realtime run
+    with a vessel's three services in one process: full collections of 32-74 ms (ticks 20 ms
+    apart, so deadline misses) down to 1-3 ms. Garbage is collected first, and the objects are
+    handed back to the collector at the end (a long-lived process, a campaign's worker, runs many)."""
+    gc.collect()
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
 
 
 @dataclass

@@ -35,7 +35,7 @@ from usvcosim.contracts.summary import Failure, RunSummary, ServiceSummary
 from usvcosim.services import kinds
 from usvcosim.services.results.summary import Measured, build_summary, write_summary
 from usvcosim.services.runtime import launcher
-from usvcosim.services.runtime.clocks import LockstepClock, Progress, RealtimeClock, TickSender
+from usvcosim.services.runtime.clocks import LockstepClock, Progress, RealtimeClock, TickSender, frozen_heap
 from usvcosim.services.runtime.probe import ClockProbe
 from usvcosim.services.runtime.security import BusSecurity, access_control
 from usvcosim.services.runtime.session import (
@@ -304,7 +304,8 @@ def run_distributed(p: Plan, progress: Progress | None = None) -> Outcome:
                 run_info(ready=True)
                 probe.start()
                 t0 = time.perf_counter()
-                clock.run(progress)
+                with frozen_heap():  # the clock's ticks: no collector pause of tens of ms
+                    clock.run(progress)
             except RunFailed as exc:
                 failure = Failure(service=exc.service, reason=exc.reason, detected_at_ns=time.time_ns())
             except KeyboardInterrupt as exc:

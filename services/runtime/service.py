@@ -18,6 +18,7 @@ from usvcosim.contracts import topics
 from usvcosim.contracts.messages import ServiceStatus, encode
 from usvcosim.services.core import Core
 from usvcosim.services.runtime.adapter import Colocated, ServiceAdapter
+from usvcosim.services.runtime.clocks import frozen_heap
 from usvcosim.services.runtime.faults import Faults
 from usvcosim.services.runtime.gate import StepGate
 from usvcosim.services.runtime.launcher import Bus
@@ -89,7 +90,8 @@ def serve(instances: Sequence[str], buses: Sequence[Bus], run_id: str, build: Ca
         for session, core in zip(sessions, cores, strict=True):
             serving.append(ServiceAdapter(session, core, run_id, gate(core), faults=fault_of(core.instance),
                                           owners=owners, group=group))
-        return _serve(serving)
+        with frozen_heap():  # no collector pause of tens of ms in a step
+            return _serve(serving)
 
 
 def _serve(adapters: list[ServiceAdapter]) -> int:

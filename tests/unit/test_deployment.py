@@ -149,3 +149,22 @@ def test_a_tick_reaches_each_member_in_step_order_after_what_the_one_before_publ
                             "payload": type("P", (), {"to_bytes": staticmethod(lambda: payload)})()})()
     g._on_runner(sample)  # type: ignore[arg-type]
     assert log == [("colav", []), ("controller", ["colav"]), ("plant", ["controller"])]
+
+
+def test_the_heap_frozen_for_a_run_is_handed_back_to_the_collector():
+    """services.runtime.clocks.frozen_heap: start-up objects are out of the collector's passes while a
+    run steps, and back in afterwards (a campaign's worker runs many runs in one process)."""
+    import gc
+
+    from usvcosim.services.runtime.clocks import frozen_heap
+
+    before = gc.get_freeze_count()
+    with frozen_heap():
+        assert gc.get_freeze_count() > before
+    assert gc.get_freeze_count() == before
+    try:
+        with frozen_heap():
+            raise RuntimeError("a run that fails")
+    except RuntimeError:
+        pass
+    assert gc.get_freeze_count() == before
