@@ -95,11 +95,13 @@ def cmd_validate(args: argparse.Namespace) -> int:
     try:
         sc = load_scenario(args.scenario, args.set or [])
         prepare(sc)
-        process_groups(sc)
+        groups = process_groups(sc)
     except (ScenarioError, PlantInterfaceError, FileNotFoundError, BuildError, ValueError) as exc:
         print(f"usvcosim: error: {exc}", file=sys.stderr)
         return 2
-    print(f"{args.scenario}: valid ({len(sc.vessels)} vessels, {sc.simulation.steps} steps)")
+    shared = ", ".join(f"[{' + '.join(g)}]" for g in groups if len(g) > 1)
+    print(f"{args.scenario}: valid ({len(sc.vessels)} vessels, {sc.simulation.steps} steps, {len(groups)} service "
+          f"processes distributed{'; one process each for ' + shared if shared else ''})")
     return 0
 
 

@@ -104,6 +104,13 @@ def test_services_by_hand_that_cannot_share_a_process_are_a_message(tmp_path):
             "--listen: 1 value(s) for 2 service(s)")
 
 
+def test_validate_says_which_services_share_a_process():
+    proc = usvcosim("validate", str(SCENARIO), "--set", 'deployment.processes="per-vessel"')
+    assert proc.returncode == 0, proc.stderr
+    assert ("3 service processes distributed; one process each for [controller@odin + plant@odin], "
+            "[controller@frigg + plant@frigg]") in proc.stdout
+
+
 @pytest.mark.parametrize("groups, named", [
     ('[["plant@odin", "recorder"]]', "deployment.groups[0]: recorder is an observer"),
     ('[["plant@odin"], ["plant@odin"]]', "deployment.groups[1]: plant@odin is in deployment.groups[0] already"),
