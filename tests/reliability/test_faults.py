@@ -101,6 +101,32 @@ def test_a_frozen_service_is_named_and_the_run_stops(tmp_path, who):
             proc.kill()
 
 
+@pytest.mark.parametrize("signal_", [signal.SIGKILL, signal.SIGSTOP], ids=["killed", "frozen"])
+def test_a_process_serving_a_vessel_is_named_by_its_services_and_the_run_stops(tmp_path, signal_):
+    """deployment.processes = per-vessel: plant@odin and controller@odin share a process. Killed or
+    frozen, the failure names one of them and says who else it served; everything ends."""
+    out = tmp_path / "run"
+    proc = start(out, "--set", 'deployment.processes="per-vessel"')
+    try:
+        pid = pid_of(out, "plant@odin")
+        running(out, proc)
+        injected = time.time_ns()
+        os.kill(pid, signal_)
+        _, err = proc.communicate(timeout=120)
+        assert proc.returncode == 1 and "Traceback" not in err, err
+        s = json.loads((out / "summary.json").read_text())
+        f = s["failure"]
+        assert f["service"] in ("controller@odin", "plant@odin"), f
+        assert "the process of controller@odin, plant@odin" in f["reason"], f
+        assert (f["detected_at_ns"] - injected) / 1e9 <= BARRIER_TIMEOUT_S + 2.0, f
+        assert f["stop_s"] <= STOP_WITHIN_S, f
+        assert service_pids(s["run_id"]) == []
+        assert len(read_timeseries(out / "timeseries.csv")["t_s"]) > 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
 def test_the_router_going_away_is_named_and_the_run_stops(tmp_path):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     router = subprocess.Popen([sys.executable, str(Path(__file__).with_name("zenoh_router.py")), endpoint],
