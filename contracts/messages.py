@@ -168,6 +168,9 @@ class StepDone(Message):
     topic: ClassVar[str] = "done"
     service: str
     compute_ns: int = Field(ge=0)
+    also: list[str] = Field(default_factory=list, description="Realtime: other services of the same process that "
+                            "finished step k too (one done for a process's services; the runner takes it only "
+                            "for services it knows share the process)")
 
 
 class StepTiming(Strict):

@@ -81,6 +81,7 @@ class Colocated:
         self._relayed: deque[tuple[ServiceAdapter, str, Message, bytes]] = deque()
         self._flushing = False
         self._subscribers: list[Any] = []
+        self._dones: dict[int, list[tuple[ServiceAdapter, int]]] = {}  # realtime: step -> who finished it
 
     def listen(self, session: zenoh.Session) -> None:
         """Subscribe to the runner's messages for every member (before any member is up)."""
@@ -121,6 +122,19 @@ class Colocated:
                 a.deliver(key, msg, payload)
         finally:
             self._flushing = False
+        if self._dones:
+            self._send_dones()
+
+    def done_later(self, adapter: ServiceAdapter, k: int, compute_ns: int) -> None:
+        """Realtime: a member finished step k; one `done` for every member that did goes out once the
+        deliveries are worked off (StepDone.also): a put per tick for the process, not per service."""
+        self._dones.setdefault(k, []).append((adapter, compute_ns))
+
+    def _send_dones(self) -> None:
+        dones, self._dones = self._dones, {}
+        for k, who in sorted(dones.items()):
+            (first, compute_ns), rest = who[0], who[1:]
+            first.send_done(k, compute_ns, [a.core.instance for a, _ in rest])
 
     def close(self) -> None:
         for sub in self._subscribers:
@@ -222,8 +236,15 @@ class ServiceAdapter:
                 self._group.route(key, msg, payload)
 
     def _done(self, k: int, compute_ns: int) -> None:
+        tick = self.last_tick
+        if self._group is not None and tick is not None and tick.mode == "realtime":
+            self._group.done_later(self, k, compute_ns)
+        else:
+            self.send_done(k, compute_ns)
+
+    def send_done(self, k: int, compute_ns: int, also: list[str] | None = None) -> None:
         h = self.core.header(self._done_key, k)
-        payload = encode(StepDone(header=h, service=self.core.instance, compute_ns=compute_ns))
+        payload = encode(StepDone(header=h, service=self.core.instance, compute_ns=compute_ns, also=also or []))
         self._done_pub.put(payload)
         self._sent.setdefault(k, []).append((self._done_pub, payload))
 

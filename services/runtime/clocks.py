@@ -128,9 +128,9 @@ class _Clock:
                                     f"{self.supervisor.shared(who)}")
                 continue
             if done.header.step == target:
-                waiting.discard(done.service)
+                waiting.difference_update(self.supervisor.done_by(done))
             elif done.header.step > target and ClockTick.is_report_step(done.header.step, every, final):
-                early.setdefault(done.header.step, set()).add(done.service)
+                early.setdefault(done.header.step, set()).update(self.supervisor.done_by(done))
 
 
 class LockstepClock(_Clock):
@@ -181,7 +181,7 @@ class RealtimeClock(_Clock):
             if done is None or done.header.step not in self._outstanding:
                 continue
             waiting = self._outstanding[done.header.step]
-            waiting.discard(done.service)
+            waiting.difference_update(self.supervisor.done_by(done))
             if not waiting:
                 s = done.header.step
                 self.stats.step_wall_ns.append(time.perf_counter_ns() - self._sent_at[s])

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import queue
 import time
+from collections.abc import Mapping
 from typing import Any
 
 import zenoh
@@ -25,6 +26,13 @@ class RunFailed(RuntimeError):
         self.service = service
         self.reason = reason
         super().__init__(f"service {service} failed: {reason}")
+
+
+def reported_done(done: StepDone, procs: Mapping[str, launcher.ServiceProcess]) -> list[str]:
+    """Who a `done` reports finished: its service, and those of `also` that share its process (for an
+    external service, other external ones: the runner cannot know their processes)."""
+    p = procs.get(done.service)
+    return [done.service, *(s for s in done.also if (s in p.instances if p is not None else s not in procs))]
 
 
 class Supervisor:
@@ -73,6 +81,9 @@ class Supervisor:
                 tail = p.log_tail()
                 raise RunFailed(name, f"process exited with code {code}{self.shared(name)}"
                                 + (f"; log:\n{tail}" if tail else ""))
+
+    def done_by(self, done: StepDone) -> list[str]:
+        return reported_done(done, self.procs)
 
     def shared(self, name: str) -> str:
         """Who else a failed service's process served (contracts.scenario.Deployment), for the reason."""

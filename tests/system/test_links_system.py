@@ -74,3 +74,10 @@ def test_realtime_delay_between_services_sharing_a_process_is_held_like_any_othe
     assert abs(actuator["latency_p50_ms"] - 50.0 - actuator["transport_p50_ms"]) < 1.0
     assert actuator["transport_p50_ms"] < 20.0 and actuator["messages"] > 500
     assert len({s["services"][f"{k}@odin"]["pid"] for k in ("plant", "controller", "colav")}) == 1
+    # one done per tick for a vessel's three services (StepDone.also), and the clock counts all three:
+    # were `also` ignored, every tick would miss four deadlines
+    from usvcosim.services.results.recording import read_messages
+
+    dones = [json.loads(m.data) for ch, m in read_messages(tmp_path / "recording.mcap") if ch.topic.endswith("/done")]
+    assert {tuple(d["also"]) for d in dones} >= {("controller@odin", "plant@odin"), ("controller@frigg", "plant@frigg")}
+    assert s["timing"]["deadline_misses"] < s["steps"]

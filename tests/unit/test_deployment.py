@@ -168,3 +168,25 @@ def test_the_heap_frozen_for_a_run_is_handed_back_to_the_collector():
     except RuntimeError:
         pass
     assert gc.get_freeze_count() == before
+
+
+def test_a_done_counts_for_the_services_of_its_process_only():
+    """StepDone.also (realtime: one done per process): taken for services the runner started in the
+    same process, never for one elsewhere; an external service's only for other external ones."""
+    from usvcosim.contracts.messages import Header, StepDone
+    from usvcosim.services.runtime.launcher import ServiceProcess
+    from usvcosim.services.runtime.supervisor import reported_done
+
+    vessel = ServiceProcess(("colav@odin", "controller@odin", "plant@odin"), None, Path("x.log"))  # type: ignore[arg-type]
+    alone = ServiceProcess(("plant@frigg",), None, Path("y.log"))  # type: ignore[arg-type]
+    procs = {i: vessel for i in vessel.instances} | {"plant@frigg": alone}
+
+    def done(service: str, *also: str) -> StepDone:
+        h = Header(run_id="r1", source=service, seq=1, step=3, sim_time_s=0.3, sent_ns=1)
+        return StepDone(header=h, service=service, compute_ns=1, also=list(also))
+
+    assert reported_done(done("colav@odin", "controller@odin", "plant@odin"), procs) == [
+        "colav@odin", "controller@odin", "plant@odin"]
+    assert reported_done(done("colav@odin", "plant@frigg"), procs) == ["colav@odin"]
+    assert reported_done(done("plant@frigg", "plant@odin"), procs) == ["plant@frigg"]
+    assert reported_done(done("hil@x", "plant@odin", "hil@y"), procs) == ["hil@x", "hil@y"]
