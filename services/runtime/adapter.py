@@ -7,7 +7,8 @@ callback, under one lock, and steps right there: handing it to the main thread c
 thread wake-up per message (~80 µs of CPU here). An observer (the recorder) is off that loop: its
 samples wait in Zenoh FIFO channels, which its main thread drains every OBSERVER_POLL_S, so no
 Python runs per message on Zenoh's threads. The main thread waits for the end, a failure, the idle
-timeout, and (realtime) the release times of link-delayed messages.
+timeout, and (realtime) the release times of link-delayed messages. Services sharing a process
+share their lock and hand each other their messages through services.runtime.colocated.
 """
 
 from __future__ import annotations
@@ -18,8 +19,6 @@ import os
 import socket
 import threading
 import time
-from collections import deque
-from collections.abc import Sequence
 from typing import Any
 
 import zenoh
@@ -38,6 +37,7 @@ from usvcosim.contracts.messages import (
 )
 from usvcosim.services.core import Core, Outputs
 from usvcosim.services.runtime.admission import Admission
+from usvcosim.services.runtime.colocated import Colocated
 from usvcosim.services.runtime.faults import Faults
 from usvcosim.services.runtime.gate import StepGate
 from usvcosim.services.runtime.links import HeldMessages
@@ -53,93 +53,6 @@ HOST = socket.gethostname()
 
 class ServiceFailed(RuntimeError):
     pass
-
-
-class Colocated:
-    """Services in one process (contracts.scenario.Deployment): one lock and one wake-up for all, and
-    what one publishes reaches the others in memory, the message object itself, in the order it was
-    published. They never subscribe to each other's keys on the bus, so a message is not received
-    twice; it is still put there for everyone else. Deliveries queue here and are worked off by
-    whichever thread holds the lock (a plant's state steps its controller, whose command steps the
-    plant, ...: a loop, never a recursion).
-
-    The runner's messages (ticks, stop) reach the process once, through the group's own subscriber,
-    and each member in step order, each only once what the one before it published has been
-    delivered: in realtime a tick steps COLAV, then the controller with that COLAV output, then the
-    plant with that command (one Zenoh wake-up per tick for the process, not one per service).
-
-    A delivery runs in the receiver's name: what it raises fails the receiver, not the sender."""
-
-    def __init__(self, cores: Sequence[Core], run_id: str):
-        self.lock = threading.Lock()
-        self.wake = threading.Event()
-        self.local_keys = frozenset(k for c in cores for k in c.publications())
-        self.relayed_keys = frozenset((topics.tick(run_id), topics.control(run_id)))
-        self.members: list[ServiceAdapter] = []
-        self._routes: dict[str, list[ServiceAdapter]] = {}
-        self._pending: deque[tuple[ServiceAdapter, str, Message, bytes]] = deque()
-        self._relayed: deque[tuple[ServiceAdapter, str, Message, bytes]] = deque()
-        self._flushing = False
-        self._subscribers: list[Any] = []
-        self._dones: dict[int, list[tuple[ServiceAdapter, int]]] = {}  # realtime: step -> who finished it
-
-    def listen(self, session: zenoh.Session) -> None:
-        """Subscribe to the runner's messages for every member (before any member is up)."""
-        self._subscribers = [session.declare_subscriber(k, self._on_runner) for k in sorted(self.relayed_keys)]
-
-    def _on_runner(self, sample: zenoh.Sample) -> None:
-        key, payload = str(sample.key_expr), sample.payload.to_bytes()
-        try:
-            msg = decode(topics.parse(key).topic, payload)
-        except (MalformedMessage, ValueError) as exc:
-            log.warning("refused a message on %s (malformed): %s", key, exc)
-            return
-        with self.lock:
-            self._relayed.extend((a, key, msg, payload) for a in self.members)
-            self.flush()
-
-    def route(self, key: str, msg: Message, payload: bytes) -> None:
-        receivers = self._routes.get(key)
-        if receivers is None:
-            receivers = self._routes[key] = [a for a in self.members
-                                             if any(topics.matches(p, key) for p in a.core.subscriptions())]
-        for a in receivers:
-            self._pending.append((a, key, msg, payload))
-
-    def join(self, adapter: ServiceAdapter) -> None:
-        self.members.append(adapter)
-        self._routes.clear()
-
-    def flush(self) -> None:
-        """Deliver what is queued, and what those deliveries publish, until nothing is (lock held): what
-        the members published first, the next member's share of a runner's message after that."""
-        if self._flushing:
-            return
-        self._flushing = True
-        try:
-            while self._pending or self._relayed:
-                a, key, msg, payload = (self._pending or self._relayed).popleft()
-                a.deliver(key, msg, payload)
-        finally:
-            self._flushing = False
-        if self._dones:
-            self._send_dones()
-
-    def done_later(self, adapter: ServiceAdapter, k: int, compute_ns: int) -> None:
-        """Realtime: a member finished step k; one `done` for every member that did goes out once the
-        deliveries are worked off (StepDone.also): a put per tick for the process, not per service."""
-        self._dones.setdefault(k, []).append((adapter, compute_ns))
-
-    def _send_dones(self) -> None:
-        dones, self._dones = self._dones, {}
-        for k, who in sorted(dones.items()):
-            (first, compute_ns), rest = who[0], who[1:]
-            first.send_done(k, compute_ns, [a.core.instance for a, _ in rest])
-
-    def close(self) -> None:
-        for sub in self._subscribers:
-            sub.undeclare()
-        self._subscribers = []
 
 
 class ServiceAdapter:

@@ -17,8 +17,9 @@ import zenoh
 from usvcosim.contracts import topics
 from usvcosim.contracts.messages import ServiceStatus, encode
 from usvcosim.services.core import Core
-from usvcosim.services.runtime.adapter import Colocated, ServiceAdapter
+from usvcosim.services.runtime.adapter import ServiceAdapter
 from usvcosim.services.runtime.clocks import frozen_heap
+from usvcosim.services.runtime.colocated import Colocated
 from usvcosim.services.runtime.faults import Faults
 from usvcosim.services.runtime.gate import StepGate
 from usvcosim.services.runtime.launcher import Bus

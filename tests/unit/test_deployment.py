@@ -1,5 +1,5 @@
 """Which services share a process (contracts.scenario.Deployment, services.kinds.process_groups), and
-how services in one process hand each other their messages (services.runtime.adapter.Colocated).
+how services in one process hand each other their messages (services.runtime.colocated).
 No Zenoh: the placements are pure, and Colocated is driven by stand-in members."""
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from usvcosim.contracts import topics
 from usvcosim.contracts.scenario import load_scenario
 from usvcosim.contracts.topology import split_instance
 from usvcosim.services import kinds
-from usvcosim.services.runtime.adapter import Colocated
+from usvcosim.services.runtime.colocated import Colocated
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT = ROOT / "scenarios" / "default.toml"
