@@ -10,13 +10,18 @@ import os
 import stat
 import uuid
 
+import pytest
 from hil import ExternalController, start_run
 
 
-def test_an_external_json_schema_client_replaces_a_controller(tmp_path):
+@pytest.mark.parametrize("processes", ["per-service", "shared"])
+def test_an_external_json_schema_client_replaces_a_controller(tmp_path, processes):
+    """`shared`: every other service in one process, so the rig's link is the only bus hop of the loop
+    (the study a HIL delay experiment wants); the external controller is in no group."""
     out = tmp_path / "run"
     run_id = f"hil-{uuid.uuid4().hex[:8]}"
-    runner, info = start_run(out, run_id, "--set", "simulation.duration_s=20")
+    runner, info = start_run(out, run_id, "--set", "simulation.duration_s=20",
+                             "--set", f'deployment.processes="{processes}"')
     try:
         assert info["run_id"] == run_id and info["external"] == ["controller@odin"]
         cred_file = info["credentials"]["controller@odin"]
@@ -31,6 +36,8 @@ def test_an_external_json_schema_client_replaces_a_controller(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["completed"] and summary["services"]["controller@odin"]["external"] is True
     assert summary["services"]["controller@odin"]["steps"] == 200
+    if processes == "shared":
+        assert summary["services"]["plant@odin"]["pid"] == summary["services"]["controller@frigg"]["pid"]
     rows = (out / "timeseries.csv").read_text().splitlines()
     header_row = rows[0].split(",")
     odin_throttle = header_row.index("odin_throttle")
