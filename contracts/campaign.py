@@ -20,7 +20,8 @@ from typing import Any, Literal
 
 from pydantic import Field, ValidationError, field_validator, model_validator
 
-from usvcosim.contracts.scenario import Section, key_path
+from usvcosim.contracts.overrides import key_path
+from usvcosim.contracts.scenario import Section
 
 #: The COLREGs roles the random generator can draw (thesis 5.18-5.24; `overtaken`: the target overtakes).
 EncounterRole = Literal["head-on", "give-way", "stand-on", "overtaking", "overtaken"]

@@ -1,20 +1,21 @@
 """The scenario file (TOML): a contract validated before anything starts.
 
 A wrong key or value fails with `ScenarioError`, naming the key path (`vessels[0].plan[1].at_s`)
-and the reason. `--set key.path=value` overrides are applied to the raw document first, so they are
-validated exactly like the file. Defaults are the thesis ch. 8 values where the thesis gives them.
+and the reason. `--set key.path=value` overrides (contracts.overrides) are applied to the raw
+document first, so they are validated exactly like the file. Defaults are the thesis ch. 8 values
+where the thesis gives them.
 """
 
 from __future__ import annotations
 
 import math
-import re
 import tomllib
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from usvcosim.contracts.overrides import ScenarioError, apply_override, key_path
 from usvcosim.contracts.topics import check_segment
 
 
@@ -26,14 +27,6 @@ def segment_name(what: str) -> Any:
 #: The logical links a message may cross (services.runtime.links emulates them; each service kind says
 #: which of its inputs cross which).
 LINK_NAMES: tuple[str, ...] = ("nav", "radio", "actuator", "sensor", "colav")
-
-
-class ScenarioError(ValueError):
-    """The scenario is invalid; `problems` holds one 'key.path: reason' line per problem."""
-
-    def __init__(self, source: str, problems: list[str]):
-        self.problems = problems
-        super().__init__(f"invalid scenario {source}:\n  " + "\n  ".join(problems))
 
 
 class Section(BaseModel):
@@ -354,66 +347,6 @@ class Scenario(Section):
                 raise ValueError(f"vessels with a plan ({', '.join(planned)}) cannot also follow the mission "
                                  "route: remove [[vessels.plan]] or [mission]")
         return self
-
-
-def key_path(loc: tuple[Any, ...]) -> str:
-    """A pydantic error location as the key path users write: `vessels[0].plan[1].at_s`."""
-    out = ""
-    for part in loc:
-        if isinstance(part, int):
-            out += f"[{part}]"
-        else:
-            out += ("." if out else "") + str(part)
-    return out or "<root>"
-
-
-_PATH_CHUNK = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)$")
-
-
-def _parse_path(path: str) -> list[str | int]:
-    """`vessels[0].plan[1].at_s` -> ["vessels", 0, "plan", 1, "at_s"]; ScenarioError for anything else."""
-    parts: list[str | int] = []
-    for chunk in path.split("."):
-        m = _PATH_CHUNK.match(chunk)
-        if m is None:
-            raise ScenarioError("--set", [f"{path or '<empty>'}: not a key path (write it as "
-                                          "section.key or list[index].key, e.g. vessels[0].east_m)"])
-        parts.append(m.group(1))
-        parts.extend(int(i) for i in re.findall(r"\d+", m.group(2)))
-    return parts
-
-
-def apply_override(doc: dict[str, Any], assignment: str) -> None:
-    """Apply one `key.path[i].name=value` override in place; the value is parsed as TOML."""
-    if "=" not in assignment:
-        raise ScenarioError("--set", [f"{assignment!r}: expected key=value"])
-    path, raw = assignment.split("=", 1)
-    try:
-        value = tomllib.loads(f"v = {raw}")["v"]
-    except tomllib.TOMLDecodeError:
-        value = raw
-    set_key(doc, path.strip(), value)
-
-
-def set_key(doc: dict[str, Any], path: str, value: Any) -> None:
-    """Set `key.path[i].name` to value in place (tables on the way are made); ScenarioError if a list
-    index or a key in the way does not exist."""
-    parts = _parse_path(path)
-    node: Any = doc
-    for i, part in enumerate(parts[:-1]):
-        nxt = parts[i + 1]
-        try:
-            if isinstance(part, int):
-                node = node[part]
-            else:
-                node = node.setdefault(part, [] if isinstance(nxt, int) else {})
-        except (IndexError, KeyError, TypeError, AttributeError):
-            raise ScenarioError("--set", [f"{path}: no such key path in the scenario"]) from None
-    last = parts[-1]
-    try:
-        node[last] = value
-    except (IndexError, TypeError):
-        raise ScenarioError("--set", [f"{path}: no such key path in the scenario"]) from None
 
 
 def validate_scenario(doc: dict[str, Any], source: str = "<scenario>", source_dir: str = ".") -> Scenario:

@@ -68,15 +68,15 @@ def serve(instances: Sequence[str], buses: Sequence[Bus], run_id: str, build: Ca
     signal.signal(signal.SIGTERM, _term)
     _die_with_parent()
     logging.basicConfig(level=logging.INFO, format=f"%(asctime)s {name} %(levelname)s %(message)s")
-    fault_of = faults or (lambda instance: Faults())
+    fault_of = {i: faults(i) if faults else Faults() for i in instances}  # read once per service
     with ExitStack() as stack:
         sessions = [stack.enter_context(zenoh.open(peer_config(b.connect, b.credentials, b.listen, b.peers)))
                     for b in buses]
         cores: list[Core] = []
         for instance, session in zip(instances, sessions, strict=True):
             try:
-                fault_of(instance).check_build()
-                cores.append(fault_of(instance).wrap_core(build(instance)))
+                fault_of[instance].check_build()
+                cores.append(fault_of[instance].wrap_core(build(instance)))
             except Exception as exc:
                 detail = f"{type(exc).__name__}: {exc}"
                 log.error("%s failed to start: %s", instance, detail)
@@ -89,7 +89,7 @@ def serve(instances: Sequence[str], buses: Sequence[Bus], run_id: str, build: Ca
             group.listen(sessions[0])
             stack.callback(group.close)
         for session, core in zip(sessions, cores, strict=True):
-            serving.append(ServiceAdapter(session, core, run_id, gate(core), faults=fault_of(core.instance),
+            serving.append(ServiceAdapter(session, core, run_id, gate(core), faults=fault_of[core.instance],
                                           owners=owners, group=group))
         with frozen_heap():  # no collector pause of tens of ms in a step
             return _serve(serving)

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from usvcosim.contracts.campaign import Campaign, CampaignError, validate_campaign
-from usvcosim.contracts.scenario import ScenarioError, apply_override, set_key
+from usvcosim.contracts.overrides import ScenarioError, apply_override, set_key
 from usvcosim.services.studies.store import RunSpec
 
 #: The built-in scenarios and campaigns ship inside the package.

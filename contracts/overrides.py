@@ -1,0 +1,77 @@
+"""Key paths as users write them (`vessels[0].plan[1].at_s`): pydantic error locations turned into
+one, and `--set key.path=value` overrides applied to a raw TOML document before it is validated
+(scenarios and campaigns). A path or an assignment that cannot be is a `ScenarioError`."""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from typing import Any
+
+
+class ScenarioError(ValueError):
+    """The scenario is invalid; `problems` holds one 'key.path: reason' line per problem."""
+
+    def __init__(self, source: str, problems: list[str]):
+        self.problems = problems
+        super().__init__(f"invalid scenario {source}:\n  " + "\n  ".join(problems))
+
+
+def key_path(loc: tuple[Any, ...]) -> str:
+    """A pydantic error location as the key path users write: `vessels[0].plan[1].at_s`."""
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += ("." if out else "") + str(part)
+    return out or "<root>"
+
+
+_PATH_CHUNK = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)$")
+
+
+def _parse_path(path: str) -> list[str | int]:
+    """`vessels[0].plan[1].at_s` -> ["vessels", 0, "plan", 1, "at_s"]; ScenarioError for anything else."""
+    parts: list[str | int] = []
+    for chunk in path.split("."):
+        m = _PATH_CHUNK.match(chunk)
+        if m is None:
+            raise ScenarioError("--set", [f"{path or '<empty>'}: not a key path (write it as "
+                                          "section.key or list[index].key, e.g. vessels[0].east_m)"])
+        parts.append(m.group(1))
+        parts.extend(int(i) for i in re.findall(r"\d+", m.group(2)))
+    return parts
+
+
+def apply_override(doc: dict[str, Any], assignment: str) -> None:
+    """Apply one `key.path[i].name=value` override in place; the value is parsed as TOML."""
+    if "=" not in assignment:
+        raise ScenarioError("--set", [f"{assignment!r}: expected key=value"])
+    path, raw = assignment.split("=", 1)
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    set_key(doc, path.strip(), value)
+
+
+def set_key(doc: dict[str, Any], path: str, value: Any) -> None:
+    """Set `key.path[i].name` to value in place (tables on the way are made); ScenarioError if a list
+    index or a key in the way does not exist."""
+    parts = _parse_path(path)
+    node: Any = doc
+    for i, part in enumerate(parts[:-1]):
+        nxt = parts[i + 1]
+        try:
+            if isinstance(part, int):
+                node = node[part]
+            else:
+                node = node.setdefault(part, [] if isinstance(nxt, int) else {})
+        except (IndexError, KeyError, TypeError, AttributeError):
+            raise ScenarioError("--set", [f"{path}: no such key path in the scenario"]) from None
+    last = parts[-1]
+    try:
+        node[last] = value
+    except (IndexError, TypeError):
+        raise ScenarioError("--set", [f"{path}: no such key path in the scenario"]) from None
