@@ -24,10 +24,10 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _timed(fn: Any, acc: Counter, name: str) -> Any:
-    def wrapper(*args: Any) -> Any:
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
         t = time.perf_counter_ns()
         try:
-            return fn(*args)
+            return fn(*args, **kwargs)
         finally:
             acc[name] += time.perf_counter_ns() - t
     return wrapper

@@ -83,6 +83,10 @@ class Core(ABC):
     def observe(self, key: str, message: Message, payload: bytes | None) -> None:  # noqa: B027 (optional hook)
         """Every message received on the subscriptions, as it arrives (the recorder logs them all)."""
 
+    def confirm(self, through: int) -> None:  # noqa: B027 (optional hook)
+        """The run completed every step up to `through` (a lockstep tick, an in-process run's progress):
+        an observer may write what it holds of them (the recorder's rows)."""
+
     def initial_outputs(self) -> Outputs:
         """Outputs stamped 0 published before step 0 (the plant's initial state)."""
         return []

@@ -13,6 +13,7 @@ the run completed. So a run that stops early leaves exactly `summary.steps` rows
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Mapping
 from operator import attrgetter
 from typing import Protocol
@@ -101,7 +102,7 @@ class RecorderCore(Core):
         self._row_keys = [*self._state_keys, *self._command_keys]
         self._row_keys += [key for key in (self._formation_key, self._truth_key, self._colav_key) if key]
         self._next_keys = [(key, f"{key}#next") for key in self._state_keys]
-        self._pending: list[tuple[int, list[str]]] = []  # rows computed, not yet confirmed
+        self._pending: deque[tuple[int, list[str]]] = deque()  # rows computed, not yet confirmed
         out = scenario.output
         self._scenes = SceneBuilder(scenario) if out.mcap and out.scene_hz > 0 else None
         self._scene_every = max(1, round(1.0 / (out.scene_hz * self.step_s))) if out.scene_hz > 0 else 0
@@ -168,9 +169,13 @@ class RecorderCore(Core):
 
     def _write(self, through: int | None) -> None:
         """Write the pending rows of steps <= through (all of them for None)."""
-        while self._pending and (through is None or self._pending[0][0] <= through):
-            self.sink.row(self._pending.pop(0)[1])
+        pending = self._pending
+        while pending and (through is None or pending[0][0] <= through):
+            self.sink.row(pending.popleft()[1])
             self.rows += 1
+
+    def confirm(self, through: int) -> None:
+        self._write(through)
 
     def observe(self, key: str, message: Message, payload: bytes | None) -> None:
         self.sink.message(key, message, payload)

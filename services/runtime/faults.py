@@ -3,6 +3,7 @@
     USVCOSIM_FAULTS="plant@frigg:fail_at=300;controller@odin:lose_first"
 
 * `fail_at=K`: the core raises in step K (a core that fails mid-run, on a Zenoh callback thread);
+* `exit_at=K`: the service's process exits (code 70) in step K, as a killed one does;
 * `fail_build`: building the core fails (a service that cannot start);
 * `lose_first`: the first put of each of the service's data publishers never reaches the wire (the
   barrier's resend must recover it);
@@ -30,6 +31,7 @@ ENV = "USVCOSIM_FAULTS"
 @dataclass(frozen=True)
 class Faults:
     fail_at: int | None = None
+    exit_at: int | None = None
     fail_build: bool = False
     lose_first: bool = False
     slow_ms: float = 0.0
@@ -43,12 +45,12 @@ class Faults:
     def wrap_core(self, core: Core) -> Core:
         if self.disk_full_after is not None and hasattr(core, "sink"):
             core.sink = DiskFullSink(core.sink, self.disk_full_after)
-        if self.fail_at is None and not self.slow_ms:
+        if self.fail_at is None and self.exit_at is None and not self.slow_ms:
             return core
         # the wrapper is of the wrapped core's kind (kind, stamp offset, observer are class attributes)
         cls = type(f"Faulty{type(core).__name__}", (FailingCore,),
                    {"kind": core.kind, "stamp_offset": core.stamp_offset, "observer": core.observer})
-        return cls(core, self.fail_at, self.slow_ms, self.slow_at)
+        return cls(core, self.fail_at, self.slow_ms, self.slow_at, self.exit_at)
 
     def wrap_publisher(self, pub: Any) -> Any:
         return LoseFirstPut(pub) if self.lose_first else pub
@@ -62,15 +64,15 @@ def parse(spec: str, instance: str) -> Faults:
         if who != instance:
             continue
         name, _, value = what.partition("=")
-        if name in ("fail_at", "disk_full_after", "slow_at"):
+        if name in ("fail_at", "exit_at", "disk_full_after", "slow_at"):
             found[name] = int(value)
         elif name == "slow_ms":
             found[name] = float(value)
         elif name in ("lose_first", "fail_build"):
             found[name] = True
         else:
-            raise ValueError(f"{ENV}: unknown fault {name!r} (fail_at=K, fail_build, lose_first, slow_ms=N, "
-                             "slow_at=K, disk_full_after=N)")
+            raise ValueError(f"{ENV}: unknown fault {name!r} (fail_at=K, exit_at=K, fail_build, lose_first, "
+                             "slow_ms=N, slow_at=K, disk_full_after=N)")
     return Faults(**found)
 
 
@@ -79,15 +81,17 @@ def from_environment(instance: str) -> Faults:
 
 
 class FailingCore(Core):
-    """A core that raises in step `at` (or is `slow_ms` slower every step, or in step `slow_at` only);
-    everything else is the wrapped core's."""
+    """A core that raises in step `at` (or is `slow_ms` slower every step, or in step `slow_at` only; or
+    ends its process in step `exit_at`); everything else is the wrapped core's."""
 
-    def __init__(self, inner: Core, at: int | None, slow_ms: float = 0.0, slow_at: int | None = None):
+    def __init__(self, inner: Core, at: int | None, slow_ms: float = 0.0, slow_at: int | None = None,
+                 exit_at: int | None = None):
         super().__init__(inner.instance, inner.run_id, inner.step_s)
         self.inner = inner
         self.at = at
         self.slow_s = slow_ms / 1000.0
         self.slow_at = slow_at
+        self.exit_at = exit_at
 
     def subscriptions(self) -> list[str]:
         return self.inner.subscriptions()
@@ -101,6 +105,8 @@ class FailingCore(Core):
     def step(self, k: int, inputs: Mapping[str, Message | None]) -> Outputs:
         if k == self.at:
             raise RuntimeError(f"injected fault at step {k}")
+        if k == self.exit_at:
+            os._exit(70)
         if self.slow_s and (self.slow_at is None or k == self.slow_at):
             time.sleep(self.slow_s)
         out = self.inner.step(k, inputs)
@@ -115,6 +121,9 @@ class FailingCore(Core):
 
     def report(self) -> CoreReport:
         return self.inner.report()
+
+    def confirm(self, through: int) -> None:
+        self.inner.confirm(through)
 
     def finish(self, completed_steps: int | None = None) -> None:
         self.inner.finish(completed_steps)

@@ -10,7 +10,7 @@ at t = 0, stays).
 
 from __future__ import annotations
 
-from usvcosim.contracts.messages import Message
+from usvcosim.contracts.messages import CoreReport, Message
 from usvcosim.contracts.scenario import Scenario
 from usvcosim.services.core import Core
 from usvcosim.services.runtime.links import LinkPolicy, history_window
@@ -75,3 +75,11 @@ def gate_for(core: Core, scenario: Scenario) -> StepGate:
     """A core's step gate with its links: the same in every process of a run and in-process."""
     links = LinkPolicy(scenario, core.instance) if scenario.links else None
     return StepGate(core, links, history_window(scenario))
+
+
+def gate_report(gate: StepGate) -> CoreReport:
+    """A core's report with its links' samples (what the summary reads), wherever the core ran."""
+    report = gate.core.report()
+    if gate.links is not None:
+        report = report.model_copy(update={"links": gate.links.samples()})
+    return report

@@ -1,11 +1,17 @@
 """Every core in one process without Zenoh, through the same step gates as the distributed run
 (services.runtime.gate) and in the step order of their kinds: the reference the distributed run
-must equal byte for byte."""
+must equal byte for byte.
+
+With `observer_processes`, the observers (the recorder, the live view) run in processes of their own
+(services.runtime.observer_process), as they do in a distributed run: the run encodes what it hands
+them and steps on while they decode, format and write on the other core. Their files are the same
+byte for byte."""
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from contextlib import suppress
 from functools import partial
 from pathlib import Path
 
@@ -13,27 +19,39 @@ from usvcosim.contracts import topics
 from usvcosim.contracts.messages import CoreReport, Message
 from usvcosim.contracts.scenario import Scenario
 from usvcosim.services.core import Core
-from usvcosim.services.kinds import build_core, check_schedule, service_instances, sort_cores
-from usvcosim.services.runtime.gate import gate_for
+from usvcosim.services.kinds import build_core, check_schedule, kind_of, service_instances, sort_cores
+from usvcosim.services.runtime.gate import gate_for, gate_report
+from usvcosim.services.runtime.observer_process import ObserverProcess
+from usvcosim.services.runtime.supervisor import RunFailed
 
 
 class InProcessRun:
-    def __init__(self, scenario: Scenario, run_id: str, out_dir: str | Path):
+    def __init__(self, scenario: Scenario, run_id: str, out_dir: str | Path, observer_processes: bool = False):
         self.scenario = scenario
         self.run_id = run_id
+        self.out_dir = Path(out_dir)
         self.cores: list[Core] = []
+        self.observers: list[ObserverProcess] = []  # started first: their interpreters start meanwhile
+        self.step_wall_ns: list[int] = []
         try:
-            for inst in service_instances(scenario):
-                self.cores.append(build_core(inst, scenario, run_id, out_dir))
-        except Exception:
-            self.finish()
+            instances = service_instances(scenario)
+            for inst in instances:
+                if observer_processes and kind_of(inst).observer:
+                    self.observers.append(ObserverProcess(inst, scenario, run_id, out_dir))
+            for inst in instances:
+                if not any(o.instance == inst for o in self.observers):
+                    self.cores.append(build_core(inst, scenario, run_id, out_dir))
+            self.cores = sort_cores(self.cores)
+            check_schedule(self.cores)
+            for observer in self.observers:
+                observer.ready()
+        except BaseException:
+            with suppress(RunFailed):  # what went wrong first is what is raised
+                self.finish()
             raise
-        self.cores = sort_cores(self.cores)
-        check_schedule(self.cores)
         self.gates = [gate_for(c, scenario) for c in self.cores]
         self._subs = [(g, c.subscriptions()) for g, c in zip(self.gates, self.cores, strict=True)]
         self._receivers: dict[str, list[Callable[[str, Message], None]]] = {}
-        self.step_wall_ns: list[int] = []
 
     def _deliveries(self, key: str) -> list[Callable[[str, Message], None]]:
         """What a message on `key` is handed to, worked out once per key: each subscribing core's gate,
@@ -44,6 +62,7 @@ class InProcessRun:
                 out.append(gate.put)
                 if type(gate.core).observe is not Core.observe:
                     out.append(partial(gate.core.observe, payload=None))
+        out += [o.put for o in self.observers if any(topics.matches(p, key) for p in o.subscriptions)]
         return out
 
     def _publish(self, key: str, msg: Message) -> None:
@@ -58,6 +77,7 @@ class InProcessRun:
             for key, msg in core.initial_outputs():
                 self._publish(key, msg)
         done = 0
+        confirming = [g.core for g in self.gates if g.core.observer]  # rows written as the run goes
         for k in range(steps):
             t0 = time.perf_counter_ns()
             for gate in self.gates:
@@ -69,20 +89,38 @@ class InProcessRun:
                 gate.stepped(k)
             self.step_wall_ns.append(time.perf_counter_ns() - t0)
             done = k + 1
+            for core in confirming:
+                core.confirm(k)
+            for o in self.observers:
+                o.completed = done
             if progress:
                 progress(done)
         return done
 
     def reports(self) -> dict[str, CoreReport]:
-        """Every core's report, with its links' samples."""
-        out = {}
-        for gate in self.gates:
-            report = gate.core.report()
-            if gate.links is not None:
-                report = report.model_copy(update={"links": gate.links.samples()})
-            out[gate.core.instance] = report
+        """Every core's report, with its links' samples; an observer process that never reported: the
+        steps its files hold (its kind's `recorded`)."""
+        out = {gate.core.instance: gate_report(gate) for gate in self.gates}
+        for o in self.observers:
+            report = o.report()
+            if report is None:
+                recorded = kind_of(o.instance).recorded
+                report = CoreReport(steps=(recorded(self.out_dir) if recorded else None) or 0)
+            out[o.instance] = report
         return out
 
     def finish(self) -> None:
-        for core in self.cores:
-            core.finish()
+        """Finish every core; the observer processes write the rows of the steps completed and close
+        their files. RunFailed naming the first observer process that failed."""
+        try:
+            for core in self.cores:
+                core.finish()
+        finally:
+            failed: RunFailed | None = None
+            for o in self.observers:
+                try:
+                    o.finish(len(self.step_wall_ns))
+                except RunFailed as exc:
+                    failed = failed or exc
+            if failed is not None:
+                raise failed

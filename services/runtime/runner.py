@@ -12,6 +12,7 @@ summary.json, built once. SIGTERM is handled like Ctrl-C: the same orderly stop,
 from __future__ import annotations
 
 import json
+import multiprocessing
 import shutil
 import signal
 import sys
@@ -55,6 +56,9 @@ RUN_FILES = ("summary.json", "run.json", "scenario.json", "timeseries.csv", "rec
 #: to end (issue 13), with room for the detection itself.
 STOP_ON_FAILURE_S = 1.0
 EXIT_ON_FAILURE_S = 0.3
+# in-process, the observers in processes of their own from this many steps: starting an interpreter
+# costs ~0.45 s, repaid after ~3,000 steps of the default scenario, ~7,000 of the autopilot one
+OBSERVER_PROCESS_MIN_STEPS = 5000
 
 
 class InputError(ValueError):
@@ -99,6 +103,7 @@ class Plan:
     connect: str | None = None
     overwrite: bool = False
     groups: tuple[tuple[str, ...], ...] = ()  # the processes a distributed run starts (kinds.process_groups)
+    observer_processes: bool = False  # in-process: the observers in processes of their own
 
 
 @dataclass
@@ -144,9 +149,19 @@ def check_output(out: Path, overwrite: bool) -> None:
         raise InputError(f"output folder {out}: cannot write in {probe}: {exc.strerror or exc}") from None
 
 
+def observers_apart(scenario: Scenario) -> bool:
+    """Whether an in-process run is faster with its observers in processes of their own: when it is long
+    enough to repay starting an interpreter (OBSERVER_PROCESS_MIN_STEPS), and this process may start one
+    (a daemon, a Dask worker's, may not; its cores are the campaign's anyway)."""
+    return (scenario.simulation.steps >= OBSERVER_PROCESS_MIN_STEPS
+            and not multiprocessing.current_process().daemon)
+
+
 def plan(scenario: Scenario, out_dir: str | Path, *, in_process: bool = False, external: list[str] | None = None,
-         connect: str | None = None, run_id: str | None = None, overwrite: bool = False) -> Plan:
-    """Every check a user's input needs, before anything starts."""
+         connect: str | None = None, run_id: str | None = None, overwrite: bool = False,
+         observer_processes: bool | None = None) -> Plan:
+    """Every check a user's input needs, before anything starts. `observer_processes` (in-process): the
+    observers in processes of their own; None: when that is faster (`observers_apart`)."""
     out = Path(out_dir)
     if in_process and scenario.simulation.mode != "lockstep":
         raise InputError("--in-process runs lockstep only (realtime needs real transport)")
@@ -174,7 +189,8 @@ def plan(scenario: Scenario, out_dir: str | Path, *, in_process: bool = False, e
     except ValueError as exc:
         raise InputError(str(exc)) from None
     check_output(out, overwrite)
-    return Plan(prepare(scenario), out, rid, in_process, tuple(ext), connect, overwrite, groups)
+    apart = observers_apart(scenario) if observer_processes is None else observer_processes
+    return Plan(prepare(scenario), out, rid, in_process, tuple(ext), connect, overwrite, groups, in_process and apart)
 
 
 def _write_scenario(out_dir: Path, resolved: Scenario) -> Path:
@@ -212,19 +228,27 @@ def run_in_process(p: Plan, progress: Progress | None = None) -> Outcome:
 
     _write_scenario(p.out, p.prep.resolved)
     n = p.prep.scenario.simulation.steps
-    run = InProcessRun(p.prep.resolved, p.run_id, p.out)
+    try:
+        run = InProcessRun(p.prep.resolved, p.run_id, p.out, p.observer_processes)
+    except RunFailed as exc:  # an observer process could not start: nothing ran
+        return Outcome(p.run_id, Measured(steps=0, wall_s=0.0, step_wall_ns=[]),
+                       {exc.service: ServiceSummary(state="failed", steps=0)}, {},
+                       Failure(service=exc.service, reason=exc.reason, detected_at_ns=time.time_ns()))
     failure = None
     t0 = time.perf_counter()
     try:
         run.run(n, (lambda k: progress(k, n)) if progress else None)
-    except RunFailed as exc:  # the deadline
+    except RunFailed as exc:  # the deadline, an observer process
         failure = Failure(service=exc.service, reason=exc.reason, detected_at_ns=time.time_ns())
     except KeyboardInterrupt as exc:
         failure = _interrupted(exc)
     except Exception as exc:  # a core raised: name it
         failure = Failure(service="in-process", reason=f"{type(exc).__name__}: {exc}")
     finally:
-        run.finish()
+        try:
+            run.finish()
+        except RunFailed as exc:  # an observer process, at the end
+            failure = failure or Failure(service=exc.service, reason=exc.reason, detected_at_ns=time.time_ns())
     measured = Measured(steps=len(run.step_wall_ns), wall_s=time.perf_counter() - t0, step_wall_ns=run.step_wall_ns)
     reports = run.reports()
     services = {name: ServiceSummary(state="in-process", steps=r.steps, dropped_messages=r.dropped_messages,
@@ -412,7 +436,9 @@ def execute(p: Plan, progress: Progress | None = None, plots: bool | None = None
 def run_scenario(scenario: Scenario, out_dir: str | Path, in_process: bool = False,
                  progress: Progress | None = None, plots: bool | None = None,
                  external: list[str] | None = None, connect: str | None = None, run_id: str | None = None,
-                 overwrite: bool = False, timeout_s: float | None = None) -> RunResult:
+                 overwrite: bool = False, timeout_s: float | None = None,
+                 observer_processes: bool | None = None) -> RunResult:
     """plan, then execute."""
     return execute(plan(scenario, out_dir, in_process=in_process, external=external, connect=connect,
-                        run_id=run_id, overwrite=overwrite), progress, plots, timeout_s)
+                        run_id=run_id, overwrite=overwrite, observer_processes=observer_processes),
+                   progress, plots, timeout_s)

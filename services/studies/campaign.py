@@ -148,8 +148,9 @@ def execute_run(spec: RunSpec, params: Scores, timeout_s: float, mode: str) -> R
     try:
         scenario = spec.scenario()
         with tempfile.TemporaryDirectory(prefix="usvcosim-campaign-") as tmp:
+            # the recorder inline: the campaign's workers already keep every core busy with runs
             result = run_scenario(scenario, Path(tmp) / "run", in_process=mode == "in-process", plots=False,
-                                  timeout_s=timeout_s)
+                                  timeout_s=timeout_s, observer_processes=False)
             s = result.summary
             csv = Path(tmp) / "run" / "timeseries.csv"
             d = read_timeseries(csv) if csv.exists() else None

@@ -1,0 +1,245 @@
+"""An in-process run's observer (the recorder, the live view) in a process of its own, as in a
+distributed run, so its decoding, formatting and writing run on the other core while the run steps.
+
+The run hands it every message it subscribes to, encoded once (the bytes the MCAP holds, the same
+bytes a distributed run puts on the bus), in batches of BATCH over a pipe; the observer process
+decodes them, puts them through the observer's own step gate (services.runtime.gate, the same rule
+as everywhere) and its `observe`, and steps the observer whenever the gate lets it. A full pipe
+holds the run back: the observer never falls more than a pipe's worth of messages behind, and
+nothing is dropped. Each batch says how many steps the run has completed, and the observer writes
+their rows (Core.confirm) as a lockstep tick would make it; at the end it writes exactly the rows
+of the steps completed (RecorderCore.finish), closes its files and sends its report back.
+
+Failures are the observer's: one that cannot start (its files), raises, or dies is reported as
+`RunFailed(instance, reason)`, and the run stops with its name. The observer process ignores SIGINT
+and SIGTERM (the run decides when it ends and then waits for its files); it ends by itself when the
+run's end of the pipe closes.
+
+Decoding the JSON gives back exactly the floats that were encoded (the distributed run relies on the
+same), so timeseries.csv is byte-identical to an inline observer's.
+"""
+
+from __future__ import annotations
+
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from multiprocessing.connection import Connection
+from pathlib import Path
+from typing import Any
+
+from usvcosim.contracts import topics
+from usvcosim.contracts.messages import CoreReport, Message, decode, encode
+from usvcosim.contracts.scenario import Scenario
+from usvcosim.services.runtime.supervisor import RunFailed
+
+BATCH = 256  # messages a send: ~28 steps of the default scenario, ~80 kB
+START_TIMEOUT_S = 60.0  # a fresh interpreter, its imports, the observer's files
+END_TIMEOUT_S = 120.0  # what is still in the pipe, then closing the files
+_DEFERRED = {signal.SIGINT, signal.SIGTERM}
+
+
+def _reason(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {exc}"
+
+
+def main() -> None:
+    """`python -m usvcosim.services.runtime.observer_process FD`: the observer process, FD its end of the
+    run's socket pair (a fresh interpreter: nothing of the run's script is imported again)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    conn = Connection(int(sys.argv[1]))
+    try:
+        instance, scenario, run_id, out_dir = conn.recv()
+    except EOFError:
+        return
+    _serve(conn, instance, scenario, run_id, out_dir)
+
+
+def _serve(conn: Connection, instance: str, scenario: Scenario, run_id: str, out_dir: str) -> None:
+    """Build the core, then decode, gate, observe and step until the run ends."""
+    from usvcosim.services.kinds import build_core
+    from usvcosim.services.runtime.faults import from_environment
+    from usvcosim.services.runtime.gate import gate_for, gate_report
+
+    try:
+        faults = from_environment(instance)  # tests only (services.runtime.faults)
+        faults.check_build()
+        core = faults.wrap_core(build_core(instance, scenario, run_id, out_dir))
+        gate = gate_for(core, scenario)
+    except Exception as exc:
+        conn.send(("failed", _reason(exc)))
+        return
+    conn.send(("ready", core.subscriptions()))
+    failure: str | None = None
+    completed: int | None = None
+    topic_of: dict[str, str] = {}
+    try:
+        while True:
+            try:
+                message = conn.recv()  # ("batch" | "end", steps the run completed, [(key, payload)])
+            except EOFError:  # the run went away: write what was computed
+                break
+            what, confirmed, batch = message
+            for key, payload in batch:
+                topic = topic_of.get(key)
+                if topic is None:
+                    topic = topic_of[key] = topics.parse(key).topic
+                msg = decode(topic, payload)
+                gate.put(key, msg)
+                core.observe(key, msg, payload)
+            k = gate.next_step
+            while (inputs := gate.lockstep_inputs(k)) is not None:
+                core.step(k, inputs)
+                gate.stepped(k)
+                k += 1
+            if what == "end":
+                completed = confirmed
+                break
+            if confirmed:
+                core.confirm(confirmed - 1)
+    except Exception as exc:
+        failure = _reason(exc)
+    try:
+        core.finish(completed)
+    except Exception as exc:
+        failure = failure or _reason(exc)
+    try:
+        conn.send(("done", gate_report(gate).model_dump_json(), failure))
+    except OSError:
+        pass
+
+
+class ObserverProcess:
+    """The run's side: started at once (its interpreter starts while the run builds its other cores),
+    `ready()` before the first step, `put` every message, `finish(completed)` at the end."""
+
+    def __init__(self, instance: str, scenario: Scenario, run_id: str, out_dir: str | Path):
+        self.instance = instance
+        ours, theirs = socket.socketpair()
+        with theirs:
+            self._proc = subprocess.Popen([sys.executable, "-m", __name__, str(theirs.fileno())],
+                                          pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL)
+        self._conn = Connection(ours.detach())
+        self._batch: list[tuple[str, bytes]] = []
+        self._report: CoreReport | None = None
+        self._ended = False
+        self._broken = False
+        self.subscriptions: list[str] = []
+        self.completed = 0  # the steps the run completed (set by the run): the observer may write them
+        self._deliver((instance, scenario, run_id, str(out_dir)))
+
+    def ready(self) -> None:
+        """Wait until the observer is built (its files open); RunFailed if it cannot be."""
+        kind, *rest = self._receive(START_TIMEOUT_S, "to start")
+        if kind != "ready":
+            self._ended = True
+            raise RunFailed(self.instance, rest[0] if rest else "did not start")
+        self.subscriptions = rest[0]
+
+    def put(self, key: str, msg: Message) -> None:
+        self._batch.append((key, encode(msg)))
+        if len(self._batch) >= BATCH:
+            self._send()
+
+    def _send(self) -> None:
+        batch, self._batch = self._batch, []
+        if self._conn.poll():  # it has something to say before the end: it failed
+            self._failed(self._last_word())
+        try:
+            self._deliver(("batch", self.completed, batch))
+        except OSError:  # it is gone
+            self._failed(self._last_word())
+
+    def _deliver(self, message: tuple[Any, ...]) -> None:
+        """Send whole or not at all as far as the observer can tell: Ctrl-C and SIGTERM wait until the
+        message is out (in the main thread, where Python runs its handlers); should anything else cut a
+        send short, the stream is closed at the end instead (the observer then writes what it has)."""
+        main = threading.current_thread() is threading.main_thread()
+        if main:
+            signal.pthread_sigmask(signal.SIG_BLOCK, _DEFERRED)
+        try:
+            self._conn.send(message)
+        except BaseException:
+            self._broken = True
+            raise
+        finally:
+            if main:
+                signal.pthread_sigmask(signal.SIG_UNBLOCK, _DEFERRED)
+
+    def _last_word(self) -> Any:
+        """What it said before it went, or None."""
+        try:
+            return self._conn.recv() if self._conn.poll() else None
+        except (OSError, EOFError):
+            return None
+
+    def _failed(self, said: Any) -> None:
+        self._ended = True
+        if said is None:
+            raise RunFailed(self.instance, f"process exited with code {self._exit_code()}")
+        self._report = CoreReport.model_validate_json(said[1])  # ("done", report, failure)
+        raise RunFailed(self.instance, said[2] or "ended before the run did")
+
+    def _receive(self, timeout_s: float, what: str) -> tuple[Any, ...]:
+        deadline = time.monotonic() + timeout_s
+        while not self._conn.poll(0.1):
+            if self._proc.poll() is not None and not self._conn.poll():
+                raise RunFailed(self.instance, f"process exited with code {self._proc.returncode} (waiting {what})")
+            if time.monotonic() > deadline:
+                self._proc.kill()
+                raise RunFailed(self.instance, f"no answer within {timeout_s:g} s (waiting {what})")
+        try:
+            return self._conn.recv()
+        except EOFError:
+            raise RunFailed(self.instance, f"process exited with code {self._exit_code()} (waiting {what})") from None
+
+    def _exit_code(self) -> int | None:
+        try:
+            return self._proc.wait(5.0)
+        except subprocess.TimeoutExpired:
+            return None
+
+    def finish(self, completed: int) -> None:
+        """Hand over the last batch and the completed steps, wait for the files and the report; RunFailed
+        naming the observer when it failed at any point."""
+        if self._ended:
+            self._close()
+            return
+        self._ended = True
+        if self._broken:  # a message cut short: the observer sees the end of the stream instead
+            self._close()
+            return
+        try:
+            batch, self._batch = self._batch, []
+            self._deliver(("end", completed, batch))
+        except OSError:
+            pass  # it is gone: what it said, or its exit code, comes next
+        try:
+            said = self._receive(END_TIMEOUT_S, "for its files")  # ("done", report, failure or None)
+            self._report = CoreReport.model_validate_json(said[1])
+            if said[2]:
+                raise RunFailed(self.instance, said[2])
+            if self._report.steps != completed:  # a run is complete only with every row
+                raise RunFailed(self.instance, f"ended with {self._report.steps} of the {completed} steps")
+        finally:
+            self._close()
+
+    def _close(self) -> None:
+        self._conn.close()  # it ends by itself on the closed pipe
+        try:
+            self._proc.wait(10.0)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+            self._proc.wait()
+
+    def report(self) -> CoreReport | None:
+        """What the observer reported at its end (None if it never did)."""
+        return self._report
+
+
+if __name__ == "__main__":
+    main()
