@@ -8,12 +8,13 @@ steps) run by other ways of stepping an FMU, in one run, interleaved:
    observer;
 3. fmpy.simulate_fmu, the autopilot in its step_finished callback (one vessel per call: the two
    vessels do not interact under autopilot);
-4. usvcosim in-process and distributed (lockstep).
+4. usvcosim in-process (the recorder inline, and in a process of its own: what runs of 5,000 steps
+   and more get) and distributed (lockstep).
 
 Prints µs per step, steps/s and the ratio to the floor (median over --repeat runs), and checks that
 every method's final state agrees with usvcosim's to 1e-6.
 
-    python benchmarks/bench_peers.py [--repeat 5] [--no-distributed]      (libcosimpy: pip install '.[bench]')
+    python benchmarks/bench_peers.py [--repeat 5] [--duration S] [--no-distributed]  (libcosimpy: '.[bench]')
 """
 
 from __future__ import annotations
@@ -164,12 +165,13 @@ def simulate_fmu(sc: Scenario, fmu_path: str) -> tuple[float, Final]:
     return wall, final
 
 
-def usvcosim(sc: Scenario, in_process: bool) -> tuple[float, Final]:
+def usvcosim(sc: Scenario, in_process: bool, observers_apart: bool = False) -> tuple[float, Final]:
     from usvcosim.services.results.timeseries import read_timeseries
     from usvcosim.services.runtime.runner import run_scenario
 
     with tempfile.TemporaryDirectory() as tmp:
-        r = run_scenario(sc, Path(tmp) / "run", in_process=in_process, plots=False)
+        r = run_scenario(sc, Path(tmp) / "run", in_process=in_process, plots=False,
+                         observer_processes=observers_apart)
         d = read_timeseries(Path(tmp) / "run" / "timeseries.csv")
         # the last row is the state at t_(n-1); the final state (after n steps) is in the recording
         from usvcosim.services.results.recording import read_messages
@@ -189,15 +191,18 @@ def usvcosim(sc: Scenario, in_process: bool) -> tuple[float, Final]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the scenario's 120)")
     parser.add_argument("--no-distributed", action="store_true")
     args = parser.parse_args()
-    sc = load_scenario(ROOT / "scenarios" / "autopilot-step.toml", ["output.plots=false"])
+    extra = [f"simulation.duration_s={args.duration}"] if args.duration else []
+    sc = load_scenario(ROOT / "scenarios" / "autopilot-step.toml", ["output.plots=false", *extra])
     fmu_path = str(ensure_built("odin-frigg-3dof", 2))
     methods: dict[str, Callable[[], tuple[float, Final]]] = {
         "floor: fmpy ctypes loop": lambda: floor(sc, fmu_path),
         "libcosimpy": lambda: libcosim(sc, fmu_path),
         "fmpy.simulate_fmu": lambda: simulate_fmu(sc, fmu_path),
         "usvcosim in-process": lambda: usvcosim(sc, True),
+        "usvcosim in-proc., rec. apart": lambda: usvcosim(sc, True, observers_apart=True),
     }
     if not args.no_distributed:
         methods["usvcosim distributed"] = lambda: usvcosim(sc, False)
@@ -218,13 +223,13 @@ def main() -> None:
     reference = finals["usvcosim in-process"]
     base = statistics.median(walls["floor: fmpy ctypes loop"]) / n
     print(f"two vessels under autopilot, {n} steps, median of {args.repeat} (interleaved)")
-    print(f"{'method':26s} {'µs/step':>9s} {'steps/s':>9s} {'x floor':>8s}  final state vs usvcosim")
+    print(f"{'method':30s} {'µs/step':>9s} {'steps/s':>9s} {'x floor':>8s}  final state vs usvcosim")
     for name, w in walls.items():
         if not w:
             continue
         per = statistics.median(w) / n
         diff = max(abs(a - b) for v in reference for a, b in zip(finals[name][v], reference[v], strict=True))
-        print(f"{name:26s} {per * 1e6:9.1f} {1 / per:9.0f} {per / base:8.2f}  max |diff| {diff:.1e} "
+        print(f"{name:30s} {per * 1e6:9.1f} {1 / per:9.0f} {per / base:8.2f}  max |diff| {diff:.1e} "
               f"{'ok' if diff <= 1e-6 else 'DIFFERS'}")
 
 

@@ -21,8 +21,11 @@ same), so timeseries.csv is byte-identical to an inline observer's.
 
 from __future__ import annotations
 
+import pickle
+import select
 import signal
 import socket
+import struct
 import subprocess
 import sys
 import threading
@@ -38,7 +41,7 @@ from usvcosim.services.runtime.supervisor import RunFailed
 
 BATCH = 256  # messages a send: ~28 steps of the default scenario, ~80 kB
 START_TIMEOUT_S = 60.0  # a fresh interpreter, its imports, the observer's files
-END_TIMEOUT_S = 120.0  # what is still in the pipe, then closing the files
+END_TIMEOUT_S = 30.0  # at least: a socket buffer's worth of messages, then closing the files
 _DEFERRED = {signal.SIGINT, signal.SIGTERM}
 
 
@@ -47,8 +50,8 @@ def _reason(exc: BaseException) -> str:
 
 
 def main() -> None:
-    """`python -m usvcosim.services.runtime.observer_process FD`: the observer process, FD its end of the
-    run's socket pair (a fresh interpreter: nothing of the run's script is imported again)."""
+    """`python -m usvcosim.services.runtime.observer_process FD INSTANCE`: the observer process, FD its end
+    of the run's socket pair (a fresh interpreter: nothing of the run's script is imported again)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     conn = Connection(int(sys.argv[1]))
@@ -115,15 +118,17 @@ def _serve(conn: Connection, instance: str, scenario: Scenario, run_id: str, out
 
 class ObserverProcess:
     """The run's side: started at once (its interpreter starts while the run builds its other cores),
-    `ready()` before the first step, `put` every message, `finish(completed)` at the end."""
+    `ready()` before the first step, `put` every message, `finish(completed)` at the end. An observer
+    that takes in nothing for `silent_s` (the scenario's barrier timeout) is stalled: RunFailed, and it
+    is killed (what it had flushed stays readable)."""
 
     def __init__(self, instance: str, scenario: Scenario, run_id: str, out_dir: str | Path):
         self.instance = instance
-        ours, theirs = socket.socketpair()
+        self.silent_s = scenario.simulation.barrier_timeout_s
+        self._sock, theirs = socket.socketpair()
         with theirs:
-            self._proc = subprocess.Popen([sys.executable, "-m", __name__, str(theirs.fileno())],
+            self._proc = subprocess.Popen([sys.executable, "-m", __name__, str(theirs.fileno()), instance],
                                           pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL)
-        self._conn = Connection(ours.detach())
         self._batch: list[tuple[str, bytes]] = []
         self._report: CoreReport | None = None
         self._ended = False
@@ -147,22 +152,27 @@ class ObserverProcess:
 
     def _send(self) -> None:
         batch, self._batch = self._batch, []
-        if self._conn.poll():  # it has something to say before the end: it failed
+        if self._readable(0.0):  # it has something to say before the end: it failed
             self._failed(self._last_word())
         try:
             self._deliver(("batch", self.completed, batch))
+        except TimeoutError:
+            self._stalled(f"took in nothing for {self.silent_s:g} s (stalled)")
         except OSError:  # it is gone
             self._failed(self._last_word())
 
     def _deliver(self, message: tuple[Any, ...]) -> None:
-        """Send whole or not at all as far as the observer can tell: Ctrl-C and SIGTERM wait until the
-        message is out (in the main thread, where Python runs its handlers); should anything else cut a
-        send short, the stream is closed at the end instead (the observer then writes what it has)."""
+        """One message in multiprocessing.connection's framing (the observer reads it with a Connection),
+        sent whole or not at all as far as the observer can tell: Ctrl-C and SIGTERM wait until it is out
+        (in the main thread, where Python runs its handlers); should anything else cut a send short, the
+        stream is closed at the end instead (the observer then writes what it has)."""
+        data = pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL)
         main = threading.current_thread() is threading.main_thread()
         if main:
             signal.pthread_sigmask(signal.SIG_BLOCK, _DEFERRED)
         try:
-            self._conn.send(message)
+            self._sock.settimeout(self.silent_s)
+            self._sock.sendall(struct.pack("!i", len(data)) + data)
         except BaseException:
             self._broken = True
             raise
@@ -170,10 +180,27 @@ class ObserverProcess:
             if main:
                 signal.pthread_sigmask(signal.SIG_UNBLOCK, _DEFERRED)
 
+    def _readable(self, timeout_s: float) -> bool:
+        return bool(select.select([self._sock], [], [], timeout_s)[0])
+
+    def _recv_exactly(self, n: int) -> bytes:
+        self._sock.settimeout(None)
+        data = b""
+        while len(data) < n:
+            chunk = self._sock.recv(n - len(data))
+            if not chunk:
+                raise EOFError
+            data += chunk
+        return data
+
+    def _read(self) -> tuple[Any, ...]:
+        (n,) = struct.unpack("!i", self._recv_exactly(4))
+        return pickle.loads(self._recv_exactly(n))
+
     def _last_word(self) -> Any:
         """What it said before it went, or None."""
         try:
-            return self._conn.recv() if self._conn.poll() else None
+            return self._read() if self._readable(0.0) else None
         except (OSError, EOFError):
             return None
 
@@ -184,17 +211,21 @@ class ObserverProcess:
         self._report = CoreReport.model_validate_json(said[1])  # ("done", report, failure)
         raise RunFailed(self.instance, said[2] or "ended before the run did")
 
+    def _stalled(self, reason: str) -> None:
+        self._ended = True
+        self._proc.kill()
+        raise RunFailed(self.instance, reason)
+
     def _receive(self, timeout_s: float, what: str) -> tuple[Any, ...]:
         deadline = time.monotonic() + timeout_s
-        while not self._conn.poll(0.1):
-            if self._proc.poll() is not None and not self._conn.poll():
+        while not self._readable(0.1):
+            if self._proc.poll() is not None and not self._readable(0.0):
                 raise RunFailed(self.instance, f"process exited with code {self._proc.returncode} (waiting {what})")
             if time.monotonic() > deadline:
-                self._proc.kill()
-                raise RunFailed(self.instance, f"no answer within {timeout_s:g} s (waiting {what})")
+                self._stalled(f"no answer within {timeout_s:g} s (waiting {what})")
         try:
-            return self._conn.recv()
-        except EOFError:
+            return self._read()
+        except (OSError, EOFError):
             raise RunFailed(self.instance, f"process exited with code {self._exit_code()} (waiting {what})") from None
 
     def _exit_code(self) -> int | None:
@@ -216,10 +247,16 @@ class ObserverProcess:
         try:
             batch, self._batch = self._batch, []
             self._deliver(("end", completed, batch))
+        except TimeoutError:
+            try:
+                self._stalled(f"took in nothing for {self.silent_s:g} s (stalled)")
+            finally:
+                self._close()
         except OSError:
             pass  # it is gone: what it said, or its exit code, comes next
         try:
-            said = self._receive(END_TIMEOUT_S, "for its files")  # ("done", report, failure or None)
+            # what is left in the pipe (a socket buffer's worth), then closing its files
+            said = self._receive(max(self.silent_s, END_TIMEOUT_S), "for its files")  # ("done", report, failure)
             self._report = CoreReport.model_validate_json(said[1])
             if said[2]:
                 raise RunFailed(self.instance, said[2])
@@ -229,7 +266,7 @@ class ObserverProcess:
             self._close()
 
     def _close(self) -> None:
-        self._conn.close()  # it ends by itself on the closed pipe
+        self._sock.close()  # it ends by itself on the closed stream
         try:
             self._proc.wait(10.0)
         except subprocess.TimeoutExpired:

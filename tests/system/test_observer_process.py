@@ -158,3 +158,17 @@ def test_the_observer_process_ends_when_the_run_is_killed(tmp_path):
             proc.kill()
     assert rows(out) > 1000  # what it had written reads back
     assert is_complete(out / "recording.mcap")  # it closed its files when the run went away
+
+
+def test_a_stalled_observer_process_stops_the_run_within_the_barrier_timeout(tmp_path):
+    out = tmp_path / "run"
+    t0 = time.monotonic()
+    # step 2000 takes 60 s: the run fills the socket's buffer, then waits barrier_timeout_s for room
+    proc = cli(out, "--set", "simulation.barrier_timeout_s=2", faults="recorder:slow_ms=60000;recorder:slow_at=2000")
+    took = time.monotonic() - t0
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stderr
+    s = summary(out)
+    assert s["failure"]["service"] == "recorder" and "stalled" in s["failure"]["reason"]
+    assert took < 40  # not the 60 s the stalled step takes: it was killed
+    assert 0 < rows(out) <= 2000 < s["steps"]  # the rows it had flushed read back
+    assert not observer_pids()
