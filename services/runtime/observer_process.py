@@ -41,6 +41,7 @@ from usvcosim.services.runtime.supervisor import RunFailed
 
 BATCH = 256  # messages a send: ~28 steps of the default scenario, ~80 kB
 START_TIMEOUT_S = 60.0  # a fresh interpreter, its imports, the observer's files
+EARLY_BATCHES = 64  # held while it starts (~7 MB, ~1,800 steps of the default scenario, ~0.5 s)
 END_TIMEOUT_S = 30.0  # at least: a socket buffer's worth of messages, then closing the files
 _DEFERRED = {signal.SIGINT, signal.SIGTERM}
 
@@ -76,7 +77,8 @@ def _serve(conn: Connection, instance: str, scenario: Scenario, run_id: str, out
     except Exception as exc:
         conn.send(("failed", _reason(exc)))
         return
-    conn.send(("ready", core.subscriptions()))
+    subscriptions = core.subscriptions()
+    conn.send(("ready",))
     failure: str | None = None
     completed: int | None = None
     topic_of: dict[str, str] = {}
@@ -89,8 +91,11 @@ def _serve(conn: Connection, instance: str, scenario: Scenario, run_id: str, out
             what, confirmed, batch = message
             for key, payload in batch:
                 topic = topic_of.get(key)
-                if topic is None:
-                    topic = topic_of[key] = topics.parse(key).topic
+                if topic is None:  # "" for a key it does not subscribe to: the run sends it every key
+                    subscribed = any(topics.matches(pattern, key) for pattern in subscriptions)
+                    topic = topic_of[key] = topics.parse(key).topic if subscribed else ""
+                if not topic:
+                    continue
                 msg = decode(topic, payload)
                 gate.put(key, msg)
                 core.observe(key, msg, payload)
@@ -117,8 +122,9 @@ def _serve(conn: Connection, instance: str, scenario: Scenario, run_id: str, out
 
 
 class ObserverProcess:
-    """The run's side: started at once (its interpreter starts while the run builds its other cores),
-    `ready()` before the first step, `put` every message, `finish(completed)` at the end. An observer
+    """The run's side: started at once, `put` every message the run publishes (the observer keeps those
+    of its subscriptions), `finish(completed)` at the end. The run steps while the observer's
+    interpreter starts: the first EARLY_BATCHES batches wait in memory until it is ready. An observer
     that takes in nothing for `silent_s` (the scenario's barrier timeout) is stalled: RunFailed, and it
     is killed (what it had flushed stays readable)."""
 
@@ -133,17 +139,21 @@ class ObserverProcess:
         self._report: CoreReport | None = None
         self._ended = False
         self._broken = False
-        self.subscriptions: list[str] = []
+        self._ready = False
+        self._early: list[list[tuple[str, bytes]]] = []  # batches made before it was ready
         self.completed = 0  # the steps the run completed (set by the run): the observer may write them
         self._deliver((instance, scenario, run_id, str(out_dir)))
 
-    def ready(self) -> None:
-        """Wait until the observer is built (its files open); RunFailed if it cannot be."""
-        kind, *rest = self._receive(START_TIMEOUT_S, "to start")
-        if kind != "ready":
-            self._ended = True
-            raise RunFailed(self.instance, rest[0] if rest else "did not start")
-        self.subscriptions = rest[0]
+    def _wait_ready(self, timeout_s: float) -> bool:
+        """Whether the observer is built (its files open), waiting up to `timeout_s`; RunFailed if it
+        cannot be."""
+        if not self._ready and (timeout_s > 0 or self._readable(0.0)):
+            kind, *rest = self._receive(timeout_s, "to start")
+            if kind != "ready":
+                self._ended = True
+                raise RunFailed(self.instance, rest[0] if rest else "did not start")
+            self._ready = True
+        return self._ready
 
     def put(self, key: str, msg: Message) -> None:
         self._batch.append((key, encode(msg)))
@@ -151,11 +161,18 @@ class ObserverProcess:
             self._send()
 
     def _send(self) -> None:
-        batch, self._batch = self._batch, []
+        """Hand over a full batch. While the observer's interpreter is still starting, up to EARLY_BATCHES
+        wait here, so the run steps meanwhile (the socket's buffer holds only a few)."""
+        self._early.append(self._batch)
+        self._batch = []
+        if not self._wait_ready(START_TIMEOUT_S if len(self._early) > EARLY_BATCHES else 0.0):
+            return
         if self._readable(0.0):  # it has something to say before the end: it failed
             self._failed(self._last_word())
         try:
-            self._deliver(("batch", self.completed, batch))
+            while self._early:
+                self._deliver(("batch", self.completed, self._early[0]))
+                self._early.pop(0)
         except TimeoutError:
             self._stalled(f"took in nothing for {self.silent_s:g} s (stalled)")
         except OSError:  # it is gone
@@ -245,8 +262,14 @@ class ObserverProcess:
             self._close()
             return
         try:
-            batch, self._batch = self._batch, []
+            self._wait_ready(START_TIMEOUT_S)
+            for batch in self._early:
+                self._deliver(("batch", self.completed, batch))
+            batch, self._batch, self._early = self._batch, [], []
             self._deliver(("end", completed, batch))
+        except RunFailed:
+            self._close()
+            raise
         except TimeoutError:
             try:
                 self._stalled(f"took in nothing for {self.silent_s:g} s (stalled)")

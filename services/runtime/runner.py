@@ -56,9 +56,10 @@ RUN_FILES = ("summary.json", "run.json", "scenario.json", "timeseries.csv", "rec
 #: to end (issue 13), with room for the detection itself.
 STOP_ON_FAILURE_S = 1.0
 EXIT_ON_FAILURE_S = 0.3
-# in-process, the observers in processes of their own from this many steps: starting an interpreter
-# costs ~0.45 s, repaid after ~3,000 steps of the default scenario, ~7,000 of the autopilot one
-OBSERVER_PROCESS_MIN_STEPS = 5000
+# in-process, the observers in processes of their own from this many steps: their interpreter starts
+# while the run steps, and the time it takes is repaid after ~3,000 steps of the default scenario,
+# ~6,000 of the lighter autopilot one (benchmarks/bench_inprocess.py)
+OBSERVER_PROCESS_MIN_STEPS = 6000
 
 
 class InputError(ValueError):
@@ -228,12 +229,7 @@ def run_in_process(p: Plan, progress: Progress | None = None) -> Outcome:
 
     _write_scenario(p.out, p.prep.resolved)
     n = p.prep.scenario.simulation.steps
-    try:
-        run = InProcessRun(p.prep.resolved, p.run_id, p.out, p.observer_processes)
-    except RunFailed as exc:  # an observer process could not start: nothing ran
-        return Outcome(p.run_id, Measured(steps=0, wall_s=0.0, step_wall_ns=[]),
-                       {exc.service: ServiceSummary(state="failed", steps=0)}, {},
-                       Failure(service=exc.service, reason=exc.reason, detected_at_ns=time.time_ns()))
+    run = InProcessRun(p.prep.resolved, p.run_id, p.out, p.observer_processes)
     failure = None
     t0 = time.perf_counter()
     try:

@@ -103,8 +103,8 @@ def test_a_failing_observer_process_stops_the_run_with_its_name(tmp_path, fault,
     s = summary(out)
     assert not s["completed"] and s["failure"]["service"] == "recorder" and reason in s["failure"]["reason"]
     assert s["steps"] < 7000  # it stopped the run, which did not go on to the end
-    if written == 0:  # it never made its files
-        assert s["steps"] == 0 and not (out / "timeseries.csv").exists()
+    if written == 0:  # it never made its files (the run stepped while it started: found out within ~0.5 s)
+        assert not (out / "timeseries.csv").exists() and s["services"]["recorder"]["steps"] == 0
     elif written is None:  # killed: the rows it had flushed (at most FLUSH_S of wall time lost) read back
         assert 0 < rows(out) < 3000 and s["steps"] >= 3000
     else:
