@@ -30,6 +30,8 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
@@ -43,7 +45,26 @@ BATCH = 256  # messages a send: ~28 steps of the default scenario, ~80 kB
 START_TIMEOUT_S = 60.0  # a fresh interpreter, its imports, the observer's files
 EARLY_BATCHES = 64  # held while it starts (~7 MB, ~1,800 steps of the default scenario, ~0.5 s)
 END_TIMEOUT_S = 30.0  # at least: a socket buffer's worth of messages, then closing the files
-_DEFERRED = {signal.SIGINT, signal.SIGTERM}
+_HELD = (signal.SIGINT, signal.SIGTERM)
+
+
+@contextmanager
+def _held_signals() -> Iterator[None]:
+    """SIGINT and SIGTERM (the runner's Ctrl-C and stop) held until the block is done, then raised as they
+    came. Python runs a signal's handler in the main thread, looked up when it runs, so one that arrived
+    just before the block (already pending) is held too. Elsewhere than in the main thread: nothing to do."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held: list[int] = []
+    previous = {sig: signal.signal(sig, lambda signum, _frame: held.append(signum)) for sig in _HELD}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        for signum in dict.fromkeys(held):
+            signal.raise_signal(signum)
 
 
 def _reason(exc: BaseException) -> str:
@@ -170,9 +191,10 @@ class ObserverProcess:
         if self._readable(0.0):  # it has something to say before the end: it failed
             self._failed(self._last_word())
         try:
-            while self._early:
-                self._deliver(("batch", self.completed, self._early[0]))
-                self._early.pop(0)
+            with _held_signals():  # a batch out is a batch off the list
+                while self._early:
+                    self._deliver(("batch", self.completed, self._early[0]))
+                    self._early.pop(0)
         except TimeoutError:
             self._stalled(f"took in nothing for {self.silent_s:g} s (stalled)")
         except OSError:  # it is gone
@@ -180,22 +202,18 @@ class ObserverProcess:
 
     def _deliver(self, message: tuple[Any, ...]) -> None:
         """One message in multiprocessing.connection's framing (the observer reads it with a Connection),
-        sent whole or not at all as far as the observer can tell: Ctrl-C and SIGTERM wait until it is out
-        (in the main thread, where Python runs its handlers); should anything else cut a send short, the
-        stream is closed at the end instead (the observer then writes what it has)."""
-        data = pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL)
-        main = threading.current_thread() is threading.main_thread()
-        if main:
-            signal.pthread_sigmask(signal.SIG_BLOCK, _DEFERRED)
-        try:
-            self._sock.settimeout(self.silent_s)
-            self._sock.sendall(struct.pack("!i", len(data)) + data)
-        except BaseException:
-            self._broken = True
-            raise
-        finally:
-            if main:
-                signal.pthread_sigmask(signal.SIG_UNBLOCK, _DEFERRED)
+        sent whole or not at all as far as the observer can tell: Ctrl-C and SIGTERM that arrive while it
+        goes out are held (`_held_signals`) and raised once it is out. Should a send still be cut short
+        (the observer stalled, or gone), the stream is closed at the end instead of ended (the observer
+        then writes what it has)."""
+        frame = pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL)
+        with _held_signals():
+            try:
+                self._sock.settimeout(self.silent_s)
+                self._sock.sendall(struct.pack("!i", len(frame)) + frame)
+            except BaseException:
+                self._broken = True
+                raise
 
     def _readable(self, timeout_s: float) -> bool:
         return bool(select.select([self._sock], [], [], timeout_s)[0])
@@ -211,8 +229,10 @@ class ObserverProcess:
         return data
 
     def _read(self) -> tuple[Any, ...]:
-        (n,) = struct.unpack("!i", self._recv_exactly(4))
-        return pickle.loads(self._recv_exactly(n))
+        """One whole message from the observer (Ctrl-C waits until it is read)."""
+        with _held_signals():
+            (n,) = struct.unpack("!i", self._recv_exactly(4))
+            return pickle.loads(self._recv_exactly(n))
 
     def _last_word(self) -> Any:
         """What it said before it went, or None."""
@@ -263,10 +283,11 @@ class ObserverProcess:
             return
         try:
             self._wait_ready(START_TIMEOUT_S)
-            for batch in self._early:
-                self._deliver(("batch", self.completed, batch))
-            batch, self._batch, self._early = self._batch, [], []
-            self._deliver(("end", completed, batch))
+            with _held_signals():
+                for batch in self._early:
+                    self._deliver(("batch", self.completed, batch))
+                batch, self._batch, self._early = self._batch, [], []
+                self._deliver(("end", completed, batch))
         except RunFailed:
             self._close()
             raise
