@@ -11,9 +11,9 @@ their rows (Core.confirm) as a lockstep tick would make it; at the end it writes
 of the steps completed (RecorderCore.finish), closes its files and sends its report back.
 
 Failures are the observer's: one that cannot start (its files), raises, or dies is reported as
-`RunFailed(instance, reason)`, and the run stops with its name. The observer process ignores SIGINT
-and SIGTERM (the run decides when it ends and then waits for its files); it ends by itself when the
-run's end of the pipe closes.
+`RunFailed(instance, reason)`, and the run stops with its name. The observer process runs in a
+session of its own and ignores SIGINT and SIGTERM (the run decides when it ends and then waits for
+its files); it ends by itself when the run's end of the stream closes.
 
 Decoding the JSON gives back exactly the floats that were encoded (the distributed run relies on the
 same), so timeseries.csv is byte-identical to an inline observer's.
@@ -48,23 +48,63 @@ END_TIMEOUT_S = 30.0  # at least: a socket buffer's worth of messages, then clos
 _HELD = (signal.SIGINT, signal.SIGTERM)
 
 
-@contextmanager
-def _held_signals() -> Iterator[None]:
-    """SIGINT and SIGTERM (the runner's Ctrl-C and stop) held until the block is done, then raised as they
-    came. Python runs a signal's handler in the main thread, looked up when it runs, so one that arrived
-    just before the block (already pending) is held too. Elsewhere than in the main thread: nothing to do."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    held: list[int] = []
-    previous = {sig: signal.signal(sig, lambda signum, _frame: held.append(signum)) for sig in _HELD}
-    try:
-        yield
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-        for signum in dict.fromkeys(held):
+class _SignalHold:
+    """SIGINT and SIGTERM (Ctrl-C, the runner's stop) held while a message to or from an observer is in
+    flight, then raised as they came, so a stream is never cut mid-message by the run's own handlers.
+    One handler for the main thread (where Python runs them) while any observer process is open: it
+    notes a signal while held and hands it to the handler it replaced otherwise, so holding costs a
+    counter, not a sigaction a message."""
+
+    def __init__(self) -> None:
+        self.users = 0
+        self.depth = 0
+        self.held: list[int] = []
+        self.previous: dict[int, Any] = {}
+
+    def install(self) -> None:
+        if threading.current_thread() is not threading.main_thread():
+            return
+        if not self.users:
+            self.previous = {sig: signal.signal(sig, self._handle) for sig in _HELD}
+        self.users += 1
+
+    def uninstall(self) -> None:
+        if threading.current_thread() is not threading.main_thread() or not self.users:
+            return
+        self.users -= 1
+        if not self.users:
+            for sig, handler in self.previous.items():
+                signal.signal(sig, handler)
+            self.previous = {}
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        if self.depth:
+            self.held.append(signum)
+        else:
+            self._forward(signum, frame)
+
+    def _forward(self, signum: int, frame: Any) -> None:
+        handler = self.previous.get(signum, signal.SIG_DFL)
+        if callable(handler):
+            handler(signum, frame)
+        elif handler == signal.SIG_DFL:
+            signal.signal(signum, signal.SIG_DFL)
             signal.raise_signal(signum)
+
+    @contextmanager
+    def __call__(self) -> Iterator[None]:
+        self.depth += 1
+        try:
+            yield
+        finally:
+            self.depth -= 1
+            if not self.depth and self.held:
+                held, self.held = dict.fromkeys(self.held), []
+                for signum in held:
+                    self._forward(signum, None)
+
+
+_held_signals = _SignalHold()
 
 
 def _reason(exc: BaseException) -> str:
@@ -154,8 +194,12 @@ class ObserverProcess:
         self.silent_s = scenario.simulation.barrier_timeout_s
         self._sock, theirs = socket.socketpair()
         with theirs:
+            # a session of its own: the terminal's Ctrl-C is the run's to handle (it then ends the observer
+            # by ending the stream), and never reaches an interpreter still importing
             self._proc = subprocess.Popen([sys.executable, "-m", __name__, str(theirs.fileno()), instance],
-                                          pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL)
+                                          pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL,
+                                          start_new_session=True)
+        _held_signals.install()  # until _close
         self._batch: list[tuple[str, bytes]] = []
         self._report: CoreReport | None = None
         self._ended = False
@@ -310,6 +354,8 @@ class ObserverProcess:
             self._close()
 
     def _close(self) -> None:
+        if self._sock.fileno() != -1:
+            _held_signals.uninstall()
         self._sock.close()  # it ends by itself on the closed stream
         try:
             self._proc.wait(10.0)
