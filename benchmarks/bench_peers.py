@@ -8,8 +8,8 @@ steps) run by other ways of stepping an FMU, in one run, interleaved:
    observer;
 3. fmpy.simulate_fmu, the autopilot in its step_finished callback (one vessel per call: the two
    vessels do not interact under autopilot);
-4. usvcosim in-process (the recorder inline, and in a process of its own: what runs of 6,000 steps
-   and more get) and distributed (lockstep).
+4. usvcosim in-process (the recorder inline, and in a process of its own: what a run gets whose
+   recorder takes in 40,000 messages or more) and distributed (lockstep).
 
 Prints µs per step, steps/s and the ratio to the floor (median over --repeat runs), and checks that
 every method's final state agrees with usvcosim's to 1e-6.

@@ -43,6 +43,8 @@ class InProcessRun:
                     self.cores.append(build_core(inst, scenario, run_id, out_dir))
             self.cores = sort_cores(self.cores)
             check_schedule(self.cores)
+            for observer in self.observers:
+                observer.ready()
         except BaseException:
             with suppress(RunFailed):  # what went wrong first is what is raised
                 self.finish()
@@ -60,7 +62,7 @@ class InProcessRun:
                 out.append(gate.put)
                 if type(gate.core).observe is not Core.observe:
                     out.append(partial(gate.core.observe, payload=None))
-        out += [o.put for o in self.observers]  # every key: each keeps those it subscribes to
+        out += [o.put for o in self.observers if any(topics.matches(p, key) for p in o.subscriptions)]
         return out
 
     def _publish(self, key: str, msg: Message) -> None:

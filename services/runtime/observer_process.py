@@ -43,7 +43,6 @@ from usvcosim.services.runtime.supervisor import RunFailed
 
 BATCH = 256  # messages a send: ~28 steps of the default scenario, ~80 kB
 START_TIMEOUT_S = 60.0  # a fresh interpreter, its imports, the observer's files
-EARLY_BATCHES = 64  # held while it starts (~7 MB, ~1,800 steps of the default scenario, ~0.5 s)
 END_TIMEOUT_S = 30.0  # at least: a socket buffer's worth of messages, then closing the files
 _HELD = (signal.SIGINT, signal.SIGTERM)
 
@@ -138,8 +137,7 @@ def _serve(conn: Connection, instance: str, scenario: Scenario, run_id: str, out
     except Exception as exc:
         conn.send(("failed", _reason(exc)))
         return
-    subscriptions = core.subscriptions()
-    conn.send(("ready",))
+    conn.send(("ready", core.subscriptions()))
     failure: str | None = None
     completed: int | None = None
     topic_of: dict[str, str] = {}
@@ -152,11 +150,8 @@ def _serve(conn: Connection, instance: str, scenario: Scenario, run_id: str, out
             what, confirmed, batch = message
             for key, payload in batch:
                 topic = topic_of.get(key)
-                if topic is None:  # "" for a key it does not subscribe to: the run sends it every key
-                    subscribed = any(topics.matches(pattern, key) for pattern in subscriptions)
-                    topic = topic_of[key] = topics.parse(key).topic if subscribed else ""
-                if not topic:
-                    continue
+                if topic is None:
+                    topic = topic_of[key] = topics.parse(key).topic
                 msg = decode(topic, payload)
                 gate.put(key, msg)
                 core.observe(key, msg, payload)
@@ -183,9 +178,9 @@ def _serve(conn: Connection, instance: str, scenario: Scenario, run_id: str, out
 
 
 class ObserverProcess:
-    """The run's side: started at once, `put` every message the run publishes (the observer keeps those
-    of its subscriptions), `finish(completed)` at the end. The run steps while the observer's
-    interpreter starts: the first EARLY_BATCHES batches wait in memory until it is ready. An observer
+    """The run's side: started at once (its interpreter starts while the run builds its other cores),
+    `ready()` before the first step, `put` every message of its subscriptions, `finish(completed)` at
+    the end. An observer
     that takes in nothing for `silent_s` (the scenario's barrier timeout) is stalled: RunFailed, and it
     is killed (what it had flushed stays readable)."""
 
@@ -204,21 +199,18 @@ class ObserverProcess:
         self._report: CoreReport | None = None
         self._ended = False
         self._broken = False
-        self._ready = False
-        self._early: list[list[tuple[str, bytes]]] = []  # batches made before it was ready
+        self.subscriptions: list[str] = []
         self.completed = 0  # the steps the run completed (set by the run): the observer may write them
         self._deliver((instance, scenario, run_id, str(out_dir)))
 
-    def _wait_ready(self, timeout_s: float) -> bool:
-        """Whether the observer is built (its files open), waiting up to `timeout_s`; RunFailed if it
-        cannot be."""
-        if not self._ready and (timeout_s > 0 or self._readable(0.0)):
-            kind, *rest = self._receive(timeout_s, "to start")
-            if kind != "ready":
-                self._ended = True
-                raise RunFailed(self.instance, rest[0] if rest else "did not start")
-            self._ready = True
-        return self._ready
+    def ready(self) -> None:
+        """Wait until the observer is built (its files open); RunFailed if it cannot be. Its interpreter
+        has been starting meanwhile, while the run built its other cores."""
+        kind, *rest = self._receive(START_TIMEOUT_S, "to start")
+        if kind != "ready":
+            self._ended = True
+            raise RunFailed(self.instance, rest[0] if rest else "did not start")
+        self.subscriptions = rest[0]
 
     def put(self, key: str, msg: Message) -> None:
         self._batch.append((key, encode(msg)))
@@ -226,19 +218,12 @@ class ObserverProcess:
             self._send()
 
     def _send(self) -> None:
-        """Hand over a full batch. While the observer's interpreter is still starting, up to EARLY_BATCHES
-        wait here, so the run steps meanwhile (the socket's buffer holds only a few)."""
-        self._early.append(self._batch)
-        self._batch = []
-        if not self._wait_ready(START_TIMEOUT_S if len(self._early) > EARLY_BATCHES else 0.0):
-            return
         if self._readable(0.0):  # it has something to say before the end: it failed
             self._failed(self._last_word())
         try:
             with _held_signals():  # a batch out is a batch off the list
-                while self._early:
-                    self._deliver(("batch", self.completed, self._early[0]))
-                    self._early.pop(0)
+                self._deliver(("batch", self.completed, self._batch))
+                self._batch = []
         except TimeoutError:
             self._stalled(f"took in nothing for {self.silent_s:g} s (stalled)")
         except OSError:  # it is gone
@@ -326,15 +311,9 @@ class ObserverProcess:
             self._close()
             return
         try:
-            self._wait_ready(START_TIMEOUT_S)
             with _held_signals():
-                for batch in self._early:
-                    self._deliver(("batch", self.completed, batch))
-                batch, self._batch, self._early = self._batch, [], []
-                self._deliver(("end", completed, batch))
-        except RunFailed:
-            self._close()
-            raise
+                self._deliver(("end", completed, self._batch))
+                self._batch = []
         except TimeoutError:
             try:
                 self._stalled(f"took in nothing for {self.silent_s:g} s (stalled)")

@@ -56,10 +56,11 @@ RUN_FILES = ("summary.json", "run.json", "scenario.json", "timeseries.csv", "rec
 #: to end (issue 13), with room for the detection itself.
 STOP_ON_FAILURE_S = 1.0
 EXIT_ON_FAILURE_S = 0.3
-# in-process, the observers in processes of their own from this many steps: their interpreter starts
-# while the run steps, and the time it takes is repaid after ~3,000 steps of the default scenario,
-# ~6,000 of the lighter autopilot one (benchmarks/bench_inprocess.py)
-OBSERVER_PROCESS_MIN_STEPS = 6000
+# in-process, the observers in processes of their own from this many messages (steps x published
+# keys): what an interpreter takes to start is repaid at ~10 us a message; measured break-evens
+# (benchmarks/bench_inprocess.py) between 24,000 (autopilot, 6,000 steps, slower apart) and 42,000
+# (formation-route, 7,000 steps, faster apart)
+OBSERVER_PROCESS_MIN_MESSAGES = 40_000
 
 
 class InputError(ValueError):
@@ -151,10 +152,11 @@ def check_output(out: Path, overwrite: bool) -> None:
 
 
 def observers_apart(scenario: Scenario) -> bool:
-    """Whether an in-process run is faster with its observers in processes of their own: when it is long
-    enough to repay starting an interpreter (OBSERVER_PROCESS_MIN_STEPS), and this process may start one
-    (a daemon, a Dask worker's, may not; its cores are the campaign's anyway)."""
-    return (scenario.simulation.steps >= OBSERVER_PROCESS_MIN_STEPS
+    """Whether an in-process run is faster with its observers in processes of their own: when they take
+    in enough messages to repay starting an interpreter (OBSERVER_PROCESS_MIN_MESSAGES), and this process
+    may start one (a daemon, a Dask worker's, may not; its cores are the campaign's anyway)."""
+    published = sum(len(keys) for keys in kinds.owned_keys(scenario, "run").values())
+    return (scenario.simulation.steps * published >= OBSERVER_PROCESS_MIN_MESSAGES
             and not multiprocessing.current_process().daemon)
 
 
@@ -229,7 +231,12 @@ def run_in_process(p: Plan, progress: Progress | None = None) -> Outcome:
 
     _write_scenario(p.out, p.prep.resolved)
     n = p.prep.scenario.simulation.steps
-    run = InProcessRun(p.prep.resolved, p.run_id, p.out, p.observer_processes)
+    try:
+        run = InProcessRun(p.prep.resolved, p.run_id, p.out, p.observer_processes)
+    except RunFailed as exc:  # an observer process could not start: nothing ran
+        return Outcome(p.run_id, Measured(steps=0, wall_s=0.0, step_wall_ns=[]),
+                       {exc.service: ServiceSummary(state="failed", steps=0)}, {},
+                       Failure(service=exc.service, reason=exc.reason, detected_at_ns=time.time_ns()))
     failure = None
     t0 = time.perf_counter()
     try:

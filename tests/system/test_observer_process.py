@@ -59,11 +59,13 @@ def test_the_files_are_the_same_as_with_the_recorder_inline(tmp_path, extra):
     assert (s.collision, s.collisions, s.path, s.formation) == (t.collision, t.collisions, t.path, t.formation)
 
 
-def test_long_runs_outside_a_daemon_put_their_observers_apart():
-    long = load_scenario(DEFAULT)
-    short = load_scenario(DEFAULT, ["simulation.duration_s=10"])
-    assert long.simulation.steps >= runner.OBSERVER_PROCESS_MIN_STEPS > short.simulation.steps
-    assert runner.observers_apart(long) and not runner.observers_apart(short)
+def test_runs_whose_observers_take_in_enough_messages_put_them_apart():
+    # the default scenario publishes 9 keys a step, two vessels under autopilot 4
+    assert runner.observers_apart(load_scenario(DEFAULT))  # 7,000 steps: 63,000 messages
+    assert not runner.observers_apart(load_scenario(DEFAULT, ["simulation.duration_s=10"]))
+    autopilot = ROOT / "scenarios" / "autopilot-step.toml"
+    assert not runner.observers_apart(load_scenario(autopilot, ["simulation.duration_s=600"]))  # 24,000
+    assert runner.observers_apart(load_scenario(autopilot, ["simulation.duration_s=1200"]))  # 48,000
 
 
 def cli(out: Path, *extra: str, faults: str = "") -> subprocess.CompletedProcess:
@@ -103,8 +105,8 @@ def test_a_failing_observer_process_stops_the_run_with_its_name(tmp_path, fault,
     s = summary(out)
     assert not s["completed"] and s["failure"]["service"] == "recorder" and reason in s["failure"]["reason"]
     assert s["steps"] < 7000  # it stopped the run, which did not go on to the end
-    if written == 0:  # it never made its files (the run stepped while it started: found out within ~0.5 s)
-        assert not (out / "timeseries.csv").exists() and s["services"]["recorder"]["steps"] == 0
+    if written == 0:  # it never made its files, and the run never stepped
+        assert s["steps"] == 0 and not (out / "timeseries.csv").exists()
     elif written is None:  # killed: the rows it had flushed (at most FLUSH_S of wall time lost) read back
         assert 0 < rows(out) < 3000 and s["steps"] >= 3000
     else:
