@@ -8,7 +8,8 @@ from usvcosim.services.live.core import LiveCore
 
 
 def build(ctx: BuildContext) -> LiveCore:
-    """The server starts here, in the live service's process (or the runner's, in-process)."""
+    """The server starts here, in the live service's process (in-process: the run's own, or the observer
+    process it starts for it)."""
     from usvcosim.services.live.server import LiveServer
 
     out = ctx.scenario.output
