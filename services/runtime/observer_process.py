@@ -72,8 +72,8 @@ class _SignalHold:
             return
         self.users -= 1
         if not self.users:
-            for sig, handler in self.previous.items():
-                signal.signal(sig, handler)
+            for sig, handler in self.previous.items():  # None: a handler not set from Python
+                signal.signal(sig, signal.SIG_DFL if handler is None else handler)
             self.previous = {}
 
     def _handle(self, signum: int, frame: Any) -> None:
