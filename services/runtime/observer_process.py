@@ -2,16 +2,17 @@
 distributed run, so its decoding, formatting and writing run on the other core while the run steps.
 
 The run hands it every message it subscribes to, encoded once (the bytes the MCAP holds, the same
-bytes a distributed run puts on the bus), in batches of BATCH over a pipe; the observer process
-decodes them, puts them through the observer's own step gate (services.runtime.gate, the same rule
-as everywhere) and its `observe`, and steps the observer whenever the gate lets it. A full pipe
-holds the run back: the observer never falls more than a pipe's worth of messages behind, and
-nothing is dropped. Each batch says how many steps the run has completed, and the observer writes
+bytes a distributed run puts on the bus), in batches of BATCH over a socket pair; the observer
+process decodes them, puts them through the observer's own step gate (services.runtime.gate, the
+same rule as everywhere) and its `observe`, and steps the observer whenever the gate lets it. A full
+socket holds the run back: the observer never falls more than a socket buffer's worth of messages
+behind, and nothing is dropped. Each batch says how many steps the run has completed, and the observer writes
 their rows (Core.confirm) as a lockstep tick would make it; at the end it writes exactly the rows
 of the steps completed (RecorderCore.finish), closes its files and sends its report back.
 
-Failures are the observer's: one that cannot start (its files), raises, or dies is reported as
-`RunFailed(instance, reason)`, and the run stops with its name. The observer process runs in a
+Failures are the observer's: one that cannot start (its files), raises, dies, or takes in nothing for
+the scenario's `barrier_timeout_s` (stalled: it is then killed) is reported as `RunFailed(instance,
+reason)`, and the run stops with its name. The observer process runs in a
 session of its own and ignores SIGINT and SIGTERM (the run decides when it ends and then waits for
 its files); it ends by itself when the run's end of the stream closes.
 
@@ -180,9 +181,8 @@ def _serve(conn: Connection, instance: str, scenario: Scenario, run_id: str, out
 class ObserverProcess:
     """The run's side: started at once (its interpreter starts while the run builds its other cores),
     `ready()` before the first step, `put` every message of its subscriptions, `finish(completed)` at
-    the end. An observer
-    that takes in nothing for `silent_s` (the scenario's barrier timeout) is stalled: RunFailed, and it
-    is killed (what it had flushed stays readable)."""
+    the end. An observer that takes in nothing for `silent_s` (the scenario's barrier timeout) is
+    stalled: RunFailed, and it is killed (what it had flushed stays readable)."""
 
     def __init__(self, instance: str, scenario: Scenario, run_id: str, out_dir: str | Path):
         self.instance = instance
@@ -322,7 +322,7 @@ class ObserverProcess:
         except OSError:
             pass  # it is gone: what it said, or its exit code, comes next
         try:
-            # what is left in the pipe (a socket buffer's worth), then closing its files
+            # what is left in the socket (a buffer's worth), then closing its files
             said = self._receive(max(self.silent_s, END_TIMEOUT_S), "for its files")  # ("done", report, failure)
             self._report = CoreReport.model_validate_json(said[1])
             if said[2]:
