@@ -9,6 +9,7 @@ byte for byte."""
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Callable
 from contextlib import suppress
@@ -37,7 +38,11 @@ class InProcessRun:
             instances = service_instances(scenario)
             for inst in instances:
                 if observer_processes and kind_of(inst).observer:
-                    self.observers.append(ObserverProcess(inst, scenario, run_id, out_dir))
+                    try:
+                        self.observers.append(ObserverProcess(inst, scenario, run_id, out_dir))
+                    except OSError as exc:  # slower, not lost
+                        print(f"usvcosim: warning: {inst} runs in the run's process: no process of its own "
+                              f"could be started ({exc.strerror or exc})", file=sys.stderr)
             for inst in instances:
                 if not any(o.instance == inst for o in self.observers):
                     self.cores.append(build_core(inst, scenario, run_id, out_dir))

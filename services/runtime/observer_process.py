@@ -191,9 +191,13 @@ class ObserverProcess:
         with theirs:
             # a session of its own: the terminal's Ctrl-C is the run's to handle (it then ends the observer
             # by ending the stream), and never reaches an interpreter still importing
-            self._proc = subprocess.Popen([sys.executable, "-m", __name__, str(theirs.fileno()), instance],
-                                          pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL,
-                                          start_new_session=True)
+            try:
+                self._proc = subprocess.Popen([sys.executable, "-m", __name__, str(theirs.fileno()), instance],
+                                              pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL,
+                                              start_new_session=True)
+            except OSError:  # no process to be had (limits): the caller runs the observer inline
+                self._sock.close()
+                raise
         _held_signals.install()  # until _close
         self._batch: list[tuple[str, bytes]] = []
         self._report: CoreReport | None = None

@@ -174,3 +174,16 @@ def test_a_stalled_observer_process_stops_the_run_within_the_barrier_timeout(tmp
     assert took < 40  # not the 60 s the stalled step takes: it was killed
     assert 0 < rows(out) <= 2000 < s["steps"]  # the rows it had flushed read back
     assert not observer_pids()
+
+
+def test_an_observer_process_that_cannot_be_started_runs_inline_instead(tmp_path, monkeypatch, capsys):
+    from usvcosim.services.runtime import observer_process
+
+    def no_process(*args, **kwargs):
+        raise OSError(11, "Resource temporarily unavailable")
+
+    monkeypatch.setattr(observer_process.subprocess, "Popen", no_process)
+    sc = load_scenario(DEFAULT, SHORT)
+    result = run_scenario(sc, tmp_path / "run", in_process=True, observer_processes=True)
+    assert result.summary.completed and rows(tmp_path / "run") == sc.simulation.steps
+    assert "recorder runs in the run's process" in capsys.readouterr().err
