@@ -192,8 +192,8 @@ def plan(scenario: Scenario, out_dir: str | Path, *, in_process: bool = False, e
     except ValueError as exc:
         raise InputError(str(exc)) from None
     check_output(out, overwrite)
-    apart = observers_apart(scenario) if observer_processes is None else observer_processes
-    return Plan(prepare(scenario), out, rid, in_process, tuple(ext), connect, overwrite, groups, in_process and apart)
+    apart = in_process and (observers_apart(scenario) if observer_processes is None else observer_processes)
+    return Plan(prepare(scenario), out, rid, in_process, tuple(ext), connect, overwrite, groups, apart)
 
 
 def _write_scenario(out_dir: Path, resolved: Scenario) -> Path:

@@ -116,16 +116,26 @@ def test_a_failing_observer_process_stops_the_run_with_its_name(tmp_path, fault,
     assert not observer_pids()
 
 
+def start_long(out: Path, **popen: object) -> subprocess.Popen:
+    """A 30,000-step in-process run of the default scenario from the command line (the recorder apart)."""
+    return subprocess.Popen([sys.executable, "-m", "usvcosim", "run", str(DEFAULT), "--out", str(out), "--quiet",
+                             "--no-plots", "--in-process", "--set", "simulation.duration_s=3000"], cwd=ROOT,
+                            **popen)  # type: ignore[call-overload]
+
+
+def wait_rows(out: Path, proc: subprocess.Popen, n: int, timeout_s: float = 60.0) -> None:
+    """Until the run's timeseries.csv holds more than n rows (the run still going)."""
+    deadline = time.monotonic() + timeout_s
+    while not ((out / "timeseries.csv").exists() and rows(out) > n):
+        assert proc.poll() is None and time.monotonic() < deadline, proc.poll()
+        time.sleep(0.1)
+
+
 def test_ctrl_c_ends_the_run_and_the_observer_writes_every_completed_step(tmp_path):
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "usvcosim", "run", str(DEFAULT), "--out", str(out), "--quiet",
-                             "--no-plots", "--in-process", "--set", "simulation.duration_s=3000"], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    proc = start_long(out, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
-        deadline = time.monotonic() + 60
-        while not ((out / "timeseries.csv").exists() and rows(out) > 1000):
-            assert proc.poll() is None and time.monotonic() < deadline, proc.poll()
-            time.sleep(0.1)
+        wait_rows(out, proc, 1000)
         os.killpg(proc.pid, signal.SIGINT)  # the terminal's Ctrl-C reaches the whole group
         _, err = proc.communicate(timeout=60)
     finally:
@@ -140,14 +150,9 @@ def test_ctrl_c_ends_the_run_and_the_observer_writes_every_completed_step(tmp_pa
 
 def test_the_observer_process_ends_when_the_run_is_killed(tmp_path):
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "usvcosim", "run", str(DEFAULT), "--out", str(out), "--quiet",
-                             "--no-plots", "--in-process", "--set", "simulation.duration_s=3000"], cwd=ROOT,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = start_long(out, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        deadline = time.monotonic() + 60
-        while not ((out / "timeseries.csv").exists() and rows(out) > 1000):
-            assert proc.poll() is None and time.monotonic() < deadline, proc.poll()
-            time.sleep(0.1)
+        wait_rows(out, proc, 1000)
         assert observer_pids()
         proc.kill()
         proc.wait(10)
