@@ -60,10 +60,10 @@ def floor(rate_hz: float, n: int) -> tuple[float, float]:
     """One-way latency p50, p99 [ms] of one message per period between two peer processes."""
     import zenoh
 
-    from usvcosim.services.runtime.session import configure_runtime, free_port, peer_config, publisher
+    from usvcosim.services.runtime.session import configure_runtime, free_ports, peer_config, publisher
 
     ctx = mp.get_context("spawn")
-    listen, sender = f"tcp/127.0.0.1:{free_port()}", f"tcp/127.0.0.1:{free_port()}"
+    listen, sender = (f"tcp/127.0.0.1:{port}" for port in free_ports(2))
     ready, out = ctx.Event(), ctx.Queue()
     p = ctx.Process(target=_receiver, args=(listen, sender, ready, out, n))
     p.start()

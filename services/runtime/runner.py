@@ -42,7 +42,7 @@ from usvcosim.services.runtime.security import BusSecurity, access_control
 from usvcosim.services.runtime.session import (
     check_endpoint,
     configure_runtime,
-    free_port,
+    free_ports,
     peer_config,
     reachable,
     router_config,
@@ -270,12 +270,13 @@ def run_distributed(p: Plan, progress: Progress | None = None) -> Outcome:
     scenario_json = _write_scenario(p.out, p.prep.resolved)
     (p.out / "logs").mkdir(exist_ok=True)
     configure_runtime()  # inherited by the services too
-    endpoint = p.connect or f"tcp/127.0.0.1:{free_port()}"
     instances = kinds.service_instances(scenario)
     internal = [i for i in instances if i not in p.external]
+    ports = free_ports(0 if p.connect else 1 + len(internal))  # one draw: no port twice in a run
+    endpoint = p.connect or f"tcp/127.0.0.1:{ports.pop()}"
     private = Path(tempfile.mkdtemp(prefix=f"usvcosim-{p.run_id}-"))  # secrets, the services' temp files
     security = None if p.connect else BusSecurity.create(private / "secrets", instances, p.external)
-    listen = {i: f"tcp/127.0.0.1:{free_port()}" for i in internal} if security else {}
+    listen = {i: f"tcp/127.0.0.1:{port}" for i, port in zip(internal, ports, strict=True)} if security else {}
 
     def run_info(**state: Any) -> None:
         """run.json, for tools that join the bus; replaced atomically, best effort (a full disk)."""

@@ -16,6 +16,7 @@ import random
 import re
 import socket
 from collections.abc import Sequence
+from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
 
@@ -45,26 +46,39 @@ def _ephemeral_range() -> tuple[int, int]:
         return DEFAULT_EPHEMERAL
 
 
-def free_port() -> int:
-    """A TCP port free on loopback right now (a fresh one per run), outside the kernel's ephemeral range:
-    a port that bind(0) hands out can be taken, before the service that was given it listens, by any
-    outgoing connection of the run's other sessions (seen: "Address already in use" for a plant's
-    listener under load); the kernel never picks a port outside that range for a connection."""
+def free_ports(n: int) -> list[int]:
+    """`n` distinct TCP ports free on loopback right now (fresh ones per run), outside the kernel's
+    ephemeral range: a port that bind(0) hands out can be taken, before the service that was given it
+    listens, by any outgoing connection of the run's other sessions (seen: "Address already in use" for
+    a plant's listener under load); the kernel never picks a port outside that range for a connection.
+    Every port stays bound until all `n` are chosen, so one run never gets a port twice (a run's router
+    and its eight listeners drawn one by one shared a port in about one run of 400: seen in CI)."""
     lo, hi = _ephemeral_range()
     spans = [(s, e) for s, e in ((10000, lo - 1), (hi + 1, 65535)) if e - s >= 1000]
     rng = random.SystemRandom()
-    for _ in range(200):
-        start, end = rng.choice(spans) if spans else (1024, 65535)
-        port = rng.randint(start, end)
-        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+    with ExitStack() as held:
+        ports: list[int] = []
+        for _ in range(200 + 10 * n):
+            if len(ports) == n:
+                break
+            start, end = rng.choices(spans, weights=[e - s for s, e in spans])[0] if spans else (1024, 65535)
+            sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
             try:
-                s.bind((LOCALHOST, port))
+                sock.bind((LOCALHOST, rng.randint(start, end)))
             except OSError:
+                sock.close()
                 continue
-            return port
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:  # a crowded machine: any free port
-        s.bind((LOCALHOST, 0))
-        return s.getsockname()[1]
+            ports.append(held.enter_context(sock).getsockname()[1])
+        while len(ports) < n:  # a crowded machine: any free port (distinct: each stays bound)
+            sock = held.enter_context(socket.socket(socket.AF_INET, socket.SOCK_STREAM))
+            sock.bind((LOCALHOST, 0))
+            ports.append(sock.getsockname()[1])
+        return ports
+
+
+def free_port() -> int:
+    """One port of free_ports."""
+    return free_ports(1)[0]
 
 
 ENDPOINT = re.compile(r"^(tcp|udp|tls|quic)/(\[[0-9a-fA-F:.]+\]|[A-Za-z0-9.\-]+):(\d{1,5})$")

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import socket
 
-from usvcosim.services.runtime.session import _ephemeral_range, free_port
+from usvcosim.services.runtime.session import _ephemeral_range, free_port, free_ports
 
 
 def test_free_ports_are_outside_the_ephemeral_range_and_bindable():
@@ -16,3 +16,11 @@ def test_free_ports_are_outside_the_ephemeral_range_and_bindable():
         assert not lo <= port <= hi, port
     with socket.socket() as s:
         s.bind(("127.0.0.1", ports.pop()))
+
+
+def test_one_draw_never_hands_out_a_port_twice():
+    """A run draws its router's port and every listener's at once: drawn one by one, two of a run's
+    nine could be the same port (a service then fails with "Address already in use")."""
+    for _ in range(20):
+        ports = free_ports(300)
+        assert len(set(ports)) == 300
