@@ -282,10 +282,11 @@ class Deployment(Section):
     and status, so the run sees the same services. An observer (the recorder) always has a process of
     its own."""
 
-    processes: Literal["per-service", "per-vessel", "shared"] = Field(
-        "per-service", description="per-service: one process each; per-vessel: a vessel's services (its plant, "
-        "controller, COLAV) in one process, central services one each; shared: every service but the "
-        "observers in one process")
+    processes: Literal["auto", "per-service", "per-vessel", "shared"] = Field(
+        "auto", description="auto (the default): shared in lockstep when a central service (traffic, a "
+        "central COLAV or plant) couples the vessels every step, per-vessel otherwise and in realtime; "
+        "per-service: one process each; per-vessel: a vessel's services (its plant, controller, COLAV) in one "
+        "process, central services one each; shared: every service but the observers in one process")
     groups: list[list[str]] = Field(default_factory=list, description="Explicit groups of service instances "
                                     "(e.g. [\"plant@odin\", \"controller@odin\"]), one process each, instead of "
                                     "`processes`; a service in no group has a process of its own")

@@ -130,6 +130,21 @@ def check_group(instances: Sequence[str], scenario: Scenario, where: str = "") -
         raise ValueError(f"{at}{observers[0]} is an observer: it runs in a process of its own")
 
 
+def placement(scenario: Scenario) -> str:
+    """deployment.processes with `auto` resolved, by what was measured (README, "Which services share a
+    process"): in lockstep, a central service (no vessel of its own: traffic, a central COLAV or plant)
+    couples every vessel every step, so one process for every member takes the loop off the bus
+    (`shared`, ~3x one process per service in the default scenario); vessels coupled at most through
+    each other's states (autopilot, formation) step in parallel (`per-vessel`, ~1.7-2.7x). In realtime,
+    `per-vessel`: the fewest processes waking per tick that still carry the vessel-to-vessel (radio)
+    link over the bus."""
+    processes = scenario.deployment.processes
+    if processes != "auto":
+        return processes
+    central = any(split_instance(i)[1] is None and not kind_of(i).observer for i in service_instances(scenario))
+    return "shared" if central and scenario.simulation.mode == "lockstep" else "per-vessel"
+
+
 def process_groups(scenario: Scenario, external: Sequence[str] = ()) -> list[tuple[str, ...]]:
     """The processes a distributed run starts (contracts.scenario.Deployment): each a tuple of the
     instances it serves, in step order, ordered by their first instance; external instances join by
@@ -152,10 +167,12 @@ def process_groups(scenario: Scenario, external: Sequence[str] = ()) -> list[tup
         placed = [tuple(i for i in instances if i in group) for group in dep.groups]
         placed += [(i,) for i in instances if i not in seen]
     else:
+        processes = placement(scenario)
+
         def place(i: str) -> str:
-            if kind_of(i).observer or dep.processes == "per-service":
+            if kind_of(i).observer or processes == "per-service":
                 return i
-            if dep.processes == "shared":
+            if processes == "shared":
                 return ""
             vessel = split_instance(i)[1]
             return i if vessel is None else f"@{vessel}"

@@ -67,12 +67,15 @@ def check_ended(out: Path, proc: subprocess.Popen, who: str, injected_ns: int, d
 
 
 KINDS = ["plant@odin", "controller@frigg", "colav", "traffic", "recorder"]
+#: a process of its own for each service, so the one killed or frozen is the one named (the default
+#: scenario's `auto` placement shares one process among the members: the test after these)
+PER_SERVICE = ("--set", 'deployment.processes="per-service"')
 
 
 @pytest.mark.parametrize("who", KINDS)
 def test_a_killed_service_is_named_and_the_run_stops(tmp_path, who):
     out = tmp_path / "run"
-    proc = start(out)
+    proc = start(out, *PER_SERVICE)
     try:
         pid = pid_of(out, who)
         running(out, proc)
@@ -87,7 +90,7 @@ def test_a_killed_service_is_named_and_the_run_stops(tmp_path, who):
 @pytest.mark.parametrize("who", KINDS)
 def test_a_frozen_service_is_named_and_the_run_stops(tmp_path, who):
     out = tmp_path / "run"
-    proc = start(out)
+    proc = start(out, *PER_SERVICE)
     try:
         pid = pid_of(out, who)
         running(out, proc)
@@ -101,12 +104,20 @@ def test_a_frozen_service_is_named_and_the_run_stops(tmp_path, who):
             proc.kill()
 
 
+SHARED = ("traffic", "colav", "controller@odin", "controller@frigg", "plant@odin", "plant@frigg")
+
+
 @pytest.mark.parametrize("signal_", [signal.SIGKILL, signal.SIGSTOP], ids=["killed", "frozen"])
-def test_a_process_serving_a_vessel_is_named_by_its_services_and_the_run_stops(tmp_path, signal_):
-    """deployment.processes = per-vessel: plant@odin and controller@odin share a process. Killed or
-    frozen, the failure names one of them and says who else it served; everything ends."""
+@pytest.mark.parametrize("placement, group", [
+    ('deployment.processes="per-vessel"', ("controller@odin", "plant@odin")),
+    ("", SHARED),  # the default scenario's `auto`: every member in one process
+], ids=["per-vessel", "auto"])
+def test_a_process_serving_several_is_named_by_its_services_and_the_run_stops(tmp_path, signal_, placement, group):
+    """plant@odin shares a process (with controller@odin per vessel; with every member in the default
+    scenario's `auto` placement). Killed or frozen, the failure names one of them and says who else it
+    served; everything ends."""
     out = tmp_path / "run"
-    proc = start(out, "--set", 'deployment.processes="per-vessel"')
+    proc = start(out, *(("--set", placement) if placement else ()))
     try:
         pid = pid_of(out, "plant@odin")
         running(out, proc)
@@ -116,8 +127,8 @@ def test_a_process_serving_a_vessel_is_named_by_its_services_and_the_run_stops(t
         assert proc.returncode == 1 and "Traceback" not in err, err
         s = json.loads((out / "summary.json").read_text())
         f = s["failure"]
-        assert f["service"] in ("controller@odin", "plant@odin"), f
-        assert "the process of controller@odin, plant@odin" in f["reason"], f
+        assert f["service"] in group, f
+        assert f"the process of {', '.join(group)}" in f["reason"], f
         assert (f["detected_at_ns"] - injected) / 1e9 <= BARRIER_TIMEOUT_S + 2.0, f
         assert f["stop_s"] <= STOP_WITHIN_S, f
         assert service_pids(s["run_id"]) == []

@@ -29,9 +29,12 @@ def listen_endpoints(run_id: str) -> dict[str, str]:
         except OSError:
             continue
         if "service" in words and f"--run={run_id}" in words:
-            listen = [w.split("=", 1)[1] for w in words if w.startswith("--listen=")]
+            # the process's services, then one listener each (a comma list when they share a process)
+            after = words[words.index("service") + 1:]
+            served = after[:next((n for n, w in enumerate(after) if w.startswith("--")), len(after))]
+            listen = [w.split("=", 1)[1].split(",") for w in words if w.startswith("--listen=")]
             if listen:
-                out[words[words.index("service") + 1]] = listen[0]
+                out.update(zip(served, listen[0], strict=True))
     return out
 
 

@@ -53,9 +53,26 @@ def test_shared_puts_every_member_in_one_process():
     assert kinds.process_groups(s) == [tuple(kinds.barrier_instances(s)), ("recorder",)]
 
 
-def test_per_service_is_the_default():
-    s = scenario()
+def test_per_service_is_one_process_each():
+    s = scenario("deployment.processes=per-service")
     assert kinds.process_groups(s) == [(i,) for i in kinds.service_instances(s)]
+
+
+@pytest.mark.parametrize("name, overrides, expected", [
+    ("default.toml", [], "shared"),  # central traffic and COLAV couple the vessels every step
+    ("default.toml", ["simulation.mode=realtime"], "per-vessel"),  # the radio link stays on the bus
+    ("default.toml", ["colav.placement=per-vessel", "obstacles=[]"], "per-vessel"),  # nothing central left
+    ("thesis-8.1-ideal.toml", [], "shared"),  # one central controller
+    ("autopilot-step.toml", [], "per-vessel"),
+    ("formation-route.toml", [], "per-vessel"),  # coupled only through each other's states
+    ("default.toml", ["deployment.processes=per-service"], "per-service"),  # a choice is kept
+])
+def test_auto_shares_a_process_where_a_central_service_couples_the_vessels(name, overrides, expected):
+    s = load_scenario(ROOT / "scenarios" / name, overrides)
+    assert s.deployment.processes == ("auto" if not any("deployment" in o for o in overrides) else expected)
+    assert kinds.placement(s) == expected
+    explicit = load_scenario(ROOT / "scenarios" / name, [*overrides, f"deployment.processes={expected}"])
+    assert kinds.process_groups(s) == kinds.process_groups(explicit)
 
 
 def test_explicit_groups_in_step_order_and_the_rest_alone():
