@@ -90,7 +90,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     from usvcosim.contracts.plant import PlantInterfaceError
     from usvcosim.contracts.scenario import ScenarioError, load_scenario
     from usvcosim.fmus.build import BuildError
-    from usvcosim.services.kinds import prepare, process_groups
+    from usvcosim.services.kinds import placement, prepare, process_groups
 
     try:
         sc = load_scenario(args.scenario, args.set or [])
@@ -100,8 +100,10 @@ def cmd_validate(args: argparse.Namespace) -> int:
         print(f"usvcosim: error: {exc}", file=sys.stderr)
         return 2
     shared = ", ".join(f"[{' + '.join(g)}]" for g in groups if len(g) > 1)
+    chosen = placement(sc) if not sc.deployment.groups else "groups"
+    how = f"{sc.deployment.processes}: {chosen}" if sc.deployment.processes == "auto" and chosen != "groups" else chosen
     print(f"{args.scenario}: valid ({len(sc.vessels)} vessels, {sc.simulation.steps} steps, {len(groups)} service "
-          f"processes distributed{'; one process each for ' + shared if shared else ''})")
+          f"processes distributed ({how}){'; one process each for ' + shared if shared else ''})")
     return 0
 
 

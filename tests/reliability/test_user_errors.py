@@ -107,8 +107,12 @@ def test_services_by_hand_that_cannot_share_a_process_are_a_message(tmp_path):
 def test_validate_says_which_services_share_a_process():
     proc = usvcosim("validate", str(SCENARIO), "--set", 'deployment.processes="per-vessel"')
     assert proc.returncode == 0, proc.stderr
-    assert ("3 service processes distributed; one process each for [controller@odin + plant@odin], "
+    assert ("3 service processes distributed (per-vessel); one process each for [controller@odin + plant@odin], "
             "[controller@frigg + plant@frigg]") in proc.stdout
+    default = usvcosim("validate", str(ROOT / "scenarios" / "default.toml"))
+    assert default.returncode == 0, default.stderr
+    assert ("2 service processes distributed (auto: shared); one process each for [traffic + colav + "
+            "controller@odin + controller@frigg + plant@odin + plant@frigg]") in default.stdout
 
 
 @pytest.mark.parametrize("groups, named", [
