@@ -4,6 +4,7 @@ message of the chunks that were written whole, in order."""
 from __future__ import annotations
 
 import json
+import struct
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,7 +27,7 @@ def read_messages(path: str | Path) -> Iterator[tuple[Channel, Message]]:
                     channels[record.id] = record
                 elif isinstance(record, Message) and record.channel_id in channels:
                     yield channels[record.channel_id], record
-        except (McapError, EOFError, ValueError, OSError):
+        except (McapError, EOFError, ValueError, OSError, struct.error):  # struct.error: a length field cut short
             return
 
 
