@@ -91,6 +91,7 @@ class ServiceAdapter:
         self._telemetry_pub = publisher(session, self._telemetry_key)
         self.telemetry = StepTelemetry(core.instance, HOST, core.step_s, gate.links)
         self._eligible_ns: int | None = None  # lockstep: when the clock let the next step run
+        self._in_step: tuple[int, float] | None = None  # (k, monotonic start) while core.step(k) runs: pings say it
         self._status_key = topics.status(run_id, core.instance)
         self._status_pub = publisher(session, self._status_key)
         self._sent: dict[int, list[tuple[Any, bytes]]] = {}  # step -> (publisher, payload) (-1: initial outputs)
@@ -118,7 +119,7 @@ class ServiceAdapter:
         self._runner_watch = session.liveliness().declare_subscriber(
             topics.alive(run_id, "runner"), lambda s: self._on_runner(s.kind))
         # answered on a Zenoh thread without the core's lock: a process that runs answers, a frozen one cannot
-        self._ping = session.declare_queryable(topics.ping(run_id, core.instance), _answer_ping)
+        self._ping = session.declare_queryable(topics.ping(run_id, core.instance), self._answer_ping)
         if group is not None:
             group.join(self)
         # declared last: the runner counts this service as up only once it can hear and speak
@@ -341,7 +342,9 @@ class ServiceAdapter:
                 t0 = time.perf_counter_ns()
                 wait_ns = max(0, time.time_ns() - tick.header.sent_ns)  # the tick's transport and our queue
             self._eligible_ns = None
+            self._in_step = (k, time.monotonic())
             outputs = self.core.step(k, inputs)
+            self._in_step = None
             compute_ns = time.perf_counter_ns() - t0
             self._publish(outputs, k)
             self.telemetry.stepped(k, compute_ns, wait_ns)
@@ -414,8 +417,12 @@ class ServiceAdapter:
             self._runner_watch.undeclare()
             self._ping.undeclare()
 
-
-def _answer_ping(query: zenoh.Query) -> None:
-    """On a Zenoh thread, without the core's lock (a process that runs answers, a frozen one cannot):
-    this host's name and its clock, for the runner's clock-offset probe (services.runtime.probe)."""
-    query.reply(query.key_expr, json.dumps({"host": HOST, "time_ns": time.time_ns()}).encode())
+    def _answer_ping(self, query: zenoh.Query) -> None:
+        """On a Zenoh thread, without the core's lock (a process that runs answers, a frozen one cannot):
+        this host's name and its clock, for the runner's clock-offset probe (services.runtime.probe),
+        and, while the core is inside a step, which one and for how long, so a stalled barrier names
+        the core that does not return rather than those waiting for its outputs (Supervisor.ping)."""
+        answer: dict[str, object] = {"host": HOST, "time_ns": time.time_ns()}
+        if (busy := self._in_step) is not None:
+            answer["stepping"] = {"step": busy[0], "for_s": round(time.monotonic() - busy[1], 3)}
+        query.reply(query.key_expr, json.dumps(answer).encode())

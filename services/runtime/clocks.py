@@ -116,16 +116,27 @@ class _Clock:
                 self.tick(tick_step, "lockstep", horizon, every, resend=True)
                 self.stats.resends += 1
                 if time.monotonic() > deadline:
-                    # name who does not answer at all (frozen), else the first of those waited for. A
+                    # name who does not answer at all (frozen), else a core that has not returned from
+                    # its step (the others wait for its outputs), else the first of those waited for. A
                     # silent observer comes first: its full queue holds up the members that publish to
                     # it, so they go silent too, while nothing a member does can hold an observer up
                     observers = [i for i in self.everyone if i not in self.barrier]
-                    silent = self.supervisor.unresponsive(observers + sorted(waiting) + [
+                    answers = self.supervisor.ping(observers + sorted(waiting) + [
                         i for i in self.barrier if i not in waiting])
-                    who = (silent or sorted(waiting))[0]
+                    silent = [n for n, a in answers.items() if a is None]
+                    stuck = sorted((float(b["for_s"]), b["step"], n) for n, a in answers.items()
+                                   if a and isinstance(b := a.get("stepping"), dict)
+                                   and isinstance(b.get("for_s"), int | float) and isinstance(b.get("step"), int))
+                    stuck.reverse()
+                    if silent:
+                        who, why = silent[0], "; its process does not answer"
+                    elif stuck and stuck[0][0] >= stall_s:
+                        for_s, step, who = stuck[0]
+                        why = f"; its step {step} has not returned for {for_s:g} s"
+                    else:
+                        who, why = sorted(waiting)[0], ""
                     raise RunFailed(who, f"no answer to step {target} within {sim.barrier_timeout_s} s (lockstep "
-                                    f"barrier timeout{'; its process does not answer' if silent else ''})"
-                                    f"{self.supervisor.shared(who)}")
+                                    f"barrier timeout{why}){self.supervisor.shared(who)}")
                 continue
             if done.header.step == target:
                 waiting.difference_update(self.supervisor.done_by(done))

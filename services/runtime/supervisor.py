@@ -7,6 +7,7 @@ Events from Zenoh's threads go through one queue; the runner's thread (the clock
 
 from __future__ import annotations
 
+import json
 import queue
 import time
 from collections.abc import Mapping
@@ -204,16 +205,23 @@ class Supervisor:
             except RunFailed:
                 pass
 
-    def unresponsive(self, names: list[str], timeout_s: float = 0.5) -> list[str]:
-        """Of `names`, those whose process does not answer a ping (frozen, or gone) within timeout_s: a
-        stalled barrier names them rather than the members merely waiting for their inputs."""
-        answered: set[str] = set()
+    def ping(self, names: list[str], timeout_s: float = 0.5) -> dict[str, dict[str, Any] | None]:
+        """Each of `names` and what its process answered to a ping within timeout_s: None when it did not
+        (frozen, or gone), with "stepping" {step, for_s} while its core is inside a step. A stalled
+        barrier names the silent ones, then a core that does not return, rather than the members merely
+        waiting for their inputs."""
         pending = [(n, self.session.get(topics.ping(self.run_id, n), timeout=timeout_s)) for n in names]
+        out: dict[str, dict[str, Any] | None] = {}
         for name, replies in pending:
+            out[name] = None
             for reply in replies:
                 if reply.ok is not None:
-                    answered.add(name)
-        return [n for n in names if n not in answered]
+                    try:
+                        answer = json.loads(reply.ok.payload.to_bytes())
+                    except ValueError:
+                        answer = {}
+                    out[name] = answer if isinstance(answer, dict) else {}
+        return out
 
     def collect(self, wait_s: float = 0.3) -> None:
         """Take the statuses that arrived meanwhile (a service's last words while it was being stopped)."""

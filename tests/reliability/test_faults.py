@@ -138,6 +138,28 @@ def test_a_process_serving_several_is_named_by_its_services_and_the_run_stops(tm
             proc.kill()
 
 
+@pytest.mark.parametrize("placement", ["per-service", "auto"])
+@pytest.mark.parametrize("who", ["plant@odin", "controller@frigg"])
+def test_a_core_that_does_not_return_from_its_step_is_named_not_those_waiting_for_it(tmp_path, who, placement):
+    """The core sleeps in step 200; the barrier names it, not the first of the members waiting for its
+    outputs (COLAV, alphabetically before either). Alone in its process, the Zenoh thread it sleeps on
+    is the one its ping would be answered on: the process does not answer. Sharing a process (`auto`
+    here: every member in one), the others' sessions answer for it: it is inside step 200."""
+    out = tmp_path / "run"
+    env = dict(os.environ, USVCOSIM_FAULTS=f"{who}:slow_at=200;{who}:slow_ms=600000")
+    proc = start(out, "--set", f'deployment.processes="{placement}"', env=env)
+    t0 = time.monotonic()
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1 and "Traceback" not in err, err
+    s = json.loads((out / "summary.json").read_text())
+    f = s["failure"]
+    assert f["service"] == who, f
+    assert ("its process does not answer" if placement == "per-service" else "its step 200 has not returned for") \
+        in f["reason"], f
+    assert time.monotonic() - t0 < 60, "the run ends long before the core would return"
+    assert service_pids(s["run_id"]) == []
+
+
 def test_the_router_going_away_is_named_and_the_run_stops(tmp_path):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     router = subprocess.Popen([sys.executable, str(Path(__file__).with_name("zenoh_router.py")), endpoint],
