@@ -222,8 +222,10 @@ def _wait_rows(proc: subprocess.Popen, out: Path, rows: int, timeout_s: float = 
 
 
 def test_killing_a_service_ends_the_run_with_its_name(tmp_path):
+    """A process of its own (per-service): the default `auto` puts controller@odin and plant@odin in one
+    here, and either may be named then (test_killing_a_shared_process_names_a_service_of_it_...)."""
     out = tmp_path / "out"
-    proc, info = _start_long_run(out)
+    proc, info = _start_long_run(out, "--set", 'deployment.processes="per-service"')
     try:
         _wait_rows(proc, out, 200)
         [pid] = service_pids(info["run_id"], "controller@odin")
