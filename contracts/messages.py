@@ -218,6 +218,23 @@ class HostClock(Strict):
     rtt_ms: float = Field(ge=0.0, description="Round trip of the exchange; the offset is known to +- rtt / 2")
 
 
+class StepInProgress(Strict):
+    """The step a service's core is inside, and for how long it has been."""
+
+    step: int = Field(ge=0)
+    for_s: Finite = Field(ge=0.0)
+
+
+class PingAnswer(Strict):
+    """A service's answer on its `ping` queryable (not a bus message): its host and clock, for the runner's
+    clock probe, and the step its core is inside while it steps, so a stalled barrier names a core that
+    does not return rather than those waiting for its outputs."""
+
+    host: str
+    time_ns: int = Field(ge=0, description="time.time_ns() when it answered")
+    stepping: StepInProgress | None = None
+
+
 class ClockOffsets(Message):
     """The runner's clock probe, at the start and every few seconds: how far each service's clock is off."""
 

@@ -11,7 +11,7 @@ import json
 from pathlib import Path
 
 from usvcosim.contracts.campaign import Campaign
-from usvcosim.contracts.messages import MESSAGE_TYPES, SCHEMA_VERSION
+from usvcosim.contracts.messages import MESSAGE_TYPES, SCHEMA_VERSION, PingAnswer
 from usvcosim.contracts.plant import interface_as_json
 from usvcosim.contracts.scenario import Scenario
 from usvcosim.contracts.summary import RunSummary
@@ -38,6 +38,9 @@ def schema_documents() -> dict[str, str]:
     summary["$id"] = f"usvcosim/summary/v{SCHEMA_VERSION}/RunSummary"
     docs["RunSummary.json"] = _dump(summary)
     docs["Campaign.json"] = _dump(Campaign.model_json_schema())
+    ping = PingAnswer.model_json_schema()
+    ping["$id"] = f"usvcosim/ping/v{SCHEMA_VERSION}/PingAnswer"
+    docs["PingAnswer.json"] = _dump(ping)
     docs["plant_interface.json"] = _dump(interface_as_json())
     return docs
 

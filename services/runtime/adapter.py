@@ -13,7 +13,6 @@ share their lock and hand each other their messages through services.runtime.col
 
 from __future__ import annotations
 
-import json
 import logging
 import os
 import socket
@@ -29,9 +28,11 @@ from usvcosim.contracts.messages import (
     CoreReport,
     MalformedMessage,
     Message,
+    PingAnswer,
     RunControl,
     ServiceStatus,
     StepDone,
+    StepInProgress,
     decode,
     encode,
 )
@@ -422,7 +423,7 @@ class ServiceAdapter:
         this host's name and its clock, for the runner's clock-offset probe (services.runtime.probe),
         and, while the core is inside a step, which one and for how long, so a stalled barrier names
         the core that does not return rather than those waiting for its outputs (Supervisor.ping)."""
-        answer: dict[str, object] = {"host": HOST, "time_ns": time.time_ns()}
-        if (busy := self._in_step) is not None:
-            answer["stepping"] = {"step": busy[0], "for_s": round(time.monotonic() - busy[1], 3)}
-        query.reply(query.key_expr, json.dumps(answer).encode())
+        busy = self._in_step
+        answer = PingAnswer(host=HOST, time_ns=time.time_ns(), stepping=None if busy is None else StepInProgress(
+            step=busy[0], for_s=round(max(0.0, time.monotonic() - busy[1]), 3)))
+        query.reply(query.key_expr, answer.model_dump_json().encode())

@@ -121,17 +121,14 @@ class _Clock:
                     # silent observer comes first: its full queue holds up the members that publish to
                     # it, so they go silent too, while nothing a member does can hold an observer up
                     observers = [i for i in self.everyone if i not in self.barrier]
-                    answers = self.supervisor.ping(observers + sorted(waiting) + [
-                        i for i in self.barrier if i not in waiting])
-                    silent = [n for n, a in answers.items() if a is None]
-                    stuck = sorted((float(b["for_s"]), b["step"], n) for n, a in answers.items()
-                                   if a and isinstance(b := a.get("stepping"), dict)
-                                   and isinstance(b.get("for_s"), int | float) and isinstance(b.get("step"), int))
-                    stuck.reverse()
+                    asked = observers + sorted(waiting) + [i for i in self.barrier if i not in waiting]
+                    answered = self.supervisor.ping(asked)
+                    silent = [n for n in asked if n not in answered]
+                    stuck = max(((b.for_s, b.step, n) for n, b in answered.items() if b is not None), default=None)
                     if silent:
                         who, why = silent[0], "; its process does not answer"
-                    elif stuck and stuck[0][0] >= stall_s:
-                        for_s, step, who = stuck[0]
+                    elif stuck is not None and stuck[0] >= stall_s:
+                        for_s, step, who = stuck
                         why = f"; its step {step} has not returned for {for_s:g} s"
                     else:
                         who, why = sorted(waiting)[0], ""

@@ -10,15 +10,15 @@ Of EXCHANGES exchanges the one with the shortest round trip is kept (the least q
 
 from __future__ import annotations
 
-import json
 import threading
 import time
 from collections.abc import Callable
 
 import zenoh
+from pydantic import ValidationError
 
 from usvcosim.contracts import topics
-from usvcosim.contracts.messages import ClockOffsets, Header, HostClock, encode
+from usvcosim.contracts.messages import ClockOffsets, Header, HostClock, PingAnswer, encode
 from usvcosim.services.runtime.session import publisher
 
 PROBE_EVERY_S = 5.0
@@ -76,10 +76,10 @@ class ClockProbe:
                 if reply.ok is None:
                     continue
                 try:
-                    answer = json.loads(reply.ok.payload.to_bytes())
-                    host, t = str(answer["host"]), int(answer["time_ns"])
-                except (ValueError, KeyError, TypeError):
+                    answer = PingAnswer.model_validate_json(reply.ok.payload.to_bytes())
+                except ValidationError:
                     continue  # an external participant with a ping of its own
+                host, t = answer.host, answer.time_ns
                 offset, rtt = offset_of(t1, t, t2)
                 if best is None or rtt < best[2]:
                     best = (host, offset, rtt)

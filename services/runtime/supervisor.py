@@ -7,16 +7,26 @@ Events from Zenoh's threads go through one queue; the runner's thread (the clock
 
 from __future__ import annotations
 
-import json
 import queue
 import time
 from collections.abc import Mapping
 from typing import Any
 
 import zenoh
+from pydantic import ValidationError
 
 from usvcosim.contracts import topics
-from usvcosim.contracts.messages import Header, MalformedMessage, RunControl, ServiceStatus, StepDone, decode, encode
+from usvcosim.contracts.messages import (
+    Header,
+    MalformedMessage,
+    PingAnswer,
+    RunControl,
+    ServiceStatus,
+    StepDone,
+    StepInProgress,
+    decode,
+    encode,
+)
 from usvcosim.contracts.summary import Failure, ServiceSummary
 from usvcosim.services.runtime import launcher
 from usvcosim.services.runtime.session import publisher
@@ -205,23 +215,21 @@ class Supervisor:
             except RunFailed:
                 pass
 
-    def ping(self, names: list[str], timeout_s: float = 0.5) -> dict[str, dict[str, Any] | None]:
-        """Each of `names` and what its process answered to a ping within timeout_s: None when it did not
-        (frozen, or gone), with "stepping" {step, for_s} while its core is inside a step. A stalled
-        barrier names the silent ones, then a core that does not return, rather than the members merely
-        waiting for their inputs."""
+    def ping(self, names: list[str], timeout_s: float = 0.5) -> dict[str, StepInProgress | None]:
+        """Those of `names` whose process answers a ping within timeout_s (the others are frozen, or
+        gone), each with the step its core is inside (None: between steps, or an answer not of ours). A
+        stalled barrier names the silent ones, then a core that does not return, rather than the
+        members merely waiting for their inputs."""
         pending = [(n, self.session.get(topics.ping(self.run_id, n), timeout=timeout_s)) for n in names]
-        out: dict[str, dict[str, Any] | None] = {}
+        answered: dict[str, StepInProgress | None] = {}
         for name, replies in pending:
-            out[name] = None
             for reply in replies:
                 if reply.ok is not None:
                     try:
-                        answer = json.loads(reply.ok.payload.to_bytes())
-                    except ValueError:
-                        answer = {}
-                    out[name] = answer if isinstance(answer, dict) else {}
-        return out
+                        answered[name] = PingAnswer.model_validate_json(reply.ok.payload.to_bytes()).stepping
+                    except ValidationError:  # an external participant with a ping of its own
+                        answered[name] = None
+        return answered
 
     def collect(self, wait_s: float = 0.3) -> None:
         """Take the statuses that arrived meanwhile (a service's last words while it was being stopped)."""

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import pytest
 
+from usvcosim.contracts.messages import StepInProgress
 from usvcosim.contracts.scenario import Simulation
 from usvcosim.services.runtime.clocks import LockstepClock
 from usvcosim.services.runtime.supervisor import RunFailed
@@ -29,11 +30,10 @@ class Silent:
     def next_done(self, timeout_s: float) -> None:
         return None
 
-    def ping(self, names: list[str], timeout_s: float = 0.5) -> dict[str, dict | None]:
+    def ping(self, names: list[str], timeout_s: float = 0.5) -> dict[str, StepInProgress | None]:
         self.pinged = list(names)
-        return {n: None if n in self.frozen else {"host": "h", "time_ns": 1} | (
-            {"stepping": {"step": self.stepping[n][0], "for_s": self.stepping[n][1]}} if n in self.stepping else {})
-            for n in names}
+        return {n: StepInProgress(step=self.stepping[n][0], for_s=self.stepping[n][1]) if n in self.stepping else None
+                for n in names if n not in self.frozen}
 
     def shared(self, name: str) -> str:
         return ""
