@@ -8,10 +8,13 @@ For each rate (20, 50, 100 Hz):
   2 controllers, recorder; --processes per-vessel: 4, each vessel's plant, controller and COLAV in
   one) and a zero-delay radio link: the transport latency of the radio link
   (a message's header stamp to its arrival in the receiving service), tick jitter, deadline misses;
+- loaded floor: the same floor measured again while the usvcosim run goes (a process of the
+  benchmark's own, started with the run): what Zenoh itself gives on this machine under the run's
+  load, the oracle for how much of the transport is the middleware's and how much the machine's;
 - emulated: the same with a 10 ms radio delay: what comes back (link latency) against 10 ms +
   transport.
 
-    python benchmarks/bench_links.py [--duration 10] [--rates 20,50,100] [--processes per-service|per-vessel]
+    python benchmarks/bench_links.py [--duration 10] [--rates 20,50,100] [--processes auto|per-service|per-vessel]
 """
 
 from __future__ import annotations
@@ -85,6 +88,28 @@ def floor(rate_hz: float, n: int) -> tuple[float, float]:
     return _pct(got, 50), _pct(got, 99)
 
 
+def _floor_later(rate_hz: float, n: int, after_s: float, out: mp.Queue) -> None:  # type: ignore[type-arg]
+    time.sleep(after_s)  # the run's services start meanwhile; its ticks have begun by then
+    out.put(floor(rate_hz, n))
+
+
+def measure_loaded(rate_hz: float, duration: float, tmp: Path, processes: str) -> tuple[dict, tuple[float, float]]:
+    """`measure` with the floor measured at the same time, in a process of its own (a spawned one: the
+    benchmark's Zenoh sessions stay out of the run's process)."""
+    ctx = mp.get_context("spawn")
+    out = ctx.Queue()
+    start_after = 2.0  # the run's start-up (interpreters, sessions) before its first tick
+    n = max(50, int(rate_hz * max(1.0, duration - start_after - 1.0)))  # ends before the run does
+    p = ctx.Process(target=_floor_later, args=(rate_hz, n, start_after, out))
+    p.start()
+    try:
+        r = measure(rate_hz, duration, tmp, processes=processes)
+        loaded = out.get(timeout=120)
+    finally:
+        p.join(30)
+    return r, loaded
+
+
 def measure(rate_hz: float, duration: float, tmp: Path, delay_s: float = 0.0, processes: str = "per-service") -> dict:
     sc = load_scenario(ROOT / "scenarios" / "thesis" / "give-way.toml", [
         'simulation.mode="realtime"', f"simulation.step_s={1.0 / rate_hz}", f"simulation.duration_s={duration}",
@@ -102,9 +127,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=10.0)
     parser.add_argument("--rates", default="20,50,100")
-    parser.add_argument("--processes", default="per-service", choices=["per-service", "per-vessel"],
-                        help="deployment.processes: per-vessel puts each vessel's plant, controller and COLAV in one "
-                        "process (the radio link between the vessels still crosses the bus)")
+    parser.add_argument("--processes", default="auto", choices=["auto", "per-service", "per-vessel"],
+                        help="deployment.processes: per-vessel (what auto gives a realtime run) puts each vessel's "
+                        "plant, controller and COLAV in one process (the radio link between the vessels still "
+                        "crosses the bus)")
     args = parser.parse_args()
     rates = [float(r) for r in args.rates.split(",")]
     rows = []
@@ -112,19 +138,20 @@ def main() -> None:
         for hz in rates:
             n = int(min(2000, max(200, hz * args.duration)))
             f50, f99 = floor(hz, n)
-            r = measure(hz, args.duration, Path(tmp), processes=args.processes)
+            r, (l50, l99) = measure_loaded(hz, args.duration, Path(tmp), args.processes)
             e = measure(hz, args.duration, Path(tmp), delay_s=0.010, processes=args.processes)
-            rows.append((hz, f50, f99, r, e))
+            rows.append((hz, f50, f99, r, e, l50, l99))
     print(f"realtime, give-way scenario, {args.processes}: {rows[0][3]['processes']} processes with the runner; "
-          "floor: raw zenoh-python one-way, same rate, 400 B")
+          "floor: raw zenoh-python one-way, same rate, 400 B, alone and during the run (loaded)")
     print(f"{'rate':>6s} {'floor p50':>10s} {'floor p99':>10s} {'transp p50':>11s} {'transp p99':>11s} "
-          f"{'x p50':>6s} {'x p99':>6s} {'jitter p99':>11s} {'misses':>7s} {'10ms link p50':>14s}")
-    for hz, f50, f99, r, e in rows:
+          f"{'x p50':>6s} {'x p99':>6s} {'loaded p50':>11s} {'loaded p99':>11s} {'jitter p99':>11s} {'misses':>7s} "
+          f"{'10ms link p50':>14s}")
+    for hz, f50, f99, r, e, l50, l99 in rows:
         print(f"{hz:6.0f} {f50:10.3f} {f99:10.3f} {r['transport_p50']:11.3f} {r['transport_p99']:11.3f} "
-              f"{r['transport_p50'] / f50:6.2f} {r['transport_p99'] / f99:6.2f} {r['jitter_p99']:11.3f} "
-              f"{r['misses']:7d} {e['link_p50']:14.3f}")
-    print("(ms; x = usvcosim transport / floor; misses: barrier members' steps not done by the next tick,"
-          f" over {args.duration:g} s)")
+              f"{r['transport_p50'] / f50:6.2f} {r['transport_p99'] / f99:6.2f} {l50:11.3f} {l99:11.3f} "
+              f"{r['jitter_p99']:11.3f} {r['misses']:7d} {e['link_p50']:14.3f}")
+    print("(ms; x = usvcosim transport / floor; loaded: the floor measured while the run goes; misses: barrier "
+          f"members' steps not done by the next tick, over {args.duration:g} s)")
 
 
 if __name__ == "__main__":

@@ -1,11 +1,13 @@
 """Memory of a distributed run: the resident set (RSS) of every service process and of the whole run,
 sampled from /proc while it runs (Linux).
 
-Cases: the default scenario (8 processes); ten vessels under autopilot (10 plants, 10 controllers,
-the recorder: 21 processes); and, with --long, the default scenario stretched to 100,000 steps, to
-see whether any process grows: each process's RSS once the run is 10 % in against its RSS at the end.
+Cases: the default scenario; ten vessels under autopilot (10 plants, 10 controllers, the recorder);
+and, with --long, the default scenario stretched to 100,000 steps, to see whether any process grows:
+each process's RSS once the run is 10 % in against its RSS at the end. The services share processes
+as the scenario's `deployment.processes` says (default "auto"; --processes per-service for one each);
+a process is named by the services it serves.
 
-    python benchmarks/bench_memory.py [--long]
+    python benchmarks/bench_memory.py [--long] [--processes auto|shared|per-vessel|per-service]
 """
 
 from __future__ import annotations
@@ -50,7 +52,10 @@ def _name(pid: int) -> str:
     except OSError:
         return str(pid)
     words = [a.decode() for a in args if a]
-    return words[words.index("service") + 1] if "service" in words else "runner"
+    if "service" not in words:
+        return "runner"
+    served = words[words.index("service") + 1:]
+    return "+".join(w for w in served[:next((i for i, w in enumerate(served) if w.startswith("-")), len(served))])
 
 
 def sample_run(scenario: Path, extra: list[str], out: Path, every_s: float = 1.0) -> dict[str, list[float]]:
@@ -87,7 +92,7 @@ def report(title: str, series: dict[str, list[float]], growth: bool) -> None:
     total_peak = 0.0
     for name, s in series.items():
         total_peak += max(s)
-        line = f"  {name:18s} peak {max(s):7.1f} MiB"
+        line = f"  {name:40s} peak {max(s):7.1f} MiB"
         if growth and len(s) >= 20:
             early = s[len(s) // 10]
             line += f"   at 10 % {early:7.1f}   at the end {s[-1]:7.1f}   growth {s[-1] - early:+6.1f}"
@@ -98,14 +103,17 @@ def report(title: str, series: dict[str, list[float]], growth: bool) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--long", action="store_true", help="also the 100,000-step default run")
+    parser.add_argument("--processes", default="auto", choices=["auto", "shared", "per-vessel", "per-service"],
+                        help="deployment.processes of every run")
     args = parser.parse_args()
+    placement = ["--set", f'deployment.processes="{args.processes}"']
     os.environ.setdefault("PYTHONUNBUFFERED", "1")
     with tempfile.TemporaryDirectory() as t:
         tmp = Path(t)
-        report("default scenario", sample_run(ROOT / "scenarios" / "default.toml", [], tmp / "d"), False)
-        report("ten vessels, autopilot", sample_run(ten_vessels(tmp), [], tmp / "ten"), False)
+        report("default scenario", sample_run(ROOT / "scenarios" / "default.toml", placement, tmp / "d"), False)
+        report("ten vessels, autopilot", sample_run(ten_vessels(tmp), placement, tmp / "ten"), False)
         if args.long:
-            s = sample_run(ROOT / "scenarios" / "default.toml", ["--set", "simulation.duration_s=10000"],
+            s = sample_run(ROOT / "scenarios" / "default.toml", [*placement, "--set", "simulation.duration_s=10000"],
                            tmp / "long", every_s=2.0)
             report("default scenario, 100,000 steps", s, True)
 
