@@ -74,7 +74,8 @@ class Core(ABC):
 
     @abstractmethod
     def needs(self, k: int) -> list[Need]:
-        """Which stamped messages step k reads (lockstep waits for all of them)."""
+        """Which stamped messages step k reads (lockstep waits for all of them): a function of k, asked
+        once per step (the gate keeps the answer while it waits)."""
 
     @abstractmethod
     def step(self, k: int, inputs: Mapping[str, Message | None]) -> Outputs:

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from usvcosim.contracts.messages import CoreReport, Message
 from usvcosim.contracts.scenario import Scenario
-from usvcosim.services.core import Core
+from usvcosim.services.core import Core, Need
 from usvcosim.services.runtime.links import LinkPolicy, history_window
 
 Inputs = dict[str, Message | None]
@@ -28,6 +28,11 @@ class StepGate:
         self.latest: dict[str, Message] = {}
         self.next_step = 0
         self._stamps: dict[int, list[str]] = {}  # stamp -> keys in the inbox with it (to forget by stamp)
+        # the step being waited for: its needs resolved once (through the links) and how many of them
+        # are known to be in the inbox (nothing leaves it before the step runs): a core polled on every
+        # arrival (the recorder takes in ~10 messages a step) asks and checks each need once, not each time
+        self._waiting: tuple[int, list[tuple[Need, int]]] | None = None
+        self._present = 0
 
     def put(self, key: str, msg: Message) -> None:
         """A message has arrived (lockstep: every message; realtime: once its link delay has passed)."""
@@ -38,22 +43,26 @@ class StepGate:
         self.latest[key] = msg
 
     def lockstep_inputs(self, k: int) -> Inputs | None:
-        """The inputs of step k, or None while one is missing. Link telemetry counts the step."""
-        needs = self.core.needs(k)
+        """The inputs of step k, or None while one is missing. Link telemetry counts the step (once, when
+        it can run)."""
+        waiting = self._waiting
+        if waiting is None or waiting[0] != k:
+            links = self.links
+            needs = self.core.needs(k)
+            waiting = self._waiting = (k, [(n, n.stamp if links is None else links.stamp(n.key, n.stamp))
+                                           for n in needs])
+            self._present = 0
+        resolved = waiting[1]
         inbox = self.inbox
-        if self.links is None:
-            inputs: Inputs = {}
-            for n in needs:
-                msg = inbox.get((n.key, n.stamp))
-                if msg is None:
-                    return None
-                inputs[n.slot] = msg
-            return inputs
-        resolved = [(n, self.links.stamp(n.key, n.stamp)) for n in needs]
-        if any((n.key, used) not in inbox for n, used in resolved):
-            return None
-        for n, used in resolved:
-            self.links.record(n.key, n.stamp, used)
+        for i in range(self._present, len(resolved)):
+            n, used = resolved[i]
+            if (n.key, used) not in inbox:
+                self._present = i
+                return None
+        self._present = len(resolved)
+        if self.links is not None:
+            for n, used in resolved:
+                self.links.record(n.key, n.stamp, used)
         return {n.slot: inbox[(n.key, used)] for n, used in resolved}
 
     def realtime_inputs(self, k: int) -> Inputs:
@@ -64,6 +73,7 @@ class StepGate:
     def stepped(self, k: int) -> None:
         """Step k is done: the next one is k + 1, and history older than the window is forgotten."""
         self.next_step = k + 1
+        self._waiting = None
         oldest = k - self.window
         if oldest > 1 and k % PURGE_EVERY == 0:  # a stamp kept a few steps longer is never read
             for stamp in [s for s in self._stamps if 0 < s < oldest]:
