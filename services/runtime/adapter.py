@@ -103,17 +103,13 @@ class ServiceAdapter:
         for extra in (topics.tick(run_id), topics.control(run_id)):
             if group is None and not any(topics.matches(p, extra) for p in patterns):
                 patterns.append(extra)
-        self._subscribers: list[Any]
-        if self.inline:
+        self._subscribers: list[Any] = []
+        if group is not None:  # heard once for the process (kinds.check_group: no observer in a group)
+            group.subscribe(self, patterns)
+        elif self.inline:
             on_sample = self._on_sample
-            if local:  # a wildcard may match what a co-located service already delivered in memory
-                def on_remote(s: zenoh.Sample) -> None:
-                    if (key := str(s.key_expr)) not in local:
-                        on_sample(key, s.payload.to_bytes())
-                self._subscribers = [session.declare_subscriber(p, on_remote) for p in patterns]
-            else:
-                self._subscribers = [session.declare_subscriber(
-                    p, lambda s: on_sample(str(s.key_expr), s.payload.to_bytes())) for p in patterns]
+            self._subscribers = [session.declare_subscriber(
+                p, lambda s: on_sample(str(s.key_expr), s.payload.to_bytes())) for p in patterns]
         else:
             self._subscribers = [session.declare_subscriber(p, zenoh.handlers.FifoChannel(OBSERVER_FIFO))
                                  for p in patterns]
@@ -212,18 +208,25 @@ class ServiceAdapter:
                 self._failure = exc
                 self._wake.set()
 
-    def deliver(self, key: str, msg: Message, payload: bytes) -> None:
-        """A co-located service's message or the runner's, in memory (Colocated; lock held): as if it had
-        just arrived."""
+    def deliver(self, key: str, msg: Message, payload: bytes, arrived_ns: int | None = None) -> None:
+        """Through the process's group (Colocated; lock held): a co-located service's message or the
+        runner's, in memory, as if it had just arrived; or one from another process, decoded once for
+        the group, that arrived at `arrived_ns`."""
         if self._closed or self._failure is not None:
             return
         self._last_rx = time.monotonic()
         try:
-            self._admit(key, msg, payload, time.time_ns(), observed=self._classify(key)[1])
+            self._admit(key, msg, payload, time.time_ns() if arrived_ns is None else arrived_ns,
+                        observed=self._classify(key)[1])
             self._advance()
         except BaseException as exc:
             self._failure = exc
             self._wake.set()
+
+    def malformed(self, key: str, detail: str) -> None:
+        """A sample the group could not decode (lock held): refused, counted and logged in this service's name."""
+        if not self._closed:
+            self.admission.refuse("malformed", key, detail)
 
     def _advance(self) -> None:
         if self._held:

@@ -1,12 +1,15 @@
 """Services in one process (contracts.scenario.Deployment): what joins their adapters
-(services.runtime.adapter), one lock, one wake-up, and the in-memory hand-over between them."""
+(services.runtime.adapter), one lock, one wake-up, the in-memory hand-over between them, and one
+subscriber for the process per key expression they take from others."""
 
 from __future__ import annotations
 
 import logging
 import threading
+import time
 from collections import deque
 from collections.abc import Sequence
+from functools import partial
 from typing import Any, Protocol
 
 import zenoh
@@ -23,7 +26,9 @@ class Member(Protocol):
 
     core: Core
 
-    def deliver(self, key: str, msg: Message, payload: bytes) -> None: ...
+    def deliver(self, key: str, msg: Message, payload: bytes, arrived_ns: int | None = None) -> None: ...
+
+    def malformed(self, key: str, detail: str) -> None: ...
 
     def send_done(self, k: int, compute_ns: int, also: list[str] | None = None) -> None: ...
 
@@ -35,6 +40,13 @@ class Colocated:
     twice; it is still put there for everyone else. Deliveries queue here and are worked off by
     whichever thread holds the lock (a plant's state steps its controller, whose command steps the
     plant, ...: a loop, never a recursion).
+
+    What comes from other processes is heard once for the process too: one subscriber per key
+    expression the members subscribe to (on the first member's session; every participant may
+    subscribe to the run), decoded once and handed to each member that subscribed to it, in the order
+    they joined. Two members of a vessel's process that read the other vessel's state (its controller
+    and COLAV) used to receive and decode it on a session each: two transmissions from the sender, two
+    wake-ups and two decodings here.
 
     The runner's messages (ticks, stop) reach the process once, through the group's own subscriber,
     and each member in step order, each only once what the one before it published has been
@@ -50,16 +62,56 @@ class Colocated:
         self.relayed_keys = frozenset((topics.tick(run_id), topics.control(run_id)))
         self.members: list[Member] = []
         self._routes: dict[str, list[Member]] = {}
-        self._pending: deque[tuple[Member, str, Message, bytes]] = deque()
-        self._relayed: deque[tuple[Member, str, Message, bytes]] = deque()
+        self._pending: deque[tuple[Member, str, Message, bytes, int | None]] = deque()  # (.., arrival time)
+        self._relayed: deque[tuple[Member, str, Message, bytes, int | None]] = deque()
+        self._session: zenoh.Session | None = None
+        self._remote: dict[str, list[Member]] = {}  # key expression -> the members subscribed to it
         self._flushing = False
         self._subscribers: list[Any] = []
         self._dones: dict[int, list[tuple[Member, int]]] = {}  # realtime: step -> who finished it
 
     def listen(self, session: zenoh.Session) -> None:
         """Subscribe to the runner's messages for every member (before any member is up)."""
+        self._session = session
         self._subscribers = [session.declare_subscriber(k, self._on_runner) for k in sorted(self.relayed_keys)]
 
+    def subscribe(self, member: Member, patterns: list[str]) -> None:
+        """A member's subscriptions to other processes' keys, through the process's one subscriber per
+        key expression (declared with the first member that needs it)."""
+        if self._session is None:
+            raise RuntimeError("Colocated.listen comes first")
+        for pattern in patterns:
+            members = self._remote.get(pattern)
+            if members is None:
+                members = self._remote[pattern] = []
+                self._subscribers.append(self._session.declare_subscriber(
+                    pattern, partial(self._on_remote, members=members)))
+            if member not in members:
+                members.append(member)
+
+    def _on_remote(self, sample: zenoh.Sample, *, members: list[Member]) -> None:
+        """A sample from another process, on a Zenoh thread: its arrival stamped first (the transport ends
+        where Zenoh hands it over), decoded once, queued for each member subscribed to it, worked off."""
+        arrived_ns = time.time_ns()
+        key = str(sample.key_expr)
+        if key in self.local_keys or key in self.relayed_keys:  # a wildcard also matches what comes in memory
+            return
+        payload = sample.payload.to_bytes()
+        try:
+            topic = topics.parse(key).topic
+        except ValueError:
+            topic = ""
+        try:
+            msg: Message | None = decode(topic, payload)
+        except MalformedMessage as exc:
+            msg, detail = None, str(exc)
+        with self.lock:
+            if msg is None:
+                for a in members:
+                    a.malformed(key, detail)
+                return
+            self._pending.extend((a, key, msg, payload, arrived_ns) for a in members)
+            self.flush()
     def _on_runner(self, sample: zenoh.Sample) -> None:
         key, payload = str(sample.key_expr), sample.payload.to_bytes()
         try:
@@ -68,7 +120,7 @@ class Colocated:
             log.warning("refused a message on %s (malformed): %s", key, exc)
             return
         with self.lock:
-            self._relayed.extend((a, key, msg, payload) for a in self.members)
+            self._relayed.extend((a, key, msg, payload, None) for a in self.members)
             self.flush()
 
     def route(self, key: str, msg: Message, payload: bytes) -> None:
@@ -77,7 +129,7 @@ class Colocated:
             receivers = self._routes[key] = [a for a in self.members
                                              if any(topics.matches(p, key) for p in a.core.subscriptions())]
         for a in receivers:
-            self._pending.append((a, key, msg, payload))
+            self._pending.append((a, key, msg, payload, None))
 
     def join(self, adapter: Member) -> None:
         self.members.append(adapter)
@@ -91,8 +143,8 @@ class Colocated:
         self._flushing = True
         try:
             while self._pending or self._relayed:
-                a, key, msg, payload = (self._pending or self._relayed).popleft()
-                a.deliver(key, msg, payload)
+                a, key, msg, payload, arrived_ns = (self._pending or self._relayed).popleft()
+                a.deliver(key, msg, payload, arrived_ns)
         finally:
             self._flushing = False
         if self._dones:
