@@ -112,7 +112,7 @@ class Member:
         self.got: list[tuple[str, int]] = []
         group.join(self)  # type: ignore[arg-type]
 
-    def deliver(self, key: str, msg, payload: bytes) -> None:
+    def deliver(self, key: str, msg, payload: bytes, arrived_ns: int | None = None) -> None:
         self.got.append((key, msg))
         if self.reply is not None and msg < self.limit:
             self.group.route(self.reply, msg + 1, b"")
@@ -142,7 +142,7 @@ class Stage:
         self.have: set[str] = set()
         group.join(self)  # type: ignore[arg-type]
 
-    def deliver(self, key: str, msg, payload: bytes) -> None:
+    def deliver(self, key: str, msg, payload: bytes, arrived_ns: int | None = None) -> None:
         if key == topics.tick("r1"):
             self.log.append((self.name, sorted(self.have)))
             self.group.route(self.name, msg, b"")
