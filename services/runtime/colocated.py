@@ -112,6 +112,7 @@ class Colocated:
                 return
             self._pending.extend((a, key, msg, payload, arrived_ns) for a in members)
             self.flush()
+
     def _on_runner(self, sample: zenoh.Sample) -> None:
         key, payload = str(sample.key_expr), sample.payload.to_bytes()
         try:
