@@ -4,9 +4,10 @@ For each rate (20, 50, 100 Hz):
 - floor: two zenoh-python processes on loopback, configured like the services (peers, a direct
   link, the same publisher settings), one 400-byte message per period stamped with time.time_ns()
   just before the put; one-way latency = receive time - stamp (same host, same clock);
-- usvcosim: the give-way scenario in realtime with 8 processes (runner, 2 plants, traffic, 2 COLAV,
-  2 controllers, recorder; --processes per-vessel: 4, each vessel's plant, controller and COLAV in
-  one) and a zero-delay radio link: the transport latency of the radio link
+- usvcosim: the give-way scenario in realtime, controller and COLAV per vessel, in the placement
+  `--processes` gives (auto, the default, is per-vessel in realtime: each vessel's plant, controller
+  and COLAV in one process, traffic and the recorder one each, and the runner; per-service: 8 service
+  processes) and a zero-delay radio link: the transport latency of the radio link
   (a message's header stamp to its arrival in the receiving service), tick jitter, deadline misses;
 - loaded floor: the same floor measured again while the usvcosim run goes (a process of the
   benchmark's own, started with the run): what Zenoh itself gives on this machine under the run's
