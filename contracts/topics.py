@@ -67,6 +67,14 @@ def parse(key_expr: str) -> Key:
     return Key(*parts[1:])
 
 
+def topic_of(key_expr: str) -> str:
+    """The topic segment of a usvcosim key, "" for any other key (which then decodes as malformed)."""
+    try:
+        return parse(key_expr).topic
+    except ValueError:
+        return ""
+
+
 def state(run: str, vessel: str) -> str:
     return key(run, "plant", "state", vessel)
 

@@ -269,12 +269,8 @@ class ServiceAdapter:
         """(topic, whether the core observes this key), worked out once per key."""
         info = self._key_info.get(key)
         if info is None:
-            try:
-                topic = topics.parse(key).topic
-            except ValueError:
-                topic = ""
             observed = any(topics.matches(p, key) for p in self._data_patterns)
-            info = self._key_info[key] = (topic, observed)
+            info = self._key_info[key] = (topics.topic_of(key), observed)
         return info
 
     def _handle(self, key: str, payload: bytes, arrived_ns: int) -> None:

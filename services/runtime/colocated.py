@@ -66,6 +66,7 @@ class Colocated:
         self._relayed: deque[tuple[Member, str, Message, bytes, int | None]] = deque()
         self._session: zenoh.Session | None = None
         self._remote: dict[str, list[Member]] = {}  # key expression -> the members subscribed to it
+        self._topics: dict[str, str] = {}  # key -> its topic (what it decodes as)
         self._flushing = False
         self._subscribers: list[Any] = []
         self._dones: dict[int, list[tuple[Member, int]]] = {}  # realtime: step -> who finished it
@@ -97,10 +98,9 @@ class Colocated:
         if key in self.local_keys or key in self.relayed_keys:  # a wildcard also matches what comes in memory
             return
         payload = sample.payload.to_bytes()
-        try:
-            topic = topics.parse(key).topic
-        except ValueError:
-            topic = ""
+        topic = self._topics.get(key)
+        if topic is None:  # worked out once per key
+            topic = self._topics[key] = topics.topic_of(key)
         try:
             msg: Message | None = decode(topic, payload)
         except MalformedMessage as exc:
