@@ -15,12 +15,18 @@ For each rate (20, 50, 100 Hz):
 - emulated: the same with a 10 ms radio delay: what comes back (link latency) against 10 ms +
   transport.
 
+- scheduling: the loop's processes under SCHED_FIFO where the host allows it (`--priority`, what
+  `deployment.realtime_priority` gives; auto, the default: 20 as root or with CAP_SYS_NICE), the floor's
+  processes and the runner's normal.
+
     python benchmarks/bench_links.py [--duration 10] [--rates 20,50,100] [--processes auto|per-service|per-vessel]
+        [--priority auto|0|N]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import multiprocessing as mp
 import tempfile
 import time
@@ -94,7 +100,8 @@ def _floor_later(rate_hz: float, n: int, after_s: float, out: mp.Queue) -> None:
     out.put(floor(rate_hz, n))
 
 
-def measure_loaded(rate_hz: float, duration: float, tmp: Path, processes: str) -> tuple[dict, tuple[float, float]]:
+def measure_loaded(rate_hz: float, duration: float, tmp: Path, processes: str,
+                   priority: str = "auto") -> tuple[dict, tuple[float, float]]:
     """`measure` with the floor measured at the same time, in a process of its own (a spawned one: the
     benchmark's Zenoh sessions stay out of the run's process)."""
     ctx = mp.get_context("spawn")
@@ -104,24 +111,27 @@ def measure_loaded(rate_hz: float, duration: float, tmp: Path, processes: str) -
     p = ctx.Process(target=_floor_later, args=(rate_hz, n, start_after, out))
     p.start()
     try:
-        r = measure(rate_hz, duration, tmp, processes=processes)
+        r = measure(rate_hz, duration, tmp, processes=processes, priority=priority)
         loaded = out.get(timeout=120)
     finally:
         p.join(30)
     return r, loaded
 
 
-def measure(rate_hz: float, duration: float, tmp: Path, delay_s: float = 0.0, processes: str = "per-service") -> dict:
+def measure(rate_hz: float, duration: float, tmp: Path, delay_s: float = 0.0, processes: str = "per-service",
+            priority: str = "auto") -> dict:
     sc = load_scenario(ROOT / "scenarios" / "thesis" / "give-way.toml", [
         'simulation.mode="realtime"', f"simulation.step_s={1.0 / rate_hz}", f"simulation.duration_s={duration}",
         "simulation.real_time_factor=1.0", 'formation.placement="per-vessel"', 'colav.placement="per-vessel"',
-        f"links.radio.delay_s={delay_s}", f'deployment.processes="{processes}"'])
+        f"links.radio.delay_s={delay_s}", f'deployment.processes="{processes}"',
+        f"deployment.realtime_priority={json.dumps(priority) if priority == 'auto' else priority}"])
     s = run_scenario(sc, tmp / f"rt{rate_hz:g}-{delay_s:g}-{processes}", plots=False).summary
     radio = (s.links or {})["radio"]
     return {"jitter_p99": s.timing.tick_jitter_p99_ms, "misses": s.timing.deadline_misses,
             "transport_p50": radio.transport_p50_ms, "transport_p99": radio.transport_p99_ms,
             "link_p50": radio.latency_p50_ms, "link_p99": radio.latency_p99_ms, "steps": s.steps,
-            "completed": s.completed, "processes": len({v.pid for v in s.services.values()}) + 1}
+            "completed": s.completed, "processes": len({v.pid for v in s.services.values()}) + 1,
+            "scheduling": ", ".join(sorted({f"{v.scheduling}" for v in s.services.values()}))}
 
 
 def main() -> None:
@@ -132,6 +142,8 @@ def main() -> None:
                         help="deployment.processes: per-vessel (what auto gives a realtime run) puts each vessel's "
                         "plant, controller and COLAV in one process (the radio link between the vessels still "
                         "crosses the bus)")
+    parser.add_argument("--priority", default="auto", help="deployment.realtime_priority: auto, 0 (normal "
+                        "scheduling) or a SCHED_FIFO priority 1-99")
     args = parser.parse_args()
     rates = [float(r) for r in args.rates.split(",")]
     rows = []
@@ -139,10 +151,11 @@ def main() -> None:
         for hz in rates:
             n = int(min(2000, max(200, hz * args.duration)))
             f50, f99 = floor(hz, n)
-            r, (l50, l99) = measure_loaded(hz, args.duration, Path(tmp), args.processes)
-            e = measure(hz, args.duration, Path(tmp), delay_s=0.010, processes=args.processes)
+            r, (l50, l99) = measure_loaded(hz, args.duration, Path(tmp), args.processes, args.priority)
+            e = measure(hz, args.duration, Path(tmp), delay_s=0.010, processes=args.processes, priority=args.priority)
             rows.append((hz, f50, f99, r, e, l50, l99))
-    print(f"realtime, give-way scenario, {args.processes}: {rows[0][3]['processes']} processes with the runner; "
+    print(f"realtime, give-way scenario, {args.processes}: {rows[0][3]['processes']} processes with the runner, "
+          f"services scheduled {rows[0][3]['scheduling']} (realtime_priority {args.priority}); "
           "floor: raw zenoh-python one-way, same rate, 400 B, alone and during the run (loaded)")
     print(f"{'rate':>6s} {'floor p50':>10s} {'floor p99':>10s} {'transp p50':>11s} {'transp p99':>11s} "
           f"{'x p50':>6s} {'x p99':>6s} {'loaded p50':>11s} {'loaded p99':>11s} {'jitter p99':>11s} {'misses':>7s} "

@@ -17,6 +17,9 @@ x-service: &service
     USVCOSIM_ZENOH_MODE: ${ZENOH_MODE:-peer}
   volumes:
     - ${OUT:-./out}:/out
+  # a realtime scenario's loop services take SCHED_FIFO (deployment.realtime_priority = "auto") only
+  # with this capability; without it they run normally and say so (lockstep runs never ask)
+  cap_add: [SYS_NICE]
   depends_on:
     - zenoh
   restart: "no"

@@ -291,6 +291,8 @@ class ServiceStatus(Message):
     state: Literal["ready", "running", "stopped", "failed"]
     detail: str = ""
     report: CoreReport = Field(default_factory=CoreReport)
+    scheduling: str = Field("", description="How its process is scheduled: \"normal\" or \"SCHED_FIFO 20\" "
+                            "(deployment.realtime_priority)")
 
 
 class RunControl(Message):

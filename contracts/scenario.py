@@ -290,6 +290,19 @@ class Deployment(Section):
     groups: list[list[str]] = Field(default_factory=list, description="Explicit groups of service instances "
                                     "(e.g. [\"plant@odin\", \"controller@odin\"]), one process each, instead of "
                                     "`processes`; a service in no group has a process of its own")
+    realtime_priority: Literal["auto"] | int = Field(
+        "auto", description="Realtime runs: the processes of the loop's services (not the observers', not the "
+        "runner's) run under SCHED_FIFO at this priority (1-99), so the burst of work every tick starts does not "
+        "queue a vessel's state behind the recorder; auto (the default): 20 where the host allows it (CAP_SYS_NICE, "
+        "or `ulimit -r` at least that), normal scheduling elsewhere; 0: never. A number the host does not allow "
+        "is refused before the run starts. Lockstep runs keep normal scheduling")
+
+    @field_validator("realtime_priority", mode="before")
+    @classmethod
+    def _priority(cls, v: Any) -> Any:
+        if v == "auto" or (type(v) is int and 0 <= v <= 99):
+            return v
+        raise ValueError(f"{v!r}: \"auto\", or a SCHED_FIFO priority from 1 to 99 (0: never)")
 
 
 class Scenario(Section):

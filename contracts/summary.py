@@ -37,6 +37,8 @@ class ServiceSummary(Block):
     steps: int | None = None
     dropped_messages: int | None = None
     resends: int = 0
+    scheduling: str | None = Field(None, description="How its process was scheduled: normal, or SCHED_FIFO and "
+                                   "the priority (deployment.realtime_priority)")
     detail: str | None = Field(None, description="Why it failed")
     encounters: list[EncounterRecord] | None = Field(None, description="A COLAV instance's encounter log")
     refused: dict[str, int] = Field(default_factory=dict, description="Messages it refused, by reason (malformed, "

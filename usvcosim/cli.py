@@ -90,12 +90,14 @@ def cmd_validate(args: argparse.Namespace) -> int:
     from usvcosim.contracts.plant import PlantInterfaceError
     from usvcosim.contracts.scenario import ScenarioError, load_scenario
     from usvcosim.fmus.build import BuildError
-    from usvcosim.services.kinds import placement, prepare, process_groups
+    from usvcosim.services.kinds import placement, prepare, process_groups, service_instances
+    from usvcosim.services.runtime import priority
 
     try:
         sc = load_scenario(args.scenario, args.set or [])
         prepare(sc)
         groups = process_groups(sc)
+        priority.check(sc, service_instances(sc))
     except (ScenarioError, PlantInterfaceError, FileNotFoundError, BuildError, ValueError) as exc:
         print(f"usvcosim: error: {exc}", file=sys.stderr)
         return 2
@@ -103,7 +105,8 @@ def cmd_validate(args: argparse.Namespace) -> int:
     chosen = placement(sc) if not sc.deployment.groups else "groups"
     how = f"{sc.deployment.processes}: {chosen}" if sc.deployment.processes == "auto" and chosen != "groups" else chosen
     print(f"{args.scenario}: valid ({len(sc.vessels)} vessels, {sc.simulation.steps} steps, {len(groups)} service "
-          f"processes distributed ({how}){'; one process each for ' + shared if shared else ''})")
+          f"processes distributed ({how}){'; one process each for ' + shared if shared else ''}; "
+          f"{priority.explain(sc)})")
     return 0
 
 
@@ -233,7 +236,7 @@ def cmd_service(args: argparse.Namespace) -> int:
     from usvcosim.contracts.scenario import ScenarioError, load_scenario, validate_scenario
     from usvcosim.contracts.topics import check_run_id
     from usvcosim.services.kinds import build_core, check_group, owners
-    from usvcosim.services.runtime import faults
+    from usvcosim.services.runtime import faults, priority
     from usvcosim.services.runtime.gate import gate_for
     from usvcosim.services.runtime.launcher import Bus
     from usvcosim.services.runtime.service import serve
@@ -263,6 +266,16 @@ def cmd_service(args: argparse.Namespace) -> int:
     except (ScenarioError, ValueError) as exc:
         print(f"usvcosim: error: {exc}", file=sys.stderr)
         return 2
+    prio = priority.wanted(scenario, names)
+    try:
+        priority.apply(prio)  # before any session: Zenoh's threads inherit it
+    except OSError as exc:
+        if scenario.deployment.realtime_priority != "auto":
+            print(f"usvcosim: error: deployment.realtime_priority = {prio}: this host refused SCHED_FIFO "
+                  f"({exc.strerror or exc})", file=sys.stderr)
+            return 2
+        print(f"usvcosim: warning: deployment.realtime_priority auto: SCHED_FIFO {prio} refused "
+              f"({exc.strerror or exc}); normal scheduling", file=sys.stderr)
     out = Path(args.out)
     peers = tuple(p for p in (args.peers or "").split(",") if p)
     buses = [Bus(args.connect, Path(c) if c else None, lst, peers) for c, lst in zip(credentials, listen, strict=True)]

@@ -37,6 +37,7 @@ from usvcosim.contracts.messages import (
     encode,
 )
 from usvcosim.services.core import Core, Outputs
+from usvcosim.services.runtime import priority
 from usvcosim.services.runtime.admission import Admission
 from usvcosim.services.runtime.colocated import Colocated
 from usvcosim.services.runtime.faults import Faults
@@ -183,7 +184,7 @@ class ServiceAdapter:
     def status(self, state: str, detail: str = "") -> None:
         h = self.core.header(self._status_key, self.core.steps)
         msg = ServiceStatus(header=h, service=self.core.instance, pid=os.getpid(), state=state,  # type: ignore[arg-type]
-                            detail=detail, report=self.report())
+                            detail=detail, report=self.report(), scheduling=priority.describe())
         self._status_pub.put(encode(msg))
 
     # --- receiving ---------------------------------------------------------------------------------

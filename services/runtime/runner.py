@@ -35,7 +35,7 @@ from usvcosim.contracts.scenario import Scenario, scenario_document
 from usvcosim.contracts.summary import Failure, RunSummary, ServiceSummary
 from usvcosim.services import kinds
 from usvcosim.services.results.summary import Measured, build_summary, write_summary
-from usvcosim.services.runtime import launcher
+from usvcosim.services.runtime import launcher, priority
 from usvcosim.services.runtime.clocks import LockstepClock, Progress, RealtimeClock, TickSender, frozen_heap
 from usvcosim.services.runtime.probe import ClockProbe
 from usvcosim.services.runtime.security import BusSecurity, access_control
@@ -191,6 +191,11 @@ def plan(scenario: Scenario, out_dir: str | Path, *, in_process: bool = False, e
         groups = tuple(kinds.process_groups(scenario, ext))
     except ValueError as exc:
         raise InputError(str(exc)) from None
+    if not in_process:
+        try:
+            priority.check(scenario, [i for i in instances if i not in ext])
+        except ValueError as exc:
+            raise InputError(str(exc)) from None
     check_output(out, overwrite)
     apart = in_process and (observers_apart(scenario) if observer_processes is None else observer_processes)
     return Plan(prepare(scenario), out, rid, in_process, tuple(ext), connect, overwrite, groups, apart)

@@ -280,7 +280,7 @@ class Supervisor:
                 pid=proc.pid if proc else (st.pid if st else None), external=name in external,
                 exit_code=proc.proc.returncode if proc else None, state=st.state if st else "unknown",
                 steps=st.report.steps if st else None, dropped_messages=st.report.dropped_messages if st else None,
-                resends=st.report.resends if st else 0,
+                resends=st.report.resends if st else 0, scheduling=st.scheduling or None if st else None,
                 detail=st.detail if st and st.state == "failed" and st.detail else None,
                 encounters=st.report.encounters if st and st.report.encounters else None,
                 refused=dict(st.report.refused) if st else {})

@@ -4,10 +4,14 @@ writes stays where it belongs (issue: names, ids, FMUs, output folders, endpoint
 from __future__ import annotations
 
 import json
+import os
 import re
+import resource
+import shutil
 import subprocess
 import sys
 import time
+import tomllib
 import zipfile
 from pathlib import Path
 
@@ -113,6 +117,43 @@ def test_validate_says_which_services_share_a_process():
     assert default.returncode == 0, default.stderr
     assert ("2 service processes distributed (auto: shared); one process each for [traffic + colav + "
             "controller@odin + controller@frigg + plant@odin + plant@frigg]") in default.stdout
+
+
+def without_sys_nice(*args: str) -> subprocess.CompletedProcess:
+    """usvcosim on a host that does not allow SCHED_FIFO: CAP_SYS_NICE dropped (setpriv), `ulimit -r` 0."""
+    return subprocess.run(["setpriv", "--bounding-set", "-sys_nice", sys.executable, "-m", "usvcosim", *args],
+                          capture_output=True, text=True, cwd=ROOT, timeout=120)
+
+
+needs_setpriv = pytest.mark.skipif(
+    shutil.which("setpriv") is None or os.geteuid() != 0 or resource.getrlimit(resource.RLIMIT_RTPRIO)[0] != 0,
+    reason="needs root, setpriv and `ulimit -r` 0 to make a host that does not allow SCHED_FIFO")
+REALTIME = ("--set", 'simulation.mode="realtime"', "--set", "simulation.real_time_factor=10", *SHORT)
+
+
+@needs_setpriv
+def test_a_realtime_priority_the_host_does_not_allow_is_refused_and_auto_falls_back(tmp_path):
+    asked = ("--set", "deployment.realtime_priority=35")
+    why = "deployment.realtime_priority = 35: this host does not allow SCHED_FIFO"
+    refused(without_sys_nice("run", str(SCENARIO), "--out", str(tmp_path / "o"), *REALTIME, *asked), why)
+    refused(without_sys_nice("validate", str(SCENARIO), *REALTIME, *asked), why)
+    nothing_started(tmp_path / "o")
+    # a service started by hand on such a host (a HIL participant) says so before it connects
+    doc = tomllib.loads(SCENARIO.read_text())
+    doc["simulation"]["mode"] = "realtime"
+    doc.setdefault("deployment", {})["realtime_priority"] = 35
+    scenario = tmp_path / "rt.json"
+    scenario.write_text(json.dumps(doc))
+    refused(without_sys_nice("service", "plant@odin", "--connect", "tcp/127.0.0.1:1", "--run", "r1",
+                             "--scenario", str(scenario)), "deployment.realtime_priority = 35: this host refused")
+    # auto: normal scheduling, said by validate and by every service of the run
+    said = without_sys_nice("validate", str(SCENARIO), *REALTIME)
+    assert said.returncode == 0 and "realtime: normal scheduling (realtime_priority auto: this host does not " \
+        "allow SCHED_FIFO)" in said.stdout, said
+    ran = without_sys_nice("run", str(SCENARIO), "--out", str(tmp_path / "a"), *REALTIME, "--no-plots", "--quiet")
+    assert ran.returncode == 0, ran.stderr
+    services = json.loads((tmp_path / "a" / "summary.json").read_text())["services"]
+    assert {v["scheduling"] for v in services.values()} == {"normal"}, services
 
 
 @pytest.mark.parametrize("groups, named", [

@@ -19,6 +19,7 @@ from conftest import rewrite_model_description
 from procs import service_pids
 
 from usvcosim.services.results.timeseries import read_timeseries
+from usvcosim.services.runtime import priority
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = ROOT / "scenarios" / "autopilot-step.toml"
@@ -330,6 +331,11 @@ def test_realtime_run_is_paced_and_measured(tmp_path):
     assert 7.0 < s["real_time_factor"] < 10.5  # paced, not free-running (lockstep here is ~40x)
     t = s["timing"]
     assert t["tick_jitter_p99_ms"] is not None
+    # realtime_priority auto: the loop's services under SCHED_FIFO where this host allows it, the
+    # recorder (an observer) never; what each process reported of itself
+    loop = "SCHED_FIFO 20" if priority.allowed(priority.AUTO_PRIORITY) else "normal"
+    assert {n: v["scheduling"] for n, v in s["services"].items()} == {
+        n: "normal" if n == "recorder" else loop for n in s["services"]}
     d = read_timeseries(tmp_path / "timeseries.csv")
     assert len(d["t_s"]) == 200 and d["odin_surge_mps"][-1] > 3.0
     # step 0 waits for every route (as in lockstep): no row starts empty, the first state is recorded

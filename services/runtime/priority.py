@@ -1,0 +1,118 @@
+"""Scheduling of a realtime run's service processes (`deployment.realtime_priority`).
+
+Every tick starts a burst of work in every process at once: the vessels' plants step and publish, and
+the recorder and traffic decode and compute. On a host with fewer cores than busy processes, a state
+sent early in the burst waits for the receiving process to get a core back, which is what made a
+realtime run's transport several times Zenoh's own (bench_links.py). Under SCHED_FIFO the loop's
+processes (every service that is not an observer) take a core as soon as a message wakes them, ahead
+of the observers (the recorder, the live view) and of the runner, which keep normal scheduling: the
+runner hosts the router and the clock, and measured with FIFO of its own the loop's transport was
+worse, not better (a FIFO router's work then preempts the loop's).
+
+The policy is set in the process's main thread before its Zenoh sessions open, so every thread
+Zenoh and the adapters start afterwards inherits it; the threads already there are set too (not with
+SCHED_RESET_ON_FORK: Linux resets a new thread by it as well, and Zenoh's threads came up normal).
+Lockstep runs keep normal scheduling: they are paced by their inputs, not by the wall clock.
+"""
+
+from __future__ import annotations
+
+import os
+import resource
+from collections.abc import Sequence
+from pathlib import Path
+
+from usvcosim.contracts.scenario import Scenario
+from usvcosim.services import kinds
+
+#: What `auto` asks for: above every normal process, below the kernel's own interrupt threads (50).
+AUTO_PRIORITY = 20
+CAP_SYS_NICE = 23
+
+
+def allowed(priority: int) -> bool:
+    """Whether this process may take SCHED_FIFO at `priority`: CAP_SYS_NICE in its effective set, or an
+    RLIMIT_RTPRIO at least that high (`ulimit -r`). Root in a container without CAP_SYS_NICE may not."""
+    if not hasattr(os, "sched_setscheduler"):
+        return False
+    try:
+        soft, _ = resource.getrlimit(resource.RLIMIT_RTPRIO)
+    except (AttributeError, OSError, ValueError):
+        soft = 0
+    if soft == resource.RLIM_INFINITY or soft >= priority:
+        return True
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("CapEff:"):
+                return bool(int(line.split()[1], 16) >> CAP_SYS_NICE & 1)
+    except (OSError, ValueError, IndexError):
+        pass
+    return False
+
+
+def wanted(scenario: Scenario, instances: Sequence[str], *, may: bool | None = None) -> int:
+    """The SCHED_FIFO priority a process serving `instances` takes (0: normal scheduling). `may`: whether
+    the host allows it (default: ask `allowed`); only `auto` asks."""
+    setting = scenario.deployment.realtime_priority
+    if scenario.simulation.mode != "realtime" or setting == 0:
+        return 0
+    if all(kinds.kind_of(i).observer for i in instances):
+        return 0
+    if setting == "auto":
+        return AUTO_PRIORITY if (allowed(AUTO_PRIORITY) if may is None else may) else 0
+    return int(setting)
+
+
+def check(scenario: Scenario, started: Sequence[str]) -> None:
+    """Before a run starts the services `started` here: a number this host does not allow is the user's
+    mistake (ValueError naming the key)."""
+    setting = scenario.deployment.realtime_priority
+    if setting != "auto" and wanted(scenario, started) and not allowed(setting):
+        raise ValueError(f"deployment.realtime_priority = {setting}: this host does not allow SCHED_FIFO at that "
+                         f"priority (it needs CAP_SYS_NICE or `ulimit -r` of at least {setting}); use \"auto\" or 0")
+
+
+def explain(scenario: Scenario) -> str:
+    """What a realtime run of `scenario` started on this host gets, in words (`usvcosim validate`)."""
+    setting = scenario.deployment.realtime_priority
+    if scenario.simulation.mode != "realtime":
+        return "lockstep: normal scheduling"
+    loop = [i for i in kinds.service_instances(scenario) if not kinds.kind_of(i).observer]
+    n = wanted(scenario, loop)
+    if n:
+        return f"realtime: the loop's processes under SCHED_FIFO {n}, the observers' and the runner's normal"
+    why = "realtime_priority 0" if setting == 0 else "realtime_priority auto: this host does not allow SCHED_FIFO"
+    return f"realtime: normal scheduling ({why})"
+
+
+def apply(priority: int) -> None:
+    """Put this process (its threads now and every thread it starts later) under SCHED_FIFO at `priority`;
+    0 leaves it alone. Raises OSError when the host refuses."""
+    if priority <= 0:
+        return
+    policy = os.SCHED_FIFO
+    param = os.sched_param(priority)
+    os.sched_setscheduler(0, policy, param)  # the calling thread first: what it starts inherits it
+    for tid in _threads():
+        try:
+            os.sched_setscheduler(tid, policy, param)
+        except ProcessLookupError:  # ended meanwhile
+            pass
+
+
+def describe(pid: int = 0) -> str:
+    """How a process (or thread) is scheduled: "SCHED_FIFO 20", or "normal"."""
+    if not hasattr(os, "sched_getscheduler"):
+        return "normal"
+    policy = os.sched_getscheduler(pid) & ~getattr(os, "SCHED_RESET_ON_FORK", 0)
+    if policy in (os.SCHED_FIFO, os.SCHED_RR):
+        name = "SCHED_FIFO" if policy == os.SCHED_FIFO else "SCHED_RR"
+        return f"{name} {os.sched_getparam(pid).sched_priority}"
+    return "normal"
+
+
+def _threads() -> list[int]:
+    try:
+        return [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        return []

@@ -1,0 +1,97 @@
+"""deployment.realtime_priority: which processes of a run take SCHED_FIFO, that every thread of such a
+process (Zenoh's, started after it) runs under it, and that a priority the host does not allow is the
+user's mistake before anything starts."""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+from pathlib import Path
+
+import pytest
+
+from usvcosim.contracts.scenario import ScenarioError, load_scenario
+from usvcosim.services.runtime import priority, runner
+
+ROOT = Path(__file__).resolve().parents[2]
+GIVE_WAY = ROOT / "scenarios" / "thesis" / "give-way.toml"
+VESSEL = ["plant@odin", "controller@odin", "colav@odin"]
+
+
+def scenario(*sets: str):
+    return load_scenario(GIVE_WAY, ['simulation.mode="realtime"', 'colav.placement="per-vessel"', *sets])
+
+
+@pytest.mark.parametrize("setting, may, instances, expected", [
+    ('"auto"', True, VESSEL, priority.AUTO_PRIORITY),
+    ('"auto"', False, VESSEL, 0),                      # the host does not allow it: normal scheduling
+    ('"auto"', True, ["recorder"], 0),                 # an observer never
+    ('"auto"', True, ["traffic"], priority.AUTO_PRIORITY),
+    ("0", True, VESSEL, 0),                            # never
+    ("35", True, VESSEL, 35),
+    ("35", False, VESSEL, 35),                         # asked for: the process tries, and says when refused
+])
+def test_which_processes_take_which_priority(setting, may, instances, expected):
+    sc = scenario(f"deployment.realtime_priority={setting}")
+    assert priority.wanted(sc, instances, may=may) == expected
+
+
+def test_lockstep_keeps_normal_scheduling():
+    sc = load_scenario(GIVE_WAY, ["deployment.realtime_priority=35"])
+    assert sc.simulation.mode == "lockstep"
+    assert priority.wanted(sc, VESSEL, may=True) == 0
+
+
+@pytest.mark.parametrize("value", ["100", "-1", '"high"', "true", "2.5"])
+def test_a_bad_priority_is_named(value):
+    with pytest.raises(ScenarioError, match=r"deployment\.realtime_priority: .*SCHED_FIFO priority from 1 to 99"):
+        scenario(f"deployment.realtime_priority={value}")
+
+
+def test_a_priority_the_host_does_not_allow_is_refused_before_the_run(tmp_path, monkeypatch):
+    monkeypatch.setattr(priority, "allowed", lambda p: False)
+    with pytest.raises(runner.InputError, match=r"deployment\.realtime_priority = 35: this host does not allow"):
+        runner.plan(scenario("deployment.realtime_priority=35"), tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+    # auto falls back; a lockstep run and a run whose loop is all external do not ask
+    runner.plan(scenario(), tmp_path / "a")
+    runner.plan(load_scenario(GIVE_WAY, ["deployment.realtime_priority=35"]), tmp_path / "b")
+    runner.plan(scenario("deployment.realtime_priority=35"), tmp_path / "c",
+                external=[i for i in ("plant@odin", "plant@frigg", "controller@odin", "controller@frigg", "colav@odin",
+                                      "colav@frigg", "traffic")])
+
+
+def _threads_after_apply(out: mp.Queue) -> None:  # type: ignore[type-arg]
+    import zenoh
+
+    from usvcosim.services.runtime.session import configure_runtime
+
+    priority.apply(priority.AUTO_PRIORITY)
+    configure_runtime()
+    conf = zenoh.Config()
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("listen/endpoints", '["tcp/127.0.0.1:0"]')
+    with zenoh.open(conf) as s:
+        s.declare_subscriber("x/y", lambda sample: None)
+        tasks = {t: Path(f"/proc/self/task/{t}/comm").read_text().strip() for t in os.listdir("/proc/self/task")}
+        out.put({name + "/" + t: priority.describe(int(t)) for t, name in tasks.items()})
+
+
+@pytest.mark.skipif(not priority.allowed(priority.AUTO_PRIORITY), reason="this host does not allow SCHED_FIFO")
+def test_every_thread_of_the_process_runs_under_it_zenohs_too():
+    ctx = mp.get_context("spawn")
+    out = ctx.Queue()
+    p = ctx.Process(target=_threads_after_apply, args=(out,))
+    p.start()
+    try:
+        threads = out.get(timeout=30)
+    finally:
+        p.join(30)
+    assert any(n.startswith(("app-", "tx-")) for n in threads), threads  # Zenoh's, started after apply
+    assert set(threads.values()) == {f"SCHED_FIFO {priority.AUTO_PRIORITY}"}, threads
+
+
+def test_describe_says_normal_for_this_process():
+    assert priority.describe() == "normal"
+    priority.apply(0)  # 0: left alone
+    assert priority.describe() == "normal"
