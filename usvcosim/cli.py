@@ -266,16 +266,13 @@ def cmd_service(args: argparse.Namespace) -> int:
     except (ScenarioError, ValueError) as exc:
         print(f"usvcosim: error: {exc}", file=sys.stderr)
         return 2
-    prio = priority.wanted(scenario, names)
     try:
-        priority.apply(prio)  # before any session: Zenoh's threads inherit it
-    except OSError as exc:
-        if scenario.deployment.realtime_priority != "auto":
-            print(f"usvcosim: error: deployment.realtime_priority = {prio}: this host refused SCHED_FIFO "
-                  f"({exc.strerror or exc})", file=sys.stderr)
-            return 2
-        print(f"usvcosim: warning: deployment.realtime_priority auto: SCHED_FIFO {prio} refused "
-              f"({exc.strerror or exc}); normal scheduling", file=sys.stderr)
+        warning = priority.take(scenario, names)  # before any session: Zenoh's threads inherit it
+    except ValueError as exc:
+        print(f"usvcosim: error: {exc}", file=sys.stderr)
+        return 2
+    if warning:
+        print(f"usvcosim: warning: {warning}", file=sys.stderr)
     out = Path(args.out)
     peers = tuple(p for p in (args.peers or "").split(",") if p)
     buses = [Bus(args.connect, Path(c) if c else None, lst, peers) for c, lst in zip(credentials, listen, strict=True)]

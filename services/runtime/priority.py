@@ -100,6 +100,23 @@ def apply(priority: int) -> None:
             pass
 
 
+def take(scenario: Scenario, instances: Sequence[str]) -> str | None:
+    """In a service process, before its first session: take what `wanted` says. An explicit priority the
+    host refuses is the user's mistake (ValueError); `auto` falls back to normal scheduling and returns
+    the warning to print."""
+    n = wanted(scenario, instances)
+    if not n:
+        return None
+    try:
+        apply(n)
+    except OSError as exc:
+        why = exc.strerror or str(exc)
+        if scenario.deployment.realtime_priority != "auto":
+            raise ValueError(f"deployment.realtime_priority = {n}: this host refused SCHED_FIFO ({why})") from None
+        return f"deployment.realtime_priority auto: SCHED_FIFO {n} refused ({why}); normal scheduling"
+    return None
+
+
 def describe(pid: int = 0) -> str:
     """How a process (or thread) is scheduled: "SCHED_FIFO 20", or "normal"."""
     if not hasattr(os, "sched_getscheduler"):

@@ -95,3 +95,16 @@ def test_describe_says_normal_for_this_process():
     assert priority.describe() == "normal"
     priority.apply(0)  # 0: left alone
     assert priority.describe() == "normal"
+
+
+def test_a_service_whose_host_refuses_says_so(monkeypatch):
+    def refuse(n: int) -> None:
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(priority, "apply", refuse)
+    monkeypatch.setattr(priority, "allowed", lambda p: True)
+    assert "auto: SCHED_FIFO 20 refused (Operation not permitted); normal scheduling" in \
+        priority.take(scenario(), VESSEL)
+    with pytest.raises(ValueError, match=r"realtime_priority = 35: this host refused SCHED_FIFO"):
+        priority.take(scenario("deployment.realtime_priority=35"), VESSEL)
+    assert priority.take(scenario(), ["recorder"]) is None  # nothing asked, nothing refused
