@@ -60,7 +60,7 @@ def wanted(scenario: Scenario, instances: Sequence[str], *, may: bool | None = N
         return 0
     if setting == "auto":
         return AUTO_PRIORITY if (allowed(AUTO_PRIORITY) if may is None else may) else 0
-    return int(setting)
+    return setting
 
 
 def check(scenario: Scenario, started: Sequence[str]) -> None:

@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from usvcosim.contracts.scenario import ScenarioError, load_scenario
+from usvcosim.services import kinds
 from usvcosim.services.runtime import priority, runner
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -56,9 +57,9 @@ def test_a_priority_the_host_does_not_allow_is_refused_before_the_run(tmp_path, 
     # auto falls back; a lockstep run and a run whose loop is all external do not ask
     runner.plan(scenario(), tmp_path / "a")
     runner.plan(load_scenario(GIVE_WAY, ["deployment.realtime_priority=35"]), tmp_path / "b")
-    runner.plan(scenario("deployment.realtime_priority=35"), tmp_path / "c",
-                external=[i for i in ("plant@odin", "plant@frigg", "controller@odin", "controller@frigg", "colav@odin",
-                                      "colav@frigg", "traffic")])
+    sc = scenario("deployment.realtime_priority=35")
+    runner.plan(sc, tmp_path / "c",
+                external=[i for i in kinds.service_instances(sc) if not kinds.kind_of(i).observer])
 
 
 def _threads_after_apply(out: mp.Queue) -> None:  # type: ignore[type-arg]
