@@ -1,7 +1,7 @@
 """Zenoh session configuration: the runner hosts the router, services are peers linked to each other
 directly.
 
-Lessons baked in (zenoh-python 1.10): explicit tcp/127.0.0.1 endpoints; multicast scouting and
+Lessons baked in (zenoh-python 1.10): explicit tcp/127.0.0.1 endpoints; shared memory off; multicast scouting and
 gossip off, so parallel runs never meet and nobody links to a session the runner did not introduce:
 each service listens on an endpoint the runner chose and connects to the router and to the services
 started before it (services.runtime.security: every listener authenticates); lockstep publishers use
@@ -109,6 +109,11 @@ def _base(mode: str) -> zenoh.Config:
     conf.insert_json5("mode", json.dumps(mode))
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("scouting/gossip/enabled", "false")
+    # Zenoh's shared memory (on by default) copies every payload above 3 KB into a 16 MiB pool it makes
+    # and faults in on first use, inside the publishing thread's put: 5-7 ms of CPU (~2,650 page faults)
+    # on a run's first such message, a realtime service's first full Telemetry. The run's messages are
+    # a few KB at most and loopback TCP carries them in well under that.
+    conf.insert_json5("transport/shared_memory/enabled", "false")
     return conf
 
 
