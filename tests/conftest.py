@@ -20,6 +20,32 @@ settings.register_profile("explore", derandomize=False, max_examples=500)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "deterministic"))
 
 
+# The fault suites repeat one scenario per service; CI runs a subset that still covers each path (a
+# barrier member alone and sharing a process, the observer), `--all` the rest (marked `slow`).
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption("--all", action="store_true", help="also run the tests marked slow (the fault suites' "
+                     "other repeats)")
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line("markers", "slow: another repeat of a fault suite, run with --all")
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    if config.getoption("--all"):
+        return
+    skip = pytest.mark.skip(reason="slow: another repeat of a fault suite (python -m pytest --all runs it)")
+    for item in items:
+        if "slow" in item.keywords:
+            item.add_marker(skip)
+
+
+def some_slow(values: list, fast: list) -> list:
+    """Parametrize values: those in `fast` always run, the others are marked slow (run with --all)."""
+    return [v if v in fast else pytest.param(*(v if isinstance(v, tuple) else (v,)), marks=pytest.mark.slow)
+            for v in values]
+
+
 @pytest.fixture(scope="session")
 def fmu_paths() -> dict[tuple[str, int], str]:
     """{(built-in name, FMI version): path} for every built-in plant FMU."""

@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import some_slow
 from procs import pid_of, service_pids
 from test_data import wait_ready
 
@@ -87,7 +88,7 @@ def test_a_killed_service_is_named_and_the_run_stops(tmp_path, who):
             proc.kill()
 
 
-@pytest.mark.parametrize("who", KINDS)
+@pytest.mark.parametrize("who", some_slow(KINDS, fast=["plant@odin", "recorder"]))
 def test_a_frozen_service_is_named_and_the_run_stops(tmp_path, who):
     out = tmp_path / "run"
     proc = start(out, *PER_SERVICE)
@@ -138,8 +139,9 @@ def test_a_process_serving_several_is_named_by_its_services_and_the_run_stops(tm
             proc.kill()
 
 
-@pytest.mark.parametrize("placement", ["per-service", "auto"])
-@pytest.mark.parametrize("who", ["plant@odin", "controller@frigg"])
+@pytest.mark.parametrize("who, placement", some_slow(
+    [(w, p) for p in ("per-service", "auto") for w in ("plant@odin", "controller@frigg")],
+    fast=[("plant@odin", "per-service"), ("controller@frigg", "auto")]))
 def test_a_core_that_does_not_return_from_its_step_is_named_not_those_waiting_for_it(tmp_path, who, placement):
     """The core sleeps in step 200; the barrier names it, not the first of the members waiting for its
     outputs (COLAV, alphabetically before either). Alone in its process, the Zenoh thread it sleeps on
@@ -180,15 +182,20 @@ def test_the_router_going_away_is_named_and_the_run_stops(tmp_path):
         router.kill()
 
 
+def _short_default_run(out: Path, env: dict[str, str] | None = None) -> bytes:
+    proc = subprocess.run([sys.executable, "-m", "usvcosim", "run", str(DEFAULT), "--out", str(out), "--quiet",
+                           "--no-plots", "--set", "simulation.duration_s=30"], cwd=ROOT, capture_output=True,
+                          text=True, env=env, timeout=180)
+    assert proc.returncode == 0, proc.stderr
+    return (out / "timeseries.csv").read_bytes()
+
+
+@pytest.fixture(scope="module")
+def normal_timeseries(tmp_path_factory) -> bytes:
+    return _short_default_run(tmp_path_factory.mktemp("normal"))
+
+
 @pytest.mark.parametrize("who", ["plant@odin", "controller@odin", "colav", "traffic", "recorder"])
-def test_a_slow_service_changes_the_wall_time_not_the_numbers(tmp_path, who):
-    short = ("--set", "simulation.duration_s=30")
-    env = dict(os.environ, USVCOSIM_FAULTS=f"{who}:slow_ms=5")
-    runs = {}
-    for name, e in (("normal", None), ("slow", env)):
-        out = tmp_path / name
-        proc = subprocess.run([sys.executable, "-m", "usvcosim", "run", str(DEFAULT), "--out", str(out), "--quiet",
-                               "--no-plots", *short], cwd=ROOT, capture_output=True, text=True, env=e, timeout=180)
-        assert proc.returncode == 0, proc.stderr
-        runs[name] = (out / "timeseries.csv").read_bytes()
-    assert runs["slow"] == runs["normal"]
+def test_a_slow_service_changes_the_wall_time_not_the_numbers(tmp_path, who, normal_timeseries):
+    slow = _short_default_run(tmp_path / "slow", dict(os.environ, USVCOSIM_FAULTS=f"{who}:slow_ms=5"))
+    assert slow == normal_timeseries
