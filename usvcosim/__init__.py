@@ -7,9 +7,14 @@ interface, run summary), `usvcosim.services` (algorithms, service kinds, results
 See docs/ARCHITECTURE.md for the layers and which imports are allowed.
 """
 
-from importlib.metadata import PackageNotFoundError, version
+def __getattr__(name: str) -> str:
+    """`usvcosim.__version__`, looked up when asked: importlib.metadata is ~20 ms the command would
+    otherwise pay before it can turn a Ctrl-C into a message."""
+    if name != "__version__":
+        raise AttributeError(f"module 'usvcosim' has no attribute {name!r}")
+    from importlib.metadata import PackageNotFoundError, version
 
-try:
-    __version__ = version("usvcosim")
-except PackageNotFoundError:  # a source tree that is not installed
-    __version__ = "0+unknown"
+    try:
+        return version("usvcosim")
+    except PackageNotFoundError:  # a source tree that is not installed
+        return "0+unknown"

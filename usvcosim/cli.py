@@ -19,8 +19,6 @@ import sys
 import time
 from pathlib import Path
 
-from usvcosim.contracts.scenario import LINK_NAMES
-
 #: The built-in scenarios ship inside the package (usvcosim/scenarios is the top-level scenarios/).
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
 DEFAULT_SCENARIO = SCENARIOS / "default.toml"
@@ -281,6 +279,8 @@ def cmd_service(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from usvcosim.contracts.scenario import LINK_NAMES
+
     p = argparse.ArgumentParser(prog="usvcosim", description="Co-simulation of formation-driving USVs with COLAV")
     sub = p.add_subparsers(dest="command", required=True)
 
@@ -371,11 +371,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    """The command. Only the standard library is imported before the `try`: a Ctrl-C while the heavy
+    imports load (pydantic, zenoh: a second or more on a loaded machine) is a message too."""
     try:
+        args = build_parser().parse_args(argv)
         return args.func(args)
     except KeyboardInterrupt:  # Ctrl-C before a run had started (or after it ended): no traceback
         print("usvcosim: interrupted", file=sys.stderr)
+        # A Ctrl-C inside an exec() of a string (dataclasses and pydantic build their classes so while
+        # they import) marks it unhandled in CPython, which then exits by SIGINT (-2, not 130) however
+        # it was caught; a string exec that completes clears that mark.
+        exec("")
         return 130
 
 

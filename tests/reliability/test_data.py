@@ -144,10 +144,13 @@ def test_sigterm_stops_the_run_like_ctrl_c_with_a_summary_and_exit_143(tmp_path)
     assert rows(out) == s["steps"] > 0  # the file and the summary agree
 
 
-def test_ctrl_c_during_start_up_is_a_message_not_a_traceback(tmp_path):
+@pytest.mark.parametrize("after_s", [0.25, 0.8])
+def test_ctrl_c_during_start_up_is_a_message_not_a_traceback(tmp_path, after_s):
+    """0.25 s: while the command's imports load (pydantic, zenoh; longer on a loaded machine, where a
+    Ctrl-C there was once a traceback and exit -2), 0.8 s: inside the plan / the router's opening."""
     out = tmp_path / "run"
     proc = start(out)
-    time.sleep(0.8)  # inside the plan / the router's opening
+    time.sleep(after_s)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and "Traceback" not in err, err
