@@ -9,6 +9,7 @@ import os
 from pathlib import Path
 
 import pytest
+from procs import in_spawned
 
 from usvcosim.contracts.scenario import ScenarioError, load_scenario
 from usvcosim.services import kinds
@@ -80,14 +81,7 @@ def _threads_after_apply(out: mp.Queue) -> None:  # type: ignore[type-arg]
 
 @pytest.mark.skipif(not priority.allowed(priority.AUTO_PRIORITY), reason="this host does not allow SCHED_FIFO")
 def test_every_thread_of_the_process_runs_under_it_zenohs_too():
-    ctx = mp.get_context("spawn")
-    out = ctx.Queue()
-    p = ctx.Process(target=_threads_after_apply, args=(out,))
-    p.start()
-    try:
-        threads = out.get(timeout=30)
-    finally:
-        p.join(30)
+    threads = in_spawned(_threads_after_apply, timeout_s=30)
     assert any(n.startswith(("app-", "tx-")) for n in threads), threads  # Zenoh's, started after apply
     assert set(threads.values()) == {f"SCHED_FIFO {priority.AUTO_PRIORITY}"}, threads
 

@@ -6,6 +6,7 @@ import multiprocessing as mp
 from pathlib import Path
 
 import pytest
+from procs import in_spawned
 
 SHM = Path("/dev/shm")
 BIG = 16_384  # bytes: above Zenoh's shared-memory threshold (3,072 by default)
@@ -42,13 +43,6 @@ def test_sessions_never_use_shared_memory():
     the first such message of a run (a realtime service's first Telemetry), measured. The run's
     sessions turn it off; big messages still arrive, over TCP, and no pool file appears."""
     before = set(SHM.glob("*.zenoh"))
-    ctx = mp.get_context("spawn")
-    out = ctx.Queue()
-    p = ctx.Process(target=_router_and_two_peers, args=(out,))
-    p.start()
-    try:
-        got = out.get(timeout=60)
-    finally:
-        p.join(30)
+    got = in_spawned(_router_and_two_peers)
     assert got[:3] == [BIG] * 3
     assert set(SHM.glob("*.zenoh")) - before == set()
