@@ -199,7 +199,10 @@ def cmd_study(args: argparse.Namespace) -> int:
 
     try:
         load_scenario(args.scenario)
-        delays = [float(x) for x in args.delays.split(",") if x.strip()]
+        try:
+            delays = [float(x) for x in args.delays.split(",") if x.strip()]
+        except ValueError:
+            raise ValueError(f"--delays {args.delays!r}: a comma list of delays in seconds, e.g. 0,0.25,0.5") from None
         if not delays or args.repeat < 1:
             raise ValueError("--delays needs at least one delay and --repeat at least 1")
         c = latency_campaign(args.scenario, args.link, delays, args.jitter, args.loss, args.repeat, args.distributed,

@@ -251,3 +251,11 @@ def test_a_non_finite_state_is_reported_with_the_fmus_first_word_on_it(tmp_path,
     assert proc.returncode == 1
     reason = json.loads((tmp_path / "summary.json").read_text())["failure"]["reason"]
     assert "state became non-finite at t=" in reason and "outside step mode" not in reason
+
+
+@pytest.mark.parametrize("delays", ["0,abc", ","])
+def test_a_latency_study_with_bad_delays_names_them(tmp_path, delays):
+    out = tmp_path / "study"
+    refused(usvcosim("study", "latency", str(SCENARIO), "--link", "radio", "--delays", delays, "--out", str(out)),
+            "--delays")
+    assert not out.exists()
