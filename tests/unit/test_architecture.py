@@ -189,3 +189,20 @@ def test_docs_name_every_layer():
     for name, prefixes in LAYERS[:-1]:
         for p in prefixes[:1] if name == "cli" else prefixes:
             assert p.removeprefix("usvcosim.").replace(".", "/") in text or p in text, (name, p)
+
+
+def test_the_command_loads_only_the_standard_library_before_it_can_catch_a_ctrl_c():
+    """What `python -m usvcosim` imports before `cli.main`'s `try` (the two modules' and the package's
+    module-level imports) is the standard library's: a Ctrl-C inside pydantic's or Zenoh's import was a
+    traceback and exit -2 (tests/reliability/test_data.py sends one then on a loaded machine)."""
+    import sys
+
+    outside = []
+    for name in ("__init__.py", "__main__.py", "cli.py"):
+        tree = ast.parse((PACKAGE / name).read_text())
+        for node in tree.body:
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module or ""] if isinstance(node, ast.ImportFrom) and node.level == 0 else [])
+            outside += [f"{name}: {n}" for n in names
+                        if n.split(".")[0] not in sys.stdlib_module_names and n not in ("__future__", "usvcosim.cli")]
+    assert outside == []
