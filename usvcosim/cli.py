@@ -382,8 +382,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:  # Ctrl-C before a run had started (or after it ended): no traceback
         print("usvcosim: interrupted", file=sys.stderr)
         # A Ctrl-C inside an exec() of a string (dataclasses and pydantic build their classes so while
-        # they import) marks it unhandled in CPython, which then exits by SIGINT (-2, not 130) however
-        # it was caught; a string exec that completes clears that mark.
+        # they import) marks it unhandled in CPython, and `python -m usvcosim` then exits by SIGINT (-2,
+        # not 130) however it was caught; a string exec that completes clears that mark.
         exec("")
         return 130
 

@@ -156,6 +156,27 @@ def test_ctrl_c_during_start_up_is_a_message_not_a_traceback(tmp_path, after_s):
     assert proc.returncode == 130 and "Traceback" not in err, err
 
 
+def test_a_ctrl_c_inside_a_string_exec_still_exits_130(tmp_path):
+    """dataclasses and pydantic build classes with exec() of a string while they import; a Ctrl-C caught
+    after one (CPython marks it unhandled there, and `python -m` then exits by SIGINT) made the command
+    die with -2 after it had said `interrupted`. Here a command whose work is such an exec, interrupted
+    inside it, run as `python -m` like the runner runs it."""
+    (tmp_path / "interrupted_in_exec.py").write_text(
+        "import argparse\n"
+        "import usvcosim.cli as cli\n"
+        "def work(args):\n"
+        "    exec('import os, signal, time\\nos.kill(os.getpid(), signal.SIGINT)\\ntime.sleep(5)')\n"
+        "def parser():\n"
+        "    p = argparse.ArgumentParser()\n"
+        "    p.set_defaults(func=work)\n"
+        "    return p\n"
+        "cli.build_parser = parser\n"
+        "raise SystemExit(cli.main([]))\n")
+    proc = subprocess.run([sys.executable, "-m", "interrupted_in_exec"], capture_output=True, text=True, timeout=60,
+                          cwd=tmp_path)
+    assert proc.returncode == 130 and "usvcosim: interrupted" in proc.stderr, (proc.returncode, proc.stderr)
+
+
 def test_the_runs_temporary_folder_is_gone_even_after_a_plant_was_killed(tmp_path):
     out = tmp_path / "run"
     proc = start(out, "--set", "simulation.duration_s=100000")
