@@ -43,6 +43,7 @@ from usvcosim.services.runtime.session import (
     check_endpoint,
     configure_runtime,
     free_ports,
+    open_linked,
     peer_config,
     reachable,
     router_config,
@@ -310,7 +311,7 @@ def run_distributed(p: Plan, progress: Progress | None = None) -> Outcome:
     else:
         config = peer_config(endpoint, fail_fast=True)
     try:
-        with zenoh.open(config) as session:
+        with (zenoh.open(config) if security is not None else open_linked(config)) as session:
             token = session.liveliness().declare_token(topics.alive(p.run_id, "runner"))
             supervisor = Supervisor(session, p.run_id, instances, sim.step_s, router=p.connect)
             supervisor.final_steps = sim.steps

@@ -53,7 +53,7 @@ def serve(instances: Sequence[str], buses: Sequence[Bus], run_id: str, build: Ca
     the process (more than one) hand each other their messages in memory (Colocated); each still
     ends on its own: a failed one reports and closes, the others serve on until the runner stops them,
     as separate processes would."""
-    from usvcosim.services.runtime.session import peer_config
+    from usvcosim.services.runtime.session import open_linked, peer_config
 
     name = "+".join(instances)
     serving: list[ServiceAdapter] = []
@@ -70,7 +70,8 @@ def serve(instances: Sequence[str], buses: Sequence[Bus], run_id: str, build: Ca
     logging.basicConfig(level=logging.INFO, format=f"%(asctime)s {name} %(levelname)s %(message)s")
     fault_of = {i: faults(i) if faults else Faults() for i in instances}  # read once per service
     with ExitStack() as stack:
-        sessions = [stack.enter_context(zenoh.open(peer_config(b.connect, b.credentials, b.listen, b.peers)))
+        sessions = [stack.enter_context(open_linked(peer_config(b.connect, b.credentials, b.listen, b.peers),
+                                                    len(b.peers)))
                     for b in buses]
         cores: list[Core] = []
         for instance, session in zip(instances, sessions, strict=True):

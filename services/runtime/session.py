@@ -15,6 +15,7 @@ import os
 import random
 import re
 import socket
+import time
 from collections.abc import Sequence
 from contextlib import ExitStack
 from pathlib import Path
@@ -154,7 +155,36 @@ def peer_config(connect: str, credentials: str | Path | None = None, listen: str
     if fail_fast:
         conf.insert_json5("connect/exit_on_failure", "true")
         conf.insert_json5("connect/timeout_ms", "5000")
+    # Zenoh's open in peer and client mode otherwise waits out scouting's delay, 500 ms, with scouting off
+    # (a process of six services paid 3 s to start); open_linked waits for the links themselves instead
+    conf.insert_json5("scouting/delay", "0")
+    # a service's peers start at the same time as it: a link tried before the peer listens is tried
+    # again after 50 ms, doubling to 1 s (Zenoh's default: 1 s, doubling to 4 s, which the run's first
+    # step waited out)
+    conf.insert_json5("connect/retry", '{"period_init_ms": 50, "period_max_ms": 1000, "period_increase_factor": 2}')
     return conf
+
+
+#: The longest open_linked waits for a session's links: Zenoh's own scouting delay, what every open
+#: used to wait (a run still starts if a link comes up later: the step-0 barrier waits for every route).
+LINK_WAIT_S = 0.5
+
+
+def open_linked(conf: zenoh.Config, peers: int = 0, wait_s: float = LINK_WAIT_S) -> zenoh.Session:
+    """zenoh.open of a peer or client config, returned once the session is linked to a router and, a
+    peer, to `peers` peers (the services it was told to connect to), or after `wait_s`. Measured on
+    loopback: linked within 1-2 ms; without the wait, an open returned before its router link in 4 of
+    20 and a put made right then was lost."""
+    session = zenoh.open(conf)
+    if json.loads(conf.get_json("mode")) != "peer":
+        peers = 0
+    deadline = time.monotonic() + wait_s
+    while time.monotonic() < deadline:
+        info = session.info
+        if next(iter(info.routers_zid()), None) is not None and len(list(info.peers_zid())) >= peers:
+            break
+        time.sleep(0.001)
+    return session
 
 
 def publisher(session: zenoh.Session, key: str) -> zenoh.Publisher:
