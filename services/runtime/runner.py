@@ -26,8 +26,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import zenoh
-
 from usvcosim.contracts import topics
 from usvcosim.contracts.messages import CoreReport
 from usvcosim.contracts.plant import PlantFmuInfo, check_plant_fmu
@@ -311,7 +309,7 @@ def run_distributed(p: Plan, progress: Progress | None = None) -> Outcome:
     else:
         config = peer_config(endpoint, fail_fast=True)
     try:
-        with (zenoh.open(config) if security is not None else open_linked(config)) as session:
+        with open_linked(config) as session:
             token = session.liveliness().declare_token(topics.alive(p.run_id, "runner"))
             supervisor = Supervisor(session, p.run_id, instances, sim.step_s, router=p.connect)
             supervisor.final_steps = sim.steps

@@ -115,6 +115,9 @@ def _base(mode: str) -> zenoh.Config:
     # on a run's first such message, a realtime service's first full Telemetry. The run's messages are
     # a few KB at most and loopback TCP carries them in well under that.
     conf.insert_json5("transport/shared_memory/enabled", "false")
+    # Zenoh's open otherwise waits out scouting's delay, 500 ms, with scouting off (the router, and each
+    # session of a process of six services: 3 s to start); open_linked waits for the links themselves
+    conf.insert_json5("scouting/delay", "0")
     return conf
 
 
@@ -155,9 +158,6 @@ def peer_config(connect: str, credentials: str | Path | None = None, listen: str
     if fail_fast:
         conf.insert_json5("connect/exit_on_failure", "true")
         conf.insert_json5("connect/timeout_ms", "5000")
-    # Zenoh's open in peer and client mode otherwise waits out scouting's delay, 500 ms, with scouting off
-    # (a process of six services paid 3 s to start); open_linked waits for the links themselves instead
-    conf.insert_json5("scouting/delay", "0")
     # a service's peers start at the same time as it: a link tried before the peer listens is tried
     # again after 50 ms, doubling to 1 s (Zenoh's default: 1 s, doubling to 4 s, which the run's first
     # step waited out)
@@ -171,12 +171,15 @@ LINK_WAIT_S = 0.5
 
 
 def open_linked(conf: zenoh.Config, peers: int = 0, wait_s: float = LINK_WAIT_S) -> zenoh.Session:
-    """zenoh.open of a peer or client config, returned once the session is linked to a router and, a
-    peer, to `peers` peers (the services it was told to connect to), or after `wait_s`. Measured on
-    loopback: linked within 1-2 ms; without the wait, an open returned before its router link in 4 of
-    20 and a put made right then was lost."""
+    """zenoh.open, returned once a peer's or client's session is linked to a router and, a peer, to
+    `peers` peers (the services it was told to connect to), or after `wait_s`; a router's at once.
+    Measured on loopback: linked within 1-2 ms; without the wait, an open returned before its router
+    link in 4 of 20 and a put made right then was lost."""
     session = zenoh.open(conf)
-    if json.loads(conf.get_json("mode")) != "peer":
+    mode = json.loads(conf.get_json("mode"))
+    if mode == "router":
+        return session
+    if mode != "peer":
         peers = 0
     deadline = time.monotonic() + wait_s
     while time.monotonic() < deadline:
