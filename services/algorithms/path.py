@@ -11,8 +11,10 @@ the start of every segment, so the path is continuous, 6.57/6.59b):
   barycenter's along-track speed on arcs too (with f_c = 1/R_c this is exactly arc length).
 
 Turning: the target angle gamma_new (towards the next waypoint, or the avoidance course) is
-recomputed on every step of the turn; the arc ends when |gamma_p - gamma_new| < epsilon_c (6.60)
-and a line from the arc's end point towards the target begins. A waypoint line is left by the
+recomputed on every step of the turn; the arc ends when |gamma_p - gamma_new| < epsilon_c (6.60),
+or when the step has turned the tangent past gamma_new (a step turns U h / R_c, more than the
+window 2 epsilon_c once R_c < U h / (2 epsilon_c), 29 m at 5 m/s and h = 0.1 s), and a line from
+the arc's end point towards the target begins. A waypoint line is left by the
 along-track rule (6.55): when the along-track distance still to go is below R_c tan(|dgamma|/2)
 (where a circle of radius R_c tangent to both legs starts), never by a circle of acceptance, so a
 cross-track error cannot trap the formation on a segment.
@@ -122,17 +124,22 @@ class PathGenerator:
     # --- path parameter update ---------------------------------------------------------------------
     def advance(self, theta_dot: float, h: float, t_s: float, barycenter: tuple[float, float]) -> None:
         """theta += h * theta_dot / |dp/dtheta| (6.29), then switch segments where due."""
-        self.theta += h * theta_dot / self.segment.speed()
-        self._switch(t_s, barycenter)
+        d_theta = h * theta_dot / self.segment.speed()
+        self.theta += d_theta
+        self._switch(t_s, barycenter, abs(d_theta * self.frequency))
 
-    def _switch(self, t_s: float, barycenter: tuple[float, float]) -> None:
+    def _switch(self, t_s: float, barycenter: tuple[float, float], turned: float) -> None:
+        """`turned`: how far an arc's tangent turned in this step (rad)."""
         s = self.segment
         here = s.point(self.theta)
         if isinstance(s, Arc):
             target = self._target_angle(here)
             tangent = s.tangent_angle(self.theta)
             ahead = wrap_pi(target - tangent)
-            if abs(ahead) < self.epsilon:  # (6.60)
+            # (6.60), or the tangent stepped past the target in this step: a step turning more than
+            # the 2 epsilon_c window (U h > 2 epsilon_c R_c: a small R_c, a long step) jumped over
+            # it, and the arc went on round the whole circle, again and again
+            if abs(ahead) < self.epsilon or (ahead * s.direction < 0.0 and abs(ahead) <= turned + self.epsilon):
                 self._start_line(here, target, self._turn_target)
             elif ahead * s.direction < 0.0 and self.avoidance_angle is not None and self._turn_target is None:
                 # COLAV moved the avoidance angle back behind the turn: a circle the other way towards it

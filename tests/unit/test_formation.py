@@ -153,6 +153,45 @@ def test_inscribed_circle_is_continuous_and_ends_on_the_new_course():
     assert path.segment.angle == pytest.approx(0.0, abs=math.radians(1.0))  # last leg due north
 
 
+@pytest.mark.parametrize("radius, h", [(125.0, 0.1), (40.0, 0.1), (15.0, 0.1), (125.0, 0.9), (60.0, 1.0),
+                                       (10.0, 0.5)])
+def test_an_arc_ends_on_its_course_however_far_a_step_turns(radius, h):
+    """(6.60) ends an arc when its tangent is within epsilon_c = 0.5 deg of the target angle. A step
+    turns the tangent by U h / R_c (2.3 deg at R_c = 15 m, h = 0.1 s; 4.3 deg at 125 m and 0.9 s):
+    more than the 1 deg window jumped over it, and the formation sailed whole extra circles (the
+    four-leg route with R_c = 15 m turned 900 deg instead of 180). Oracle: the route's geometry, its
+    turns add up to the legs' course changes, each passed by at most one step's turn."""
+    waypoints = [(0.0, 0.0), (600.0, 600.0), (600.0, 1300.0), (1300.0, 1300.0), (1700.0, 900.0)]
+    legs = [math.atan2(b[1] - a[1], b[0] - a[0]) for a, b in zip(waypoints, waypoints[1:], strict=False)]
+    route_turn = sum(abs(math.remainder(b - a, 2 * math.pi)) for a, b in zip(legs, legs[1:], strict=False))
+    per_step = 5.0 * h / radius
+    path = PathGenerator(waypoints, radius, 0.01)
+    turned, last = 0.0, path.sample().angle
+    for k in range(int(5000 / (5.0 * h))):  # 5 km of sailing for a 2.9 km route
+        path.advance(5.0, h, k * h, path.sample().point)  # the barycenter on the path at 5 m/s
+        angle = path.sample().angle
+        turned += abs(math.remainder(angle - last, 2 * math.pi))
+        last = angle
+        if path.finished:
+            break
+    assert path.finished and path.reached == [0, 1, 2, 3, 4]
+    assert turned <= route_turn + 2 * 3 * (per_step + math.radians(0.5))  # 3 turns: into each, back out
+    assert path.segment.angle == pytest.approx(legs[-1], abs=per_step + math.radians(0.5))
+
+
+def test_an_avoidance_turn_stepped_past_its_angle_ends_there_not_in_a_turn_back():
+    """A step that turns past COLAV's avoidance angle ends the entry circle on that course (before:
+    a turn back the other way started, or, past the window, the arc went on round)."""
+    path = PathGenerator([(0.0, 0.0), (3000.0, 0.0)], 15.0, 0.01)
+    path.avoid(math.radians(60), "continue", (0.0, 0.0))
+    for _ in range(200):
+        path.advance(5.0, 0.1, 0.0, path.sample().point)
+        assert isinstance(path.segment, Line) or path.segment.direction > 0  # no turn back
+        if isinstance(path.segment, Line):
+            break
+    assert isinstance(path.segment, Line) and path.segment.angle == pytest.approx(math.radians(60), abs=0.01)
+
+
 def test_arc_geometry_6_58_6_59():
     arc = Arc((0.0, 0.0), 0.0, +1.0, 100.0, 0.01)  # heading north, turning starboard
     assert arc.centre == pytest.approx((0.0, 100.0))
