@@ -74,11 +74,46 @@ class Plant(Section):
         return v
 
 
+def _spectral_radius(a: float, b: float, c: float, d: float) -> float:
+    """Largest |eigenvalue| of [[a, b], [c, d]]."""
+    half_trace, det = (a + d) / 2.0, a * d - b * c
+    disc = half_trace * half_trace - det
+    if disc < 0.0:  # a complex pair: |lambda|^2 = det
+        return math.sqrt(det)
+    root = math.sqrt(disc)
+    return max(abs(half_trace + root), abs(half_trace - root))
+
+
+def _longest_stable_step(radius: Any, upper: float) -> float:
+    """The step h at which `radius(h)` reaches 1, by bisection on (0, upper] (stable for small h)."""
+    lo, hi = 0.0, upper
+    for _ in range(60):
+        mid = (lo + hi) / 2.0
+        lo, hi = (mid, hi) if radius(mid) < 1.0 else (lo, mid)
+    return lo
+
+
 class ReferenceModel(Section):
     """Second-order reference model (4.9)/(4.15): natural frequency and relative damping."""
 
     omega_rps: float = Field(gt=0.0)
     zeta: float = Field(1.0, gt=0.0)
+
+    def euler_radius(self, h: float) -> float:
+        """Spectral radius of one forward-Euler step (4.14b), x[n+1] = (I + h A) x[n] with
+        A = [[0, 1], [-w^2, -2 zeta w]] (4.12): the filter is stable only while it is below 1, i.e.
+        h < 2 zeta / w (zeta < 1) or h < 2 / (w (zeta + sqrt(zeta^2 - 1))) (zeta >= 1)."""
+        w, z = self.omega_rps, self.zeta
+        return _spectral_radius(1.0, h, -h * w * w, 1.0 - 2.0 * h * z * w)
+
+
+def loop_radius(k_p: float, k_i: float, h: float) -> float:
+    """Spectral radius of a surge or yaw-rate loop (4.1)/(4.4) sampled every h: the feedback-linearising
+    force is held over the step and the reference advanced by Euler (4.14b), so the error follows
+    e[n+1] = (1 - h k_p) e[n] - h k_i z[n], z[n+1] = z[n] + h e[n] (to first order in h)."""
+    if k_i == 0.0:  # no integrator state
+        return abs(1.0 - h * k_p)
+    return _spectral_radius(1.0 - h * k_p, -h * k_i, h, 1.0)
 
 
 class Autopilot(Section):
@@ -99,6 +134,18 @@ class Autopilot(Section):
         if self.yaw_rate_limit_rps > self.k_heading * math.pi:
             raise ValueError("yaw_rate_limit_rps must be <= k_heading * pi (Assumption 4.1, eq. 4.8)")
         return self
+
+    def unstable_at(self, h: float) -> list[str]:
+        """The parts of the discrete autopilot that a step of h seconds makes unstable, each with the
+        longest step it allows (empty: none). Each bound is one loop's own, so necessary, not sufficient:
+        cascaded through the saturating nozzle the loops want some margin inside it (a test on the plant:
+        10 % inside settles, 3 % outside oscillates for good)."""
+        radii = {f"controller.{name}": getattr(self, name).euler_radius
+                 for name in ("surge_ref", "heading_ref", "yaw_rate_ref")}
+        radii["controller.k_p_surge"] = lambda x: loop_radius(self.k_p_surge, self.k_i_surge, x)
+        radii["controller.k_p_yaw_rate"] = lambda x: loop_radius(self.k_p_yaw_rate, self.k_i_yaw_rate, x)
+        return [f"{name} needs step_s < {_longest_stable_step(radius, h):.4g}"
+                for name, radius in radii.items() if radius(h) >= 1.0]
 
 
 class SetPoint(Section):
@@ -349,6 +396,14 @@ class Scenario(Section):
             raise ValueError(f"obstacle names must be unique and differ from vessel names: {', '.join(dup)}")
         if self.colav.placement == "per-vessel" and self.formation.placement == "central":
             raise ValueError("colav.placement 'per-vessel' needs formation.placement 'per-vessel'")
+        return self
+
+    @model_validator(mode="after")
+    def _step_keeps_the_autopilot_stable(self) -> Scenario:
+        unstable = self.controller.unstable_at(self.simulation.step_s)
+        if unstable:
+            raise ValueError(f"simulation.step_s = {self.simulation.step_s} makes the discrete autopilot "
+                             f"unstable (forward Euler, 4.14): {'; '.join(unstable)}")
         return self
 
     @model_validator(mode="after")

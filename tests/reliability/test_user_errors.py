@@ -60,6 +60,15 @@ def test_a_run_shorter_than_one_step_is_refused(tmp_path):
                      "--set", "simulation.duration_s=0.2"), "shorter than one step")
 
 
+def test_a_step_too_long_for_the_autopilot_is_refused_naming_the_loop(tmp_path):
+    """Forward Euler of the yaw-rate reference model (4.14) with omega = 2 rad/s diverges from h = 1 s."""
+    refused(usvcosim("run", str(SCENARIO), "--out", str(tmp_path / "o"), "--set", "simulation.step_s=1.0"),
+            "simulation.step_s = 1.0 makes the discrete autopilot unstable")
+    refused(usvcosim("validate", str(SCENARIO), "--set", "controller.yaw_rate_ref.omega_rps=40"),
+            "controller.yaw_rate_ref needs step_s < 0.05")
+    nothing_started(tmp_path / "o")
+
+
 @pytest.mark.parametrize("run_id, why", [("-x", "run id '-x'"), ("a/b", "run id 'a/b'"), ("a b", "run id 'a b'")])
 def test_bad_run_ids_are_refused_before_anything_starts(tmp_path, run_id, why):
     t0 = time.monotonic()

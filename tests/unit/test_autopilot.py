@@ -17,6 +17,7 @@ from usvcosim.services.algorithms.autopilot import (
     saturate,
     wrap_pi,
 )
+from usvcosim.services.plant.fmu import UnzippedFmu, open_plant
 
 
 def test_wrap_pi_range():
@@ -124,3 +125,60 @@ def test_integral_action_removes_a_steady_offset():
         return u
     assert abs(simulate(0.0) - 5.0) > 0.05
     assert simulate(0.05) == pytest.approx(5.0, abs=1e-3)
+
+
+@pytest.mark.parametrize("zeta", [0.2, 0.7, 1.0, 1.5, 3.0])
+def test_the_longest_stable_euler_step_of_a_reference_model_is_the_closed_form(zeta):
+    """(4.14b) is x[n+1] = (I + h A) x[n]; with A's eigenvalues lambda it is stable while |1 + h lambda| < 1:
+    h < 2 zeta / w for zeta < 1, h < 2 / (w (zeta + sqrt(zeta^2 - 1))) for zeta >= 1. The filter itself,
+    stepped just inside and just outside that bound, settles or grows."""
+    w = 1.7
+    bound = 2 * zeta / w if zeta < 1 else 2 / (w * (zeta + math.sqrt(zeta * zeta - 1)))
+    model = ReferenceModel(omega_rps=w, zeta=zeta)
+    assert model.euler_radius(0.99 * bound) < 1.0 <= model.euler_radius(1.01 * bound)
+    A = np.array([[0.0, 1.0], [-w * w, -2 * zeta * w]])
+    for h in (0.5 * bound, 0.99 * bound, 1.01 * bound, 2.0 * bound):
+        # (abs: at zeta = 1 the eigenvalue is double and numpy's is exact only to ~sqrt(machine epsilon))
+        assert model.euler_radius(h) == pytest.approx(max(abs(np.linalg.eigvals(np.eye(2) + h * A))), abs=1e-6)
+    for h, settles in ((0.97 * bound, True), (1.03 * bound, False)):
+        f = SecondOrderFilter(model)
+        for _ in range(20000):
+            f.step(1.0, h)
+        assert (abs(f.y - 1.0) < 1e-6) is settles
+
+
+@pytest.mark.parametrize("part, gains, bound", [
+    ("controller.k_p_yaw_rate", {"k_p_yaw_rate": 2.0, "yaw_rate_ref": ReferenceModel(omega_rps=0.5)}, 1.0),
+    ("controller.k_p_yaw_rate", {"k_p_yaw_rate": 4.0, "yaw_rate_ref": ReferenceModel(omega_rps=0.5)}, 0.5),
+    ("controller.k_p_yaw_rate", {"k_p_yaw_rate": 8.0, "yaw_rate_ref": ReferenceModel(omega_rps=0.5)}, 0.25),
+    ("controller.yaw_rate_ref", {"k_p_yaw_rate": 0.5, "yaw_rate_ref": ReferenceModel(omega_rps=4.0)}, 0.5),
+])
+def test_the_step_bounds_the_scenario_checks_are_where_the_loop_on_the_plant_stops_settling(base_fmu, part, gains,
+                                                                                          bound):
+    """A 30 deg heading step at 5 m/s on the plant FMU, the autopilot sampled every h. Each bound is
+    necessary (one loop on its own), not sufficient (the loops are cascaded through a saturating nozzle):
+    just outside it the yaw rate keeps oscillating (its growth held by the nozzle's saturation) and
+    `Autopilot.unstable_at` (the scenario's check) names the loop; 10 % inside it the yaw rate settles
+    to rounding noise within 200 s and the check passes."""
+    fmu = UnzippedFmu.open(base_fmu)
+    try:
+        for h, stable in ((0.9 * bound, True), (1.03 * bound, False)):
+            g = Gains(**gains)
+            assert (g.unstable_at(h) == []) is stable
+            assert stable or g.unstable_at(h)[0].startswith(part)
+            ap = Autopilot(g, P, h, 5.0, 0.0)
+            plant = open_plant(fmu, "x", {"surge_0": 5.0})
+            try:
+                o, rates = plant.output_dict(), []
+                for _ in range(int(200 / h)):
+                    out = ap.step(5.0, math.radians(30), o["heading"], o["surge"], o["sway"], o["yaw_rate"])
+                    plant.step(out.throttle, out.nozzle, h)
+                    o = plant.output_dict()
+                    rates.append(o["yaw_rate"])
+            finally:
+                plant.close()
+            last = rates[-int(30 / h):]
+            swing = max(last) - min(last)
+            assert (swing < 1e-8) is stable, (h, swing)  # the turn's 0.08 rad/s decayed by 1e-7, or not
+    finally:
+        fmu.close()
