@@ -20,8 +20,9 @@ from usvcosim.services.studies.store import RunSpec
 #: The built-in scenarios and campaigns ship inside the package.
 PACKAGE_SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 BUILTIN_CAMPAIGNS = PACKAGE_SCENARIOS / "campaigns"
-#: What every campaign run gets unless the campaign sets it: nothing the run's numbers depend on.
-RUN_DEFAULTS = ("output.plots=false", "output.mcap=false")
+#: What every campaign run gets unless the campaign sets it: nothing the run's numbers depend on (a
+#: base scenario's live view would be a server per run on one port, on every worker at once).
+RUN_DEFAULTS = ("output.plots=false", "output.mcap=false", "output.live=false")
 
 
 class CampaignInputError(ValueError):

@@ -15,6 +15,8 @@ from usvcosim.contracts.campaign import CampaignError, Imazu, validate_campaign
 from usvcosim.services.studies.expand import CampaignInputError, expand, load_campaign
 from usvcosim.services.studies.imazu import SITUATIONS, situations
 
+ROOT = Path(__file__).resolve().parents[2]
+
 
 def campaign(tmp_path: Path, text: str) -> tuple:
     path = tmp_path / "c.toml"
@@ -43,11 +45,19 @@ repeat = 2
     for r in runs:
         sc = r.scenario()
         assert sc.colav.t_ca_s == 30.0 and sc.output.mcap is False and sc.output.plots is False
+        assert sc.output.live is False
         assert sc.links["radio"].delay_s == r.params["param.links.radio.delay_s"]
         assert sc.colav.alpha_o_deg == r.params["param.colav.alpha_o_deg"]
         repeat = int(r.name.rsplit("__r", 1)[1])
         assert sc.simulation.seed == (100 if r.source == "b" else 0) + repeat == r.params["seed"]
     assert [r.index for r in runs] == list(range(len(runs)))
+
+
+def test_a_base_scenario_s_live_view_is_not_started_by_every_run(tmp_path):
+    base = tmp_path / "live.toml"
+    base.write_text((ROOT / "scenarios" / "thesis" / "head-on.toml").read_text() + "\n[output]\nlive = true\n")
+    c, where = campaign(tmp_path, f'name = "l"\nbase = "{base}"\n[[sweep]]\ngrid = {{ "simulation.seed" = [1, 2] }}\n')
+    assert [r.scenario().output.live for r in expand(c, where)] == [False, False]
 
 
 def test_the_generators_and_the_built_in_suites_expand(tmp_path):
