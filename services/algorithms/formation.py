@@ -150,7 +150,10 @@ class FormationGuidance:
             chi = math.atan2(ve, vn)  # (6.10b)
             course = v.course()
             u_d = U * (1.0 + math.cos(wrap_pi(chi - course))) / 2.0  # (6.11a)
-            psi_d = chi - math.atan2(v.sway_mps, max(u_d, 0.1))  # (6.11b)
+            # (6.11b), the crab angle "when u = u_d", with u_d kept >= u / 2: beyond a 90 deg course
+            # error (6.11a) u_d -> 0 and the crab angle over it went to 90 deg, its gain from sway 1 / u_d
+            # unbounded: a formation started facing away from its route never turned round
+            psi_d = chi - math.atan2(v.sway_mps, max(u_d, 0.5 * v.surge_mps, 0.1))
             refs.append(Reference(u_d, wrap_pi(psi_d), chi, U))
             along += math.hypot(*v.velocity_ned()) * math.cos(course - gamma)
         # path parameter update (6.29)-(6.30), then segment switching

@@ -105,6 +105,48 @@ def test_surge_is_reduced_ahead_of_large_turns_6_11a():
         assert r.surge_mps < 0.75 * r.speed_mps
 
 
+def test_the_crab_angle_of_6_11b_is_the_thesis_s_unless_u_d_falls_below_half_the_surge():
+    """psi_d = chi - atan(v / u_d) (6.11b) while u_d >= u / 2 (a course error up to ~90 deg, 6.11a);
+    beyond it u_d -> 0 and atan(v / u_d) -> 90 deg: the denominator is held at u / 2."""
+    g = make_guidance([(0.0, 0.0), (2500.0, 2500.0 * math.sqrt(3))])  # path at 60 deg, vessels heading north
+    across = (-math.sin(math.pi / 3), math.cos(math.pi / 3))  # in formation across the path, +-d_f
+    vessels = [Kinematics(20.0 * across[0], -20.0 * across[1], 0.0, 5.0, 0.4),
+               Kinematics(-20.0 * across[0], 20.0 * across[1], 0.0, 5.0, -0.4)]
+    refs, _ = g.step(0.0, vessels)  # course errors well below 90 deg
+    for r, v in zip(refs, vessels, strict=True):
+        assert r.surge_mps > v.surge_mps / 2
+        assert r.heading_rad == pytest.approx(r.course_rad - math.atan(v.sway_mps / r.surge_mps), abs=1e-12)
+    g = make_guidance([(0.0, 0.0), (-5000.0, 0.0)])  # path due south, vessels heading north: reversed
+    refs, _ = g.step(0.0, vessels)
+    for r, v in zip(refs, vessels, strict=True):
+        assert r.surge_mps < v.surge_mps / 2
+        expected = math.remainder(r.course_rad - math.atan(v.sway_mps / (v.surge_mps / 2)), 2 * math.pi)
+        assert r.heading_rad == pytest.approx(expected, abs=1e-12)
+
+
+def test_a_formation_started_facing_away_from_its_route_turns_round_and_follows_it(tmp_path):
+    """Both vessels start at 5 m/s heading 225 deg, the reverse of the first leg. u_d (6.11a) is ~0,
+    and the crab angle over u_d (6.11b) put the heading reference up to 90 deg off, its gain from sway
+    unbounded: the formation sailed away for good (629 m off the route after 300 s, no waypoint). Now
+    it turns round within a turning circle and the route's errors settle as from a good start."""
+    from usvcosim.services.results.timeseries import read_timeseries
+
+    sc = load_scenario(ROOT / "scenarios" / "formation-route.toml", [
+        "simulation.duration_s=300", "vessels[0].heading_deg=225", "vessels[1].heading_deg=225"])
+    run = InProcessRun(sc, "r", tmp_path)
+    try:
+        run.run(sc.simulation.steps)
+    finally:
+        run.finish()
+    d = read_timeseries(tmp_path / "timeseries.csv")
+    radius = sc.trajectory.inscribed_radius_m
+    assert np.max(np.abs(d["cross_track_error_m"])) < radius  # turned round inside a turning circle
+    assert d["waypoints_reached"][-1] >= 1
+    late = d["t_s"] > 150.0
+    assert np.max(np.abs(d["cross_track_error_m"][late])) < sc.formation.cross_track_offset_m
+    assert np.max(np.abs(d["formation_cross_m"][late] - 2 * sc.formation.cross_track_offset_m)) < 10.0
+
+
 def test_theta_update_cancels_the_along_track_term_6_31():
     """On a line (kappa = 0), with the update law (6.29) the along-track error obeys
     x_dot = -k_theta x / sqrt(1 + x^2), whatever the vessels' speed along the path."""
