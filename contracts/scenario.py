@@ -418,6 +418,29 @@ class Scenario(Section):
         return self
 
 
+def advisories(scenario: Scenario) -> list[str]:
+    """What a valid scenario asks of the built-in Odin/Frigg that they cannot do (the run goes ahead and
+    shows it): a mission speed outside the surge the jets hold between idle and full shaft speed, or
+    one that a turn of R_c asks of the vessel on its inside (U (R_c - d_f) / R_c) or outside."""
+    from usvcosim.contracts.vessel import ODIN_FRIGG
+
+    if scenario.mission is None or scenario.plant.fmu.endswith(".fmu"):  # another vessel: its own limits
+        return []
+    slowest, fastest = ODIN_FRIGG.steady_surge(ODIN_FRIGG.rpm_min), ODIN_FRIGG.steady_surge(ODIN_FRIGG.rpm_max)
+    u, r = scenario.mission.speed_mps, scenario.trajectory.inscribed_radius_m
+    d = scenario.formation.cross_track_offset_m
+    jets = f"the jets hold {slowest:.2f}-{fastest:.2f} m/s (eqs. 3.13, 3.9a)"
+    if not slowest <= u <= fastest:
+        return [f"mission.speed_mps = {u}: {jets}; the vessels will not sail the speed asked for"]
+    inside, outside = u * (r - d) / r, u * (r + d) / r
+    if inside < slowest or outside > fastest:
+        which, need = ("inside", inside) if inside < slowest else ("outside", outside)
+        return [f"mission.speed_mps = {u}: on a turn of trajectory.inscribed_radius_m = {r} the vessel on the "
+                f"{which}, formation.cross_track_offset_m = {d} off the path, would sail {need:.2f} m/s, and {jets}: "
+                "the formation may open up in turns"]
+    return []
+
+
 def validate_scenario(doc: dict[str, Any], source: str = "<scenario>", source_dir: str = ".") -> Scenario:
     try:
         return Scenario.model_validate({**doc, "source_dir": source_dir})

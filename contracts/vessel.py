@@ -85,6 +85,15 @@ class VesselParameters(BaseModel):
         u = surge_mps
         return -(self.X_u * u + self.X_uu * abs(u) * u + self.X_uuu * u**3)
 
+    def steady_surge(self, rpm: float) -> float:
+        """The surge both jets hold at `rpm`, nozzle centred, in still water: 2·T(ω, u) = drag(u) (eqs.
+        3.13, 3.17, 3.9a) by bisection; at ω_min the slowest the vessel sails with its jets engaged."""
+        lo, hi = 0.0, 50.0
+        for _ in range(60):
+            mid = (lo + hi) / 2.0
+            lo, hi = (mid, hi) if 2.0 * self.thrust_per_jet(rpm, mid) > self.surge_drag(mid) else (lo, mid)
+        return lo
+
     def trim_rpm(self, surge_mps: float) -> float:
         """Shaft speed at which both jets, nozzle centred, hold `surge_mps` in still water: 2·T(ω, u)
         = drag(u) (eqs. 3.13, 3.17 with δ = 0, 3.9a); ω_min at rest."""

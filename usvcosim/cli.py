@@ -18,6 +18,10 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from usvcosim.contracts.scenario import Scenario
 
 #: The built-in scenarios ship inside the package (usvcosim/scenarios is the top-level scenarios/).
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
@@ -40,6 +44,13 @@ def _progress_printer(stream=sys.stderr):
         stream.flush()
 
     return show
+
+
+def _advise(scenario: Scenario) -> None:
+    from usvcosim.contracts.scenario import advisories
+
+    for line in advisories(scenario):
+        print(f"usvcosim: warning: {line}", file=sys.stderr)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -65,6 +76,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     except (ScenarioError, PlantInterfaceError, FileNotFoundError, BuildError, InputError) as exc:
         print(f"usvcosim: error: {exc}", file=sys.stderr)
         return 2
+    _advise(scenario)
     mode = "in-process lockstep" if args.in_process else scenario.simulation.mode
     print(f"usvcosim: {scenario.name}: {scenario.simulation.steps} steps of {scenario.simulation.step_s} s, "
           f"{mode}, output in {out}", file=sys.stderr)
@@ -99,6 +111,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     except (ScenarioError, PlantInterfaceError, FileNotFoundError, BuildError, ValueError) as exc:
         print(f"usvcosim: error: {exc}", file=sys.stderr)
         return 2
+    _advise(sc)
     shared = ", ".join(f"[{' + '.join(g)}]" for g in groups if len(g) > 1)
     chosen = placement(sc) if not sc.deployment.groups else "groups"
     how = f"{sc.deployment.processes}: {chosen}" if sc.deployment.processes == "auto" and chosen != "groups" else chosen

@@ -60,6 +60,19 @@ def test_a_run_shorter_than_one_step_is_refused(tmp_path):
                      "--set", "simulation.duration_s=0.2"), "shorter than one step")
 
 
+@pytest.mark.parametrize("speed, warned", [
+    ("5.0", None),
+    ("1.0", "mission.speed_mps = 1.0: the jets hold 1.27-9.18 m/s"),
+    ("1.3", "the vessel on the inside, formation.cross_track_offset_m = 20.0 off the path, would sail 1.09 m/s"),
+    ("8.5", "the vessel on the outside, formation.cross_track_offset_m = 20.0 off the path, would sail 9.86 m/s"),
+])
+def test_a_mission_speed_the_vessels_cannot_sail_is_a_warning_not_an_error(speed, warned):
+    proc = usvcosim("validate", str(ROOT / "scenarios" / "default.toml"), "--set", f"mission.speed_mps={speed}")
+    assert proc.returncode == 0, proc.stderr
+    assert ("usvcosim: warning:" in proc.stderr) is (warned is not None)
+    assert warned is None or warned in proc.stderr
+
+
 def test_a_step_too_long_for_the_autopilot_is_refused_naming_the_loop(tmp_path):
     """Forward Euler of the yaw-rate reference model (4.14) with omega = 2 rad/s diverges from h = 1 s."""
     refused(usvcosim("run", str(SCENARIO), "--out", str(tmp_path / "o"), "--set", "simulation.step_s=1.0"),

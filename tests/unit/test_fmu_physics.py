@@ -36,12 +36,17 @@ def test_steady_surge_at_1096_rpm_is_10_knots(base_fmu):
     rows = run(base_fmu, [(THROTTLE_1096, 0.5)] * 3000)
     assert rows[-1]["rpm"] == pytest.approx(1096.0)
     assert rows[-1]["surge"] == pytest.approx(5.14, rel=0.02)
-    # independent oracle: bisection on 2T(1096, u) = drag(u) from eqs. 3.9a, 3.13, 3.17a
-    lo, hi = 0.0, 20.0
-    for _ in range(100):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if 2 * P.thrust_per_jet(1096.0, mid) > P.surge_drag(mid) else (lo, mid)
-    assert rows[-1]["surge"] == pytest.approx(lo, abs=1e-6)
+    # independent oracle: 2T(1096, u) = drag(u) from eqs. 3.9a, 3.13, 3.17a, solved in Python
+    assert rows[-1]["surge"] == pytest.approx(P.steady_surge(1096.0), abs=1e-6)
+
+
+@pytest.mark.parametrize("throttle, rpm", [(0.0, P.rpm_min), (1.0, P.rpm_max)])
+def test_the_slowest_and_fastest_steady_surge_are_the_jets_at_idle_and_full(base_fmu, throttle, rpm):
+    """The speed range the scenario's advisories quote (contracts.scenario.advisories): at idle the
+    jets still push the hull at ~1.27 m/s, at full shaft speed ~9.2 m/s."""
+    rows = run(base_fmu, [(throttle, 0.5)] * 6000, surge_0=5.0)
+    assert rows[-1]["rpm"] == pytest.approx(rpm)
+    assert rows[-1]["surge"] == pytest.approx(P.steady_surge(rpm), abs=1e-6)
 
 
 def test_forces_follow_eqs_3_13_to_3_18(base_fmu):
