@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import tomllib
+from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -84,7 +85,7 @@ def _spectral_radius(a: float, b: float, c: float, d: float) -> float:
     return max(abs(half_trace + root), abs(half_trace - root))
 
 
-def _longest_stable_step(radius: Any, upper: float) -> float:
+def _longest_stable_step(radius: Callable[[float], float], upper: float) -> float:
     """The step h at which `radius(h)` reaches 1, by bisection on (0, upper] (stable for small h)."""
     lo, hi = 0.0, upper
     for _ in range(60):
