@@ -7,7 +7,7 @@
     usvcosim export-schemas [--check]               write / check contracts/schemas/*.json
     usvcosim campaign FILE|imazu|thesis [--out DIR] [--workers N | --scheduler ADDR] [--resume]
     usvcosim report DIR                             rebuild a campaign's report.html
-    usvcosim study latency SCENARIO --link L --delays ... --out DIR   a latency campaign
+    usvcosim study latency SCENARIO --link L --delays ... [--set K=V] --out DIR   a latency campaign
     usvcosim service NAME... --connect EP --run ID --scenario FILE --out DIR   services, by hand
 """
 
@@ -210,8 +210,9 @@ def cmd_study(args: argparse.Namespace) -> int:
     from usvcosim.services.studies.expand import CampaignInputError
     from usvcosim.services.studies.latency import latency_campaign, latency_study
 
+    overrides = list(args.set or [])
     try:
-        load_scenario(args.scenario)
+        load_scenario(args.scenario, overrides)
         try:
             delays = [float(x) for x in args.delays.split(",") if x.strip()]
         except ValueError:
@@ -219,13 +220,13 @@ def cmd_study(args: argparse.Namespace) -> int:
         if not delays or args.repeat < 1:
             raise ValueError("--delays needs at least one delay and --repeat at least 1")
         c = latency_campaign(args.scenario, args.link, delays, args.jitter, args.loss, args.repeat, args.distributed,
-                             args.seed)
+                             args.seed, overrides)
         check_out_dir(Path(args.out), c, False, args.overwrite)
     except (ScenarioError, ValueError, CampaignInputError) as exc:
         return _campaign_error(exc)
     result = latency_study(args.scenario, args.link, delays, Path(args.out), jitter=args.jitter, loss=args.loss,
                            repeat=args.repeat, distributed=args.distributed, seed=args.seed, workers=args.workers,
-                           overwrite=args.overwrite, progress=not args.quiet)
+                           overwrite=args.overwrite, progress=not args.quiet, overrides=overrides)
     key = f"param.links.{args.link}.delay_s"
     for r in result.rows:
         print(f"delay {r.get(key)!s:>6} s  seed {r.get('seed')}  clearance {r.get('min_clearance_m')} m  "
@@ -348,6 +349,7 @@ def build_parser() -> argparse.ArgumentParser:
     lat.add_argument("--workers", type=int, help="Dask workers (default: one per core)")
     lat.add_argument("--overwrite", action="store_true", help="replace a study in --out")
     lat.add_argument("--quiet", action="store_true", help="no progress bar")
+    lat.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a value of every run's scenario")
     lat.add_argument("--out", required=True)
     lat.set_defaults(func=cmd_study)
 

@@ -2,7 +2,7 @@
 jitter and loss), controller and COLAV per vessel (the radio link means nothing otherwise).
 
     usvcosim study latency SCENARIO --link radio --delays 0,0.25,0.5,1,2 [--jitter S] [--loss P]
-                           [--repeat N] [--distributed] --out DIR
+                           [--repeat N] [--distributed] [--set KEY=VALUE ...] --out DIR
 
 The campaign engine (services.studies.campaign) runs it on Dask and writes what every campaign writes
 (runs.parquet, runs.csv, report.html, ...); this adds DIR/study.png: clearance, formation error,
@@ -12,6 +12,7 @@ path error and whether the vessels' COLAV instances chose the same turns, agains
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -21,20 +22,23 @@ from usvcosim.services.studies.expand import expand
 
 
 def latency_campaign(scenario: str | Path, link: str, delays: list[float], jitter: float = 0.0, loss: float = 0.0,
-                     repeat: int = 1, distributed: bool = False, seed: int = 0) -> Campaign:
+                     repeat: int = 1, distributed: bool = False, seed: int = 0,
+                     overrides: Sequence[str] = ()) -> Campaign:
+    """`overrides`: the user's `--set`s, applied to every run after the study's own."""
     return Campaign(
         name=f"latency-{link}", description=f"{link} delay swept over {Path(scenario).name}",
         base=str(Path(scenario).resolve()),
         set=[f"links.{link}.jitter_s={jitter}", f"links.{link}.loss={loss}", f"simulation.seed={seed}",
-             'formation.placement="per-vessel"', 'colav.placement="per-vessel"'],
+             'formation.placement="per-vessel"', 'colav.placement="per-vessel"', *overrides],
         sweep=[Sweep(grid={f"links.{link}.delay_s": list(delays)}, repeat=repeat)],
         mode="distributed" if distributed else "in-process")
 
 
 def latency_study(scenario: str | Path, link: str, delays: list[float], out_dir: Path, jitter: float = 0.0,
                   loss: float = 0.0, repeat: int = 1, distributed: bool = False, seed: int = 0,
-                  workers: int | None = None, overwrite: bool = False, progress: bool = True) -> CampaignResult:
-    c = latency_campaign(scenario, link, delays, jitter, loss, repeat, distributed, seed)
+                  workers: int | None = None, overwrite: bool = False, progress: bool = True,
+                  overrides: Sequence[str] = ()) -> CampaignResult:
+    c = latency_campaign(scenario, link, delays, jitter, loss, repeat, distributed, seed, overrides)
     result = run_campaign(c, expand(c, Path.cwd()), out_dir, workers=workers, overwrite=overwrite,
                           progress=progress)
     plot_study(result.rows, link, out_dir / "study.png")

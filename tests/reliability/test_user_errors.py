@@ -281,3 +281,10 @@ def test_a_latency_study_with_bad_delays_names_them(tmp_path, delays):
     refused(usvcosim("study", "latency", str(SCENARIO), "--link", "radio", "--delays", delays, "--out", str(out)),
             "--delays")
     assert not out.exists()
+
+
+def test_a_latency_study_with_a_bad_set_names_the_key(tmp_path):
+    out = tmp_path / "study"
+    refused(usvcosim("study", "latency", str(SCENARIO), "--link", "radio", "--delays", "0", "--out", str(out),
+                     "--set", "simulation.duration_s=-1"), "simulation.duration_s: Input should be greater than 0")
+    assert not out.exists()

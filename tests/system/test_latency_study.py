@@ -14,16 +14,16 @@ SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 
 
 def test_a_latency_study_is_a_campaign_whose_link_age_follows_the_delay(tmp_path):
-    scenario = tmp_path / "short.toml"
-    scenario.write_text((SCENARIOS / "default.toml").read_text().replace("duration_s = 700.0", "duration_s = 60.0"))
     out = tmp_path / "study"
-    p = subprocess.run([sys.executable, "-m", "usvcosim", "study", "latency", str(scenario), "--link", "radio",
-                        "--delays", "0,1.5", "--repeat", "2", "--workers", "2", "--quiet", "--out", str(out)],
+    p = subprocess.run([sys.executable, "-m", "usvcosim", "study", "latency", str(SCENARIOS / "default.toml"),
+                        "--link", "radio", "--delays", "0,1.5", "--repeat", "2", "--workers", "2", "--quiet",
+                        "--set", "simulation.duration_s=60", "--out", str(out)],
                        capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr
     rows = sorted(pq.read_table(out / "runs.parquet").to_pylist(), key=lambda r: r["index"])
     assert [(r["param.links.radio.delay_s"], r["seed"]) for r in rows] == [(0.0, 0), (0.0, 1), (1.5, 0), (1.5, 1)]
     assert all(r["completed"] for r in rows)
+    assert all(r["steps"] == 600 for r in rows)  # --set reached every run: 60 s of 0.1 s steps
     for r in rows:
         delay_ms = 1000.0 * r["param.links.radio.delay_s"]
         # the age of what a step used: at least the delay, at most one step of quantisation more
