@@ -285,8 +285,8 @@ class Colav:
             intervals = self._intervals(system, obstacles, members, False, course)
             way = abs(wrap_pi(self._free(system, obstacles, members, course, j, False, intervals) - course))
             other = abs(wrap_pi(self._free(system, obstacles, members, course, 3 - j, False, intervals) - course))
-            if way > math.pi / 2 and other < way:
-                j = 3 - j
+            if way > math.pi / 2 and other < way:  # still not to port for a crossing or head-on vessel
+                j = _starboard_for_crossing(3 - j, roles.values())
         t_cpa = max(cpa(system, obstacles[n])[0] for n in members)  # (5.29): hysteresis time
         hold = system.course if role == "stand-on" else None  # (5.23): keep course; overtaken: keep on
         self.active = _Active(members, role, j, None if j is not None else hold, t + t_cpa, False, primary)

@@ -234,6 +234,22 @@ def test_bad_generator_settings_are_refused_by_name():
 
 # --- several targets: the side, the bound, the predicted motion ---------------------------------------
 
+@pytest.mark.parametrize("params", [{"alpha_o_rad": 75.0 * DEG},
+                                    {"min_distance_m": 150.0, "min_distance_method": "cpa"}])
+def test_a_give_way_formation_turns_starboard_however_wide_the_cone(params):
+    """Rule 15: a vessel crossing from starboard is passed astern, by a turn to starboard. With a wide
+    cone (a large alpha_o, or alpha_o = atan(delta / d_CPA) of (5.31), ~90 deg on a collision course) the
+    starboard way out needs more than 90 deg, and the rule-2 preference for the nearer side of a cone
+    turned the formation to port, across the crossing vessel's bow (every give-way run with
+    min_distance_method = "cpa" did)."""
+    colav = logic(**params)
+    system = body(0.0, 0.0, 5.0, 0.0, 25.0)
+    crossing = body(250.0, 200.0, 0.0, -3.0)  # from starboard, westward, on collision course
+    d = colav.step(0.0, system, 0.0, {"x": crossing}, turning=True)
+    assert d.ca_mode and d.colregs == "give-way" and d.turn == "starboard"
+    assert wrap_pi(d.avoidance_course) > 0.0
+
+
 def test_a_crossing_vessel_joining_a_port_overtaking_turn_makes_it_a_starboard_turn():
     """Overtaking a slow target, the formation goes round it to port (5.25); a vessel crossing from port
     that the port course leads into joins: rule 17(c) - not to port for a vessel on her own port side -
