@@ -420,16 +420,34 @@ class Scenario(Section):
 
 
 def advisories(scenario: Scenario) -> list[str]:
-    """What a valid scenario asks of the built-in Odin/Frigg that they cannot do (the run goes ahead and
-    shows it): a mission speed outside the surge the jets hold between idle and full shaft speed, or
-    one that a turn of R_c asks of the vessel on its inside (U (R_c - d_f) / R_c) or outside."""
+    """What a valid scenario with a mission asks that the formation cannot do well (the run goes ahead and
+    shows it): vessels starting in another order across the first leg than the formation's (scenario
+    order, port to starboard), whom the formation task then swaps across, through each other's way; and,
+    for the built-in Odin/Frigg, a mission speed outside the surge the jets hold between idle and full
+    shaft speed, or one that a turn of R_c asks of the vessel on its inside (U (R_c - d_f) / R_c) or
+    outside."""
+    m = scenario.mission
+    if m is None:
+        return []
+    out = []
+    (n0, e0), (n1, e1) = m.waypoints[0], m.waypoints[1]
+    gamma = math.atan2(e1 - e0, n1 - n0)
+    across = [-math.sin(gamma) * (v.north_m - n0) + math.cos(gamma) * (v.east_m - e0) for v in scenario.vessels]
+    if any(b <= a for a, b in zip(across, across[1:], strict=False)):
+        order = ", ".join(v.name for _, v in sorted(zip(across, scenario.vessels, strict=True), key=lambda x: x[0]))
+        out.append(f"vessels: the formation puts them port to starboard in scenario order "
+                   f"({', '.join(v.name for v in scenario.vessels)}), they start across the first leg as "
+                   f"{order}: it will swap them, and they may collide doing it")
+    if not scenario.plant.fmu.endswith(".fmu"):  # the built-in vessels (another FMU: another boat's limits)
+        out += _speed_advisories(scenario, m.speed_mps)
+    return out
+
+
+def _speed_advisories(scenario: Scenario, u: float) -> list[str]:
     from usvcosim.contracts.vessel import ODIN_FRIGG
 
-    if scenario.mission is None or scenario.plant.fmu.endswith(".fmu"):  # another vessel: its own limits
-        return []
     slowest, fastest = ODIN_FRIGG.steady_surge(ODIN_FRIGG.rpm_min), ODIN_FRIGG.steady_surge(ODIN_FRIGG.rpm_max)
-    u, r = scenario.mission.speed_mps, scenario.trajectory.inscribed_radius_m
-    d = scenario.formation.cross_track_offset_m
+    r, d = scenario.trajectory.inscribed_radius_m, scenario.formation.cross_track_offset_m
     jets = f"the jets hold {slowest:.2f}-{fastest:.2f} m/s (eqs. 3.13, 3.9a)"
     if not slowest <= u <= fastest:
         return [f"mission.speed_mps = {u}: {jets}; the vessels will not sail the speed asked for"]

@@ -87,6 +87,8 @@ class FormationSummary(Block):
     max_formation_error_m: float
     final_formation_error_m: float
     desired_cross_track_separation_m: float
+    vessels_touched_t_s: float | None = Field(None, description="When two of the formation's hulls first touched "
+                                              "(centres within 2 colav.hull_radius_m), None if they never did")
 
 
 class ObstacleSummary(Block):

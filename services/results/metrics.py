@@ -34,6 +34,7 @@ def path_and_formation(d: Series, scenario: Scenario) -> tuple[PathSummary | Non
     n = len(scenario.vessels)
     wanted_cross = 2.0 * scenario.formation.cross_track_offset_m if n > 1 else 0.0
     f_err = np.hypot(d["formation_along_m"][ok], d["formation_cross_m"][ok] - wanted_cross)
+    touching = np.nonzero(d["inter_vessel_distance_m"] <= 2.0 * scenario.colav.hull_radius_m)[0]
     path = PathSummary(
         max_cross_track_error_m=_r(np.max(np.abs(cross[ok]))),
         final_cross_track_error_m=_r(abs(cross[ok][-1])),
@@ -45,7 +46,8 @@ def path_and_formation(d: Series, scenario: Scenario) -> tuple[PathSummary | Non
         max_inter_vessel_distance_m=_r(np.nanmax(d["inter_vessel_distance_m"])),
         max_formation_error_m=_r(np.max(f_err)),
         final_formation_error_m=_r(f_err[-1]),
-        desired_cross_track_separation_m=_r(wanted_cross))
+        desired_cross_track_separation_m=_r(wanted_cross),
+        vessels_touched_t_s=_r(d["t_s"][touching[0]]) if len(touching) else None)
     return path, formation
 
 

@@ -100,3 +100,31 @@ def test_three_vessels_keep_line_abreast_and_distributed_equals_in_process(tmp_p
     assert gap.max() < 1.0
     run("formation-three.toml", tmp_path / "inproc", "--no-plots", "--in-process")
     assert (tmp_path / "dist" / "timeseries.csv").read_bytes() == (tmp_path / "inproc" / "timeseries.csv").read_bytes()
+
+
+def test_vessels_that_start_on_the_wrong_sides_are_warned_of_and_their_contact_is_reported(tmp_path):
+    """The formation puts the vessels port to starboard in scenario order. Started the other way round,
+    the formation task swaps them across the path and the hulls meet (the NSB inter-vessel task, d_o,
+    cannot stop two 5 m/s hulls closing across on a 60 m turning radius): `validate` and `run` warn
+    before, the summary and the run's last lines say when they touched (before: nothing did; the least
+    distance, 0.2 m, was in the formation block only)."""
+    swapped = ["--set", "vessels[0].north_m=-14.142135623730951", "--set", "vessels[0].east_m=14.142135623730951",
+               "--set", "vessels[1].north_m=14.142135623730951", "--set", "vessels[1].east_m=-14.142135623730951",
+               "--set", "simulation.duration_s=60"]
+    proc = subprocess.run([sys.executable, "-m", "usvcosim", "run", str(ROOT / "scenarios" / "formation-route.toml"),
+                           "--out", str(tmp_path / "swapped"), "--quiet", "--no-plots", "--in-process", *swapped],
+                          capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr
+    assert "they start across the first leg as frigg, odin: it will swap them" in proc.stderr
+    s = json.loads((tmp_path / "swapped" / "summary.json").read_text())
+    hull = 2 * 5.0  # two hull discs of colav.hull_radius_m
+    assert s["formation"]["min_inter_vessel_distance_m"] <= hull
+    d = read_timeseries(tmp_path / "swapped" / "timeseries.csv")
+    first = d["t_s"][np.nonzero(d["inter_vessel_distance_m"] <= hull)[0][0]]
+    assert s["formation"]["vessels_touched_t_s"] == pytest.approx(first)
+    assert f"two of the formation's hulls touched at t = {s['formation']['vessels_touched_t_s']} s" in proc.stderr
+    proc = subprocess.run([sys.executable, "-m", "usvcosim", "run", str(ROOT / "scenarios" / "formation-route.toml"),
+                           "--out", str(tmp_path / "ok"), "--quiet", "--no-plots", "--in-process",
+                           "--set", "simulation.duration_s=60"], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert proc.returncode == 0 and "warning" not in proc.stderr and "collision" not in proc.stderr, proc.stderr
+    assert json.loads((tmp_path / "ok" / "summary.json").read_text())["formation"]["vessels_touched_t_s"] is None
