@@ -66,6 +66,11 @@ class Plant(Section):
         "per-vessel", description="One plant process per vessel (each boat its own simulator, the vessels' "
         "loops run concurrently) or one for all")
 
+    @property
+    def builtin(self) -> bool:
+        """A built-in model's name (fmus.models), not a path to a .fmu file."""
+        return not self.fmu.endswith(".fmu")
+
     @field_validator("parameters")
     @classmethod
     def _finite(cls, v: dict[str, float]) -> dict[str, float]:
@@ -438,7 +443,7 @@ def advisories(scenario: Scenario) -> list[str]:
         out.append(f"vessels: the formation puts them port to starboard in scenario order "
                    f"({', '.join(v.name for v in scenario.vessels)}), they start across the first leg as "
                    f"{order}: it will swap them, and they may collide doing it")
-    if not scenario.plant.fmu.endswith(".fmu"):  # the built-in vessels (another FMU: another boat's limits)
+    if scenario.plant.builtin:  # Odin and Frigg (another FMU: another boat's limits)
         out += _speed_advisories(scenario, m.speed_mps)
     return out
 
@@ -502,7 +507,7 @@ def standalone_document(scenario: Scenario) -> dict[str, Any]:
     by a relative path is made absolute; no None (TOML has none; every such key defaults to None)."""
     doc = _without_none(scenario_document(scenario))
     fmu = scenario.plant.fmu
-    if fmu.endswith(".fmu") and not Path(fmu).is_absolute():
+    if not scenario.plant.builtin and not Path(fmu).is_absolute():
         doc["plant"]["fmu"] = str((Path(scenario.source_dir) / fmu).resolve())
     return doc
 
