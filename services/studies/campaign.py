@@ -77,6 +77,7 @@ def summary_row(s: RunSummary, scenario: Scenario) -> dict[str, Any]:
         row["max_formation_error_m"] = s.formation.max_formation_error_m
         row["final_formation_error_m"] = s.formation.final_formation_error_m
         row["min_inter_vessel_distance_m"] = s.formation.min_inter_vessel_distance_m
+        row["vessels_touched_t_s"] = s.formation.vessels_touched_t_s
     obstacles = s.obstacles or {}
     if obstacles:
         row["min_clearance_m"] = min(o.min_clearance_m for o in obstacles.values())

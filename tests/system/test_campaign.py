@@ -79,6 +79,7 @@ def test_every_run_has_a_row_and_the_failing_one_its_reason(done):
         assert r["o0.role"] in ("head-on", "give-way", "stand-on", "overtaking", "overtaken")
         assert 0.0 <= r["o0.rule"] <= 1.0 and 0.0 <= r["o0.safety"] <= 1.0
         assert r["o0.clearance_p05_m"] >= r["o0.min_clearance_m"]
+        assert r["vessels_touched_t_s"] is None and r["min_inter_vessel_distance_m"] > 10.0  # hulls never met
         assert (done / "tracks" / f"{name}.npz").exists()
     csv_lines = (done / "runs.csv").read_text().splitlines()
     assert len(csv_lines) == 1 + len(rows)
