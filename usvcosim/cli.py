@@ -88,15 +88,15 @@ def cmd_run(args: argparse.Namespace) -> int:
     if s.completed:
         print(f"usvcosim: completed {s.steps} steps ({s.sim_time_s} s simulated) in {s.wall_time_s} s "
               f"wall, {s.timing.steps_per_s} steps/s; {out / 'summary.json'}", file=sys.stderr)
+    else:
+        f = s.failure
+        print(f"usvcosim: run stopped after {s.steps} steps: {f.service if f else '?'} failed: "
+              f"{f.reason if f else '?'}", file=sys.stderr)
     for c in s.collisions or []:
         print(f"usvcosim: collision: {c.obstacle} touched {c.part} at t = {c.t_s} s", file=sys.stderr)
     if s.formation is not None and s.formation.vessels_touched_t_s is not None:
         print(f"usvcosim: collision: two of the formation's hulls touched at t = {s.formation.vessels_touched_t_s} s "
               f"(least distance {s.formation.min_inter_vessel_distance_m} m)", file=sys.stderr)
-    else:
-        f = s.failure
-        print(f"usvcosim: run stopped after {s.steps} steps: {f.service if f else '?'} failed: "
-              f"{f.reason if f else '?'}", file=sys.stderr)
     return result.exit_code
 
 

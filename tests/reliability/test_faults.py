@@ -61,6 +61,7 @@ def check_ended(out: Path, proc: subprocess.Popen, who: str, injected_ns: int, d
     assert f["service"] == who, f
     assert (f["detected_at_ns"] - injected_ns) / 1e9 <= detect_within_s, f
     assert f["stop_s"] <= STOP_WITHIN_S, f
+    assert f"run stopped after {s['steps']} steps: {who} failed" in err and "usvcosim: completed" not in err, err
     assert service_pids(s["run_id"]) == []
     assert len(read_timeseries(out / "timeseries.csv")["t_s"]) > 0
     assert sum(1 for _ in read_messages(out / "recording.mcap")) > 0

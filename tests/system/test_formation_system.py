@@ -123,8 +123,10 @@ def test_vessels_that_start_on_the_wrong_sides_are_warned_of_and_their_contact_i
     first = d["t_s"][np.nonzero(d["inter_vessel_distance_m"] <= hull)[0][0]]
     assert s["formation"]["vessels_touched_t_s"] == pytest.approx(first)
     assert f"two of the formation's hulls touched at t = {s['formation']['vessels_touched_t_s']} s" in proc.stderr
+    assert "usvcosim: completed" in proc.stderr and "run stopped" not in proc.stderr, proc.stderr
     proc = subprocess.run([sys.executable, "-m", "usvcosim", "run", str(ROOT / "scenarios" / "formation-route.toml"),
                            "--out", str(tmp_path / "ok"), "--quiet", "--no-plots", "--in-process",
                            "--set", "simulation.duration_s=60"], capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert proc.returncode == 0 and "warning" not in proc.stderr and "collision" not in proc.stderr, proc.stderr
+    assert "usvcosim: completed" in proc.stderr and "run stopped" not in proc.stderr, proc.stderr
     assert json.loads((tmp_path / "ok" / "summary.json").read_text())["formation"]["vessels_touched_t_s"] is None
