@@ -259,6 +259,7 @@ def cmd_service(args: argparse.Namespace) -> int:
     from usvcosim.services.runtime import faults, priority
     from usvcosim.services.runtime.gate import gate_for
     from usvcosim.services.runtime.launcher import Bus
+    from usvcosim.services.runtime.security import read_credentials
     from usvcosim.services.runtime.service import serve
     from usvcosim.services.runtime.session import check_endpoint
 
@@ -283,6 +284,7 @@ def cmd_service(args: argparse.Namespace) -> int:
         for c in filter(None, credentials):
             if not Path(c).is_file():
                 raise ValueError(f"--credentials {c}: no such file")
+            read_credentials(c, peer=False)
     except (ScenarioError, ValueError) as exc:
         print(f"usvcosim: error: {exc}", file=sys.stderr)
         return 2

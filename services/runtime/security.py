@@ -53,6 +53,22 @@ def user_of(instance: str) -> str:
     return topics.instance_segment(instance)
 
 
+def read_credentials(path: str | Path, peer: bool) -> dict[str, str]:
+    """The usrpwd block of a session from a credential file: `user` and `password`, and a peer's
+    `dictionary_file` (what its own listener checks). Both kinds of file work: an internal service's
+    and an external participant's (which also names its instance, endpoint and mode: Zenoh refuses
+    unknown fields in usrpwd, so only these are passed on). ValueError naming the file if it is not one."""
+    try:
+        doc = json.loads(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"--credentials {path}: cannot read it as JSON ({exc})") from None
+    if not isinstance(doc, dict) or not all(isinstance(doc.get(k), str) and doc[k] for k in ("user", "password")):
+        raise ValueError(f"--credentials {path}: expected a JSON object with a \"user\" and a \"password\" "
+                         "(the file the runner wrote, <out>/credentials/<instance>.json)")
+    keys = ("user", "password", "dictionary_file") if peer else ("user", "password")
+    return {k: str(doc[k]) for k in keys if k in doc}
+
+
 @dataclass
 class BusSecurity:
     directory: Path

@@ -23,6 +23,8 @@ from typing import Any
 
 import zenoh
 
+from usvcosim.services.runtime.security import read_credentials
+
 LOCALHOST = "127.0.0.1"
 
 #: Zenoh's tokio pools, trimmed for many small processes on few cores (set before the first
@@ -151,10 +153,7 @@ def peer_config(connect: str, credentials: str | Path | None = None, listen: str
         host = os.environ.get("USVCOSIM_LISTEN_HOST")
         conf.insert_json5("listen/endpoints", json.dumps([listen or f"tcp/{host or LOCALHOST}:0"]))
     if credentials is not None:
-        auth = json.loads(Path(credentials).read_text())
-        if mode == "client":
-            auth.pop("dictionary_file", None)
-        conf.insert_json5("transport/auth/usrpwd", json.dumps(auth))
+        conf.insert_json5("transport/auth/usrpwd", json.dumps(read_credentials(credentials, peer=mode == "peer")))
     if fail_fast:
         conf.insert_json5("connect/exit_on_failure", "true")
         conf.insert_json5("connect/timeout_ms", "5000")

@@ -8,10 +8,12 @@ from __future__ import annotations
 import json
 import os
 import stat
+import subprocess
+import sys
 import uuid
 
 import pytest
-from hil import ExternalController, start_run
+from hil import ROOT, ExternalController, start_run
 
 
 @pytest.mark.parametrize("processes", ["per-service", "shared"])
@@ -44,3 +46,37 @@ def test_an_external_json_schema_client_replaces_a_controller(tmp_path, processe
     frigg_throttle = header_row.index("frigg_throttle")
     assert all(r.split(",")[odin_throttle] == "0.625" for r in rows[1:])  # the external commands were applied
     assert len({r.split(",")[frigg_throttle] for r in rows[1:]}) > 10  # Frigg keeps its own autopilot
+
+
+def test_the_readme_service_command_joins_with_the_external_credential_file(tmp_path):
+    """README, "Hardware in the loop": `usvcosim service controller@odin --connect ... --credentials
+    <out>/credentials/controller.odin.json` is the controller run by hand from the file the runner wrote
+    for the external participant (it also names the instance, endpoint and mode, which the session must
+    not hand to Zenoh's usrpwd: that was a traceback). Same cores, same lockstep: the run's timeseries
+    equals an ordinary in-process run's byte for byte."""
+    out = tmp_path / "run"
+    run_id = f"hil-{uuid.uuid4().hex[:8]}"
+    runner, info = start_run(out, run_id, "--set", "simulation.duration_s=20")
+    try:
+        cred_file = info["credentials"]["controller@odin"]
+        broken = tmp_path / "broken.json"
+        broken.write_text('{"instance": "controller@odin"}')
+        service = [sys.executable, "-m", "usvcosim", "service", "controller@odin", "--connect", info["endpoint"],
+                   "--run", run_id, "--scenario", str(out / "scenario.json"), "--out", str(out)]
+        bad = subprocess.run([*service, "--credentials", str(broken)], capture_output=True, text=True, timeout=60)
+        assert bad.returncode == 2 and "Traceback" not in bad.stderr, bad.stderr
+        assert 'a "user" and a "password"' in bad.stderr, bad.stderr
+        by_hand = subprocess.run([*service, "--credentials", cred_file], capture_output=True, text=True, timeout=120)
+        _, err = runner.communicate(timeout=60)
+    finally:
+        if runner.poll() is None:
+            runner.kill()
+    assert by_hand.returncode == 0 and "Traceback" not in by_hand.stderr, by_hand.stderr
+    assert runner.returncode == 0, err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["completed"] and summary["services"]["controller@odin"]["external"] is True
+    ordinary = subprocess.run([sys.executable, "-m", "usvcosim", "run", str(ROOT / "scenarios" / "autopilot-step.toml"),
+                               "--out", str(tmp_path / "ordinary"), "--quiet", "--no-plots", "--in-process",
+                               "--set", "simulation.duration_s=20"], capture_output=True, text=True, timeout=120)
+    assert ordinary.returncode == 0, ordinary.stderr
+    assert (out / "timeseries.csv").read_bytes() == (tmp_path / "ordinary" / "timeseries.csv").read_bytes()
