@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import errno
+import socket
+
+from usvcosim.contracts.scenario import Scenario, ScenarioError
 from usvcosim.contracts.topology import live_instances
 from usvcosim.services.kinds import BuildContext, ServiceKind
 from usvcosim.services.live.core import LiveCore
@@ -17,5 +21,22 @@ def build(ctx: BuildContext) -> LiveCore:
                                                          name=f"usvcosim {ctx.run_id}"), ctx.instance)
 
 
-KIND = ServiceKind(core=LiveCore, order=95, instances=live_instances, build=build,
+def prepare(scenario: Scenario) -> Scenario:
+    """The live server's port must be free: taken (another live view, another server), the run would
+    start and its live service fail at step 0. Only "in use" is an error here: an address that is not
+    this host's (the live service started on another host) is for that host's server to bind."""
+    host, port = scenario.output.live_host, scenario.output.live_port
+    try:
+        family, kind, proto, _, address = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)[0]
+        with socket.socket(family, kind, proto) as probe:
+            probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as the server binds: TIME_WAIT is no use
+            probe.bind(address)
+    except OSError as exc:
+        if exc.errno == errno.EADDRINUSE:
+            raise ScenarioError("scenario", [f"output.live_port: {host}:{port} is in use (another live view or "
+                                             "server); choose a free one with --live-port"]) from None
+    return scenario
+
+
+KIND = ServiceKind(core=LiveCore, order=95, instances=live_instances, build=build, prepare=prepare,
                    description="a Foxglove live server: the scene and every bus topic (an observer)")

@@ -45,7 +45,10 @@ class InProcessRun:
                               f"could be started ({exc.strerror or exc})", file=sys.stderr)
             for inst in instances:
                 if not any(o.instance == inst for o in self.observers):
-                    self.cores.append(build_core(inst, scenario, run_id, out_dir))
+                    try:
+                        self.cores.append(build_core(inst, scenario, run_id, out_dir))
+                    except Exception as exc:  # named, as a service process that cannot build its core is
+                        raise RunFailed(inst, f"{type(exc).__name__}: {exc}") from exc
             self.cores = sort_cores(self.cores)
             check_schedule(self.cores)
             for observer in self.observers:

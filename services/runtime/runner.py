@@ -237,7 +237,7 @@ def run_in_process(p: Plan, progress: Progress | None = None) -> Outcome:
     n = p.prep.scenario.simulation.steps
     try:
         run = InProcessRun(p.prep.resolved, p.run_id, p.out, p.observer_processes)
-    except RunFailed as exc:  # an observer process could not start: nothing ran
+    except RunFailed as exc:  # a core could not be built, an observer process could not start: nothing ran
         return Outcome(p.run_id, Measured(steps=0, wall_s=0.0, step_wall_ns=[]),
                        {exc.service: ServiceSummary(state="failed", steps=0)}, {},
                        Failure(service=exc.service, reason=exc.reason, detected_at_ns=time.time_ns()))

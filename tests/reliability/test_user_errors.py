@@ -8,6 +8,7 @@ import os
 import re
 import resource
 import shutil
+import socket
 import subprocess
 import sys
 import time
@@ -113,6 +114,38 @@ def test_connect_to_a_bad_or_dead_endpoint_fails_fast_naming_it(tmp_path):
     refused(usvcosim("run", str(SCENARIO), "--out", str(tmp_path / "b"), "--connect", dead), dead)
     assert time.monotonic() - t0 < 15.0  # not 71 s, and not blaming a service
     nothing_started(tmp_path / "b")
+
+
+@pytest.mark.parametrize("mode", ["distributed", "in-process"])
+def test_a_live_port_in_use_is_refused_before_anything_starts(tmp_path, mode):
+    """Taken, the run started and its live service failed at step 0 (exit 1); in-process, a traceback."""
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        extra = ("--in-process",) if mode == "in-process" else ()
+        proc = usvcosim("run", str(SCENARIO), "--out", str(tmp_path / "a"), "--live-port", str(port), *SHORT, *extra)
+        refused(proc, f"output.live_port: 127.0.0.1:{port} is in use")
+        assert not (tmp_path / "a").exists()
+        refused(usvcosim("validate", str(SCENARIO), "--set", "output.live=true", "--set", f"output.live_port={port}"),
+                "is in use")
+
+
+def test_a_core_that_cannot_be_built_in_process_stops_the_run_with_its_name(tmp_path):
+    """The port taken after the checks (another program was quicker): the in-process run names the live
+    service and ends with exit 1, as a service process that cannot build its core does; it was a traceback."""
+    from usvcosim.contracts.scenario import load_scenario
+    from usvcosim.services.runtime.runner import execute, plan
+
+    port = free_port()
+    sc = load_scenario(SCENARIO, [*SHORT[1::2], "output.live=true", f"output.live_port={port}"])
+    p = plan(sc, tmp_path / "a", in_process=True, observer_processes=False)
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", port))
+        taken.listen()
+        result = execute(p, plots=False)
+    assert result.exit_code == 1 and not result.summary.completed
+    assert result.summary.failure.service == "live" and "in use" in result.summary.failure.reason, result.summary
 
 
 def test_a_service_by_hand_with_a_bad_name_or_endpoint_is_a_message(tmp_path):
