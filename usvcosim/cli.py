@@ -88,6 +88,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     if s.completed:
         print(f"usvcosim: completed {s.steps} steps ({s.sim_time_s} s simulated) in {s.wall_time_s} s "
               f"wall, {s.timing.steps_per_s} steps/s; {out / 'summary.json'}", file=sys.stderr)
+        if s.timing.deadline_misses:
+            print(f"usvcosim: realtime: {s.timing.deadline_misses} deadline misses (a service not done with a step "
+                  f"when the next tick was due; tick jitter p99 {s.timing.tick_jitter_p99_ms} ms): "
+                  "the recording's /timing channels and plots/timing.png say where", file=sys.stderr)
     else:
         f = s.failure
         print(f"usvcosim: run stopped after {s.steps} steps: {f.service if f else '?'} failed: "

@@ -48,6 +48,7 @@ def test_a_step_made_20_ms_slower_shows_in_its_timing_channel_and_as_a_deadline_
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["timing"]["deadline_misses"] >= 1
     assert sum(len(late) for _, late in timing.misses) == summary["timing"]["deadline_misses"]
+    assert f"usvcosim: realtime: {summary['timing']['deadline_misses']} deadline misses" in proc.stderr, proc.stderr
     # every barrier member times its steps (in realtime a service may skip a tick it was too slow for)
     for service in summary["services"]:
         assert service in timing.services, service
@@ -59,7 +60,7 @@ def test_a_step_made_20_ms_slower_shows_in_its_timing_channel_and_as_a_deadline_
 def test_lockstep_timing_has_every_step_link_deliveries_and_honest_clock_offsets(tmp_path):
     delay_s = 0.3
     proc = run(tmp_path, "--set", "simulation.duration_s=8", "--set", f"links.radio.delay_s={delay_s}", "--no-plots")
-    assert proc.returncode == 0, proc.stderr
+    assert proc.returncode == 0 and "deadline" not in proc.stderr, proc.stderr
     summary = json.loads((tmp_path / "summary.json").read_text())
     mcap = tmp_path / "recording.mcap"
     timing = read_timing(mcap)
