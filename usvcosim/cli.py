@@ -303,7 +303,8 @@ def cmd_service(args: argparse.Namespace) -> int:
     peers = tuple(p for p in (args.peers or "").split(",") if p)
     buses = [Bus(args.connect, Path(c) if c else None, lst, peers) for c, lst in zip(credentials, listen, strict=True)]
     return serve(names, buses, args.run, lambda name: build_core(name, scenario, args.run, out),
-                 lambda core: gate_for(core, scenario), faults.from_environment, owners(scenario, args.run))
+                 lambda core: gate_for(core, scenario), faults.from_environment, owners(scenario, args.run),
+                 runner_wait_s=scenario.simulation.startup_timeout_s)
 
 
 def build_parser() -> argparse.ArgumentParser:

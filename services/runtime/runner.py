@@ -330,8 +330,9 @@ def run_distributed(p: Plan, progress: Progress | None = None) -> Outcome:
                     supervisor.started(proc)
                 run_info(ready=False)
                 if p.external:
+                    where = f" (credentials in {p.out / 'credentials'})" if security else ""  # --connect: the router's
                     print(f"usvcosim: waiting for external {', '.join(p.external)} to join run {p.run_id} at "
-                          f"{endpoint} (credentials in {p.out / 'credentials'})", file=sys.stderr)
+                          f"{endpoint}{where}", file=sys.stderr)
                 supervisor.wait_up(sim.startup_timeout_s)
                 run_info(ready=True)
                 probe.start()

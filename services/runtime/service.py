@@ -46,13 +46,18 @@ def _die_with_parent() -> None:
 
 def serve(instances: Sequence[str], buses: Sequence[Bus], run_id: str, build: Callable[[str], Core],
           gate: Callable[[Core], StepGate], faults: Callable[[str], Faults] | None = None,
-          owners: dict[str, str] | None = None) -> int:
+          owners: dict[str, str] | None = None, runner_wait_s: float = 60.0) -> int:
     """Open a session per instance (its own bus credentials), build the cores with `build(instance)`,
     serve them in this process; the exit code says how it ended (the first failure's). A core that
     cannot be built is reported as failed, with why, before the process exits. Instances that share
     the process (more than one) hand each other their messages in memory (Colocated); each still
     ends on its own: a failed one reports and closes, the others serve on until the runner stops them,
-    as separate processes would."""
+    as separate processes would.
+
+    Nothing is built before the run's runner is on the bus (its liveliness token; up to `runner_wait_s`):
+    a core's files go into the run's folder, which the runner checks is empty before it declares itself.
+    The runner starts its own services after that; services started by hand with it (compose starts
+    every container at once) would otherwise write into the folder first and the runner refuse it."""
     from usvcosim.services.runtime.session import open_linked, peer_config
 
     name = "+".join(instances)
@@ -73,6 +78,9 @@ def serve(instances: Sequence[str], buses: Sequence[Bus], run_id: str, build: Ca
         sessions = [stack.enter_context(open_linked(peer_config(b.connect, b.credentials, b.listen, b.peers),
                                                     len(b.peers)))
                     for b in buses]
+        if not _runner_up(sessions[0], run_id, runner_wait_s):
+            log.error("no runner of run %s on the bus within %.0f s: nothing was started", run_id, runner_wait_s)
+            return 1
         cores: list[Core] = []
         for instance, session in zip(instances, sessions, strict=True):
             try:
@@ -94,6 +102,19 @@ def serve(instances: Sequence[str], buses: Sequence[Bus], run_id: str, build: Ca
                                           owners=owners, group=group))
         with frozen_heap():  # no collector pause of tens of ms in a step
             return _serve(serving)
+
+
+def _runner_up(session: zenoh.Session, run_id: str, timeout_s: float) -> bool:
+    """Whether the run's runner has declared its liveliness token, asked until `timeout_s` has passed."""
+    key = topics.alive(run_id, "runner")
+    deadline = time.monotonic() + timeout_s
+    while True:
+        left = deadline - time.monotonic()
+        if any(reply.ok is not None for reply in session.liveliness().get(key, timeout=min(1.0, max(left, 0.1)))):
+            return True
+        if left <= 0:
+            return False
+        time.sleep(min(0.1, max(left, 0.0)))
 
 
 def _serve(adapters: list[ServiceAdapter]) -> int:

@@ -152,6 +152,8 @@ def peer_config(connect: str, credentials: str | Path | None = None, listen: str
     if mode == "peer":
         host = os.environ.get("USVCOSIM_LISTEN_HOST")
         conf.insert_json5("listen/endpoints", json.dumps([listen or f"tcp/{host or LOCALHOST}:0"]))
+        if listen is None:  # a peer by USVCOSIM_ZENOH_MODE, outside the runner's mesh (compose): the others'
+            conf.insert_json5("scouting/gossip/enabled", "true")  # locators come from the router's gossip
     if credentials is not None:
         conf.insert_json5("transport/auth/usrpwd", json.dumps(read_credentials(credentials, peer=mode == "peer")))
     if fail_fast:

@@ -1,0 +1,85 @@
+"""The compose deployment, run on loopback without Docker: a bare Zenoh router (as the `zenoh`
+container, no authentication), the runner and every service with the commands and environment of
+`compose/docker-compose.yml`, each service started by hand. With the file's default `ZENOH_MODE=peer`
+the services are peers outside the runner's mesh (it starts none of them): they find each other through
+the router's gossip. That was off for every session, so the compose default never got past step 0
+(colav named after the barrier timeout). `client` routes everything through the router. Either way
+the run equals the same scenario in-process byte for byte. The services start first here (compose
+starts every container at once): they wait for the runner before they build anything, since their files
+go into the folder the runner first checks is empty (it refused it, "not empty")."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import pytest
+import yaml
+
+from usvcosim.services.runtime.session import free_port
+
+ROOT = Path(__file__).resolve().parents[2]
+ROUTER = ROOT / "tests" / "reliability" / "zenoh_router.py"
+
+
+def interpolate(value: str, env: dict[str, str]) -> str:
+    """Compose's ${VAR:-default} interpolation."""
+    import re
+
+    return re.sub(r"\$\{(\w+):-([^}]*)\}", lambda m: env.get(m.group(1), m.group(2)), value)
+
+
+@pytest.mark.parametrize("zenoh_mode", ["peer", "client"])
+def test_the_compose_deployment_runs_on_loopback_and_equals_in_process(tmp_path, zenoh_mode):
+    scenario = tmp_path / "short.toml"
+    text = (ROOT / "scenarios" / "default.toml").read_text()
+    assert "duration_s = 700.0" in text
+    scenario.write_text(text.replace("duration_s = 700.0", "duration_s = 30.0"))
+    doc = yaml.safe_load((ROOT / "compose" / "docker-compose.yml").read_text())
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    compose_env = {"ZENOH_ENDPOINT": endpoint, "RUN_ID": f"compose-{uuid.uuid4().hex[:8]}",
+                   "SCENARIO": str(scenario), "ZENOH_MODE": zenoh_mode}
+    out = tmp_path / "out"
+
+    def command(name: str) -> list[str]:
+        args = [interpolate(a, compose_env) for a in doc["services"][name]["command"]]
+        return [sys.executable, "-m", "usvcosim", *(str(out) if a == "/out" else a for a in args)]
+
+    def environment(name: str) -> dict[str, str]:
+        env = {k: interpolate(str(v), compose_env) for k, v in doc["services"][name]["environment"].items()}
+        env["USVCOSIM_LISTEN_HOST"] = "127.0.0.1"  # loopback only (the containers listen on 0.0.0.0)
+        return dict(os.environ, **env)
+
+    router = subprocess.Popen([sys.executable, str(ROUTER), endpoint], stdout=subprocess.PIPE, text=True)
+    procs: dict[str, subprocess.Popen] = {}
+    try:
+        assert router.stdout is not None and router.stdout.readline().strip() == "up"
+        for name in doc["services"]:  # compose starts them all at once: here the services first
+            if name not in ("zenoh", "runner"):
+                procs[name] = subprocess.Popen(command(name), env=environment(name), stdout=subprocess.PIPE,
+                                               stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+        time.sleep(2.0)  # they are up and waiting for the runner (they wrote into its folder before it checked it)
+        procs["runner"] = subprocess.Popen([*command("runner"), "--no-plots"], env=environment("runner"),
+                                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+        _, err = procs["runner"].communicate(timeout=180)
+        assert procs["runner"].returncode == 0, err
+        for name, proc in procs.items():
+            _, serr = proc.communicate(timeout=60)
+            assert proc.returncode == 0 and "Traceback" not in serr, (name, serr)
+    finally:
+        for proc in (*procs.values(), router):
+            if proc.poll() is None:
+                proc.kill()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["completed"] and summary["steps"] == 300
+    assert all(s["external"] for s in summary["services"].values())
+    reference = subprocess.run([sys.executable, "-m", "usvcosim", "run", str(scenario), "--in-process", "--quiet",
+                                "--no-plots", "--out", str(tmp_path / "in-process")], capture_output=True, text=True,
+                               timeout=180, cwd=tmp_path)
+    assert reference.returncode == 0, reference.stderr
+    assert (out / "timeseries.csv").read_bytes() == (tmp_path / "in-process" / "timeseries.csv").read_bytes()
