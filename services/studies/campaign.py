@@ -186,13 +186,11 @@ class CampaignResult:
 
 
 def check_out_dir(out: Path, c: Campaign, resume: bool, overwrite: bool) -> None:
+    """Whether `out` may take this campaign; changes nothing (`--overwrite` clears it once the campaign
+    has its cluster: a scheduler that cannot be reached loses nothing)."""
     meta = out / "campaign.json"
     if meta.exists():
         if overwrite:
-            for child in ("rows.jsonl", "specs.jsonl", "campaign.json", "runs.parquet", "runs.csv", "report.html"):
-                (out / child).unlink(missing_ok=True)
-            for sub in ("tracks", "worst", "failed"):
-                shutil.rmtree(out / sub, ignore_errors=True)
             return
         if not resume:
             raise CampaignInputError(f"--out {out}: holds a campaign already (--resume to continue it, "
@@ -206,6 +204,14 @@ def check_out_dir(out: Path, c: Campaign, resume: bool, overwrite: bool) -> None
                                      "changed); use another --out or --overwrite")
     elif out.exists() and any(out.iterdir()) and not overwrite:
         raise CampaignInputError(f"--out {out}: exists and is not a campaign folder; choose another")
+
+
+def _clear_out_dir(out: Path) -> None:
+    """What a campaign wrote into `out` (--overwrite)."""
+    for child in ("rows.jsonl", "specs.jsonl", "campaign.json", "runs.parquet", "runs.csv", "report.html"):
+        (out / child).unlink(missing_ok=True)
+    for sub in ("tracks", "worst", "failed"):
+        shutil.rmtree(out / sub, ignore_errors=True)
 
 
 def _client(workers: int | None, scheduler: str | None) -> tuple[Any, Any]:
@@ -232,12 +238,7 @@ def run_campaign(c: Campaign, runs: list[RunSpec], out: Path, *, workers: int | 
     from distributed import as_completed
 
     check_out_dir(out, c, resume, overwrite)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "tracks").mkdir(exist_ok=True)
-    (out / "campaign.json").write_text(json.dumps({"fingerprint": fingerprint(c),
-                                                   "campaign": c.model_dump(mode="json")}, indent=2) + "\n")
-    write_specs(out, runs)
-    done = read_rows(out) if resume else {}
+    done = read_rows(out) if resume and not overwrite else {}
     if retry_failed:
         done = {k: v for k, v in done.items() if v.get("completed")}
     todo = [r for r in runs if r.name not in done]
@@ -246,9 +247,16 @@ def run_campaign(c: Campaign, runs: list[RunSpec], out: Path, *, workers: int | 
     dashboard = None
     n_workers = 0
     interrupted: KeyboardInterrupt | None = None
-    if todo:
-        client, cluster = _client(workers, scheduler)
-        try:
+    client, cluster = _client(workers, scheduler) if todo else (None, None)  # before anything is written
+    try:
+        if overwrite:
+            _clear_out_dir(out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "tracks").mkdir(exist_ok=True)
+        (out / "campaign.json").write_text(json.dumps({"fingerprint": fingerprint(c),
+                                                       "campaign": c.model_dump(mode="json")}, indent=2) + "\n")
+        write_specs(out, runs)
+        if client is not None:
             dashboard = client.dashboard_link
             n_workers = len(client.scheduler_info(n_workers=-1).get("workers", {}))
             say(f"usvcosim: campaign {c.name}: {len(todo)} runs on {n_workers} Dask workers"
@@ -273,13 +281,14 @@ def run_campaign(c: Campaign, runs: list[RunSpec], out: Path, *, workers: int | 
                     done[spec.name] = record.row
                     bar.advance(bool(record.row.get("completed")))
                     future.release()
-        except KeyboardInterrupt as exc:  # keep what is done: the tables and the report of those rows
-            interrupted = exc
-            say("usvcosim: interrupted; the finished runs are kept (--resume continues)")
-        finally:
+    except KeyboardInterrupt as exc:  # keep what is done: the tables and the report of those rows
+        interrupted = exc
+        say("usvcosim: interrupted; the finished runs are kept (--resume continues)")
+    finally:
+        if client is not None:
             client.close()
-            if cluster is not None:
-                cluster.close()
+        if cluster is not None:
+            cluster.close()
     wall = time.perf_counter() - t0
     rows = [done[r.name] for r in runs if r.name in done]
     write_tables(out, rows)

@@ -181,13 +181,23 @@ def test_a_separately_started_scheduler_and_worker_give_the_same_rows(done, tmp_
         assert numbers(row) == {k: v for k, v in numbers(ours[name]).items() if k in numbers(row)}, name
 
 
-def test_an_unreachable_scheduler_and_a_bad_campaign_exit_2_before_anything_runs(tmp_path):
+def test_an_unreachable_scheduler_and_a_bad_campaign_exit_2_before_anything_runs(tmp_path, done):
+    """Nothing written, nothing lost: the folder of an unreachable scheduler used to be left behind
+    (a rerun was refused: "holds a campaign already"), and --overwrite cleared the old campaign first."""
     (tmp_path / "c.toml").write_text(CAMPAIGN)
     t0 = time.perf_counter()
     p = cli("campaign", str(tmp_path / "c.toml"), "--out", str(tmp_path / "o"), "--scheduler",
             f"tcp://127.0.0.1:{free_port()}", "--quiet", timeout=120)
     assert p.returncode == 2 and "cannot reach it" in p.stderr and "Traceback" not in p.stderr
     assert time.perf_counter() - t0 < 60
+    assert not (tmp_path / "o").exists()
+    kept = tmp_path / "kept"
+    shutil.copytree(done, kept)
+    before = {f.relative_to(kept): f.read_bytes() for f in kept.rglob("*") if f.is_file()}
+    p = cli("campaign", str(tmp_path / "c.toml"), "--out", str(kept), "--overwrite", "--scheduler",
+            f"tcp://127.0.0.1:{free_port()}", "--quiet", timeout=120)
+    assert p.returncode == 2 and "cannot reach it" in p.stderr
+    assert {f.relative_to(kept): f.read_bytes() for f in kept.rglob("*") if f.is_file()} == before
     (tmp_path / "bad.toml").write_text('[encounters]\ncount = "many"\n')
     p = cli("campaign", str(tmp_path / "bad.toml"), "--out", str(tmp_path / "o2"))
     assert p.returncode == 2 and "encounters.count" in p.stderr and not (tmp_path / "o2").exists()
