@@ -203,3 +203,30 @@ def test_an_unreachable_scheduler_and_a_bad_campaign_exit_2_before_anything_runs
     assert p.returncode == 2 and "encounters.count" in p.stderr and not (tmp_path / "o2").exists()
     p = cli("campaign", "imazoo", "--out", str(tmp_path / "o3"))
     assert p.returncode == 2 and "built-in campaigns: imazu, thesis" in p.stderr
+
+
+def test_ctrl_c_keeps_the_finished_runs_and_says_interrupted_without_a_traceback(tmp_path):
+    """Ctrl-C reaches the terminal's whole process group, the Dask worker processes too: each printed its
+    KeyboardInterrupt traceback. The campaign keeps the finished rows (none of them made up by the
+    interrupt) and --resume runs the rest."""
+    (tmp_path / "c.toml").write_text('name = "ctrl-c"\n' + ENCOUNTERS.replace("count = 3", "count = 40"))
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "usvcosim", "campaign", str(tmp_path / "c.toml"), "--out", str(out),
+                             "--workers", "2", "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not (out / "rows.jsonl").exists() or len((out / "rows.jsonl").read_text().splitlines()) < 2:
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+            time.sleep(0.1)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130 and "interrupted" in err, err
+    assert "KeyboardInterrupt" not in err and "Process Dask Worker" not in err, err
+    rows = [json.loads(ln) for ln in (out / "rows.jsonl").read_text().splitlines()]
+    assert 2 <= len(rows) < 40 and all(r["completed"] for r in rows), rows
+    p = cli("campaign", str(tmp_path / "c.toml"), "--out", str(out), "--workers", "2", "--resume", "--quiet")
+    assert p.returncode == 0 and f"({40 - len(rows)} ran now, {len(rows)} already done)" in p.stderr, p.stderr
