@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import math
 import tomllib
-from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from usvcosim.contracts import stability
 from usvcosim.contracts.overrides import ScenarioError, apply_override, key_path
 from usvcosim.contracts.topics import check_segment
 
@@ -80,25 +80,6 @@ class Plant(Section):
         return v
 
 
-def _spectral_radius(a: float, b: float, c: float, d: float) -> float:
-    """Largest |eigenvalue| of [[a, b], [c, d]]."""
-    half_trace, det = (a + d) / 2.0, a * d - b * c
-    disc = half_trace * half_trace - det
-    if disc < 0.0:  # a complex pair: |lambda|^2 = det
-        return math.sqrt(det)
-    root = math.sqrt(disc)
-    return max(abs(half_trace + root), abs(half_trace - root))
-
-
-def _longest_stable_step(radius: Callable[[float], float], upper: float) -> float:
-    """The step h at which `radius(h)` reaches 1, by bisection on (0, upper] (stable for small h)."""
-    lo, hi = 0.0, upper
-    for _ in range(60):
-        mid = (lo + hi) / 2.0
-        lo, hi = (mid, hi) if radius(mid) < 1.0 else (lo, mid)
-    return lo
-
-
 class ReferenceModel(Section):
     """Second-order reference model (4.9)/(4.15): natural frequency and relative damping."""
 
@@ -106,20 +87,8 @@ class ReferenceModel(Section):
     zeta: float = Field(1.0, gt=0.0)
 
     def euler_radius(self, h: float) -> float:
-        """Spectral radius of one forward-Euler step (4.14b), x[n+1] = (I + h A) x[n] with
-        A = [[0, 1], [-w^2, -2 zeta w]] (4.12): the filter is stable only while it is below 1, i.e.
-        h < 2 zeta / w (zeta < 1) or h < 2 / (w (zeta + sqrt(zeta^2 - 1))) (zeta >= 1)."""
-        w, z = self.omega_rps, self.zeta
-        return _spectral_radius(1.0, h, -h * w * w, 1.0 - 2.0 * h * z * w)
-
-
-def loop_radius(k_p: float, k_i: float, h: float) -> float:
-    """Spectral radius of a surge or yaw-rate loop (4.1)/(4.4) sampled every h: the feedback-linearising
-    force is held over the step and the reference advanced by Euler (4.14b), so the error follows
-    e[n+1] = (1 - h k_p) e[n] - h k_i z[n], z[n+1] = z[n] + h e[n] (to first order in h)."""
-    if k_i == 0.0:  # no integrator state
-        return abs(1.0 - h * k_p)
-    return _spectral_radius(1.0 - h * k_p, -h * k_i, h, 1.0)
+        """Spectral radius of one forward-Euler step (4.14b) of this filter (contracts.stability)."""
+        return stability.euler_radius(self.omega_rps, self.zeta, h)
 
 
 class Autopilot(Section):
@@ -148,9 +117,9 @@ class Autopilot(Section):
         10 % inside settles, 3 % outside oscillates for good)."""
         radii = {f"controller.{name}": getattr(self, name).euler_radius
                  for name in ("surge_ref", "heading_ref", "yaw_rate_ref")}
-        radii["controller.k_p_surge"] = lambda x: loop_radius(self.k_p_surge, self.k_i_surge, x)
-        radii["controller.k_p_yaw_rate"] = lambda x: loop_radius(self.k_p_yaw_rate, self.k_i_yaw_rate, x)
-        return [f"{name} needs step_s < {_longest_stable_step(radius, h):.4g}"
+        radii["controller.k_p_surge"] = lambda x: stability.loop_radius(self.k_p_surge, self.k_i_surge, x)
+        radii["controller.k_p_yaw_rate"] = lambda x: stability.loop_radius(self.k_p_yaw_rate, self.k_i_yaw_rate, x)
+        return [f"{name} needs step_s < {stability.longest_stable_step(radius, h):.4g}"
                 for name, radius in radii.items() if radius(h) >= 1.0]
 
 
@@ -422,47 +391,6 @@ class Scenario(Section):
                 raise ValueError(f"vessels with a plan ({', '.join(planned)}) cannot also follow the mission "
                                  "route: remove [[vessels.plan]] or [mission]")
         return self
-
-
-def advisories(scenario: Scenario) -> list[str]:
-    """What a valid scenario with a mission asks that the formation cannot do well (the run goes ahead and
-    shows it): vessels starting in another order across the first leg than the formation's (scenario
-    order, port to starboard), whom the formation task then swaps across, through each other's way; and,
-    for the built-in Odin/Frigg, a mission speed outside the surge the jets hold between idle and full
-    shaft speed, or one that a turn of R_c asks of the vessel on its inside (U (R_c - d_f) / R_c) or
-    outside."""
-    m = scenario.mission
-    if m is None:
-        return []
-    out = []
-    (n0, e0), (n1, e1) = m.waypoints[0], m.waypoints[1]
-    gamma = math.atan2(e1 - e0, n1 - n0)
-    across = [-math.sin(gamma) * (v.north_m - n0) + math.cos(gamma) * (v.east_m - e0) for v in scenario.vessels]
-    if any(b <= a for a, b in zip(across, across[1:], strict=False)):
-        order = ", ".join(v.name for _, v in sorted(zip(across, scenario.vessels, strict=True), key=lambda x: x[0]))
-        out.append(f"vessels: the formation puts them port to starboard in scenario order "
-                   f"({', '.join(v.name for v in scenario.vessels)}), they start across the first leg as "
-                   f"{order}: it will swap them, and they may collide doing it")
-    if scenario.plant.builtin:  # Odin and Frigg (another FMU: another boat's limits)
-        out += _speed_advisories(scenario, m.speed_mps)
-    return out
-
-
-def _speed_advisories(scenario: Scenario, u: float) -> list[str]:
-    from usvcosim.contracts.vessel import ODIN_FRIGG
-
-    slowest, fastest = ODIN_FRIGG.steady_surge(ODIN_FRIGG.rpm_min), ODIN_FRIGG.steady_surge(ODIN_FRIGG.rpm_max)
-    r, d = scenario.trajectory.inscribed_radius_m, scenario.formation.cross_track_offset_m
-    jets = f"the jets hold {slowest:.2f}-{fastest:.2f} m/s (eqs. 3.13, 3.9a)"
-    if not slowest <= u <= fastest:
-        return [f"mission.speed_mps = {u}: {jets}; the vessels will not sail the speed asked for"]
-    inside, outside = u * (r - d) / r, u * (r + d) / r
-    if inside < slowest or outside > fastest:
-        which, need = ("inside", inside) if inside < slowest else ("outside", outside)
-        return [f"mission.speed_mps = {u}: on a turn of trajectory.inscribed_radius_m = {r} the vessel on the "
-                f"{which}, formation.cross_track_offset_m = {d} off the path, would sail {need:.2f} m/s, and {jets}: "
-                "the formation may open up in turns"]
-    return []
 
 
 def validate_scenario(doc: dict[str, Any], source: str = "<scenario>", source_dir: str = ".") -> Scenario:

@@ -47,7 +47,7 @@ def _progress_printer(stream=sys.stderr):
 
 
 def _advise(scenario: Scenario) -> None:
-    from usvcosim.contracts.scenario import advisories
+    from usvcosim.contracts.advisories import advisories
 
     for line in advisories(scenario):
         print(f"usvcosim: warning: {line}", file=sys.stderr)

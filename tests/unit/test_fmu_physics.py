@@ -42,7 +42,7 @@ def test_steady_surge_at_1096_rpm_is_10_knots(base_fmu):
 
 @pytest.mark.parametrize("throttle, rpm", [(0.0, P.rpm_min), (1.0, P.rpm_max)])
 def test_the_slowest_and_fastest_steady_surge_are_the_jets_at_idle_and_full(base_fmu, throttle, rpm):
-    """The speed range the scenario's advisories quote (contracts.scenario.advisories): at idle the
+    """The speed range the scenario's advisories quote (contracts.advisories): at idle the
     jets still push the hull at ~1.27 m/s, at full shaft speed ~9.2 m/s."""
     rows = run(base_fmu, [(throttle, 0.5)] * 6000, surge_0=5.0)
     assert rows[-1]["rpm"] == pytest.approx(rpm)
