@@ -21,6 +21,7 @@ DIR holds:
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -39,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from usvcosim.contracts.campaign import Campaign, Scores
-from usvcosim.contracts.scenario import Scenario
+from usvcosim.contracts.scenario import Plant, Scenario
 from usvcosim.contracts.summary import RunSummary
 from usvcosim.services.studies.expand import CampaignInputError, fingerprint
 from usvcosim.services.studies.store import (
@@ -137,9 +138,34 @@ def track_of(d: dict[str, np.ndarray], scenario: Scenario, step_s: float) -> dic
     return {n: d[n][::every].astype(np.float32) for n in names if n in d}
 
 
-def execute_run(spec: RunSpec, params: Scores, timeout_s: float, mode: str) -> RunRecord:
+def custom_fmu(spec: RunSpec) -> Path | None:
+    """The path of a run's plant FMU on this machine when it is not a built-in model (None: built in)."""
+    from usvcosim.fmus.build import resolve
+
+    plant = Plant.model_validate(spec.document.get("plant", {}))  # the run's document is valid (expand)
+    return None if plant.builtin else resolve(plant.fmu, plant.fmi_version, spec.source_dir)
+
+
+def _with_fmu(scenario: Scenario, path: Path, contents: bytes) -> Scenario:
+    """The scenario on a host where its plant FMU is not at `path` (a cluster node without the campaign
+    machine's files): the shipped contents, written once per host into a cache named by their digest."""
+    digest = hashlib.sha256(contents).hexdigest()
+    if path.is_file() and hashlib.sha256(path.read_bytes()).hexdigest() == digest:
+        return scenario
+    cached = Path(tempfile.gettempdir()) / "usvcosim-fmus" / f"{digest[:16]}-{path.name}"
+    if not cached.is_file():
+        cached.parent.mkdir(parents=True, exist_ok=True)
+        part = cached.with_name(f"{cached.name}.{os.getpid()}.part")
+        part.write_bytes(contents)
+        part.replace(cached)  # atomic: workers of one host may write it at once
+    return scenario.model_copy(update={"plant": scenario.plant.model_copy(update={"fmu": str(cached)})})
+
+
+def execute_run(spec: RunSpec, params: Scores, timeout_s: float, mode: str, fmu: bytes | None = None) -> RunRecord:
     """Run one scenario in a private temporary folder and return its row and track (on a Dask worker,
-    or anywhere). Never raises for a failing run: the row says what failed."""
+    or anywhere). `fmu`: the contents of a plant FMU that is not built in (`custom_fmu`), shipped with
+    the run, used where the file is not on this host. Never raises for a failing run: the row says
+    what failed."""
     import platform
 
     from usvcosim.services.results.timeseries import read_timeseries
@@ -151,6 +177,9 @@ def execute_run(spec: RunSpec, params: Scores, timeout_s: float, mode: str) -> R
     t0 = time.perf_counter()
     try:
         scenario = spec.scenario()
+        path = custom_fmu(spec)
+        if fmu is not None and path is not None:
+            scenario = _with_fmu(scenario, path, fmu)
         with tempfile.TemporaryDirectory(prefix="usvcosim-campaign-") as tmp:
             # the recorder inline: the campaign's workers already keep every core busy with runs
             result = run_scenario(scenario, Path(tmp) / "run", in_process=mode == "in-process", plots=False,
@@ -281,8 +310,12 @@ def run_campaign(c: Campaign, runs: list[RunSpec], out: Path, *, workers: int | 
             n_workers = len(client.scheduler_info(n_workers=-1).get("workers", {}))
             say(f"usvcosim: campaign {c.name}: {len(todo)} runs on {n_workers} Dask workers"
                 f"{f' ({len(done)} already done)' if done else ''}; dashboard {dashboard}")
-            futures = [client.submit(execute_run, r, c.scores, c.timeout_s, c.mode, key=f"run-{r.index}-{r.name}",
-                                     pure=False) for r in todo]
+            # a plant FMU of the user's goes with the runs, once to every worker: no shared file system
+            fmus = [custom_fmu(r) for r in todo]
+            shipped = {p: client.scatter(p.read_bytes(), broadcast=True) for p in set(fmus) if p is not None}
+            futures = [client.submit(execute_run, r, c.scores, c.timeout_s, c.mode, shipped.get(p) if p else None,
+                                     key=f"run-{r.index}-{r.name}", pure=False)
+                       for r, p in zip(todo, fmus, strict=True)]
             by_key = {f.key: r for f, r in zip(futures, todo, strict=True)}
             with open(out / "rows.jsonl", "a") as rows_file, _Progress(len(todo), progress, client) as bar:
                 for future in as_completed(futures):

@@ -86,6 +86,19 @@ def _grid_points(c: Campaign) -> list[tuple[dict[str, Any], int, int]]:
     return points
 
 
+def _fmu_relative_to_campaign(before: dict[str, Any], after: dict[str, Any], where: Path) -> None:
+    """A relative `plant.fmu` that the campaign's own settings gave (`set`, a sweep, a case's `set`) is
+    relative to the campaign file; one the scenario file has stays relative to that (as with `run`)."""
+    def fmu(doc: dict[str, Any]) -> Any:
+        plant = doc.get("plant")
+        return plant.get("fmu") if isinstance(plant, dict) else None
+
+    given = fmu(after)
+    if (isinstance(given, str) and given.endswith(".fmu") and given != fmu(before)
+            and not Path(given).expanduser().is_absolute()):
+        after["plant"]["fmu"] = str((where / given).resolve())
+
+
 def _sources(c: Campaign, where: Path) -> list[tuple[str, str, dict[str, Any], str, dict[str, Any]]]:
     """(name, kind, document, source_dir, info) of every scenario the campaign names."""
     from usvcosim.services.studies.encounters import Encounter, draw
@@ -94,11 +107,13 @@ def _sources(c: Campaign, where: Path) -> list[tuple[str, str, dict[str, Any], s
     out = []
     for i, case in enumerate(c.cases):
         doc, source_dir = _read_scenario(case.scenario, where, f"cases[{i}].scenario")
+        before = json.loads(json.dumps(doc))
         for j, item in enumerate(case.set):
             try:
                 apply_override(doc, item)
             except ScenarioError as exc:
                 raise CampaignInputError(f"cases[{i}].set[{j}]: {exc.problems[0]}") from None
+        _fmu_relative_to_campaign(before, doc, where)
         out.append((case.name, "case", doc, source_dir, {}))
 
     def generated(enc: Encounter, kind: str) -> tuple[str, str, dict[str, Any], str, dict[str, Any]]:
@@ -140,6 +155,7 @@ def expand(c: Campaign, where: Path) -> list[RunSpec]:
                     set_key(run_doc, key, value)
                 except ScenarioError as exc:
                     raise CampaignInputError(f"sweep: {exc.problems[0]}") from None
+            _fmu_relative_to_campaign(doc, run_doc, where)
             seed = int(run_doc.get("simulation", {}).get("seed", 0)) + r
             run_doc.setdefault("simulation", {})["seed"] = seed
             label = ",".join(f"{k}={_label(v)}" for k, v in values.items())

@@ -230,3 +230,33 @@ def test_ctrl_c_keeps_the_finished_runs_and_says_interrupted_without_a_traceback
     assert 2 <= len(rows) < 40 and all(r["completed"] for r in rows), rows
     p = cli("campaign", str(tmp_path / "c.toml"), "--out", str(out), "--workers", "2", "--resume", "--quiet")
     assert p.returncode == 0 and f"({40 - len(rows)} ran now, {len(rows)} already done)" in p.stderr, p.stderr
+
+
+def test_a_plant_fmu_of_the_users_goes_with_the_runs_to_hosts_that_lack_it(tmp_path):
+    """Workers need no shared file system, a user's own plant FMU included: its contents go with the
+    runs (scattered once to every worker), used on a host where the campaign machine's path is not.
+    Oracle: the user's FMU is a copy of the built-in one, so every number equals the built-in's."""
+    from usvcosim.fmus.build import ensure_built
+    from usvcosim.services.studies.campaign import execute_run
+    from usvcosim.services.studies.expand import expand, load_campaign
+
+    mine = tmp_path / "plants" / "my-plant.fmu"
+    mine.parent.mkdir()
+    shutil.copy(ensure_built("odin-frigg-3dof", 2), mine)
+    text = 'name = "my-plant"\nbase = "thesis/give-way"\nset = ["simulation.duration_s = 40.0"{}]\n'
+    (tmp_path / "mine.toml").write_text(text.format(', \'plant.fmu = "plants/my-plant.fmu"\''))
+    (tmp_path / "builtin.toml").write_text(text.format(""))
+    out = tmp_path / "out"
+    p = cli("campaign", str(tmp_path / "mine.toml"), "--out", str(out), "--workers", "1", "--quiet")
+    assert p.returncode == 0, p.stderr
+    campaign, where = load_campaign(tmp_path / "mine.toml")
+    builtin, bwhere = load_campaign(tmp_path / "builtin.toml")
+    spec, reference = expand(campaign, where)[0], expand(builtin, bwhere)[0]
+    expected = numbers(execute_run(reference, builtin.scores, builtin.timeout_s, builtin.mode).row)
+    assert expected["completed"] and numbers(table(out)[spec.name]) == expected
+    contents = mine.read_bytes()
+    mine.rename(tmp_path / "elsewhere.fmu")  # a worker's host: the path is not there
+    without = execute_run(spec, campaign.scores, campaign.timeout_s, campaign.mode).row
+    assert not without["completed"] and "no such file" in without["failure"], without
+    shipped = execute_run(spec, campaign.scores, campaign.timeout_s, campaign.mode, fmu=contents).row
+    assert numbers(shipped) == expected
