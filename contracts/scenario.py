@@ -8,6 +8,8 @@ where the thesis gives them.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import tomllib
 from pathlib import Path
@@ -420,6 +422,16 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scena
 def scenario_document(scenario: Scenario) -> dict[str, Any]:
     """The fully-defaulted scenario as a plain dict (recorded in summary.json and MCAP metadata)."""
     return scenario.model_dump(mode="json")
+
+
+def scenario_digest(scenario: Scenario) -> str:
+    """What every participant of a distributed run must agree on (the runner refuses a service started with
+    another scenario, services.runtime.supervisor): the fully-defaulted scenario, but for where its plant
+    FMU lies on each host (a built-in name in the file, the built file's path in the runner's scenario.json,
+    /opt/usvcosim/... in a container)."""
+    doc = scenario_document(scenario)
+    doc["plant"].pop("fmu", None)
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:16]
 
 
 def _without_none(x: Any) -> Any:

@@ -257,7 +257,7 @@ def _per_name(option: str, value: str | None, names: list[str]) -> list[str | No
 
 
 def cmd_service(args: argparse.Namespace) -> int:
-    from usvcosim.contracts.scenario import ScenarioError, load_scenario, validate_scenario
+    from usvcosim.contracts.scenario import ScenarioError, load_scenario, scenario_digest, validate_scenario
     from usvcosim.contracts.topics import check_run_id
     from usvcosim.services.kinds import build_core, check_group, owners
     from usvcosim.services.runtime import faults, priority
@@ -304,7 +304,7 @@ def cmd_service(args: argparse.Namespace) -> int:
     buses = [Bus(args.connect, Path(c) if c else None, lst, peers) for c, lst in zip(credentials, listen, strict=True)]
     return serve(names, buses, args.run, lambda name: build_core(name, scenario, args.run, out),
                  lambda core: gate_for(core, scenario), faults.from_environment, owners(scenario, args.run),
-                 runner_wait_s=scenario.simulation.startup_timeout_s)
+                 runner_wait_s=scenario.simulation.startup_timeout_s, scenario_digest=scenario_digest(scenario))
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -60,8 +60,9 @@ class ServiceFailed(RuntimeError):
 class ServiceAdapter:
     def __init__(self, session: zenoh.Session, core: Core, run_id: str, gate: StepGate,
                  idle_timeout_s: float = 120.0, faults: Faults | None = None, owners: dict[str, str] | None = None,
-                 group: Colocated | None = None):
+                 group: Colocated | None = None, scenario_digest: str = ""):
         self.session = session
+        self.scenario_digest = scenario_digest
         self.core = core
         self.run_id = run_id
         self.gate = gate
@@ -184,7 +185,8 @@ class ServiceAdapter:
     def status(self, state: str, detail: str = "") -> None:
         h = self.core.header(self._status_key, self.core.steps)
         msg = ServiceStatus(header=h, service=self.core.instance, pid=os.getpid(), state=state,  # type: ignore[arg-type]
-                            detail=detail, report=self.report(), scheduling=priority.describe())
+                            detail=detail, report=self.report(), scheduling=priority.describe(),
+                            scenario=self.scenario_digest)
         self._status_pub.put(encode(msg))
 
     # --- receiving ---------------------------------------------------------------------------------

@@ -29,7 +29,7 @@ from typing import Any
 from usvcosim.contracts import topics
 from usvcosim.contracts.messages import CoreReport
 from usvcosim.contracts.plant import PlantFmuInfo, check_plant_fmu
-from usvcosim.contracts.scenario import Scenario, scenario_document
+from usvcosim.contracts.scenario import Scenario, scenario_digest, scenario_document
 from usvcosim.contracts.summary import Failure, RunSummary, ServiceSummary
 from usvcosim.services import kinds
 from usvcosim.services.results.summary import Measured, build_summary, write_summary
@@ -311,7 +311,8 @@ def run_distributed(p: Plan, progress: Progress | None = None) -> Outcome:
     try:
         with open_linked(config) as session:
             token = session.liveliness().declare_token(topics.alive(p.run_id, "runner"))
-            supervisor = Supervisor(session, p.run_id, instances, sim.step_s, router=p.connect)
+            supervisor = Supervisor(session, p.run_id, instances, sim.step_s, router=p.connect,
+                                    scenario_digest=scenario_digest(p.prep.resolved))
             supervisor.final_steps = sim.steps
             tick = TickSender(session, p.run_id, sim)
             barrier = kinds.barrier_instances(scenario)

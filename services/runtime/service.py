@@ -46,7 +46,7 @@ def _die_with_parent() -> None:
 
 def serve(instances: Sequence[str], buses: Sequence[Bus], run_id: str, build: Callable[[str], Core],
           gate: Callable[[Core], StepGate], faults: Callable[[str], Faults] | None = None,
-          owners: dict[str, str] | None = None, runner_wait_s: float = 60.0) -> int:
+          owners: dict[str, str] | None = None, runner_wait_s: float = 60.0, scenario_digest: str = "") -> int:
     """Open a session per instance (its own bus credentials), build the cores with `build(instance)`,
     serve them in this process; the exit code says how it ended (the first failure's). A core that
     cannot be built is reported as failed, with why, before the process exits. Instances that share
@@ -99,7 +99,7 @@ def serve(instances: Sequence[str], buses: Sequence[Bus], run_id: str, build: Ca
             stack.callback(group.close)
         for session, core in zip(sessions, cores, strict=True):
             serving.append(ServiceAdapter(session, core, run_id, gate(core), faults=fault_of[core.instance],
-                                          owners=owners, group=group))
+                                          owners=owners, group=group, scenario_digest=scenario_digest))
         with frozen_heap():  # no collector pause of tens of ms in a step
             return _serve(serving)
 

@@ -48,10 +48,11 @@ def reported_done(done: StepDone, procs: Mapping[str, launcher.ServiceProcess]) 
 
 class Supervisor:
     def __init__(self, session: zenoh.Session, run_id: str, instances: list[str], step_s: float,
-                 router: str | None = None):
+                 router: str | None = None, scenario_digest: str = ""):
         """`router`: the endpoint of the router the runner joined (--connect); losing it fails the run."""
         self.session = session
         self.router = router
+        self.scenario_digest = scenario_digest
         self.run_id = run_id
         self.instances = instances
         self.step_s = step_s
@@ -125,6 +126,10 @@ class Supervisor:
             return None
         if isinstance(msg, ServiceStatus):
             self.statuses[msg.service] = msg
+            if msg.scenario and self.scenario_digest and msg.scenario != self.scenario_digest:
+                raise RunFailed(msg.service, f"started with another scenario than the runner's (digest {msg.scenario}, "
+                                f"the runner's {self.scenario_digest}): give every participant the same scenario "
+                                "file and --set")
             if msg.state == "failed":
                 raise RunFailed(msg.service, msg.detail or "reported failure")
             return None

@@ -80,3 +80,27 @@ def test_the_readme_service_command_joins_with_the_external_credential_file(tmp_
                                "--set", "simulation.duration_s=20"], capture_output=True, text=True, timeout=120)
     assert ordinary.returncode == 0, ordinary.stderr
     assert (out / "timeseries.csv").read_bytes() == (tmp_path / "ordinary" / "timeseries.csv").read_bytes()
+
+
+def test_a_participant_started_with_another_scenario_is_refused_by_name(tmp_path):
+    """The runner with a --set the hand-started controller does not have (its file's yaw-rate limit):
+    the two would compute with different settings and the summary say the runner's. The runner
+    stops the run before step 1 naming the participant (each status carries its scenario's digest)."""
+    out = tmp_path / "run"
+    run_id = f"hil-{uuid.uuid4().hex[:8]}"
+    runner, info = start_run(out, run_id, "--set", "simulation.duration_s=20",
+                             "--set", "controller.yaw_rate_limit_rps=0.07")
+    try:
+        service = subprocess.run([sys.executable, "-m", "usvcosim", "service", "controller@odin", "--connect",
+                                  info["endpoint"], "--run", run_id, "--scenario",
+                                  str(ROOT / "scenarios" / "autopilot-step.toml"), "--out", str(out),
+                                  "--credentials", info["credentials"]["controller@odin"]],
+                                 capture_output=True, text=True, timeout=120)
+        _, err = runner.communicate(timeout=60)
+    finally:
+        if runner.poll() is None:
+            runner.kill()
+    assert runner.returncode == 1 and "Traceback" not in err + service.stderr, err
+    failure = json.loads((out / "summary.json").read_text())["failure"]
+    assert failure["service"] == "controller@odin" and "another scenario than the runner's" in failure["reason"]
+    assert "give every participant the same scenario" in err

@@ -177,3 +177,20 @@ def test_shipped_scenarios_are_valid():
 def test_plant_interface_schema_is_exported():
     doc = json.loads((ROOT / "contracts" / "schemas" / "plant_interface.json").read_text())
     assert {v["name"] for v in doc["variables"]} >= {"throttle", "nozzle", "north", "yaw_rate_0"}
+
+
+def test_the_scenario_digest_is_what_every_participant_agrees_on():
+    """A service loads the runner's scenario.json (its plant FMU resolved to the built file) or the same
+    file itself (a built-in name, a container's path): the same digest. Any setting changed: another."""
+    from usvcosim.contracts.scenario import load_scenario, scenario_digest, scenario_document, validate_scenario
+    from usvcosim.services.kinds import prepare
+
+    path = Path(__file__).resolve().parents[2] / "scenarios" / "default.toml"
+    scenario = load_scenario(path)
+    resolved = prepare(scenario)
+    assert resolved.plant.fmu != scenario.plant.fmu  # the runner's: a path
+    reloaded = validate_scenario(json.loads(json.dumps(scenario_document(resolved))), "scenario.json", "/elsewhere")
+    assert scenario_digest(scenario) == scenario_digest(resolved) == scenario_digest(reloaded)
+    for change in ("colav.alpha_o_deg=30", "simulation.duration_s=100", "obstacles[0].speed_mps=4.5",
+                   "plant.fmi_version=3"):
+        assert scenario_digest(load_scenario(path, [change])) != scenario_digest(scenario), change
