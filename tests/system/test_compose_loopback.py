@@ -19,19 +19,12 @@ import uuid
 from pathlib import Path
 
 import pytest
-import yaml
+from compose_file import interpolate, load_compose
 
 from usvcosim.services.runtime.session import free_port
 
 ROOT = Path(__file__).resolve().parents[2]
 ROUTER = ROOT / "tests" / "reliability" / "zenoh_router.py"
-
-
-def interpolate(value: str, env: dict[str, str]) -> str:
-    """Compose's ${VAR:-default} interpolation."""
-    import re
-
-    return re.sub(r"\$\{(\w+):-([^}]*)\}", lambda m: env.get(m.group(1), m.group(2)), value)
 
 
 @pytest.mark.parametrize("zenoh_mode", ["peer", "client"])
@@ -40,7 +33,7 @@ def test_the_compose_deployment_runs_on_loopback_and_equals_in_process(tmp_path,
     text = (ROOT / "scenarios" / "default.toml").read_text()
     assert "duration_s = 700.0" in text
     scenario.write_text(text.replace("duration_s = 700.0", "duration_s = 30.0"))
-    doc = yaml.safe_load((ROOT / "compose" / "docker-compose.yml").read_text())
+    doc = load_compose()
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     compose_env = {"ZENOH_ENDPOINT": endpoint, "RUN_ID": f"compose-{uuid.uuid4().hex[:8]}",
                    "SCENARIO": str(scenario), "ZENOH_MODE": zenoh_mode}

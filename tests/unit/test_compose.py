@@ -3,26 +3,15 @@ accepts, one per service of the default scenario, all on the same run id, router
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
-import yaml
+from compose_file import interpolate, load_compose
 
 from usvcosim.cli import build_parser
 from usvcosim.contracts.scenario import load_scenario
 from usvcosim.services.kinds import service_instances
 
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def interpolate(value: str, env: dict[str, str] | None = None) -> str:
-    """Compose's ${VAR:-default} interpolation."""
-    env = env or {}
-    return re.sub(r"\$\{(\w+):-([^}]*)\}", lambda m: env.get(m.group(1), m.group(2)), value)
-
-
-def load_compose() -> dict:
-    return yaml.safe_load((ROOT / "compose" / "docker-compose.yml").read_text())
 
 
 def test_compose_has_a_router_and_one_container_per_service():
