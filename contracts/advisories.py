@@ -9,15 +9,18 @@ from usvcosim.contracts.scenario import Scenario
 
 
 def advisories(scenario: Scenario) -> list[str]:
-    """What a valid scenario with a mission asks that the formation cannot do well (the run goes ahead and
-    shows it): vessels starting in another order across the first leg than the formation's (scenario
-    order, port to starboard), whom the formation task then swaps across, through each other's way; and,
+    """What a valid scenario asks that the formation cannot do well (the run goes ahead and shows it):
+    obstacles without a mission (nothing avoids them); with a mission, vessels starting in another order
+    across the first leg than the formation's (scenario order, port to starboard), whom the formation
+    task then swaps across, through each other's way; and,
     for the built-in Odin/Frigg, a mission speed outside the surge the jets hold between idle and full
     shaft speed, or one that a turn of R_c asks of the vessel on its inside (U (R_c - d_f) / R_c) or
     outside."""
     m = scenario.mission
     if m is None:
-        return []
+        return ["obstacles: without a [mission] no COLAV service runs (COLAV steers the formation's path): the "
+                "vessels follow their plans, the obstacles only move and their clearance is measured"
+                ] if scenario.obstacles else []
     out = []
     (n0, e0), (n1, e1) = m.waypoints[0], m.waypoints[1]
     gamma = math.atan2(e1 - e0, n1 - n0)

@@ -74,6 +74,16 @@ def test_a_mission_speed_the_vessels_cannot_sail_is_a_warning_not_an_error(speed
     assert warned is None or warned in proc.stderr
 
 
+def test_obstacles_without_a_mission_are_a_warning_that_nothing_avoids_them():
+    """COLAV steers the formation's path: without a [mission] there is none, and a run with obstacles
+    only measures how close they come (a user expecting avoidance got a collision and no word why)."""
+    plain = usvcosim("validate", str(SCENARIO))
+    assert plain.returncode == 0 and "warning" not in plain.stderr, plain.stderr
+    proc = usvcosim("validate", str(SCENARIO), "--set",
+                    'obstacles=[{name="t0", north_m=300.0, east_m=-20.0, course_deg=180.0, speed_mps=3.0}]')
+    assert proc.returncode == 0 and "usvcosim: warning: obstacles: without a [mission] no COLAV" in proc.stderr
+
+
 def test_a_step_too_long_for_the_autopilot_is_refused_naming_the_loop(tmp_path):
     """Forward Euler of the yaw-rate reference model (4.14) with omega = 2 rad/s diverges from h = 1 s."""
     refused(usvcosim("run", str(SCENARIO), "--out", str(tmp_path / "o"), "--set", "simulation.step_s=1.0"),
