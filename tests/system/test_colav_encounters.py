@@ -12,6 +12,7 @@ import pytest
 
 from usvcosim.contracts.campaign import Encounters
 from usvcosim.contracts.scenario import validate_scenario
+from usvcosim.services.algorithms.formation_body import point_segment_distance
 from usvcosim.services.results.timeseries import read_timeseries
 from usvcosim.services.runtime.runner import run_scenario
 from usvcosim.services.studies.encounters import draw
@@ -58,6 +59,23 @@ def test_a_target_between_the_hulls_is_a_collision_with_the_sweep(tmp_path):
     o = s.obstacles["x"]
     assert o.min_distance_vessel_m > 5.0 + 5.0  # it touches neither hull ...
     assert s.collision is True and o.min_clearance_m < 0.0 and o.nearest_part == "sweep:odin-frigg"
+
+
+@pytest.mark.parametrize("north_m", [300.0, 301.3, 302.6])
+def test_a_small_fast_target_through_the_sweep_between_two_rows_is_a_collision(tmp_path, north_m):
+    """A 0.5 m target meets the formation head-on at 17 m/s with step_s = 0.5 (8.5 m a step) and crosses
+    the sweep between two rows: every row had it clear (1.1-2.9 m), and the run said no collision. The
+    clearance is now the least over each step: its centre was on the sweep."""
+    doc = {"name": "dart", "simulation": {"duration_s": 40.0, "step_s": 0.5},
+           "vessels": [{**v, "plan": [{"at_s": 0.0, "heading_deg": 0.0, "speed_mps": 5.0}]} for v in formation()],
+           "obstacles": [{"name": "x", "north_m": north_m, "east_m": 0.0, "course_deg": 180.0, "speed_mps": 12.0,
+                          "radius_m": 0.5}]}
+    s, d = run(doc, tmp_path)
+    rows = [point_segment_distance((d["x_north_m"][k], d["x_east_m"][k]), (d["odin_north_m"][k], d["odin_east_m"][k]),
+                                   (d["frigg_north_m"][k], d["frigg_east_m"][k])) for k in range(len(d["t_s"]))]
+    assert min(rows) > 0.5  # no row had it touching the sweep
+    assert s.collision is True and s.collisions[0].part == "sweep:odin-frigg"
+    assert s.obstacles["x"].min_clearance_m == pytest.approx(-0.5, abs=1e-6)
     assert [c.part for c in s.collisions] == ["sweep:odin-frigg"]
     s_none, _ = run({**doc, "formation": {"sweep": "none"}}, tmp_path / "none")
     assert s_none.collision is False  # ... which is what the old centre-distance check saw
