@@ -298,6 +298,10 @@ class ServiceStatus(Message):
                           "Empty: not checked (an external participant need not send it)")
 
 
+#: RunControl.reason of a run that completed; otherwise "<service> failed: <why>".
+END_OF_RUN = "end of run"
+
+
 class RunControl(Message):
     """Runner to services: stop now (end of run, failure or Ctrl-C).
 

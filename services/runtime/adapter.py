@@ -69,6 +69,7 @@ class ServiceAdapter:
         self.idle_timeout_s = idle_timeout_s
         self.last_tick: ClockTick | None = None
         self.stop_steps: int | None = None  # the steps the run completed, once the runner said stop
+        self.stop_reason = ""  # and why (messages.END_OF_RUN, or who failed)
         self.stopped = False
         self.admission = Admission(core.instance, run_id, owners)
         self.resends = 0
@@ -297,6 +298,7 @@ class ServiceAdapter:
             if msg.scope == "all" or self.core.observer:  # a barrier member outlasts the observers' stop
                 self.stopped = True
                 self.stop_steps = msg.completed_steps
+                self.stop_reason = msg.reason
         elif (self.gate.links is not None and self.last_tick is not None and self.last_tick.mode == "realtime"
               and (ch := self.gate.links.channel(key)) is not None):
             self._held.hold(key, msg, ch, arrived_ns)

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from usvcosim.contracts import topics
-from usvcosim.contracts.messages import CoreReport
+from usvcosim.contracts.messages import END_OF_RUN, CoreReport
 from usvcosim.contracts.plant import PlantFmuInfo, check_plant_fmu
 from usvcosim.contracts.scenario import Scenario, scenario_digest, scenario_document
 from usvcosim.contracts.summary import Failure, RunSummary, ServiceSummary
@@ -372,7 +372,7 @@ def _stop(supervisor: Supervisor, procs: list[launcher.ServiceProcess], failure:
     works through its queue to the last step while every member stays up to deliver what is still on
     its way; it is named if it stalls), then everyone; once a failure is known, everything that does
     not answer within STOP_ON_FAILURE_S is killed."""
-    reason = "end of run" if failure is None else f"{failure.service} failed: {failure.reason}"
+    reason = END_OF_RUN if failure is None else f"{failure.service} failed: {failure.reason}"
     try:
         with sigterm_as_interrupt():
             if failure is None and observers:  # the observers first, while the members still deliver to them

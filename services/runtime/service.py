@@ -15,7 +15,7 @@ from typing import Any
 import zenoh
 
 from usvcosim.contracts import topics
-from usvcosim.contracts.messages import ServiceStatus, encode
+from usvcosim.contracts.messages import END_OF_RUN, ServiceStatus, encode
 from usvcosim.services.core import Core
 from usvcosim.services.runtime.adapter import ServiceAdapter
 from usvcosim.services.runtime.clocks import frozen_heap
@@ -167,6 +167,10 @@ def _end(a: ServiceAdapter, failure: BaseException | None) -> int:
         state, detail = "failed", f"{type(failure).__name__}: {failure}"
         code = failure.code if isinstance(failure, SystemExit) and isinstance(failure.code, int) else 1
         log.error("%s failed: %s", a.core.instance, detail)
+    elif a.stop_reason not in ("", END_OF_RUN):  # the run failed: say why here too (a participant by hand)
+        log.warning("%s: the runner stopped the run: %s", a.core.instance, a.stop_reason)
+        if a.stop_reason.startswith(f"{a.core.instance} failed:"):  # this one (refused, named by the runner)
+            code = 1
     a.quiesce()
     try:
         a.core.finish(a.stop_steps)

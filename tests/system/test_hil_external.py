@@ -101,6 +101,7 @@ def test_a_participant_started_with_another_scenario_is_refused_by_name(tmp_path
         if runner.poll() is None:
             runner.kill()
     assert runner.returncode == 1 and "Traceback" not in err + service.stderr, err
+    assert service.returncode == 1 and "another scenario than the runner's" in service.stderr, service.stderr
     failure = json.loads((out / "summary.json").read_text())["failure"]
     assert failure["service"] == "controller@odin" and "another scenario than the runner's" in failure["reason"]
     assert "give every participant the same scenario" in err
