@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import re
 import tomllib
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -394,13 +395,35 @@ class Scenario(Section):
                                  "route: remove [[vessels.plan]] or [mission]")
         return self
 
+    @model_validator(mode="after")
+    def _hulls_apart_at_the_start(self) -> Scenario:
+        """Two hulls that overlap at t = 0 (centres closer than 2 colav.hull_radius_m): nothing of such a
+        run means anything (its summary reported their contact at 0 s)."""
+        touching = 2.0 * self.colav.hull_radius_m
+        for j, b in enumerate(self.vessels):
+            for a in self.vessels[:j]:
+                d = math.hypot(b.north_m - a.north_m, b.east_m - a.east_m)
+                if d < touching or d == 0.0:
+                    raise ValueError(f"vessels[{j}]: {b.name} starts {d:.1f} m from {a.name}, their hulls overlap "
+                                     f"(centres closer than 2 colav.hull_radius_m = {touching:g} m)")
+        return self
+
 
 def validate_scenario(doc: dict[str, Any], source: str = "<scenario>", source_dir: str = ".") -> Scenario:
     try:
         return Scenario.model_validate({**doc, "source_dir": source_dir})
     except ValidationError as exc:
-        problems = [f"{key_path(e['loc'])}: {e['msg']}" for e in exc.errors()]
-        raise ScenarioError(source, problems) from None
+        raise ScenarioError(source, [_problem(e["loc"], e["msg"]) for e in exc.errors()]) from None
+
+
+def _problem(loc: tuple[Any, ...], msg: str) -> str:
+    """`key.path: reason`. A check across sections (the whole scenario's validators) names its key
+    itself: `vessels[1]: ...` rather than `<root>: Value error, vessels[1]: ...`."""
+    if not loc and msg.startswith("Value error, "):
+        msg = msg.removeprefix("Value error, ")
+        if re.match(r"[A-Za-z_][\w.\[\]]*: ", msg):
+            return msg
+    return f"{key_path(loc)}: {msg}"
 
 
 def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scenario:

@@ -74,6 +74,21 @@ def test_a_mission_speed_the_vessels_cannot_sail_is_a_warning_not_an_error(speed
     assert warned is None or warned in proc.stderr
 
 
+def test_vessels_that_start_with_their_hulls_overlapping_are_refused(tmp_path):
+    """Both at the origin ran, and its summary reported the hulls' contact at 0 s; a start nothing of
+    which means anything is a user's mistake, named by its key path."""
+    same = ["--set", "vessels[1].north_m=14.142135623730951", "--set", "vessels[1].east_m=-10"]
+    route = str(ROOT / "scenarios" / "formation-route.toml")
+    refused(usvcosim("run", route, "--out", str(tmp_path / "o"), *same),
+            "vessels[1]: frigg starts 4.1 m from odin, their hulls overlap")
+    nothing_started(tmp_path / "o")
+    in_line = ["--set", "vessels[0].north_m=0", "--set", "vessels[0].east_m=0", "--set", "vessels[1].north_m=-40",
+               "--set", "vessels[1].east_m=-40"]  # one behind the other on the first leg (45 deg)
+    proc = usvcosim("validate", route, *in_line)
+    assert proc.returncode == 0 and "warning: vessels: some start in line along the first leg" in proc.stderr
+    assert "it will swap them" not in proc.stderr, proc.stderr
+
+
 def test_obstacles_without_a_mission_are_a_warning_that_nothing_avoids_them():
     """COLAV steers the formation's path: without a [mission] there is none, and a run with obstacles
     only measures how close they come (a user expecting avoidance got a collision and no word why)."""
