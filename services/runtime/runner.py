@@ -45,6 +45,7 @@ from usvcosim.services.runtime.session import (
     peer_config,
     reachable,
     router_config,
+    runner_on_bus,
 )
 from usvcosim.services.runtime.supervisor import RunFailed, Supervisor
 
@@ -186,6 +187,10 @@ def plan(scenario: Scenario, out_dir: str | Path, *, in_process: bool = False, e
         why = reachable(connect)
         if why is not None:
             raise InputError(f"--connect: no Zenoh router answers at {connect} ({why})")
+        with open_linked(peer_config(connect, fail_fast=True)) as session:  # a router others share
+            if runner_on_bus(session, rid, 0.0):
+                raise InputError(f"--run-id {rid}: a run of that id is going on at {connect} already (its "
+                                 "participants would take each other's messages): choose another")
     try:
         groups = tuple(kinds.process_groups(scenario, ext))
     except ValueError as exc:

@@ -58,7 +58,7 @@ def serve(instances: Sequence[str], buses: Sequence[Bus], run_id: str, build: Ca
     a core's files go into the run's folder, which the runner checks is empty before it declares itself.
     The runner starts its own services after that; services started by hand with it (compose starts
     every container at once) would otherwise write into the folder first and the runner refuse it."""
-    from usvcosim.services.runtime.session import open_linked, peer_config
+    from usvcosim.services.runtime.session import open_linked, peer_config, runner_on_bus
 
     name = "+".join(instances)
     serving: list[ServiceAdapter] = []
@@ -78,7 +78,7 @@ def serve(instances: Sequence[str], buses: Sequence[Bus], run_id: str, build: Ca
         sessions = [stack.enter_context(open_linked(peer_config(b.connect, b.credentials, b.listen, b.peers),
                                                     len(b.peers)))
                     for b in buses]
-        if not _runner_up(sessions[0], run_id, runner_wait_s):
+        if not runner_on_bus(sessions[0], run_id, runner_wait_s):
             log.error("no runner of run %s on the bus within %.0f s: nothing was started", run_id, runner_wait_s)
             return 1
         cores: list[Core] = []
@@ -102,19 +102,6 @@ def serve(instances: Sequence[str], buses: Sequence[Bus], run_id: str, build: Ca
                                           owners=owners, group=group, scenario_digest=scenario_digest))
         with frozen_heap():  # no collector pause of tens of ms in a step
             return _serve(serving)
-
-
-def _runner_up(session: zenoh.Session, run_id: str, timeout_s: float) -> bool:
-    """Whether the run's runner has declared its liveliness token, asked until `timeout_s` has passed."""
-    key = topics.alive(run_id, "runner")
-    deadline = time.monotonic() + timeout_s
-    while True:
-        left = deadline - time.monotonic()
-        if any(reply.ok is not None for reply in session.liveliness().get(key, timeout=min(1.0, max(left, 0.1)))):
-            return True
-        if left <= 0:
-            return False
-        time.sleep(min(0.1, max(left, 0.0)))
 
 
 def _serve(adapters: list[ServiceAdapter]) -> int:

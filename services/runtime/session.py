@@ -23,6 +23,7 @@ from typing import Any
 
 import zenoh
 
+from usvcosim.contracts import topics
 from usvcosim.services.runtime.security import read_credentials
 
 LOCALHOST = "127.0.0.1"
@@ -164,6 +165,20 @@ def peer_config(connect: str, credentials: str | Path | None = None, listen: str
     # step waited out)
     conf.insert_json5("connect/retry", '{"period_init_ms": 50, "period_max_ms": 1000, "period_increase_factor": 2}')
     return conf
+
+
+def runner_on_bus(session: zenoh.Session, run_id: str, timeout_s: float) -> bool:
+    """Whether the run's runner has declared its liveliness token, asked until `timeout_s` has passed
+    (0: asked once)."""
+    key = topics.alive(run_id, "runner")
+    deadline = time.monotonic() + timeout_s
+    while True:
+        left = deadline - time.monotonic()
+        if any(reply.ok is not None for reply in session.liveliness().get(key, timeout=min(1.0, max(left, 0.2)))):
+            return True
+        if left <= 0:
+            return False
+        time.sleep(min(0.1, max(left, 0.0)))
 
 
 #: The longest open_linked waits for a session's links: Zenoh's own scouting delay, what every open

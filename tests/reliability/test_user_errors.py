@@ -173,6 +173,35 @@ def test_a_core_that_cannot_be_built_in_process_stops_the_run_with_its_name(tmp_
     assert result.summary.failure.service == "live" and "in use" in result.summary.failure.reason, result.summary
 
 
+def test_a_run_id_already_going_on_at_a_shared_router_is_refused(tmp_path):
+    """Two runs of one id on a router they share (compose's default id is compose-run) would take each
+    other's ticks and states; the second is refused before anything starts, the first goes on."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    router = subprocess.Popen([sys.executable, str(Path(__file__).with_name("zenoh_router.py")), endpoint],
+                              stdout=subprocess.PIPE, text=True)
+    first = None
+    try:
+        assert router.stdout is not None and router.stdout.readline().strip() == "up"
+        first = subprocess.Popen([sys.executable, "-m", "usvcosim", "run", str(SCENARIO), "--out", str(tmp_path / "a"),
+                                  "--quiet", "--no-plots", "--connect", endpoint, "--run-id", "shared-1", "--set",
+                                  "simulation.duration_s=100000"], cwd=ROOT, stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 60
+        while not (tmp_path / "a" / "timeseries.csv").exists():  # its services are up: its token is
+            assert first.poll() is None and time.monotonic() < deadline
+            time.sleep(0.05)
+        refused(usvcosim("run", str(SCENARIO), "--out", str(tmp_path / "b"), "--connect", endpoint,
+                         "--run-id", "shared-1"), "--run-id shared-1: a run of that id is going on")
+        nothing_started(tmp_path / "b")
+        assert first.poll() is None
+        ok = usvcosim("run", str(SCENARIO), "--out", str(tmp_path / "c"), "--connect", endpoint, "--run-id",
+                      "shared-2", "--quiet", "--no-plots", *SHORT)
+        assert ok.returncode == 0, ok.stderr
+    finally:
+        for proc in (first, router):
+            if proc is not None and proc.poll() is None:
+                proc.kill()
+
+
 def test_a_service_by_hand_with_a_bad_name_or_endpoint_is_a_message(tmp_path):
     refused(usvcosim("service", "nosuch", "--connect", "tcp/127.0.0.1:1", "--run", "r1", "--scenario", str(SCENARIO)),
             "'nosuch' is not a service of this scenario")
