@@ -22,17 +22,18 @@ def advisories(scenario: Scenario) -> list[str]:
                 "vessels follow their plans, the obstacles only move and their clearance is measured"
                 ] if scenario.obstacles else []
     out = []
+    names = ", ".join(v.name for v in scenario.vessels)
     (n0, e0), (n1, e1) = m.waypoints[0], m.waypoints[1]
     gamma = math.atan2(e1 - e0, n1 - n0)
     across = [-math.sin(gamma) * (v.north_m - n0) + math.cos(gamma) * (v.east_m - e0) for v in scenario.vessels]
     if any(abs(b - a) < 1e-9 for a, b in zip(across, across[1:], strict=False)):
         out.append("vessels: some start in line along the first leg (the same offset across it): the formation "
-                   f"puts them port to starboard in scenario order ({', '.join(v.name for v in scenario.vessels)}) "
+                   f"puts them port to starboard in scenario order ({names}) "
                    "and will move them across to get there")
     elif any(b < a for a, b in zip(across, across[1:], strict=False)):
         order = ", ".join(v.name for _, v in sorted(zip(across, scenario.vessels, strict=True), key=lambda x: x[0]))
         out.append(f"vessels: the formation puts them port to starboard in scenario order "
-                   f"({', '.join(v.name for v in scenario.vessels)}), they start across the first leg as "
+                   f"({names}), they start across the first leg as "
                    f"{order}: it will swap them, and they may collide doing it")
     if scenario.plant.builtin:  # Odin and Frigg (another FMU: another boat's limits)
         out += _speed_advisories(scenario, m.speed_mps)

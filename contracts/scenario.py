@@ -23,6 +23,11 @@ from usvcosim.contracts.overrides import ScenarioError, apply_override, key_path
 from usvcosim.contracts.topics import check_segment
 
 
+def builtin_fmu(fmu: str) -> bool:
+    """Whether a `plant.fmu` value names a built-in model (fmus.models) rather than a path to a .fmu file."""
+    return not fmu.endswith(".fmu")
+
+
 def segment_name(what: str) -> Any:
     """A name that becomes a key segment (contracts.topics.check_segment)."""
     return Annotated[str, AfterValidator(lambda v: check_segment(v, what))]
@@ -72,7 +77,7 @@ class Plant(Section):
     @property
     def builtin(self) -> bool:
         """A built-in model's name (fmus.models), not a path to a .fmu file."""
-        return not self.fmu.endswith(".fmu")
+        return builtin_fmu(self.fmu)
 
     @field_validator("parameters")
     @classmethod
@@ -231,6 +236,11 @@ class Colav(Section):
     predict_turn_deg: float = Field(60.0, ge=0.0, le=180.0, description="A way out needing a larger turn is checked "
                                     "against the predicted motion (the turn on R_c, then straight)")
     predict_horizon_s: float = Field(120.0, gt=0.0, le=600.0, description="How far ahead that prediction looks")
+
+    @property
+    def hull_contact_m(self) -> float:
+        """Two vessels whose centres are this close or closer touch (two hull discs of hull_radius_m)."""
+        return 2.0 * self.hull_radius_m
 
     @model_validator(mode="after")
     def _critical_inside(self) -> Colav:
@@ -397,15 +407,15 @@ class Scenario(Section):
 
     @model_validator(mode="after")
     def _hulls_apart_at_the_start(self) -> Scenario:
-        """Two hulls that overlap at t = 0 (centres closer than 2 colav.hull_radius_m): nothing of such a
+        """Two hulls that touch at t = 0 (centres within colav.hull_contact_m): nothing of such a
         run means anything (its summary reported their contact at 0 s)."""
-        touching = 2.0 * self.colav.hull_radius_m
+        touching = self.colav.hull_contact_m
         for j, b in enumerate(self.vessels):
             for a in self.vessels[:j]:
                 d = math.hypot(b.north_m - a.north_m, b.east_m - a.east_m)
-                if d < touching or d == 0.0:
+                if d <= touching:  # what the summary would call their contact at 0 s
                     raise ValueError(f"vessels[{j}]: {b.name} starts {d:.1f} m from {a.name}, their hulls overlap "
-                                     f"(centres closer than 2 colav.hull_radius_m = {touching:g} m)")
+                                     f"(centres within 2 colav.hull_radius_m = {touching:g} m)")
         return self
 
 

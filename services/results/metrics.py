@@ -34,7 +34,7 @@ def path_and_formation(d: Series, scenario: Scenario) -> tuple[PathSummary | Non
     n = len(scenario.vessels)
     wanted_cross = 2.0 * scenario.formation.cross_track_offset_m if n > 1 else 0.0
     f_err = np.hypot(d["formation_along_m"][ok], d["formation_cross_m"][ok] - wanted_cross)
-    touching = np.nonzero(d["inter_vessel_distance_m"] <= 2.0 * scenario.colav.hull_radius_m)[0]
+    touching = np.nonzero(d["inter_vessel_distance_m"] <= scenario.colav.hull_contact_m)[0]
     path = PathSummary(
         max_cross_track_error_m=_r(np.max(np.abs(cross[ok]))),
         final_cross_track_error_m=_r(abs(cross[ok][-1])),

@@ -177,8 +177,7 @@ def execute_run(spec: RunSpec, params: Scores, timeout_s: float, mode: str, fmu:
     t0 = time.perf_counter()
     try:
         scenario = spec.scenario()
-        path = custom_fmu(spec)
-        if fmu is not None and path is not None:
+        if fmu is not None and (path := custom_fmu(spec)) is not None:
             scenario = _with_fmu(scenario, path, fmu)
         with tempfile.TemporaryDirectory(prefix="usvcosim-campaign-") as tmp:
             # the recorder inline: the campaign's workers already keep every core busy with runs

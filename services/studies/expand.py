@@ -15,6 +15,7 @@ from typing import Any
 
 from usvcosim.contracts.campaign import Campaign, CampaignError, validate_campaign
 from usvcosim.contracts.overrides import ScenarioError, apply_override, set_key
+from usvcosim.contracts.scenario import builtin_fmu
 from usvcosim.services.studies.store import RunSpec
 
 #: The built-in scenarios and campaigns ship inside the package.
@@ -94,7 +95,7 @@ def _fmu_relative_to_campaign(before: dict[str, Any], after: dict[str, Any], whe
         return plant.get("fmu") if isinstance(plant, dict) else None
 
     given = fmu(after)
-    if (isinstance(given, str) and given.endswith(".fmu") and given != fmu(before)
+    if (isinstance(given, str) and not builtin_fmu(given) and given != fmu(before)
             and not Path(given).expanduser().is_absolute()):
         after["plant"]["fmu"] = str((where / given).resolve())
 
