@@ -29,18 +29,23 @@ DEFAULT_SCENARIO = SCENARIOS / "default.toml"
 
 
 def _progress_printer(stream=sys.stderr):
+    """One line rewritten in place on a terminal (twice a second); into a log or a pipe (compose, CI, a
+    campaign's worker), a line of its own every 10 s and at the end: no carriage returns."""
+    terminal = stream.isatty()
+    every, start, end = (0.5, "\r", "") if terminal else (10.0, "", "\n")
     state = {"t0": None, "last": 0.0}
 
     def show(k: int, n: int) -> None:
         now = time.perf_counter()
         if state["t0"] is None:  # the clock starts with the first step, not with the service start-up
             state["t0"] = now - 1e-3
-        if k < n and now - state["last"] < 0.5:
+            state["last"] = now if not terminal else 0.0
+        if k < n and now - state["last"] < every:
             return
         state["last"] = now
         rate = k / max(now - state["t0"], 1e-9)
-        end = "\n" if k >= n else ""
-        stream.write(f"\r  step {k}/{n} ({100.0 * k / n:5.1f} %), {rate:8.0f} steps/s{end}")
+        last = "\n" if k >= n else end
+        stream.write(f"{start}  step {k}/{n} ({100.0 * k / n:5.1f} %), {rate:8.0f} steps/s{last}")
         stream.flush()
 
     return show
@@ -216,10 +221,12 @@ def cmd_report(args: argparse.Namespace) -> int:
 def cmd_study(args: argparse.Namespace) -> int:
     from usvcosim.contracts.scenario import ScenarioError, load_scenario
     from usvcosim.services.studies.campaign import check_out_dir
-    from usvcosim.services.studies.expand import CampaignInputError
+    from usvcosim.services.studies.expand import CampaignInputError, expand
     from usvcosim.services.studies.latency import latency_campaign, latency_study
 
     overrides = list(args.set or [])
+    if args.workers is not None and args.workers < 1:
+        return _campaign_error(ValueError("--workers: need at least 1"))
     try:
         load_scenario(args.scenario, overrides)
         try:
@@ -230,12 +237,12 @@ def cmd_study(args: argparse.Namespace) -> int:
             raise ValueError("--delays needs at least one delay and --repeat at least 1")
         c = latency_campaign(args.scenario, args.link, delays, args.jitter, args.loss, args.repeat, args.distributed,
                              args.seed, overrides)
+        runs = expand(c, Path.cwd())  # every run's scenario: a delay, jitter or loss out of range is named here
         check_out_dir(Path(args.out), c, False, args.overwrite)
     except (ScenarioError, ValueError, CampaignInputError) as exc:
         return _campaign_error(exc)
-    result = latency_study(args.scenario, args.link, delays, Path(args.out), jitter=args.jitter, loss=args.loss,
-                           repeat=args.repeat, distributed=args.distributed, seed=args.seed, workers=args.workers,
-                           overwrite=args.overwrite, progress=not args.quiet, overrides=overrides)
+    result = latency_study(c, runs, args.link, Path(args.out), workers=args.workers, overwrite=args.overwrite,
+                           progress=not args.quiet)
     key = f"param.links.{args.link}.delay_s"
     for r in result.rows:
         print(f"delay {r.get(key)!s:>6} s  seed {r.get('seed')}  clearance {r.get('min_clearance_m')} m  "

@@ -18,7 +18,7 @@ from typing import Any
 
 from usvcosim.contracts.campaign import Campaign, Sweep
 from usvcosim.services.studies.campaign import CampaignResult, run_campaign
-from usvcosim.services.studies.expand import expand
+from usvcosim.services.studies.store import RunSpec
 
 
 def latency_campaign(scenario: str | Path, link: str, delays: list[float], jitter: float = 0.0, loss: float = 0.0,
@@ -34,13 +34,11 @@ def latency_campaign(scenario: str | Path, link: str, delays: list[float], jitte
         mode="distributed" if distributed else "in-process")
 
 
-def latency_study(scenario: str | Path, link: str, delays: list[float], out_dir: Path, jitter: float = 0.0,
-                  loss: float = 0.0, repeat: int = 1, distributed: bool = False, seed: int = 0,
-                  workers: int | None = None, overwrite: bool = False, progress: bool = True,
-                  overrides: Sequence[str] = ()) -> CampaignResult:
-    c = latency_campaign(scenario, link, delays, jitter, loss, repeat, distributed, seed, overrides)
-    result = run_campaign(c, expand(c, Path.cwd()), out_dir, workers=workers, overwrite=overwrite,
-                          progress=progress)
+def latency_study(c: Campaign, runs: list[RunSpec], link: str, out_dir: Path, workers: int | None = None,
+                  overwrite: bool = False, progress: bool = True) -> CampaignResult:
+    """Run the study's campaign (`latency_campaign`, expanded by the caller: a bad delay or `--set` is
+    refused before anything starts) and draw study.png."""
+    result = run_campaign(c, runs, out_dir, workers=workers, overwrite=overwrite, progress=progress)
     plot_study(result.rows, link, out_dir / "study.png")
     return result
 

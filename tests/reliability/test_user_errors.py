@@ -370,6 +370,21 @@ def test_a_latency_study_with_bad_delays_names_them(tmp_path, delays):
     assert not out.exists()
 
 
+@pytest.mark.parametrize(("option", "named"), [
+    (["--delays=-1,2"], "links.radio.delay_s: Input should be greater than or equal to 0"),
+    (["--delays", "0,nan"], "links.radio.delay_s: Input should be a finite number"),
+    (["--delays", "0", "--loss", "2"], "links.radio.loss: Input should be less than 1"),
+    (["--delays", "0", "--jitter=-0.5"], "links.radio.jitter_s: Input should be greater than or equal to 0"),
+    (["--delays", "0", "--workers", "0"], "--workers: need at least 1"),
+])
+def test_a_latency_study_out_of_range_is_refused_before_it_starts(tmp_path, option, named):
+    """A delay, jitter or loss the link contract refuses is named before the cluster starts (it was a
+    traceback from inside the campaign, exit 1)."""
+    out = tmp_path / "study"
+    refused(usvcosim("study", "latency", str(SCENARIO), "--link", "radio", *option, "--out", str(out)), named)
+    assert not out.exists()
+
+
 def test_a_latency_study_with_a_bad_set_names_the_key(tmp_path):
     out = tmp_path / "study"
     refused(usvcosim("study", "latency", str(SCENARIO), "--link", "radio", "--delays", "0", "--out", str(out),
