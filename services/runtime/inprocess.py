@@ -61,24 +61,30 @@ class InProcessRun:
         self._subs = [(g, c.subscriptions()) for g, c in zip(self.gates, self.cores, strict=True)]
         self._receivers: dict[str, list[Callable[[str, Message], None]]] = {}
 
-    def _deliveries(self, key: str) -> list[Callable[[str, Message], None]]:
+    def _deliveries(self, key: str) -> list[tuple[str, Callable[[str, Message], None]]]:
         """What a message on `key` is handed to, worked out once per key: each subscribing core's gate,
-        then its `observe` where the core has one (no bus, no payload: an observer encodes what it needs)."""
-        out: list[Callable[[str, Message], None]] = []
+        then its `observe` where the core has one (no bus, no payload: an observer encodes what it needs),
+        each with the instance it belongs to (named when it raises)."""
+        out: list[tuple[str, Callable[[str, Message], None]]] = []
         for gate, subs in self._subs:
             if any(topics.matches(p, key) for p in subs):
-                out.append(gate.put)
+                out.append((gate.core.instance, gate.put))
                 if type(gate.core).observe is not Core.observe:
-                    out.append(partial(gate.core.observe, payload=None))
-        out += [o.put for o in self.observers if any(topics.matches(p, key) for p in o.subscriptions)]
+                    out.append((gate.core.instance, partial(gate.core.observe, payload=None)))
+        out += [(o.instance, o.put) for o in self.observers if any(topics.matches(p, key) for p in o.subscriptions)]
         return out
 
     def _publish(self, key: str, msg: Message) -> None:
         receivers = self._receivers.get(key)
         if receivers is None:
             receivers = self._receivers[key] = self._deliveries(key)
-        for deliver in receivers:
-            deliver(key, msg)
+        for instance, deliver in receivers:
+            try:
+                deliver(key, msg)
+            except RunFailed:
+                raise
+            except Exception as exc:  # an observer's write (a full disk): the run stops with its name
+                raise RunFailed(instance, f"{type(exc).__name__}: {exc}") from exc
 
     def run(self, steps: int, progress: Callable[[int], None] | None = None) -> int:
         for core in self.cores:
@@ -92,7 +98,11 @@ class InProcessRun:
                 inputs = gate.lockstep_inputs(k)
                 if inputs is None:  # check_schedule makes this impossible; say so if it ever is not
                     raise RuntimeError(f"{gate.core.instance}: inputs of step {k} missing in-process")
-                for key, msg in gate.core.step(k, inputs):
+                try:
+                    outputs = gate.core.step(k, inputs)
+                except Exception as exc:  # as a service process's would, the run stops with the core's name
+                    raise RunFailed(gate.core.instance, f"{type(exc).__name__}: {exc}") from exc
+                for key, msg in outputs:
                     self._publish(key, msg)
                 gate.stepped(k)
             self.step_wall_ns.append(time.perf_counter_ns() - t0)
@@ -118,17 +128,18 @@ class InProcessRun:
         return out
 
     def finish(self) -> None:
-        """Finish every core; the observer processes write the rows of the steps completed and close
-        their files. RunFailed naming the first observer process that failed."""
-        try:
-            for core in self.cores:
+        """Finish every core (each tried when another fails); the observer processes write the rows of
+        the steps completed and close their files. RunFailed naming the first that failed."""
+        failed: RunFailed | None = None
+        for core in self.cores:
+            try:
                 core.finish()
-        finally:
-            failed: RunFailed | None = None
-            for o in self.observers:
-                try:
-                    o.finish(len(self.step_wall_ns))
-                except RunFailed as exc:
-                    failed = failed or exc
-            if failed is not None:
-                raise failed
+            except Exception as exc:  # a recorder closing its files on a full disk
+                failed = failed or RunFailed(core.instance, f"{type(exc).__name__}: {exc}")
+        for o in self.observers:
+            try:
+                o.finish(len(self.step_wall_ns))
+            except RunFailed as exc:
+                failed = failed or exc
+        if failed is not None:
+            raise failed

@@ -250,12 +250,10 @@ def run_in_process(p: Plan, progress: Progress | None = None) -> Outcome:
     t0 = time.perf_counter()
     try:
         run.run(n, (lambda k: progress(k, n)) if progress else None)
-    except RunFailed as exc:  # the deadline, an observer process
+    except RunFailed as exc:  # a core raised (named by the run), the deadline, an observer process
         failure = Failure(service=exc.service, reason=exc.reason, detected_at_ns=time.time_ns())
     except KeyboardInterrupt as exc:
         failure = _interrupted(exc)
-    except Exception as exc:  # a core raised: name it
-        failure = Failure(service="in-process", reason=f"{type(exc).__name__}: {exc}")
     finally:
         try:
             run.finish()
@@ -265,6 +263,9 @@ def run_in_process(p: Plan, progress: Progress | None = None) -> Outcome:
     reports = run.reports()
     services = {name: ServiceSummary(state="in-process", steps=r.steps, dropped_messages=r.dropped_messages,
                                      encounters=r.encounters or None) for name, r in reports.items()}
+    if failure is not None and failure.service in services:  # as a failed service process is summarised
+        services[failure.service] = services[failure.service].model_copy(
+            update={"state": "failed", "detail": failure.reason})
     return Outcome(p.run_id, measured, services, reports, failure)
 
 

@@ -358,8 +358,13 @@ def test_a_non_finite_state_is_reported_with_the_fmus_first_word_on_it(tmp_path,
     proc = usvcosim("run", str(SCENARIO), "--out", str(tmp_path), "--quiet", "--no-plots",
                     "--set", "plant.parameters.X_uu=1e6", *extra)
     assert proc.returncode == 1
-    reason = json.loads((tmp_path / "summary.json").read_text())["failure"]["reason"]
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    reason = summary["failure"]["reason"]
     assert "state became non-finite at t=" in reason and "outside step mode" not in reason
+    # named in both modes (in-process it was "in-process failed"), the core's own summary failed with it
+    assert summary["failure"]["service"] in ("plant@odin", "plant@frigg")
+    assert summary["services"][summary["failure"]["service"]]["state"] == "failed"
+    assert f"{summary['failure']['service']} failed: FmuError" in proc.stderr
 
 
 @pytest.mark.parametrize("delays", ["0,abc", ","])
