@@ -232,6 +232,16 @@ def _pct(values: list[float], q: float) -> float:
     return float(np.percentile(v, q)) if v else math.nan
 
 
+def _mean(values: list[float]) -> float:
+    """The mean of the finite values (NaN when there are none: no numpy warning on the console)."""
+    v = [x for x in values if math.isfinite(x)]
+    return float(np.mean(v)) if v else math.nan
+
+
+def _fixed(x: float) -> str:
+    return f"{x:.3f}" if math.isfinite(x) else ""
+
+
 def summary_figures(rows: list[Row], meta: dict[str, Any]) -> list[list[Any]]:
     targets = targets_of(rows)
     clear = [_num(t.get("min_clearance_m")) for t in targets]
@@ -246,7 +256,7 @@ def summary_figures(rows: list[Row], meta: dict[str, Any]) -> list[list[Any]]:
          " / ".join(f"{_pct(clear, q):.1f}" for q in (1, 5, 50)) if targets else ""],
         ["runs that needed critical mode", sum(bool(r.get("critical_mode")) for r in rows)],
         ["mean COLREGs score (rule of the role)",
-         f"{np.nanmean([_num(t.get('rule')) for t in targets]):.3f}" if targets else ""],
+         _fixed(_mean([_num(t.get('rule')) for t in targets]))],
         ["wall time of the last session [s]", last.get("wall_s")],
         ["runs per minute", last.get("runs_per_min")], ["Dask workers", last.get("workers")],
         ["scheduler", last.get("scheduler")],
@@ -263,9 +273,7 @@ def role_table(targets: list[dict[str, Any]]) -> list[list[Any]]:
         ts = by[role]
 
         def mean(key: str, ts: list[dict[str, Any]] = ts) -> float:
-            v = [_num(t.get(key)) for t in ts]
-            v = [x for x in v if math.isfinite(x)]
-            return float(np.mean(v)) if v else math.nan
+            return _mean([_num(t.get(key)) for t in ts])
 
         agree = [t for t in ts if t.get("colav_role") is not None]
         out.append([role, len(ts), mean("safety"), mean("rule8"), mean("rule"),
