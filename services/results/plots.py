@@ -122,15 +122,33 @@ def make_plots(out_dir: str | Path, scenario: Scenario) -> list[Path]:
     return written
 
 
+#: The least time the timing plot shows (1 µs): its axes are logarithmic, and a step can take "0 ms".
+TIMING_FLOOR_MS = 1e-3
+
+
+def _leading_digit(v: float) -> int:
+    return round(v / 10.0 ** math.floor(math.log10(v))) if v > 0 else 0
+
+
+def _plain_tick(v: float, _pos: int | None = None) -> str:
+    return f"{v:g}"
+
+
 def _timing_plot(timing: TimingRecord, scenario: Scenario, path: Path) -> Path:
+    return _save(timing_figure(timing, scenario), path)
+
+
+def timing_figure(timing: TimingRecord, scenario: Scenario):
     """Per service over the run: the compute time of step() and the wait for its inputs (telemetry,
-    services.channels), the deadline misses as vertical lines (realtime)."""
+    services.channels), the deadline misses as vertical lines (realtime). Log axes with plain-number
+    ticks (0.01, 0.1, 1, 10 ms): the times span decades (a symlog axis gave two ticks, 0 and 10^0)."""
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import FuncFormatter
 
     fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
     for i, (service, st) in enumerate(timing.services.items()):
-        axes[0].plot(st.t_s, st.compute_ms, lw=0.8, color=f"C{i % 10}", label=service)
-        axes[1].plot(st.t_s, st.wait_ms, lw=0.8, color=f"C{i % 10}", label=service)
+        axes[0].plot(st.t_s, np.maximum(st.compute_ms, TIMING_FLOOR_MS), lw=0.8, color=f"C{i % 10}", label=service)
+        axes[1].plot(st.t_s, np.maximum(st.wait_ms, TIMING_FLOOR_MS), lw=0.8, color=f"C{i % 10}", label=service)
     for j, (t, late) in enumerate(timing.misses):
         for ax in axes:
             ax.axvline(t, color="red", lw=0.8, alpha=0.6, label="deadline miss" if j == 0 and ax is axes[0] else None)
@@ -141,13 +159,14 @@ def _timing_plot(timing: TimingRecord, scenario: Scenario, path: Path) -> Path:
     axes[1].set_ylabel("input wait [ms]")
     axes[1].set_xlabel("t [s] (simulated)")
     for ax in axes:
-        ax.set_yscale("symlog", linthresh=1.0)
-        ax.set_ylim(bottom=0.0)
-        ax.grid(True, alpha=0.3)
+        ax.set_yscale("log")
+        ax.yaxis.set_major_formatter(FuncFormatter(_plain_tick))
+        ax.yaxis.set_minor_formatter(FuncFormatter(lambda v, _: _plain_tick(v) if _leading_digit(v) in (2, 5) else ""))
+        ax.grid(True, which="major", alpha=0.3)
     axes[0].legend(fontsize=7, ncol=3)
     misses = f", {len(timing.misses)} deadline misses" if timing.misses else ""
     fig.suptitle(f"{scenario.name}: step timing per service ({scenario.simulation.mode}{misses})")
-    return _save(fig, path)
+    return fig
 
 
 def _obstacle_distance(d: dict[str, np.ndarray], scenario: Scenario, name: str) -> np.ndarray:
