@@ -59,7 +59,7 @@ class InProcessRun:
             raise
         self.gates = [gate_for(c, scenario) for c in self.cores]
         self._subs = [(g, c.subscriptions()) for g, c in zip(self.gates, self.cores, strict=True)]
-        self._receivers: dict[str, list[Callable[[str, Message], None]]] = {}
+        self._receivers: dict[str, list[tuple[str, Callable[[str, Message], None]]]] = {}
 
     def _deliveries(self, key: str) -> list[tuple[str, Callable[[str, Message], None]]]:
         """What a message on `key` is handed to, worked out once per key: each subscribing core's gate,
