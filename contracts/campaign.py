@@ -20,7 +20,7 @@ from typing import Any, Literal
 
 from pydantic import Field, ValidationError, field_validator, model_validator
 
-from usvcosim.contracts.overrides import key_path
+from usvcosim.contracts.overrides import problem
 from usvcosim.contracts.scenario import Section
 
 #: The COLREGs roles the random generator can draw (thesis 5.18-5.24; `overtaken`: the target overtakes).
@@ -178,9 +178,10 @@ class Campaign(Section):
     @model_validator(mode="after")
     def _unique(self) -> Campaign:
         names = [c.name for c in self.cases]
-        dup = sorted({n for n in names if names.count(n) > 1})
-        if dup:
-            raise ValueError(f"cases: names must be unique ({', '.join(dup)})")
+        for i, name in enumerate(names):
+            if name in names[:i]:
+                raise ValueError(f"cases[{i}].name: {name!r} is cases[{names.index(name)}]'s name already; case "
+                                 "names must be unique")
         return self
 
 
@@ -188,4 +189,4 @@ def validate_campaign(doc: dict[str, Any], source: str = "<campaign>") -> Campai
     try:
         return Campaign.model_validate(doc)
     except ValidationError as exc:
-        raise CampaignError(source, [f"{key_path(e['loc'])}: {e['msg']}" for e in exc.errors()]) from None
+        raise CampaignError(source, [problem(e["loc"], e["msg"]) for e in exc.errors()]) from None

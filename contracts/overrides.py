@@ -28,6 +28,16 @@ def key_path(loc: tuple[Any, ...]) -> str:
     return out or "<root>"
 
 
+def problem(loc: tuple[Any, ...], msg: str) -> str:
+    """`key.path: reason`. A check across sections (a whole model's validator) names its key itself:
+    `vessels[1]: ...` rather than `<root>: Value error, vessels[1]: ...`."""
+    if not loc and msg.startswith("Value error, "):
+        msg = msg.removeprefix("Value error, ")
+        if re.match(r"[A-Za-z_][\w.\[\]]*: ", msg):
+            return msg
+    return f"{key_path(loc)}: {msg}"
+
+
 _PATH_CHUNK = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)$")
 
 

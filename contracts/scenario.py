@@ -11,7 +11,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import re
 import tomllib
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -19,7 +18,7 @@ from typing import Annotated, Any, Literal
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from usvcosim.contracts import stability
-from usvcosim.contracts.overrides import ScenarioError, apply_override, key_path
+from usvcosim.contracts.overrides import ScenarioError, apply_override, problem
 from usvcosim.contracts.topics import check_segment
 
 
@@ -378,19 +377,22 @@ class Scenario(Section):
 
     @model_validator(mode="after")
     def _names_and_placements(self) -> Scenario:
-        names = [o.name for o in self.obstacles]
-        dup = sorted({n for n in names if names.count(n) > 1} | (set(names) & {v.name for v in self.vessels}))
-        if dup:
-            raise ValueError(f"obstacle names must be unique and differ from vessel names: {', '.join(dup)}")
+        vessels = {v.name for v in self.vessels}
+        for i, o in enumerate(self.obstacles):
+            if o.name in vessels:
+                raise ValueError(f"obstacles[{i}].name: {o.name!r} is a vessel's name; an obstacle needs its own")
+            if o.name in (earlier := [p.name for p in self.obstacles[:i]]):
+                raise ValueError(f"obstacles[{i}].name: {o.name!r} is obstacles[{earlier.index(o.name)}]'s name "
+                                 "already; obstacle names must be unique")
         if self.colav.placement == "per-vessel" and self.formation.placement == "central":
-            raise ValueError("colav.placement 'per-vessel' needs formation.placement 'per-vessel'")
+            raise ValueError("colav.placement: 'per-vessel' needs formation.placement 'per-vessel'")
         return self
 
     @model_validator(mode="after")
     def _step_keeps_the_autopilot_stable(self) -> Scenario:
         unstable = self.controller.unstable_at(self.simulation.step_s)
         if unstable:
-            raise ValueError(f"simulation.step_s = {self.simulation.step_s} makes the discrete autopilot "
+            raise ValueError(f"simulation.step_s: {self.simulation.step_s} makes the discrete autopilot "
                              f"unstable (forward Euler, 4.14): {'; '.join(unstable)}")
         return self
 
@@ -399,10 +401,11 @@ class Scenario(Section):
         if self.mission is not None:
             if len(self.vessels) < 2:
                 raise ValueError("mission: formation guidance needs at least two vessels")
-            planned = [v.name for v in self.vessels if v.plan]
+            planned = [i for i, v in enumerate(self.vessels) if v.plan]
             if planned:
-                raise ValueError(f"vessels with a plan ({', '.join(planned)}) cannot also follow the mission "
-                                 "route: remove [[vessels.plan]] or [mission]")
+                i = planned[0]
+                raise ValueError(f"vessels[{i}].plan: {self.vessels[i].name} has a plan and cannot also follow the "
+                                 "mission route: remove [[vessels.plan]] or [mission]")
         return self
 
     @model_validator(mode="after")
@@ -423,17 +426,7 @@ def validate_scenario(doc: dict[str, Any], source: str = "<scenario>", source_di
     try:
         return Scenario.model_validate({**doc, "source_dir": source_dir})
     except ValidationError as exc:
-        raise ScenarioError(source, [_problem(e["loc"], e["msg"]) for e in exc.errors()]) from None
-
-
-def _problem(loc: tuple[Any, ...], msg: str) -> str:
-    """`key.path: reason`. A check across sections (the whole scenario's validators) names its key
-    itself: `vessels[1]: ...` rather than `<root>: Value error, vessels[1]: ...`."""
-    if not loc and msg.startswith("Value error, "):
-        msg = msg.removeprefix("Value error, ")
-        if re.match(r"[A-Za-z_][\w.\[\]]*: ", msg):
-            return msg
-    return f"{key_path(loc)}: {msg}"
+        raise ScenarioError(source, [problem(e["loc"], e["msg"]) for e in exc.errors()]) from None
 
 
 def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scenario:

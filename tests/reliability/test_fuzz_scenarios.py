@@ -78,7 +78,7 @@ def mutations(n: int, seed: int = 2026) -> list[tuple[str, dict]]:
             path = f"{which}[{i}].{key}"
         elif kind == 4:  # a name clash
             doc["obstacles"][0]["name"] = doc["vessels"][rng.randrange(2)]["name"]
-            path = "<root>"
+            path = "obstacles[0].name"
         else:  # a required key missing
             which = rng.choice(["obstacles", "vessels"])
             i = rng.randrange(len(doc[which]))
@@ -102,10 +102,10 @@ def test_every_bad_scenario_names_its_key_path(index):
     with pytest.raises(ScenarioError) as err:
         validate_scenario(doc, "fuzz")
     text = "\n".join(err.value.problems)
-    if path != "<root>":
-        # the mutated key path, or the section / list item it sits in
-        head = path.split(".")[0].split("[")[0]
-        assert path in text or any(line.startswith(head) for line in err.value.problems), (path, text)
+    # the mutated key path, or the section / list item it sits in
+    head = path.split(".")[0].split("[")[0]
+    assert path in text or any(line.startswith(head) for line in err.value.problems), (path, text)
+    assert "<root>" not in text
     assert all(": " in line for line in err.value.problems)
 
 

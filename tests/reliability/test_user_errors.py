@@ -99,10 +99,24 @@ def test_obstacles_without_a_mission_are_a_warning_that_nothing_avoids_them():
     assert proc.returncode == 0 and "usvcosim: warning: obstacles: without a [mission] no COLAV" in proc.stderr
 
 
+@pytest.mark.parametrize(("sets", "named"), [
+    (['obstacles[0].name="odin"'], "obstacles[0].name: 'odin' is a vessel's name"),
+    (['obstacles[0].name="buoy"'], "obstacles[1].name: 'buoy' is obstacles[0]'s name already"),
+    (['colav.placement="per-vessel"', 'formation.placement="central"'],
+     "colav.placement: 'per-vessel' needs formation.placement 'per-vessel'"),
+    (['vessels[1].plan=[{at_s=0.0, heading_deg=0.0, speed_mps=1.0}]'], "vessels[1].plan: frigg has a plan"),
+])
+def test_a_check_across_sections_names_the_key_to_change(sets, named):
+    """Each starts with the key path to edit, as a field's own error does (they said `<root>: ...`)."""
+    proc = usvcosim("validate", str(ROOT / "scenarios" / "default.toml"), *[a for x in sets for a in ("--set", x)])
+    refused(proc, f"  {named}")
+    assert "<root>" not in proc.stderr
+
+
 def test_a_step_too_long_for_the_autopilot_is_refused_naming_the_loop(tmp_path):
     """Forward Euler of the yaw-rate reference model (4.14) with omega = 2 rad/s diverges from h = 1 s."""
     refused(usvcosim("run", str(SCENARIO), "--out", str(tmp_path / "o"), "--set", "simulation.step_s=1.0"),
-            "simulation.step_s = 1.0 makes the discrete autopilot unstable")
+            "simulation.step_s: 1.0 makes the discrete autopilot unstable")
     refused(usvcosim("validate", str(SCENARIO), "--set", "controller.yaw_rate_ref.omega_rps=40"),
             "controller.yaw_rate_ref needs step_s < 0.05")
     nothing_started(tmp_path / "o")

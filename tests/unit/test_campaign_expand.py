@@ -104,6 +104,8 @@ def test_imazus_first_four_are_the_four_basic_encounters():
     ("[[sweep]]\ngrid = { \"colav.alpha_o_deg\" = [] }\n", r"sweep\[0\]\.grid"),
     ("[scores]\nsafe_range_m = 10.0\n", r"collision_range_m < near_miss_range_m < safe_range_m"),
     ("mode = \"cluster\"\n", r"mode"),
+    ("[[cases]]\nname = \"a\"\nscenario = \"default\"\n[[cases]]\nname = \"a\"\nscenario = \"default\"\n",
+     r"(?m)^  cases\[1\]\.name: 'a' is cases\[0\]'s name already"),  # the line starts with the key
 ])
 def test_a_bad_campaign_file_names_the_key(tmp_path, text, match):
     with pytest.raises(CampaignError, match=match):
