@@ -13,8 +13,14 @@ class ScenarioError(ValueError):
     """The scenario is invalid; `problems` holds one 'key.path: reason' line per problem."""
 
     def __init__(self, source: str, problems: list[str]):
+        self.source = source
         self.problems = problems
         super().__init__(f"invalid scenario {source}:\n  " + "\n  ".join(problems))
+
+    def of(self, source: str) -> ScenarioError:
+        """The same problems, said of `source` (a file): a check that runs on a loaded scenario (a kind's
+        `prepare`) does not know which file it came from."""
+        return self if self.source == source else ScenarioError(source, self.problems)
 
 
 def key_path(loc: tuple[Any, ...]) -> str:

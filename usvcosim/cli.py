@@ -79,7 +79,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         p = plan(scenario, out, in_process=args.in_process, external=external, connect=args.connect,
                  run_id=args.run_id, overwrite=args.overwrite)
     except (ScenarioError, PlantInterfaceError, FileNotFoundError, BuildError, InputError) as exc:
-        print(f"usvcosim: error: {exc}", file=sys.stderr)
+        print(f"usvcosim: error: {exc.of(args.scenario) if isinstance(exc, ScenarioError) else exc}", file=sys.stderr)
         return 2
     _advise(scenario)
     mode = "in-process lockstep" if args.in_process else scenario.simulation.mode
@@ -123,7 +123,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
         groups = process_groups(sc)
         priority.check(sc, service_instances(sc))
     except (ScenarioError, PlantInterfaceError, FileNotFoundError, BuildError, ValueError) as exc:
-        print(f"usvcosim: error: {exc}", file=sys.stderr)
+        print(f"usvcosim: error: {exc.of(args.scenario) if isinstance(exc, ScenarioError) else exc}", file=sys.stderr)
         return 2
     _advise(sc)
     shared = ", ".join(f"[{' + '.join(g)}]" for g in groups if len(g) > 1)

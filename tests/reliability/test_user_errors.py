@@ -113,6 +113,15 @@ def test_a_check_across_sections_names_the_key_to_change(sets, named):
     assert "<root>" not in proc.stderr
 
 
+def test_a_plant_parameter_the_fmu_lacks_is_named_with_the_scenario_file(tmp_path):
+    """Checked against the FMU (the kind's prepare), after the file was read: it said 'invalid scenario
+    scenario:'."""
+    for command in (("run", str(SCENARIO), "--out", str(tmp_path / "o")), ("validate", str(SCENARIO))):
+        refused(usvcosim(*command, "--set", "plant.parameters={current_speed=0.5}"),
+                f"invalid scenario {SCENARIO}:\n  plant.parameters.current_speed: odin-frigg-3dof has no variable")
+    nothing_started(tmp_path / "o")
+
+
 def test_a_step_too_long_for_the_autopilot_is_refused_naming_the_loop(tmp_path):
     """Forward Euler of the yaw-rate reference model (4.14) with omega = 2 rad/s diverges from h = 1 s."""
     refused(usvcosim("run", str(SCENARIO), "--out", str(tmp_path / "o"), "--set", "simulation.step_s=1.0"),
