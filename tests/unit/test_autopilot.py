@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from usvcosim.contracts import stability
 from usvcosim.contracts.scenario import Autopilot as Gains
 from usvcosim.contracts.scenario import ReferenceModel
 from usvcosim.contracts.vessel import ODIN_FRIGG as P
@@ -145,6 +146,28 @@ def test_the_longest_stable_euler_step_of_a_reference_model_is_the_closed_form(z
         for _ in range(20000):
             f.step(1.0, h)
         assert (abs(f.y - 1.0) < 1e-6) is settles
+
+
+@pytest.mark.parametrize("zeta", [0.2, 1.0, 3.0])
+def test_every_step_shorter_than_the_bound_is_stable(zeta):
+    """Forward Euler is stable for every h below its bound, however small: at zeta = 1 (a double root) the
+    radius from I + h A's own eigenvalues came out above 1 for h = 1e-9 and the scenario refused the step
+    as unstable, "needs step_s < 8.4e-10"."""
+    w = 2.0
+    model = ReferenceModel(omega_rps=w, zeta=zeta)
+    bound = 2 * zeta / w if zeta < 1 else 2 / (w * (zeta + math.sqrt(zeta * zeta - 1)))
+    for h in [bound * 10.0 ** -e for e in range(1, 13)]:
+        assert model.euler_radius(h) < 1.0, h
+    assert stability.loop_radius(2.0, 0.5, 1e-9) < 1.0 and stability.loop_radius(2.0, 1.0, 1e-12) < 1.0
+    # the loops' radius is I + h M's spectral radius (M = [[-k_p, -k_i], [1, 0]], distinct roots)
+    for k_p, k_i, h in ((2.0, 0.5, 0.3), (0.5, 2.0, 0.7), (4.0, 0.1, 0.6)):
+        M = np.array([[-k_p, -k_i], [1.0, 0.0]])
+        assert stability.loop_radius(k_p, k_i, h) == pytest.approx(max(abs(np.linalg.eigvals(np.eye(2) + h * M))),
+                                                                   rel=1e-12)
+
+
+def test_a_tiny_step_is_not_refused_as_unstable():
+    assert Gains().unstable_at(1e-9) == [] and Gains().unstable_at(1e-4) == []
 
 
 @pytest.mark.parametrize("part, gains, bound", [
