@@ -430,14 +430,28 @@ def validate_scenario(doc: dict[str, Any], source: str = "<scenario>", source_di
 
 
 def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scenario:
-    """Read, override and validate a scenario file; ScenarioError names every problem."""
+    """Read, override and validate a scenario file: TOML, or JSON for a `.json` file (a run's own
+    `scenario.json`, the fully-defaulted scenario it ran: rerun or join it as it was). ScenarioError
+    names every problem."""
     path = Path(path)
     if not path.exists():
         raise ScenarioError(str(path), ["file not found"])
     try:
-        doc = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(str(path), [f"not valid TOML: {exc}"]) from None
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:  # a folder, no permission, not text
+        raise ScenarioError(str(path), [f"cannot read it: {exc}"]) from None
+    if path.suffix == ".json":
+        try:
+            doc = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ScenarioError(str(path), [f"not valid JSON: {exc}"]) from None
+        if not isinstance(doc, dict):
+            raise ScenarioError(str(path), ["not a scenario: the JSON is not an object"])
+    else:
+        try:
+            doc = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ScenarioError(str(path), [f"not valid TOML: {exc}"]) from None
     if "source_dir" in doc:
         raise ScenarioError(str(path), ["source_dir: Extra inputs are not permitted"])
     for item in overrides or []:

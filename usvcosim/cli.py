@@ -14,7 +14,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -264,7 +263,7 @@ def _per_name(option: str, value: str | None, names: list[str]) -> list[str | No
 
 
 def cmd_service(args: argparse.Namespace) -> int:
-    from usvcosim.contracts.scenario import ScenarioError, load_scenario, scenario_digest, validate_scenario
+    from usvcosim.contracts.scenario import ScenarioError, load_scenario, scenario_digest
     from usvcosim.contracts.topics import check_run_id
     from usvcosim.services.kinds import build_core, check_group, owners
     from usvcosim.services.runtime import faults, priority
@@ -276,15 +275,7 @@ def cmd_service(args: argparse.Namespace) -> int:
 
     names: list[str] = args.name
     try:
-        path = Path(args.scenario)
-        if path.suffix == ".json":
-            try:
-                doc = json.loads(path.read_text())
-            except (OSError, json.JSONDecodeError) as exc:
-                raise ScenarioError(str(path), [f"cannot read it: {exc}"]) from None
-            scenario = validate_scenario(doc, str(path), str(path.resolve().parent))
-        else:
-            scenario = load_scenario(path)
+        scenario = load_scenario(args.scenario)  # TOML, or a run's scenario.json
         check_run_id(args.run)
         check_group(names, scenario)
         credentials = _per_name("--credentials", args.credentials, names)

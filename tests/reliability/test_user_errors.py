@@ -122,6 +122,34 @@ def test_a_plant_parameter_the_fmu_lacks_is_named_with_the_scenario_file(tmp_pat
     nothing_started(tmp_path / "o")
 
 
+@pytest.mark.parametrize(("content", "named"), [
+    (None, "cannot read it: [Errno 21] Is a directory"),
+    ("[1]", "not a scenario: the JSON is not an object"),
+    ("{bad", "not valid JSON: Expecting property name"),
+])
+def test_a_scenario_that_is_not_a_file_of_one_is_refused(tmp_path, content, named):
+    """A folder was a traceback (IsADirectoryError)."""
+    path = tmp_path / "s.json"
+    if content is None:
+        path.mkdir()
+    else:
+        path.write_text(content)
+    refused(usvcosim("validate", str(path)), f"invalid scenario {path}:", named)
+
+
+def test_a_run_is_rerun_from_its_own_scenario_json(tmp_path):
+    """`usvcosim run DIR/scenario.json` runs the scenario that run ran (every default filled in, the
+    --sets applied), and gets the same rows; it was refused as 'not valid TOML'."""
+    first, again = tmp_path / "first", tmp_path / "again"
+    ok = usvcosim("run", str(SCENARIO), "--out", str(first), "--quiet", "--no-plots", "--in-process",
+                  "--set", "simulation.duration_s=20", "--set", "vessels[0].east_m=-30")
+    assert ok.returncode == 0, ok.stderr
+    ok = usvcosim("run", str(first / "scenario.json"), "--out", str(again), "--quiet", "--no-plots", "--in-process")
+    assert ok.returncode == 0, ok.stderr
+    assert (again / "timeseries.csv").read_bytes() == (first / "timeseries.csv").read_bytes()
+    assert (again / "scenario.json").read_bytes() == (first / "scenario.json").read_bytes()
+
+
 def test_a_step_too_long_for_the_autopilot_is_refused_naming_the_loop(tmp_path):
     """Forward Euler of the yaw-rate reference model (4.14) with omega = 2 rad/s diverges from h = 1 s."""
     refused(usvcosim("run", str(SCENARIO), "--out", str(tmp_path / "o"), "--set", "simulation.step_s=1.0"),
