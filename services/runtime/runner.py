@@ -129,26 +129,34 @@ def prepare(scenario: Scenario) -> Prepared:
     return Prepared(scenario, resolved, check_plant_fmu(resolved.plant.fmu))
 
 
-def check_output(out: Path, overwrite: bool) -> None:
-    """The output folder can take a run: not a file, its parent a folder, empty (or a previous run's and
-    --overwrite), writable."""
+def folder_problem(out: Path) -> str | None:
+    """Why `out` cannot be an output folder (it or a parent is a file, nothing may be written where it
+    would be), or None: a run's and a campaign's --out alike."""
     for parent in [out, *out.parents]:
         if parent.exists():
             if not parent.is_dir():
-                raise InputError(f"output folder {out}: {parent} is a file")
+                return f"{parent} is a file"
             break
+    probe = next((p for p in [out, *out.parents] if p.exists()), Path("."))
+    try:
+        with tempfile.NamedTemporaryFile(dir=probe, prefix=".usvcosim-probe-"):
+            pass
+    except OSError as exc:
+        return f"cannot write in {probe}: {exc.strerror or exc}"
+    return None
+
+
+def check_output(out: Path, overwrite: bool) -> None:
+    """The output folder can take a run: not a file, its parent a folder, empty (or a previous run's and
+    --overwrite), writable."""
+    if (problem := folder_problem(out)) is not None:
+        raise InputError(f"output folder {out}: {problem}")
     if out.exists() and any(out.iterdir()):
         if not overwrite:
             raise InputError(f"output folder {out} is not empty (use --overwrite to replace the run in it)")
         if not any((out / f).exists() for f in RUN_FILES):
             raise InputError(f"output folder {out} holds no usvcosim run ({', '.join(RUN_FILES)}): "
                              "not clearing it, even with --overwrite")
-    probe = next((p for p in [out, *out.parents] if p.exists()), Path("."))
-    try:
-        with tempfile.NamedTemporaryFile(dir=probe, prefix=".usvcosim-probe-"):
-            pass
-    except OSError as exc:
-        raise InputError(f"output folder {out}: cannot write in {probe}: {exc.strerror or exc}") from None
 
 
 def observers_apart(scenario: Scenario) -> bool:

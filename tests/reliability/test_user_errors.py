@@ -150,6 +150,17 @@ def test_a_run_is_rerun_from_its_own_scenario_json(tmp_path):
     assert (again / "scenario.json").read_bytes() == (first / "scenario.json").read_bytes()
 
 
+def test_a_campaign_or_study_out_that_is_a_file_is_refused(tmp_path):
+    """As a run's --out is (it was a NotADirectoryError traceback)."""
+    afile = tmp_path / "afile"
+    afile.write_text("mine")
+    for out in (afile, afile / "below"):
+        refused(usvcosim("campaign", "thesis", "--out", str(out)), f"--out {out}: {afile} is a file")
+        refused(usvcosim("study", "latency", str(SCENARIO), "--delays", "0", "--out", str(out)),
+                f"--out {out}: {afile} is a file")
+    assert afile.read_text() == "mine"
+
+
 def test_a_step_too_long_for_the_autopilot_is_refused_naming_the_loop(tmp_path):
     """Forward Euler of the yaw-rate reference model (4.14) with omega = 2 rad/s diverges from h = 1 s."""
     refused(usvcosim("run", str(SCENARIO), "--out", str(tmp_path / "o"), "--set", "simulation.step_s=1.0"),
