@@ -38,14 +38,15 @@ from usvcosim.services.runtime.clocks import LockstepClock, Progress, RealtimeCl
 from usvcosim.services.runtime.probe import ClockProbe
 from usvcosim.services.runtime.security import BusSecurity, access_control
 from usvcosim.services.runtime.session import (
+    ROUTER_WAIT_S,
     check_endpoint,
     configure_runtime,
     free_ports,
     open_linked,
     peer_config,
-    reachable,
     router_config,
     runner_on_bus,
+    wait_for_router,
 )
 from usvcosim.services.runtime.supervisor import RunFailed, Supervisor
 
@@ -192,9 +193,10 @@ def plan(scenario: Scenario, out_dir: str | Path, *, in_process: bool = False, e
             check_endpoint(connect)
         except ValueError as exc:
             raise InputError(f"--connect: {exc}") from None
-        why = reachable(connect)
+        why = wait_for_router(connect, ROUTER_WAIT_S, lambda why: print(
+            f"usvcosim: waiting for the Zenoh router at {connect} ({why}), up to {ROUTER_WAIT_S:g} s", file=sys.stderr))
         if why is not None:
-            raise InputError(f"--connect: no Zenoh router answers at {connect} ({why})")
+            raise InputError(f"--connect: no Zenoh router answers at {connect} within {ROUTER_WAIT_S:g} s ({why})")
         with open_linked(peer_config(connect, fail_fast=True)) as session:  # a router others share
             if runner_on_bus(session, rid, 0.0):
                 raise InputError(f"--run-id {rid}: a run of that id is going on at {connect} already (its "

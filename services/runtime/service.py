@@ -58,7 +58,13 @@ def serve(instances: Sequence[str], buses: Sequence[Bus], run_id: str, build: Ca
     a core's files go into the run's folder, which the runner checks is empty before it declares itself.
     The runner starts its own services after that; services started by hand with it (compose starts
     every container at once) would otherwise write into the folder first and the runner refuse it."""
-    from usvcosim.services.runtime.session import open_linked, peer_config, runner_on_bus
+    from usvcosim.services.runtime.session import (
+        ROUTER_WAIT_S,
+        open_linked,
+        peer_config,
+        runner_on_bus,
+        wait_for_router,
+    )
 
     name = "+".join(instances)
     serving: list[ServiceAdapter] = []
@@ -75,9 +81,22 @@ def serve(instances: Sequence[str], buses: Sequence[Bus], run_id: str, build: Ca
     logging.basicConfig(level=logging.INFO, format=f"%(asctime)s {name} %(levelname)s %(message)s")
     fault_of = {i: faults(i) if faults else Faults() for i in instances}  # read once per service
     with ExitStack() as stack:
-        sessions = [stack.enter_context(open_linked(peer_config(b.connect, b.credentials, b.listen, b.peers),
-                                                    len(b.peers)))
-                    for b in buses]
+        for endpoint in sorted({b.connect for b in buses}):  # compose: the router's container may not listen yet
+            def waiting(why: str, at: str = endpoint) -> None:
+                log.info("waiting for the Zenoh router at %s (%s), up to %g s", at, why, ROUTER_WAIT_S)
+
+            why = wait_for_router(endpoint, ROUTER_WAIT_S, waiting)
+            if why is not None:
+                log.error("no Zenoh router answers at %s within %g s (%s): nothing was started", endpoint,
+                          ROUTER_WAIT_S, why)
+                return 1
+        try:
+            sessions = [stack.enter_context(open_linked(peer_config(b.connect, b.credentials, b.listen, b.peers),
+                                                        len(b.peers)))
+                        for b in buses]
+        except zenoh.ZError as exc:  # the router refused the session (a wrong password) or went away
+            log.error("cannot join the run at %s: %s", buses[0].connect, str(exc).split("  at /")[0])
+            return 1
         if not runner_on_bus(sessions[0], run_id, runner_wait_s):
             log.error("no runner of run %s on the bus within %.0f s: nothing was started", run_id, runner_wait_s)
             return 1

@@ -16,7 +16,7 @@ import random
 import re
 import socket
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
@@ -108,6 +108,29 @@ def reachable(endpoint: str, timeout_s: float = 2.0) -> str | None:
         return exc.strerror or str(exc)
 
 
+#: How long a participant waits for a router to listen at its endpoint: compose starts the router's
+#: container first but not ready, and a Python participant is up in ~0.5 s; a mistyped endpoint is
+#: said within this (the same as the connect timeout of a session that must not wait, `fail_fast`).
+ROUTER_WAIT_S = 5.0
+
+
+def wait_for_router(endpoint: str, timeout_s: float = ROUTER_WAIT_S,
+                    waiting: Callable[[str], None] | None = None) -> str | None:
+    """None once a TCP connection to `endpoint` opens, asked every 0.2 s for up to `timeout_s`; else why
+    not, the last time. `waiting(why)` is told once, at the first refusal. Compose starts the router's
+    container with everyone else's: a participant may be up before the router listens."""
+    deadline = time.monotonic() + timeout_s
+    told = False
+    while True:
+        why = reachable(endpoint, timeout_s=min(2.0, max(deadline - time.monotonic(), 0.1)))
+        if why is None or time.monotonic() >= deadline:
+            return why
+        if waiting is not None and not told:
+            waiting(why)
+            told = True
+        time.sleep(0.2)
+
+
 def _base(mode: str) -> zenoh.Config:
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps(mode))
@@ -159,7 +182,7 @@ def peer_config(connect: str, credentials: str | Path | None = None, listen: str
         conf.insert_json5("transport/auth/usrpwd", json.dumps(read_credentials(credentials, peer=mode == "peer")))
     if fail_fast:
         conf.insert_json5("connect/exit_on_failure", "true")
-        conf.insert_json5("connect/timeout_ms", "5000")
+        conf.insert_json5("connect/timeout_ms", str(int(ROUTER_WAIT_S * 1000)))
     # a service's peers start at the same time as it: a link tried before the peer listens is tried
     # again after 50 ms, doubling to 1 s (Zenoh's default: 1 s, doubling to 4 s, which the run's first
     # step waited out)

@@ -271,6 +271,21 @@ def test_a_service_by_hand_with_a_bad_name_or_endpoint_is_a_message(tmp_path):
             "'bar' is not a Zenoh endpoint")
 
 
+def test_no_router_at_the_endpoint_is_waited_for_then_a_message(tmp_path):
+    """Nothing listens at --connect: the runner and a service by hand wait a few seconds (compose starts
+    the router's container with theirs, not ready), then say so: the runner exit 2 before anything
+    starts, the service exit 1 in its log (it was a ZError traceback)."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    proc = usvcosim("run", str(SCENARIO), "--out", str(tmp_path / "o"), "--connect", endpoint)
+    refused(proc, f"--connect: no Zenoh router answers at {endpoint} within 5 s (Connection refused)")
+    assert f"usvcosim: waiting for the Zenoh router at {endpoint}" in proc.stderr
+    nothing_started(tmp_path / "o")
+    proc = usvcosim("service", "plant@odin", "--connect", endpoint, "--run", "r1", "--scenario", str(SCENARIO),
+                    "--out", str(tmp_path / "s"))
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert f"no Zenoh router answers at {endpoint} within 5 s (Connection refused): nothing was started" in proc.stderr
+
+
 def test_services_by_hand_that_cannot_share_a_process_are_a_message(tmp_path):
     by_hand = ("--connect", "tcp/127.0.0.1:1", "--run", "r1", "--scenario", str(SCENARIO))
     refused(usvcosim("service", "plant@odin", "recorder", *by_hand), "recorder is an observer")

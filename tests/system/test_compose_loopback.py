@@ -4,9 +4,10 @@ container, no authentication), the runner and every service with the commands an
 the services are peers outside the runner's mesh (it starts none of them): they find each other through
 the router's gossip. That was off for every session, so the compose default never got past step 0
 (colav named after the barrier timeout). `client` routes everything through the router. Either way
-the run equals the same scenario in-process byte for byte. The services start first here (compose
-starts every container at once): they wait for the runner before they build anything, since their files
-go into the folder the runner first checks is empty (it refused it, "not empty")."""
+the run equals the same scenario in-process byte for byte. The services start first here, then the
+runner, then the router (compose starts every container at once): everyone waits for the router, and the
+services for the runner before they build anything, since their files go into the folder the runner
+first checks is empty (it refused it, "not empty")."""
 
 from __future__ import annotations
 
@@ -48,24 +49,27 @@ def test_the_compose_deployment_runs_on_loopback_and_equals_in_process(tmp_path,
         env["USVCOSIM_LISTEN_HOST"] = "127.0.0.1"  # loopback only (the containers listen on 0.0.0.0)
         return dict(os.environ, **env)
 
-    router = subprocess.Popen([sys.executable, str(ROUTER), endpoint], stdout=subprocess.PIPE, text=True)
     procs: dict[str, subprocess.Popen] = {}
+    router: subprocess.Popen | None = None
     try:
-        assert router.stdout is not None and router.stdout.readline().strip() == "up"
         for name in doc["services"]:  # compose starts them all at once: here the services first
             if name not in ("zenoh", "runner"):
                 procs[name] = subprocess.Popen(command(name), env=environment(name), stdout=subprocess.PIPE,
                                                stderr=subprocess.PIPE, text=True, cwd=tmp_path)
-        time.sleep(2.0)  # they are up and waiting for the runner (they wrote into its folder before it checked it)
         procs["runner"] = subprocess.Popen([*command("runner"), "--no-plots"], env=environment("runner"),
                                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+        # and the router last: every participant is up before it listens (they wait for it, up to
+        # session.ROUTER_WAIT_S; the services failed with a ZError traceback, the runner exit 2)
+        time.sleep(2.0)
+        router = subprocess.Popen([sys.executable, str(ROUTER), endpoint], stdout=subprocess.PIPE, text=True)
+        assert router.stdout is not None and router.stdout.readline().strip() == "up"
         _, err = procs["runner"].communicate(timeout=180)
         assert procs["runner"].returncode == 0, err
         for name, proc in procs.items():
             _, serr = proc.communicate(timeout=60)
             assert proc.returncode == 0 and "Traceback" not in serr, (name, serr)
     finally:
-        for proc in (*procs.values(), router):
+        for proc in (*procs.values(), *([router] if router is not None else [])):
             if proc.poll() is None:
                 proc.kill()
     summary = json.loads((out / "summary.json").read_text())
