@@ -131,15 +131,17 @@ class InProcessRun:
         """Finish every core (each tried when another fails); the observer processes write the rows of
         the steps completed and close their files. RunFailed naming the first that failed."""
         failed: RunFailed | None = None
-        for core in self.cores:
-            try:
-                core.finish()
-            except Exception as exc:  # a recorder closing its files on a full disk
-                failed = failed or RunFailed(core.instance, f"{type(exc).__name__}: {exc}")
-        for o in self.observers:
-            try:
-                o.finish(len(self.step_wall_ns))
-            except RunFailed as exc:
-                failed = failed or exc
+        try:
+            for core in self.cores:
+                try:
+                    core.finish()
+                except Exception as exc:  # a recorder closing its files on a full disk
+                    failed = failed or RunFailed(core.instance, f"{type(exc).__name__}: {exc}")
+        finally:  # a Ctrl-C meanwhile too: the observer processes still write their rows
+            for o in self.observers:
+                try:
+                    o.finish(len(self.step_wall_ns))
+                except RunFailed as exc:
+                    failed = failed or exc
         if failed is not None:
             raise failed
