@@ -454,9 +454,26 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scena
             raise ScenarioError(str(path), [f"not valid TOML: {exc}"]) from None
     if "source_dir" in doc:
         raise ScenarioError(str(path), ["source_dir: Extra inputs are not permitted"])
-    for item in overrides or []:
-        apply_override(doc, item)
+    if overrides:
+        before = json.loads(json.dumps(doc))
+        for item in overrides:
+            apply_override(doc, item)
+        fmu_relative_to(before, doc, Path.cwd())  # typed on the command line: relative to where it was typed
     return validate_scenario(doc, str(path), str(path.resolve().parent))
+
+
+def fmu_relative_to(before: dict[str, Any], after: dict[str, Any], where: Path) -> None:
+    """A relative `plant.fmu` that overrides gave (`before` -> `after`) is relative to where they were
+    given, `where`: the working folder for `--set` on the command line, the campaign file's folder for a
+    campaign's settings. One the scenario file itself has stays relative to that file (`source_dir`)."""
+    def fmu(doc: dict[str, Any]) -> Any:
+        plant = doc.get("plant")
+        return plant.get("fmu") if isinstance(plant, dict) else None
+
+    given = fmu(after)
+    if (isinstance(given, str) and not builtin_fmu(given) and given != fmu(before)
+            and not Path(given).expanduser().is_absolute()):
+        after["plant"]["fmu"] = str((where / given).resolve())
 
 
 def scenario_document(scenario: Scenario) -> dict[str, Any]:

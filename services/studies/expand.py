@@ -15,7 +15,7 @@ from typing import Any
 
 from usvcosim.contracts.campaign import Campaign, CampaignError, validate_campaign
 from usvcosim.contracts.overrides import ScenarioError, apply_override, set_key
-from usvcosim.contracts.scenario import builtin_fmu
+from usvcosim.contracts.scenario import fmu_relative_to
 from usvcosim.services.studies.store import RunSpec
 
 #: The built-in scenarios and campaigns ship inside the package.
@@ -87,19 +87,6 @@ def _grid_points(c: Campaign) -> list[tuple[dict[str, Any], int, int]]:
     return points
 
 
-def _fmu_relative_to_campaign(before: dict[str, Any], after: dict[str, Any], where: Path) -> None:
-    """A relative `plant.fmu` that the campaign's own settings gave (`set`, a sweep, a case's `set`) is
-    relative to the campaign file; one the scenario file has stays relative to that (as with `run`)."""
-    def fmu(doc: dict[str, Any]) -> Any:
-        plant = doc.get("plant")
-        return plant.get("fmu") if isinstance(plant, dict) else None
-
-    given = fmu(after)
-    if (isinstance(given, str) and not builtin_fmu(given) and given != fmu(before)
-            and not Path(given).expanduser().is_absolute()):
-        after["plant"]["fmu"] = str((where / given).resolve())
-
-
 def _sources(c: Campaign, where: Path) -> list[tuple[str, str, dict[str, Any], str, dict[str, Any]]]:
     """(name, kind, document, source_dir, info) of every scenario the campaign names."""
     from usvcosim.services.studies.encounters import Encounter, draw
@@ -114,7 +101,7 @@ def _sources(c: Campaign, where: Path) -> list[tuple[str, str, dict[str, Any], s
                 apply_override(doc, item)
             except ScenarioError as exc:
                 raise CampaignInputError(f"cases[{i}].set[{j}]: {exc.problems[0]}") from None
-        _fmu_relative_to_campaign(before, doc, where)
+        fmu_relative_to(before, doc, where)
         out.append((case.name, "case", doc, source_dir, {}))
 
     def generated(enc: Encounter, kind: str) -> tuple[str, str, dict[str, Any], str, dict[str, Any]]:
@@ -156,7 +143,7 @@ def expand(c: Campaign, where: Path) -> list[RunSpec]:
                     set_key(run_doc, key, value)
                 except ScenarioError as exc:
                     raise CampaignInputError(f"sweep: {exc.problems[0]}") from None
-            _fmu_relative_to_campaign(doc, run_doc, where)
+            fmu_relative_to(doc, run_doc, where)
             seed = int(run_doc.get("simulation", {}).get("seed", 0)) + r
             run_doc.setdefault("simulation", {})["seed"] = seed
             label = ",".join(f"{k}={_label(v)}" for k, v in values.items())

@@ -161,6 +161,26 @@ def test_a_campaign_or_study_out_that_is_a_file_is_refused(tmp_path):
     assert afile.read_text() == "mine"
 
 
+def test_a_relative_plant_fmu_given_with_set_is_relative_to_the_working_folder(tmp_path, base_fmu):
+    """Typed on the command line, a path is the shell's: it was looked for beside the scenario file
+    ("no such file .../scenarios/my.fmu"). One in the scenario file stays relative to that file, and a
+    campaign's own settings to the campaign file (the same rule, contracts.scenario.fmu_relative_to)."""
+    shutil.copy(base_fmu, tmp_path / "my.fmu")
+    ok = usvcosim("run", str(SCENARIO), "--out", str(tmp_path / "mine"), "--quiet", "--no-plots", "--in-process",
+                  "--set", 'plant.fmu="my.fmu"', *SHORT, cwd=tmp_path)
+    assert ok.returncode == 0, ok.stderr
+    assert json.loads((tmp_path / "mine" / "scenario.json").read_text())["plant"]["fmu"] == str(tmp_path / "my.fmu")
+    ok = usvcosim("run", str(SCENARIO), "--out", str(tmp_path / "built-in"), "--quiet", "--no-plots", "--in-process",
+                  *SHORT, cwd=tmp_path)
+    assert ok.returncode == 0, ok.stderr
+    rows = [(tmp_path / run / "timeseries.csv").read_bytes() for run in ("mine", "built-in")]
+    assert rows[0] == rows[1]
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    refused(usvcosim("validate", str(SCENARIO), "--set", 'plant.fmu="my.fmu"', cwd=elsewhere),
+            f"plant.fmu: no such file {elsewhere / 'my.fmu'}")
+
+
 def test_a_step_too_long_for_the_autopilot_is_refused_naming_the_loop(tmp_path):
     """Forward Euler of the yaw-rate reference model (4.14) with omega = 2 rad/s diverges from h = 1 s."""
     refused(usvcosim("run", str(SCENARIO), "--out", str(tmp_path / "o"), "--set", "simulation.step_s=1.0"),
