@@ -10,18 +10,18 @@ from usvcosim.contracts.scenario import Scenario
 
 def advisories(scenario: Scenario) -> list[str]:
     """What a valid scenario asks that the formation cannot do well (the run goes ahead and shows it):
-    obstacles without a mission (nothing avoids them); with a mission, vessels starting in another order
-    across the first leg than the formation's (scenario order, port to starboard), whom the formation
-    task then swaps across, through each other's way; and,
-    for the built-in Odin/Frigg, a mission speed outside the surge the jets hold between idle and full
-    shaft speed, or one that a turn of R_c asks of the vessel on its inside (U (R_c - d_f) / R_c) or
-    outside."""
+    a duration that is no whole number of steps; obstacles without a mission (nothing avoids them); with
+    a mission, vessels starting in another order across the first leg than the formation's (scenario
+    order, port to starboard), whom the formation task then swaps across, through each other's way;
+    and, for the built-in Odin/Frigg, a mission speed outside the surge the jets hold between idle and
+    full shaft speed, or one that a turn of R_c asks of the vessel on its inside (U (R_c - d_f) / R_c)
+    or outside."""
+    out = _duration_advisories(scenario)
     m = scenario.mission
     if m is None:
-        return ["obstacles: without a [mission] no COLAV service runs (COLAV steers the formation's path): the "
-                "vessels follow their plans, the obstacles only move and their clearance is measured"
-                ] if scenario.obstacles else []
-    out = []
+        return out + (["obstacles: without a [mission] no COLAV service runs (COLAV steers the formation's path): "
+                       "the vessels follow their plans, the obstacles only move and their clearance is measured"
+                       ] if scenario.obstacles else [])
     names = ", ".join(v.name for v in scenario.vessels)
     (n0, e0), (n1, e1) = m.waypoints[0], m.waypoints[1]
     gamma = math.atan2(e1 - e0, n1 - n0)
@@ -38,6 +38,16 @@ def advisories(scenario: Scenario) -> list[str]:
     if scenario.plant.builtin:  # Odin and Frigg (another FMU: another boat's limits)
         out += _speed_advisories(scenario, m.speed_mps)
     return out
+
+
+def _duration_advisories(scenario: Scenario) -> list[str]:
+    """A duration that is no whole number of steps runs the nearest whole number (more or less time)."""
+    sim = scenario.simulation
+    ran = sim.steps * sim.step_s
+    if abs(ran - sim.duration_s) <= 1e-9 * max(1.0, sim.duration_s):
+        return []
+    return [f"simulation.duration_s = {sim.duration_s:g} is no whole number of steps of {sim.step_s:g} s: the run "
+            f"takes {sim.steps} steps, {round(ran, 9):g} s"]
 
 
 def _speed_advisories(scenario: Scenario, u: float) -> list[str]:

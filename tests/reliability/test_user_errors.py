@@ -181,6 +181,16 @@ def test_a_relative_plant_fmu_given_with_set_is_relative_to_the_working_folder(t
             f"plant.fmu: no such file {elsewhere / 'my.fmu'}")
 
 
+@pytest.mark.parametrize(("duration", "steps", "ran"), [("1.05", 10, "1 s"), ("1.06", 11, "1.1 s")])
+def test_a_duration_of_no_whole_number_of_steps_is_warned_of(duration, steps, ran):
+    """It runs the nearest whole number of steps: less or more time than asked, said nowhere before."""
+    proc = usvcosim("validate", str(SCENARIO), "--set", f"simulation.duration_s={duration}")
+    assert proc.returncode == 0, proc.stderr
+    assert (f"usvcosim: warning: simulation.duration_s = {duration} is no whole number of steps of 0.1 s: the run "
+            f"takes {steps} steps, {ran}") in proc.stderr
+    assert "warning" not in usvcosim("validate", str(SCENARIO), "--set", "simulation.duration_s=0.3").stderr
+
+
 def test_a_step_too_long_for_the_autopilot_is_refused_naming_the_loop(tmp_path):
     """Forward Euler of the yaw-rate reference model (4.14) with omega = 2 rad/s diverges from h = 1 s."""
     refused(usvcosim("run", str(SCENARIO), "--out", str(tmp_path / "o"), "--set", "simulation.step_s=1.0"),
