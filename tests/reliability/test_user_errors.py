@@ -191,6 +191,20 @@ def test_a_duration_of_no_whole_number_of_steps_is_warned_of(duration, steps, ra
     assert "warning" not in usvcosim("validate", str(SCENARIO), "--set", "simulation.duration_s=0.3").stderr
 
 
+@pytest.mark.parametrize(("obstacle", "named"), [
+    ("north_m=0.0, east_m=0.0, radius_m=5.0", "rock starts touching the sweep between odin and frigg"),
+    ("north_m=14.0, east_m=-14.0, radius_m=1.0", "rock starts touching odin"),
+])
+def test_an_obstacle_that_starts_touching_the_formation_is_refused(tmp_path, obstacle, named):
+    """A contact at t = 0 whatever COLAV does: such a run ran and reported its collision at 0.0 s."""
+    rock = f'obstacles=[{{name="rock", {obstacle}, course_deg=0.0, speed_mps=0.0}}]'
+    default = str(ROOT / "scenarios" / "default.toml")
+    refused(usvcosim("run", default, "--out", str(tmp_path / "o"), "--set", rock), f"obstacles[0]: {named}")
+    nothing_started(tmp_path / "o")
+    clear = 'obstacles=[{name="rock", north_m=100.0, east_m=0.0, course_deg=0.0, speed_mps=0.0, radius_m=5.0}]'
+    assert usvcosim("validate", default, "--set", clear).returncode == 0
+
+
 def test_a_step_too_long_for_the_autopilot_is_refused_naming_the_loop(tmp_path):
     """Forward Euler of the yaw-rate reference model (4.14) with omega = 2 rad/s diverges from h = 1 s."""
     refused(usvcosim("run", str(SCENARIO), "--out", str(tmp_path / "o"), "--set", "simulation.step_s=1.0"),
