@@ -11,7 +11,8 @@ the start of every segment, so the path is continuous, 6.57/6.59b):
   barycenter's along-track speed on arcs too (with f_c = 1/R_c this is exactly arc length).
 
 Turning: the target angle gamma_new (towards the next waypoint, or the avoidance course) is
-recomputed on every step of the turn; the arc ends when |gamma_p - gamma_new| < epsilon_c (6.60),
+recomputed on every step of the turn (a waypoint inside the turning circle, which no tangent points at:
+the leg's own direction); the arc ends when |gamma_p - gamma_new| < epsilon_c (6.60),
 or when the step has turned the tangent past gamma_new (a step turns U h / R_c, more than the
 window 2 epsilon_c once R_c < U h / (2 epsilon_c), 29 m at 5 m/s and h = 0.1 s), and a line from
 the arc's end point towards the target begins. A waypoint line is left by the
@@ -176,7 +177,15 @@ class PathGenerator:
     def _target_angle(self, here: tuple[float, float]) -> float:
         if self._turn_target is None:
             return self.avoidance_angle if self.avoidance_angle is not None else self.segment.tangent_angle(0)
-        return self._bearing(here, self.waypoints[self._turn_target])
+        goal = self.waypoints[self._turn_target]
+        s = self.segment
+        if isinstance(s, Arc) and math.hypot(goal[0] - s.centre[0], goal[1] - s.centre[1]) < s.radius:
+            # the waypoint lies inside the turning circle: the bearing to it from a point of the circle
+            # always points inwards, the tangent never meets it, and the arc went round for ever (a
+            # lawnmower route whose lanes are closer than 2 R_c). Turn onto the leg's own direction
+            # instead: the line then leads past the waypoint, whose along-track rule (6.55) still holds
+            return self._bearing(self.waypoints[self._turn_target - 1], goal)
+        return self._bearing(here, goal)
 
     def _begin_turn(self, here: tuple[float, float], angle: float, target: int | None) -> None:
         self._turn_target = target

@@ -130,3 +130,14 @@ def test_vessels_that_start_on_the_wrong_sides_are_warned_of_and_their_contact_i
     assert proc.returncode == 0 and "warning" not in proc.stderr and "collision" not in proc.stderr, proc.stderr
     assert "usvcosim: completed" in proc.stderr and "run stopped" not in proc.stderr, proc.stderr
     assert json.loads((tmp_path / "ok" / "summary.json").read_text())["formation"]["vessels_touched_t_s"] is None
+
+
+def test_a_lawnmower_sweep_pattern_is_sailed_to_its_end(tmp_path):
+    """Lanes 150 m apart with R_c = 125 m (the turn circles overlap): the formation, NSB and the plant in
+    the loop, reaches every waypoint in order (it circled the third turn for ever) and keeps its shape."""
+    lanes = "[[0.0,0.0],[800.0,800.0],[906.0,694.0],[106.0,-106.0],[212.0,-212.0],[1012.0,588.0]]"
+    s, _ = run("formation-route.toml", tmp_path / "lm", "--no-plots", "--in-process",
+               "--set", f"mission.waypoints={lanes}", "--set", "simulation.duration_s=1000")
+    assert s["completed"] and s["path"]["waypoints_reached"] == s["path"]["waypoints_total"] == 5
+    assert s["formation"]["vessels_touched_t_s"] is None
+    assert s["formation"]["min_inter_vessel_distance_m"] >= 20.0  # d_o of formation-route.toml

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from usvcosim.contracts.scenario import load_scenario
 from usvcosim.services.algorithms.formation import FormationGuidance, Kinematics, default_offsets
@@ -219,6 +221,41 @@ def test_an_arc_ends_on_its_course_however_far_a_step_turns(radius, h):
     assert path.finished and path.reached == [0, 1, 2, 3, 4]
     assert turned <= route_turn + 2 * 3 * (per_step + math.radians(0.5))  # 3 turns: into each, back out
     assert path.segment.angle == pytest.approx(legs[-1], abs=per_step + math.radians(0.5))
+
+
+def test_a_lawnmower_route_with_lanes_closer_than_two_turning_radii_is_sailed_to_its_end():
+    """The sweep pattern of mine countermeasures: 800 m lanes 150 m apart, R_c = 125 m. The turn onto a
+    short cross leg aimed at a waypoint inside its own turning circle, which no tangent of the circle
+    points at: the formation went round that circle for ever (3 of 5 waypoints in 1,000 s)."""
+    waypoints = [(0.0, 0.0), (800.0, 800.0), (906.0, 694.0), (106.0, -106.0), (212.0, -212.0), (1012.0, 588.0)]
+    length = sum(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in zip(waypoints, waypoints[1:], strict=False))
+    path = PathGenerator(waypoints, 125.0, 0.01)
+    for k in range(int(2 * length / 0.5)):  # twice the route's length at 0.5 m a step
+        path.advance(5.0, 0.1, k * 0.1, path.sample().point)  # the barycenter on the path
+        if path.finished:
+            break
+    assert path.finished and path.reached == [0, 1, 2, 3, 4, 5]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.floats(30.0, 600.0), st.floats(-math.pi, math.pi)), min_size=1, max_size=5),
+       st.sampled_from([15.0, 60.0, 125.0, 250.0]))
+def test_every_route_is_sailed_to_its_last_waypoint(legs, radius):
+    """Any route (legs of 30-600 m, any turn, R_c from 15 to 250 m: short legs, sharp and reversing
+    turns, waypoints inside the turning circles): with the barycenter on the path, every waypoint is
+    reached in order within twice the route's length plus a circle per turn. Oracle: the route itself."""
+    waypoints, heading = [(0.0, 0.0)], 0.0
+    for length, turn in legs:
+        heading += turn
+        n, e = waypoints[-1]
+        waypoints.append((n + length * math.cos(heading), e + length * math.sin(heading)))
+    budget = 2 * sum(length for length, _ in legs) + 2 * math.pi * radius * len(legs)
+    path = PathGenerator(waypoints, radius, 0.01)
+    for k in range(int(budget / 0.5)):
+        path.advance(5.0, 0.1, k * 0.1, path.sample().point)
+        if path.finished:
+            break
+    assert path.finished and path.reached == list(range(len(waypoints)))
 
 
 def test_an_avoidance_turn_stepped_past_its_angle_ends_there_not_in_a_turn_back():
