@@ -131,6 +131,8 @@ class PathGenerator:
 
     def _switch(self, t_s: float, barycenter: tuple[float, float], turned: float) -> None:
         """`turned`: how far an arc's tangent turned in this step (rad)."""
+        if self.avoidance_angle is not None:
+            self._passed_while_avoiding(t_s, barycenter)
         s = self.segment
         here = s.point(self.theta)
         if isinstance(s, Arc):
@@ -157,17 +159,43 @@ class PathGenerator:
                 self._mark_reached(s.target, t_s)
                 self.finished = True  # keep going straight along the last leg
             return
-        after = self.waypoints[s.target + 1]
-        dgamma = wrap_pi(self._bearing(goal, after) - s.angle)
-        switch = min(self.radius * math.tan(min(abs(dgamma), math.radians(150)) / 2), self._leg_length(s))
-        if to_go <= switch:
+        if to_go <= self._switch_distance(s.target, s.angle, self._leg_length(s)):
             self._mark_reached(s.target, t_s)
             self.next_waypoint = s.target + 1
             self._begin_turn(here, s.angle, self.next_waypoint)
 
+    def _switch_distance(self, i: int, angle: float, leg_length: float) -> float:
+        """(6.55): the along-track distance before waypoint i (not the last) at which the turn onto the
+        next leg starts, R_c tan(|dgamma|/2), arriving on a course `angle`, at most the leg's length."""
+        dgamma = wrap_pi(self._bearing(self.waypoints[i], self.waypoints[i + 1]) - angle)
+        return min(self.radius * math.tan(min(abs(dgamma), math.radians(150)) / 2), leg_length)
+
+    def _passed_while_avoiding(self, t_s: float, barycenter: tuple[float, float]) -> None:
+        """The along-track rule (6.55) on the route's own legs while COLAV's replacement segment is
+        followed: a waypoint the avoidance carried the formation past counts as reached, and the route
+        resumes towards the next one. Before, it resumed towards the waypoint behind it, and one an
+        obstacle lay on was circled for ever (avoid, resume, avoid)."""
+        last = len(self.waypoints) - 1
+        while not self.finished:
+            i = self.next_waypoint
+            start, goal = self.waypoints[i - 1], self.waypoints[i]
+            angle = self._bearing(start, goal)
+            to_go = (goal[0] - barycenter[0]) * math.cos(angle) + (goal[1] - barycenter[1]) * math.sin(angle)
+            if to_go > (0.0 if i == last else
+                        self._switch_distance(i, angle, math.hypot(goal[0] - start[0], goal[1] - start[1]))):
+                return
+            self._mark_reached(i, t_s)
+            if i == last:
+                self.finished = True  # resumed: straight on along the last leg
+            else:
+                self.next_waypoint = i + 1
+
     def _leg_length(self, s: Line) -> float:
         goal = self.waypoints[s.target]  # type: ignore[index]
         return math.hypot(goal[0] - s.origin[0], goal[1] - s.origin[1])
+
+    def _last_leg_angle(self) -> float:
+        return self._bearing(self.waypoints[-2], self.waypoints[-1])
 
     def _mark_reached(self, index: int, t_s: float) -> None:
         if index not in self.reached:
@@ -175,8 +203,8 @@ class PathGenerator:
             self.reached_at_s.append(t_s)
 
     def _target_angle(self, here: tuple[float, float]) -> float:
-        if self._turn_target is None:
-            return self.avoidance_angle if self.avoidance_angle is not None else self.segment.tangent_angle(0)
+        if self._turn_target is None:  # avoiding, or back from it after the route's last waypoint
+            return self.avoidance_angle if self.avoidance_angle is not None else self._last_leg_angle()
         goal = self.waypoints[self._turn_target]
         s = self.segment
         if isinstance(s, Arc) and math.hypot(goal[0] - s.centre[0], goal[1] - s.centre[1]) < s.radius:
@@ -230,4 +258,4 @@ class PathGenerator:
             self._turn_target = None
             return
         here = self.segment.point(self.theta)
-        self._begin_turn(here, self.segment.tangent_angle(self.theta), self.next_waypoint)
+        self._begin_turn(here, self.segment.tangent_angle(self.theta), None if self.finished else self.next_waypoint)

@@ -141,3 +141,14 @@ def test_a_lawnmower_sweep_pattern_is_sailed_to_its_end(tmp_path):
     assert s["completed"] and s["path"]["waypoints_reached"] == s["path"]["waypoints_total"] == 5
     assert s["formation"]["vessels_touched_t_s"] is None
     assert s["formation"]["min_inter_vessel_distance_m"] >= 20.0  # d_o of formation-route.toml
+
+
+def test_a_route_whose_waypoint_an_obstacle_lies_on_is_sailed_past_it_to_its_end(tmp_path):
+    """A rock on waypoint 1: COLAV takes the formation round it and past the waypoint's turn along its leg,
+    and the route goes on from there (it resumed towards the waypoint, met the rock again and circled it
+    for the whole run: 0 of 4 waypoints in 700 s)."""
+    rock = 'obstacles=[{name="rock", north_m=600.0, east_m=600.0, course_deg=0.0, speed_mps=0.0, radius_m=20.0}]'
+    s, _ = run("formation-route.toml", tmp_path / "rock", "--no-plots", "--in-process", "--set", rock,
+               "--set", 'colav.placement="central"')
+    assert s["completed"] and s["path"]["waypoints_reached"] == s["path"]["waypoints_total"] == 4
+    assert not s["collision"] and s["obstacles"]["rock"]["min_clearance_m"] > 0.0

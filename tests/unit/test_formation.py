@@ -303,6 +303,30 @@ def test_avoidance_hooks_suggestions_1_and_2():
     assert path.segment.origin == (0.0, 0.0) and path.theta == pytest.approx(300.0)
 
 
+def test_a_waypoint_the_avoidance_carried_the_formation_past_counts_as_reached():
+    """(6.55) on the route's own legs while avoiding: past the switching point of waypoint 1 along its
+    leg, the route resumes towards waypoint 2; before, it turned back to waypoint 1, and one an obstacle
+    lay on was circled for ever (avoid, resume towards it, avoid again)."""
+    path = PathGenerator([(0.0, 0.0), (600.0, 0.0), (600.0, 700.0), (1300.0, 700.0)], 125.0, 0.01)
+    path.avoid(math.radians(-45), "continue", (300.0, 0.0))
+    path.advance(5.0, 0.1, 60.0, (450.0, -100.0))  # 150 m to go along the leg: more than R_c tan(45 deg)
+    assert path.next_waypoint == 1 and path.reached == [0]
+    path.advance(5.0, 0.1, 70.0, (500.0, -150.0))  # 100 m to go: within 125 m, the turn point is passed
+    assert path.next_waypoint == 2 and path.reached == [0, 1] and path.reached_at_s == [0.0, 70.0]
+    path.resume("continue", (500.0, -150.0))
+    assert path._turn_target == 2  # towards waypoint 2, not back to 1
+    # the last waypoint passed while avoiding: resumed, the route goes on along the last leg
+    path.avoid(math.radians(60), "continue", (600.0, 600.0))
+    path.advance(5.0, 0.1, 80.0, (1350.0, 800.0))  # beyond waypoint 2's turn and past the last one
+    assert path.finished and path.reached == [0, 1, 2, 3]
+    path.resume("continue", (1350.0, 800.0))
+    for _ in range(3000):
+        path.advance(5.0, 0.1, 90.0, path.sample().point)
+        if isinstance(path.segment, Line):
+            break
+    assert isinstance(path.segment, Line) and path.segment.angle == pytest.approx(0.0, abs=0.01)  # due north
+
+
 def test_an_avoidance_angle_moved_back_behind_the_turn_is_reached_the_short_way():
     """COLAV re-targets while the entry circle turns (6.60). When the new angle lies behind the turn
     (the arc has turned past it), the path turns back to it on a circle the other way; before, the
