@@ -10,13 +10,17 @@ from usvcosim.contracts.scenario import Scenario
 
 def advisories(scenario: Scenario) -> list[str]:
     """What a valid scenario asks that the formation cannot do well (the run goes ahead and shows it):
-    a duration that is no whole number of steps; obstacles without a mission (nothing avoids them); with
-    a mission, vessels starting in another order across the first leg than the formation's (scenario
-    order, port to starboard), whom the formation task then swaps across, through each other's way;
-    and, for the built-in Odin/Frigg, a mission speed outside the surge the jets hold between idle and
-    full shaft speed, or one that a turn of R_c asks of the vessel on its inside (U (R_c - d_f) / R_c)
-    or outside."""
+    a duration that is no whole number of steps; a live view of a lockstep run; obstacles without a
+    mission (nothing avoids them); with a mission, vessels starting in another order across the first
+    leg than the formation's (scenario order, port to starboard), whom the formation task then swaps
+    across, through each other's way; and, for the built-in Odin/Frigg, a mission speed outside the
+    surge the jets hold between idle and full shaft speed, or one that a turn of R_c asks of the vessel
+    on its inside (U (R_c - d_f) / R_c) or outside."""
     out = _duration_advisories(scenario)
+    if scenario.output.live and scenario.simulation.mode == "lockstep":
+        out.append("output.live: a lockstep run does not wait for a viewer (it runs as fast as it can, and the "
+                   f"view gets at most output.live_rate_hz = {scenario.output.live_rate_hz:g} frames a second of "
+                   "wall time): --mode realtime to watch it at its own pace")
     m = scenario.mission
     if m is None:
         return out + (["obstacles: without a [mission] no COLAV service runs (COLAV steers the formation's path): "

@@ -205,6 +205,18 @@ def test_an_obstacle_that_starts_touching_the_formation_is_refused(tmp_path, obs
     assert usvcosim("validate", default, "--set", clear).returncode == 0
 
 
+def test_a_live_view_of_a_lockstep_run_is_warned_of():
+    """It finishes before a viewer connects (the autopilot scenario in 0.02 s in-process) and shows at
+    most output.live_rate_hz frames a second: said before, with what to do instead."""
+    live = ("--set", "output.live=true")
+    lockstep = usvcosim("validate", str(SCENARIO), *live)
+    assert lockstep.returncode == 0, lockstep.stderr
+    assert "usvcosim: warning: output.live: a lockstep run does not wait for a viewer" in lockstep.stderr
+    assert "--mode realtime to watch it" in lockstep.stderr
+    realtime = usvcosim("validate", str(SCENARIO), *live, "--set", 'simulation.mode="realtime"')
+    assert realtime.returncode == 0 and "warning" not in realtime.stderr, realtime.stderr
+
+
 def test_a_step_too_long_for_the_autopilot_is_refused_naming_the_loop(tmp_path):
     """Forward Euler of the yaw-rate reference model (4.14) with omega = 2 rad/s diverges from h = 1 s."""
     refused(usvcosim("run", str(SCENARIO), "--out", str(tmp_path / "o"), "--set", "simulation.step_s=1.0"),
