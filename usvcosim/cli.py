@@ -50,6 +50,15 @@ def _progress_printer(stream=sys.stderr):
     return show
 
 
+def _refused(exc: Exception, scenario_file: str) -> int:
+    """Exit 2 with the one-message error; a scenario problem said of the user's file (a kind's `prepare`
+    checks a loaded scenario and does not know which file it came from)."""
+    from usvcosim.contracts.scenario import ScenarioError
+
+    print(f"usvcosim: error: {exc.of(scenario_file) if isinstance(exc, ScenarioError) else exc}", file=sys.stderr)
+    return 2
+
+
 def _advise(scenario: Scenario) -> None:
     from usvcosim.contracts.advisories import advisories
 
@@ -78,8 +87,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         p = plan(scenario, out, in_process=args.in_process, external=external, connect=args.connect,
                  run_id=args.run_id, overwrite=args.overwrite)
     except (ScenarioError, PlantInterfaceError, FileNotFoundError, BuildError, InputError) as exc:
-        print(f"usvcosim: error: {exc.of(args.scenario) if isinstance(exc, ScenarioError) else exc}", file=sys.stderr)
-        return 2
+        return _refused(exc, args.scenario)
     _advise(scenario)
     mode = "in-process lockstep" if args.in_process else scenario.simulation.mode
     print(f"usvcosim: {scenario.name}: {scenario.simulation.steps} steps of {scenario.simulation.step_s} s, "
@@ -122,8 +130,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
         groups = process_groups(sc)
         priority.check(sc, service_instances(sc))
     except (ScenarioError, PlantInterfaceError, FileNotFoundError, BuildError, ValueError) as exc:
-        print(f"usvcosim: error: {exc.of(args.scenario) if isinstance(exc, ScenarioError) else exc}", file=sys.stderr)
-        return 2
+        return _refused(exc, args.scenario)
     _advise(sc)
     shared = ", ".join(f"[{' + '.join(g)}]" for g in groups if len(g) > 1)
     chosen = placement(sc) if not sc.deployment.groups else "groups"
