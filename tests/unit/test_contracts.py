@@ -142,7 +142,9 @@ def test_wrong_value_names_its_path_and_reason(tmp_path):
 def test_set_overrides_are_validated_like_the_file(tmp_path):
     p = write(tmp_path, MINIMAL)
     sc = load_scenario(p, ["simulation.duration_s=30", "vessels[0].east_m=-20", 'plant.fmu="x.fmu"'])
-    assert sc.simulation.duration_s == 30.0 and sc.vessels[0].east_m == -20.0 and sc.plant.fmu == "x.fmu"
+    # a relative path given with --set is relative to where it was typed (the working folder)
+    assert sc.simulation.duration_s == 30.0 and sc.vessels[0].east_m == -20.0
+    assert sc.plant.fmu == str((Path.cwd() / "x.fmu").resolve())
     with pytest.raises(ScenarioError, match="simulation.duration_s: Input should be greater than 0"):
         load_scenario(p, ["simulation.duration_s=0"])
     with pytest.raises(ScenarioError, match="no such key path"):
