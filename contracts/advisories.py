@@ -10,13 +10,18 @@ from usvcosim.contracts.scenario import Scenario
 
 def advisories(scenario: Scenario) -> list[str]:
     """What a valid scenario asks that the formation cannot do well (the run goes ahead and shows it):
-    a duration that is no whole number of steps; a live view of a lockstep run; obstacles without a
+    a duration that is no whole number of steps; a live view of a lockstep run; an obstacle's manoeuvre
+    after the run's end; obstacles without a
     mission (nothing avoids them); with a mission, vessels starting in another order across the first
     leg than the formation's (scenario order, port to starboard), whom the formation task then swaps
     across, through each other's way; and, for the built-in Odin/Frigg, a mission speed outside the
     surge the jets hold between idle and full shaft speed, or one that a turn of R_c asks of the vessel
     on its inside (U (R_c - d_f) / R_c) or outside."""
     out = _duration_advisories(scenario)
+    end = scenario.simulation.steps * scenario.simulation.step_s
+    out += [f"obstacles[{i}].manoeuvres[{j}].at_s = {m.at_s:g} is after the run's end ({round(end, 9):g} s): "
+            "it never happens" for i, o in enumerate(scenario.obstacles) for j, m in enumerate(o.manoeuvres)
+            if m.at_s >= end]
     if scenario.output.live and scenario.simulation.mode == "lockstep":
         out.append("output.live: a lockstep run does not wait for a viewer (it runs as fast as it can, and the "
                    f"view gets at most output.live_rate_hz = {scenario.output.live_rate_hz:g} frames a second of "

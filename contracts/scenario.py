@@ -253,6 +253,12 @@ class Manoeuvre(Section):
     course_deg: float | None = None
     speed_mps: float | None = Field(None, ge=0.0)
 
+    @model_validator(mode="after")
+    def _changes_something(self) -> Manoeuvre:
+        if self.course_deg is None and self.speed_mps is None:
+            raise ValueError("a manoeuvre changes course_deg, speed_mps or both: this one neither (it did nothing)")
+        return self
+
 
 class Obstacle(Section):
     """An obstacle with the kinematics of (3.20); speed 0 = static."""

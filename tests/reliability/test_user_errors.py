@@ -217,6 +217,20 @@ def test_a_live_view_of_a_lockstep_run_is_warned_of():
     assert realtime.returncode == 0 and "warning" not in realtime.stderr, realtime.stderr
 
 
+def test_a_manoeuvre_that_does_nothing_is_refused_and_one_after_the_end_warned_of():
+    """`{at_s = 10.0}` changed neither course nor speed and was taken silently; one timed after the run's
+    end never happens."""
+    default = str(ROOT / "scenarios" / "default.toml")
+    refused(usvcosim("validate", default, "--set", "obstacles[0].manoeuvres=[{at_s=10.0}]"),
+            "obstacles[0].manoeuvres[0]: Value error, a manoeuvre changes course_deg, speed_mps or both")
+    late = usvcosim("validate", default, "--set",
+                    "obstacles[0].manoeuvres=[{at_s=10000.0, course_deg=90.0}, {at_s=10.0, speed_mps=2.0}]")
+    assert late.returncode == 0, late.stderr
+    assert ("usvcosim: warning: obstacles[0].manoeuvres[0].at_s = 10000 is after the run's end (700 s): it never "
+            "happens") in late.stderr
+    assert "manoeuvres[1]" not in late.stderr
+
+
 def test_a_step_too_long_for_the_autopilot_is_refused_naming_the_loop(tmp_path):
     """Forward Euler of the yaw-rate reference model (4.14) with omega = 2 rad/s diverges from h = 1 s."""
     refused(usvcosim("run", str(SCENARIO), "--out", str(tmp_path / "o"), "--set", "simulation.step_s=1.0"),
