@@ -33,6 +33,10 @@ class StepGate:
         # arrival (the recorder takes in ~10 messages a step) asks and checks each need once, not each time
         self._waiting: tuple[int, list[tuple[Need, int]]] | None = None
         self._present = 0
+        # through a link, the stamp each key's need used last: kept past the window, since a lossy link
+        # falls back to it for as many steps as it goes on losing (ten losses in a row outlived a
+        # window of five steps, and the next step's input was gone: "inputs of step 17 missing")
+        self._used: dict[str, int] = {}
 
     def put(self, key: str, msg: Message) -> None:
         """A message has arrived (lockstep: every message; realtime: once its link delay has passed)."""
@@ -63,6 +67,7 @@ class StepGate:
         if self.links is not None:
             for n, used in resolved:
                 self.links.record(n.key, n.stamp, used)
+                self._used[n.key] = used
         return {n.slot: inbox[(n.key, used)] for n, used in resolved}
 
     def realtime_inputs(self, k: int) -> Inputs:
@@ -76,9 +81,16 @@ class StepGate:
         self._waiting = None
         oldest = k - self.window
         if oldest > 1 and k % PURGE_EVERY == 0:  # a stamp kept a few steps longer is never read
+            used = self._used
             for stamp in [s for s in self._stamps if 0 < s < oldest]:
+                kept = []
                 for key in self._stamps.pop(stamp):
-                    self.inbox.pop((key, stamp), None)
+                    if used.get(key) == stamp:  # what a lossy link still delivers
+                        kept.append(key)
+                    else:
+                        self.inbox.pop((key, stamp), None)
+                if kept:
+                    self._stamps[stamp] = kept
 
 
 def gate_for(core: Core, scenario: Scenario) -> StepGate:

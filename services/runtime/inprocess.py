@@ -96,8 +96,8 @@ class InProcessRun:
             t0 = time.perf_counter_ns()
             for gate in self.gates:
                 inputs = gate.lockstep_inputs(k)
-                if inputs is None:  # check_schedule makes this impossible; say so if it ever is not
-                    raise RuntimeError(f"{gate.core.instance}: inputs of step {k} missing in-process")
+                if inputs is None:  # check_schedule and the gate make this impossible; say so if it ever is not
+                    raise RunFailed(gate.core.instance, f"inputs of step {k} missing in-process")
                 try:
                     outputs = gate.core.step(k, inputs)
                 except Exception as exc:  # as a service process's would, the run stops with the core's name

@@ -53,6 +53,22 @@ def test_lockstep_links_are_deterministic_and_equal_in_process(tmp_path):
     assert dist["collision"] is False
 
 
+def test_a_lossy_link_falls_back_further_than_the_history_window_and_equals_in_process(tmp_path):
+    """Loss 0.9 on the radio: runs of lost messages longer than the receivers' history window (delay 0:
+    five steps) leave a step with the last message that got through, however old. The gate forgot that
+    one with the window: in-process a traceback ("inputs of step 17 missing"), distributed a barrier
+    timeout at step 1 naming colav@frigg. Every step now runs, and distributed equals in-process."""
+    lossy = ("--set", "simulation.duration_s=60", "--set", "links.radio.loss=0.9")
+    inproc = run(tmp_path / "in-process", *lossy, "--in-process")
+    dist = run(tmp_path / "dist", *lossy)
+    assert inproc["completed"] and inproc["steps"] == 600
+    radio = inproc["links"]["radio"]
+    assert radio["latency_max_ms"] > 5 * 100.0  # a message older than the window was used
+    assert radio["loss_ratio"] == pytest.approx(0.9, abs=0.03)
+    rows = [(tmp_path / run / "timeseries.csv").read_bytes() for run in ("dist", "in-process")]
+    assert rows[0] == rows[1] and dist["links"] == inproc["links"]
+
+
 def test_realtime_delay_is_measured_back_and_loss_counted(tmp_path):
     s = run(tmp_path, "--mode", "realtime", "--set", "simulation.real_time_factor=5",
             "--set", "simulation.duration_s=30", "--set", "links.radio.delay_s=0.05", "--set", "links.radio.loss=0.2")
