@@ -65,7 +65,7 @@ def test_a_lossy_link_falls_back_further_than_the_history_window_and_equals_in_p
     radio = inproc["links"]["radio"]
     assert radio["latency_max_ms"] > 5 * 100.0  # a message older than the window was used
     assert radio["loss_ratio"] == pytest.approx(0.9, abs=0.03)
-    rows = [(tmp_path / run / "timeseries.csv").read_bytes() for run in ("dist", "in-process")]
+    rows = [(tmp_path / name / "timeseries.csv").read_bytes() for name in ("dist", "in-process")]
     assert rows[0] == rows[1] and dist["links"] == inproc["links"]
 
 
