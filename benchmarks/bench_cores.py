@@ -17,7 +17,7 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
-from usvcosim.contracts.scenario import load_scenario
+from usvcosim.contracts.scenario_file import load_scenario
 from usvcosim.services.runtime.inprocess import InProcessRun
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -17,7 +17,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from usvcosim.contracts.scenario import load_scenario
+from usvcosim.contracts.scenario_file import load_scenario
 from usvcosim.services.runtime.runner import run_scenario
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -30,7 +30,7 @@ from usvcosim.contracts.messages import (
     decode,
     encode,
 )
-from usvcosim.contracts.scenario import load_scenario
+from usvcosim.contracts.scenario_file import load_scenario
 from usvcosim.contracts.summary import RunSummary
 from usvcosim.services.runtime.runner import run_scenario
 

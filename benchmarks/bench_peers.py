@@ -28,7 +28,8 @@ from collections.abc import Callable
 from pathlib import Path
 
 from usvcosim.contracts.plant import INPUTS, OUTPUTS
-from usvcosim.contracts.scenario import Scenario, load_scenario
+from usvcosim.contracts.scenario import Scenario
+from usvcosim.contracts.scenario_file import load_scenario
 from usvcosim.contracts.vessel import ODIN_FRIGG
 from usvcosim.fmus.build import ensure_built
 from usvcosim.services.algorithms.autopilot import Autopilot

@@ -20,7 +20,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from usvcosim.contracts.scenario import load_scenario
+from usvcosim.contracts.scenario_file import load_scenario
 from usvcosim.services.kinds import placement, process_groups
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -11,14 +11,13 @@ from usvcosim.contracts.scenario import Scenario
 def advisories(scenario: Scenario) -> list[str]:
     """What a valid scenario asks that the formation cannot do well (the run goes ahead and shows it):
     a duration that is no whole number of steps; a live view of a lockstep run; an obstacle's manoeuvre
-    after the run's end; obstacles without a
-    mission (nothing avoids them); with a mission, vessels starting in another order across the first
-    leg than the formation's (scenario order, port to starboard), whom the formation task then swaps
-    across, through each other's way; and, for the built-in Odin/Frigg, a mission speed outside the
-    surge the jets hold between idle and full shaft speed, or one that a turn of R_c asks of the vessel
-    on its inside (U (R_c - d_f) / R_c) or outside."""
+    after the run's end; obstacles without a mission (nothing avoids them); with a mission, vessels
+    starting in another order across the first leg than the formation's (scenario order, port to
+    starboard), whom the formation task then swaps across, through each other's way; and, for the
+    built-in Odin/Frigg, a mission speed outside the surge the jets hold between idle and full shaft
+    speed, or one that a turn of R_c asks of the vessel on its inside (U (R_c - d_f) / R_c) or outside."""
     out = _duration_advisories(scenario)
-    end = scenario.simulation.steps * scenario.simulation.step_s
+    end = scenario.simulation.end_s
     out += [f"obstacles[{i}].manoeuvres[{j}].at_s = {m.at_s:g} is after the run's end ({round(end, 9):g} s): "
             "it never happens" for i, o in enumerate(scenario.obstacles) for j, m in enumerate(o.manoeuvres)
             if m.at_s >= end]
@@ -52,7 +51,7 @@ def advisories(scenario: Scenario) -> list[str]:
 def _duration_advisories(scenario: Scenario) -> list[str]:
     """A duration that is no whole number of steps runs the nearest whole number (more or less time)."""
     sim = scenario.simulation
-    ran = sim.steps * sim.step_s
+    ran = sim.end_s
     if abs(ran - sim.duration_s) <= 1e-9 * max(1.0, sim.duration_s):
         return []
     return [f"simulation.duration_s = {sim.duration_s:g} is no whole number of steps of {sim.step_s:g} s: the run "

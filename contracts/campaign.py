@@ -177,11 +177,12 @@ class Campaign(Section):
 
     @model_validator(mode="after")
     def _unique(self) -> Campaign:
-        names = [c.name for c in self.cases]
-        for i, name in enumerate(names):
-            if name in names[:i]:
-                raise ValueError(f"cases[{i}].name: {name!r} is cases[{names.index(name)}]'s name already; case "
-                                 "names must be unique")
+        first: dict[str, int] = {}
+        for i, case in enumerate(self.cases):
+            if case.name in first:
+                raise ValueError(f"cases[{i}].name: {case.name!r} is cases[{first[case.name]}]'s name already; "
+                                 "case names must be unique")
+            first[case.name] = i
         return self
 
 

@@ -294,8 +294,8 @@ class ServiceStatus(Message):
     scheduling: str = Field("", description="How its process is scheduled: \"normal\" or \"SCHED_FIFO 20\" "
                             "(deployment.realtime_priority)")
     scenario: str = Field("", description="The digest of the scenario it was started with "
-                          "(contracts.scenario.scenario_digest); the runner refuses one that differs from its own. "
-                          "Empty: not checked (an external participant need not send it)")
+                          "(contracts.scenario_file.scenario_digest); the runner refuses one that differs from "
+                          "its own. Empty: not checked (an external participant need not send it)")
 
 
 #: RunControl.reason of a run that completed; otherwise "<service> failed: <why>".

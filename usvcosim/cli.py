@@ -53,7 +53,7 @@ def _progress_printer(stream=sys.stderr):
 def _refused(exc: Exception, scenario_file: str) -> int:
     """Exit 2 with the one-message error; a scenario problem said of the user's file (a kind's `prepare`
     checks a loaded scenario and does not know which file it came from)."""
-    from usvcosim.contracts.scenario import ScenarioError
+    from usvcosim.contracts.overrides import ScenarioError
 
     print(f"usvcosim: error: {exc.of(scenario_file) if isinstance(exc, ScenarioError) else exc}", file=sys.stderr)
     return 2
@@ -67,8 +67,9 @@ def _advise(scenario: Scenario) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from usvcosim.contracts.overrides import ScenarioError
     from usvcosim.contracts.plant import PlantInterfaceError
-    from usvcosim.contracts.scenario import ScenarioError, load_scenario
+    from usvcosim.contracts.scenario_file import load_scenario
     from usvcosim.contracts.topics import safe_name
     from usvcosim.fmus.build import BuildError
     from usvcosim.services.runtime.runner import InputError, execute, plan
@@ -118,8 +119,9 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_validate(args: argparse.Namespace) -> int:
     """The scenario contract, and what every kind checks before a run (the plant FMU and its parameters)."""
+    from usvcosim.contracts.overrides import ScenarioError
     from usvcosim.contracts.plant import PlantInterfaceError
-    from usvcosim.contracts.scenario import ScenarioError, load_scenario
+    from usvcosim.contracts.scenario_file import load_scenario
     from usvcosim.fmus.build import BuildError
     from usvcosim.services.kinds import placement, prepare, process_groups, service_instances
     from usvcosim.services.runtime import priority
@@ -196,7 +198,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     from usvcosim.services.studies.campaign import check_out_dir, run_campaign
     from usvcosim.services.studies.expand import CampaignInputError, expand, load_campaign
 
-    if args.workers is not None and args.workers < 1:
+    if args.workers is not None and args.workers < 1:  # a campaign's or a study's
         return _campaign_error(ValueError("--workers: need at least 1"))
     try:
         campaign, where = load_campaign(args.campaign)
@@ -225,13 +227,14 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 def cmd_study(args: argparse.Namespace) -> int:
-    from usvcosim.contracts.scenario import ScenarioError, load_scenario
+    from usvcosim.contracts.overrides import ScenarioError
+    from usvcosim.contracts.scenario_file import load_scenario
     from usvcosim.services.studies.campaign import check_out_dir
     from usvcosim.services.studies.expand import CampaignInputError, expand
     from usvcosim.services.studies.latency import latency_campaign, latency_study
 
     overrides = list(args.set or [])
-    if args.workers is not None and args.workers < 1:
+    if args.workers is not None and args.workers < 1:  # a campaign's or a study's
         return _campaign_error(ValueError("--workers: need at least 1"))
     try:
         load_scenario(args.scenario, overrides)
@@ -270,7 +273,8 @@ def _per_name(option: str, value: str | None, names: list[str]) -> list[str | No
 
 
 def cmd_service(args: argparse.Namespace) -> int:
-    from usvcosim.contracts.scenario import ScenarioError, load_scenario, scenario_digest
+    from usvcosim.contracts.overrides import ScenarioError
+    from usvcosim.contracts.scenario_file import load_scenario, scenario_digest
     from usvcosim.contracts.topics import check_run_id
     from usvcosim.services.kinds import build_core, check_group, owners
     from usvcosim.services.runtime import faults, priority

@@ -5,7 +5,8 @@ from __future__ import annotations
 import errno
 import socket
 
-from usvcosim.contracts.scenario import Scenario, ScenarioError
+from usvcosim.contracts.overrides import ScenarioError
+from usvcosim.contracts.scenario import Scenario
 from usvcosim.contracts.topology import live_instances
 from usvcosim.services.kinds import BuildContext, ServiceKind
 from usvcosim.services.live.core import LiveCore

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from usvcosim.contracts.overrides import ScenarioError
 from usvcosim.contracts.plant import check_plant_fmu
-from usvcosim.contracts.scenario import Scenario, ScenarioError
+from usvcosim.contracts.scenario import Scenario
 from usvcosim.contracts.topics import Key
 from usvcosim.contracts.topology import plant_instances
 from usvcosim.fmus.build import resolve

@@ -29,7 +29,8 @@ from typing import Any
 from usvcosim.contracts import topics
 from usvcosim.contracts.messages import END_OF_RUN, CoreReport
 from usvcosim.contracts.plant import PlantFmuInfo, check_plant_fmu
-from usvcosim.contracts.scenario import Scenario, scenario_digest, scenario_document
+from usvcosim.contracts.scenario import Scenario
+from usvcosim.contracts.scenario_file import scenario_digest, scenario_document
 from usvcosim.contracts.summary import Failure, RunSummary, ServiceSummary
 from usvcosim.services import kinds
 from usvcosim.services.results.summary import Measured, build_summary, write_summary

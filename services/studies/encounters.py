@@ -20,7 +20,8 @@ from typing import Any
 import numpy as np
 
 from usvcosim.contracts.campaign import ENCOUNTER_ROLES, Encounters
-from usvcosim.contracts.scenario import Scenario, validate_scenario
+from usvcosim.contracts.scenario import Scenario
+from usvcosim.contracts.scenario_file import validate_scenario
 
 #: Course difference own - target (5.17) per role, radians: (low, high).
 ROLE_SECTORS: dict[str, tuple[float, float]] = {

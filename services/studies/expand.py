@@ -15,7 +15,7 @@ from typing import Any
 
 from usvcosim.contracts.campaign import Campaign, CampaignError, validate_campaign
 from usvcosim.contracts.overrides import ScenarioError, apply_override, set_key
-from usvcosim.contracts.scenario import fmu_relative_to
+from usvcosim.contracts.scenario_file import fmu_relative_to
 from usvcosim.services.studies.store import RunSpec
 
 #: The built-in scenarios and campaigns ship inside the package.

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from usvcosim.contracts.campaign import Campaign
-from usvcosim.contracts.scenario import standalone_document, validate_scenario
+from usvcosim.contracts.scenario_file import standalone_document, validate_scenario
 from usvcosim.services.studies.store import read_specs, read_table
 
 Row = dict[str, Any]

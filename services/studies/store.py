@@ -11,7 +11,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from usvcosim.contracts.scenario import Scenario, validate_scenario
+from usvcosim.contracts.scenario import Scenario
+from usvcosim.contracts.scenario_file import validate_scenario
 
 #: Columns that say how a run went on this machine, not what it computed (left out of comparisons).
 MACHINE_COLUMNS = ("wall_time_s", "steps_per_s", "worker")

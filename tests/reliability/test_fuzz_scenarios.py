@@ -13,7 +13,8 @@ from typing import Any
 
 import pytest
 
-from usvcosim.contracts.scenario import ScenarioError, validate_scenario
+from usvcosim.contracts.overrides import ScenarioError
+from usvcosim.contracts.scenario_file import validate_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
 BASE = tomllib.loads((ROOT / "scenarios" / "default.toml").read_text())

@@ -164,7 +164,7 @@ def test_a_campaign_or_study_out_that_is_a_file_is_refused(tmp_path):
 def test_a_relative_plant_fmu_given_with_set_is_relative_to_the_working_folder(tmp_path, base_fmu):
     """Typed on the command line, a path is the shell's: it was looked for beside the scenario file
     ("no such file .../scenarios/my.fmu"). One in the scenario file stays relative to that file, and a
-    campaign's own settings to the campaign file (the same rule, contracts.scenario.fmu_relative_to)."""
+    campaign's own settings to the campaign file (the same rule, contracts.scenario_file.fmu_relative_to)."""
     shutil.copy(base_fmu, tmp_path / "my.fmu")
     ok = usvcosim("run", str(SCENARIO), "--out", str(tmp_path / "mine"), "--quiet", "--no-plots", "--in-process",
                   "--set", 'plant.fmu="my.fmu"', *SHORT, cwd=tmp_path)
@@ -291,7 +291,7 @@ def test_a_live_port_in_use_is_refused_before_anything_starts(tmp_path, mode):
 def test_a_core_that_cannot_be_built_in_process_stops_the_run_with_its_name(tmp_path):
     """The port taken after the checks (another program was quicker): the in-process run names the live
     service and ends with exit 1, as a service process that cannot build its core does; it was a traceback."""
-    from usvcosim.contracts.scenario import load_scenario
+    from usvcosim.contracts.scenario_file import load_scenario
     from usvcosim.services.runtime.runner import execute, plan
 
     port = free_port()

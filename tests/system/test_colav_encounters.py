@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from usvcosim.contracts.campaign import Encounters
-from usvcosim.contracts.scenario import validate_scenario
+from usvcosim.contracts.scenario_file import validate_scenario
 from usvcosim.services.algorithms.formation_body import point_segment_distance
 from usvcosim.services.results.timeseries import read_timeseries
 from usvcosim.services.runtime.runner import run_scenario

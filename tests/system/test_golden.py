@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from usvcosim.contracts.scenario import load_scenario
+from usvcosim.contracts.scenario_file import load_scenario
 from usvcosim.services.runtime.runner import run_scenario
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from usvcosim.contracts.scenario import load_scenario
+from usvcosim.contracts.scenario_file import load_scenario
 from usvcosim.services.results.recording import is_complete, read_messages
 from usvcosim.services.results.timeseries import read_timeseries
 from usvcosim.services.runtime import runner

@@ -8,7 +8,7 @@ from pathlib import Path
 from compose_file import interpolate, load_compose
 
 from usvcosim.cli import build_parser
-from usvcosim.contracts.scenario import load_scenario
+from usvcosim.contracts.scenario_file import load_scenario
 from usvcosim.services.kinds import service_instances
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -18,7 +18,8 @@ from usvcosim.contracts.messages import (
     decode,
     encode,
 )
-from usvcosim.contracts.scenario import ScenarioError, load_scenario
+from usvcosim.contracts.overrides import ScenarioError
+from usvcosim.contracts.scenario_file import load_scenario
 from usvcosim.contracts.schemas_export import check_schemas
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -184,7 +185,7 @@ def test_plant_interface_schema_is_exported():
 def test_the_scenario_digest_is_what_every_participant_agrees_on():
     """A service loads the runner's scenario.json (its plant FMU resolved to the built file) or the same
     file itself (a built-in name, a container's path): the same digest. Any setting changed: another."""
-    from usvcosim.contracts.scenario import load_scenario, scenario_digest, scenario_document, validate_scenario
+    from usvcosim.contracts.scenario_file import load_scenario, scenario_digest, scenario_document, validate_scenario
     from usvcosim.services.kinds import prepare
 
     path = Path(__file__).resolve().parents[2] / "scenarios" / "default.toml"

@@ -10,7 +10,7 @@ import pytest
 
 from usvcosim.contracts import topics
 from usvcosim.contracts.messages import ActuatorCommand, VesselState
-from usvcosim.contracts.scenario import load_scenario
+from usvcosim.contracts.scenario_file import load_scenario
 from usvcosim.services.core import Core, Need
 from usvcosim.services.kinds import build_core, check_schedule, service_instances
 from usvcosim.services.results.timeseries import read_timeseries

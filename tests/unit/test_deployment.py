@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from usvcosim.contracts import topics
-from usvcosim.contracts.scenario import load_scenario
+from usvcosim.contracts.scenario_file import load_scenario
 from usvcosim.contracts.topology import split_instance
 from usvcosim.services import kinds
 from usvcosim.services.runtime.colocated import Colocated

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from usvcosim.contracts.scenario import load_scenario
+from usvcosim.contracts.scenario_file import load_scenario
 from usvcosim.services.algorithms.formation import FormationGuidance, Kinematics, default_offsets
 from usvcosim.services.algorithms.nsb import (
     NullSpaceController,

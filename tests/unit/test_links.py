@@ -7,7 +7,8 @@ from pathlib import Path
 import pytest
 
 from usvcosim.contracts import topics
-from usvcosim.contracts.scenario import Link, load_scenario
+from usvcosim.contracts.scenario import Link
+from usvcosim.contracts.scenario_file import load_scenario
 from usvcosim.services.kinds import link_names as _link_names
 from usvcosim.services.runtime.links import KeyChannel, LinkPolicy, uniform
 

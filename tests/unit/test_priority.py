@@ -11,7 +11,8 @@ from pathlib import Path
 import pytest
 from procs import in_spawned
 
-from usvcosim.contracts.scenario import ScenarioError, load_scenario
+from usvcosim.contracts.overrides import ScenarioError
+from usvcosim.contracts.scenario_file import load_scenario
 from usvcosim.services import kinds
 from usvcosim.services.runtime import priority, runner
 

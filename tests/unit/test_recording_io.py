@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from usvcosim.contracts.scenario import load_scenario
+from usvcosim.contracts.scenario_file import load_scenario
 from usvcosim.services.results.recording import read_messages
 from usvcosim.services.runtime.runner import run_scenario
 

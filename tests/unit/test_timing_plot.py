@@ -9,7 +9,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-from usvcosim.contracts.scenario import load_scenario
+from usvcosim.contracts.scenario_file import load_scenario
 from usvcosim.services.results.plots import timing_figure
 from usvcosim.services.results.recording import ServiceTiming, TimingRecord
 
