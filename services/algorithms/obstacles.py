@@ -9,7 +9,15 @@ from dataclasses import dataclass
 
 from usvcosim.contracts.scenario import Obstacle
 from usvcosim.services.algorithms.angles import wrap_pi
-from usvcosim.services.algorithms.caa import Body, classify, cpa, turning_edge, vision_cone
+from usvcosim.services.algorithms.caa import (
+    Body,
+    Cone,
+    classify,
+    cpa,
+    min_distance_safety_angle,
+    turning_edge,
+    vision_cone,
+)
 
 
 @dataclass
@@ -51,36 +59,54 @@ class GiveWay:
     `range_m` on collision course (its CPA within the two radii plus `margin_m`), a target that must
     keep out of the way - head-on (rule 14), crossing with the formation on its starboard side
     (rules 15-16), overtaking (rule 13) - turns to the edge of its own constant-avoidance-angle cone
-    to the formation (thesis ch. 5 from the target's side: starboard for head-on and crossing), holds
-    that course until the CPA has passed, then resumes the course it had. A stand-on or overtaken
-    target keeps course and speed."""
+    to the formation (thesis ch. 5 from the target's side: starboard for head-on and crossing), and
+    keeps out of the way until the CPA has passed, then resumes the course it had. While it acts it
+    checks that its action works (rule 8(d)): when the course it holds would pass the formation within
+    half the margin (the formation manoeuvred), it turns on to the same edge of the cone as it is now.
+    A stand-on or overtaken target keeps course and speed."""
 
     range_m: float
     safety_angle_rad: float
     margin_m: float = 30.0
     active: bool = False
     resume_course: float = 0.0
+    edge: int = 0  # the cone edge j the action turned to
+
+    def _threatened(self, own: Body, formation: Body, margin_m: float) -> bool:
+        t_cpa, d_cpa = cpa(own, formation)
+        return t_cpa > 0.0 and d_cpa <= formation.radius_m + own.radius_m + margin_m
 
     def update(self, o: ObstacleState, formation: Body, tie_band_rad: float = math.radians(2.0)) -> None:
         own = Body(o.north_m, o.east_m, o.speed_mps * math.cos(o.course_rad), o.speed_mps * math.sin(o.course_rad),
                    o.spec.radius_m)
-        t_cpa, d_cpa = cpa(own, formation)
         if self.active:
-            if t_cpa <= 0.0:  # the range is opening: passed
+            if cpa(own, formation)[0] <= 0.0:  # the range is opening: passed
                 o.target_course = self.resume_course
                 self.active = False
+                return
+            held = Body(o.north_m, o.east_m, o.speed_mps * math.cos(o.target_course),
+                        o.speed_mps * math.sin(o.target_course), o.spec.radius_m)
+            if self._threatened(held, formation, 0.5 * self.margin_m):  # rule 8(d): the action no longer works
+                o.target_course = self._cone(own, formation).edge(self.edge)
             return
         if math.hypot(formation.north_m - o.north_m, formation.east_m - o.east_m) > self.range_m:
             return
-        if not (t_cpa > 0.0 and d_cpa <= formation.radius_m + own.radius_m + self.margin_m):
+        if not self._threatened(own, formation, self.margin_m):
             return
         role = classify(own, formation, static_speed_mps=0.2)
         if role not in ("head-on", "give-way", "overtaking"):
             return
-        cone = vision_cone(own, formation, self.safety_angle_rad, max(own.speed, 0.5))
+        cone = self._cone(own, formation)
         j = turning_edge(role, cone, own.course, tie_band_rad, 0.0)
         if j is None:
             return
         self.active = True
+        self.edge = j
         self.resume_course = o.target_course
         o.target_course = cone.edge(j)
+
+    def _cone(self, own: Body, formation: Body) -> Cone:
+        """The cone with the safety angle, or the larger one whose edge passes the formation `margin_m`
+        clear (5.28)-(5.31), the exact tangent: met late (close), the safety angle alone passes nearer."""
+        wanted = min_distance_safety_angle(own.radius_m + self.margin_m, own, formation, "tangent")
+        return vision_cone(own, formation, max(self.safety_angle_rad, wanted), max(own.speed, 0.5))

@@ -156,8 +156,11 @@ def test_random_single_target_encounters_are_met_by_the_rules(batch):
 #: ahead, critical mode took the nearer way, to port, towards the head-on target; 954 - critical mode for a
 #: slow overtaken target turned to port, towards a vessel crossing from port that gave way to starboard
 #: (rule 17(c)); 575 - COLAV moved the avoidance angle back while the entry circle turned, and the path's
-#: circle went on round until it met the angle again: a full loop, into a head-on target.
-CAMPAIGN_HITS = (174, 240, 311, 316, 575, 617, 820, 954)
+#: circle went on round until it met the angle again: a full loop, into a head-on target; 999 (found
+#: later) - a faster target that gives way by the rules, overtaking from the starboard quarter, held its
+#: give-way course unchecked while the formation turned to port for two crossing targets, which made it a
+#: collision course (rule 8(d)).
+CAMPAIGN_HITS = (174, 240, 311, 316, 575, 617, 820, 954, 999)
 
 
 @pytest.mark.parametrize("index", CAMPAIGN_HITS)

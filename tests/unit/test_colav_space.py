@@ -241,6 +241,30 @@ def test_a_colregs_target_gives_way_by_the_rules(role, start, velocity, acts):
         assert not on_collision_course(own, formation, o.target_course, o.speed_mps, 22.5 * DEG - 1e-6)
 
 
+@pytest.mark.parametrize("turn_at_s, turn_to_deg", [(45.0, -20.0), (55.0, -30.0), (60.0, -30.0), (70.0, -30.0)])
+def test_a_colregs_target_checks_that_its_action_works(turn_at_s, turn_to_deg):
+    """Rule 8(d) (and 13: keep clear until finally past): a faster target overtaking from the starboard
+    quarter acts to keep clear; then the formation turns to port (for other traffic, as in the seed-42
+    campaign's encounter 999) across the course the target holds. The target re-aims and never touches the
+    formation's circle (barycenter, half the separation plus a hull); it held its course into it."""
+    from usvcosim.contracts.scenario import Obstacle
+    from usvcosim.services.algorithms.obstacles import GiveWay, ObstacleState
+
+    spec = Obstacle(name="x", north_m=-92.8, east_m=101.6, speed_mps=5.088, course_deg=347.43, behaviour="colregs")
+    o = ObstacleState.start(spec)
+    rule = GiveWay(range_m=600.0, safety_angle_rad=22.5 * DEG)
+    h, u, course, north, east, closest = 0.1, 4.0, 0.0, 0.0, 0.0, math.inf
+    for k in range(3000):
+        if k * h >= turn_at_s:  # the formation turns at 1 deg/s to its new course
+            course = max(course - 1.0 * DEG * h, turn_to_deg * DEG)
+        formation = body(north, east, u * math.cos(course), u * math.sin(course), 25.0)
+        rule.update(o, formation)
+        o.advance(k * h, h, 3.0 * DEG, 0.1)
+        north, east = north + h * u * math.cos(course), east + h * u * math.sin(course)
+        closest = min(closest, math.hypot(o.north_m - north, o.east_m - east))
+    assert closest > 25.0 + spec.radius_m
+
+
 # --- the generator ----------------------------------------------------------------------------------
 
 def test_the_generator_puts_every_target_on_its_requested_cpa_and_role():
