@@ -60,10 +60,11 @@ class GiveWay:
     keep out of the way - head-on (rule 14), crossing with the formation on its starboard side
     (rules 15-16), overtaking (rule 13) - turns to the edge of its own constant-avoidance-angle cone
     to the formation (thesis ch. 5 from the target's side: starboard for head-on and crossing), and
-    keeps out of the way until the CPA has passed, then resumes the course it had. While it acts it
-    checks that its action works (rule 8(d)): when the course it holds would pass the formation within
-    half the margin (the formation manoeuvred), it turns on to the same edge of the cone as it is now.
-    A stand-on or overtaken target keeps course and speed."""
+    keeps out of the way until past and clear (rules 8(d), 13(d)): its CPA has passed and the course
+    it had passes the formation clear again; then it resumes that course. While it acts it checks
+    that its action works (rule 8(d)): when the course it holds would pass the formation within half
+    the margin (the formation manoeuvred), it turns on to the same edge of the cone as it is now. A
+    stand-on or overtaken target keeps course and speed."""
 
     range_m: float
     safety_angle_rad: float
@@ -77,17 +78,15 @@ class GiveWay:
         return t_cpa > 0.0 and d_cpa <= formation.radius_m + own.radius_m + margin_m
 
     def update(self, o: ObstacleState, formation: Body, tie_band_rad: float = math.radians(2.0)) -> None:
-        own = Body(o.north_m, o.east_m, o.speed_mps * math.cos(o.course_rad), o.speed_mps * math.sin(o.course_rad),
-                   o.spec.radius_m)
+        own = self._sailing(o, o.course_rad)
         if self.active:
-            if cpa(own, formation)[0] <= 0.0:  # the range is opening: passed
+            if cpa(own, formation)[0] <= 0.0 and not self._threatened(
+                    self._sailing(o, self.resume_course), formation, self.margin_m):  # past and clear
                 o.target_course = self.resume_course
                 self.active = False
                 return
-            held = Body(o.north_m, o.east_m, o.speed_mps * math.cos(o.target_course),
-                        o.speed_mps * math.sin(o.target_course), o.spec.radius_m)
-            if self._threatened(held, formation, 0.5 * self.margin_m):  # rule 8(d): the action no longer works
-                o.target_course = self._cone(own, formation).edge(self.edge)
+            if self._threatened(self._sailing(o, o.target_course), formation, 0.5 * self.margin_m):
+                o.target_course = self._cone(own, formation).edge(self.edge)  # rule 8(d): it no longer works
             return
         if math.hypot(formation.north_m - o.north_m, formation.east_m - o.east_m) > self.range_m:
             return
@@ -104,6 +103,11 @@ class GiveWay:
         self.edge = j
         self.resume_course = o.target_course
         o.target_course = cone.edge(j)
+
+    @staticmethod
+    def _sailing(o: ObstacleState, course: float) -> Body:
+        u = o.speed_mps
+        return Body(o.north_m, o.east_m, u * math.cos(course), u * math.sin(course), o.spec.radius_m)
 
     def _cone(self, own: Body, formation: Body) -> Cone:
         """The cone with the safety angle, or the larger one whose edge passes the formation `margin_m`

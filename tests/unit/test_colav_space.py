@@ -265,6 +265,27 @@ def test_a_colregs_target_checks_that_its_action_works(turn_at_s, turn_to_deg):
     assert closest > 25.0 + spec.radius_m
 
 
+def test_a_colregs_target_overtaking_from_astern_keeps_clear_until_past_and_clear():
+    """Rule 13(d): a faster target overtaking dead astern on the formation's track gives way once and holds
+    it until finally past and clear; it took its old course back at its CPA, which led back towards the
+    formation, and had to act again."""
+    from usvcosim.contracts.scenario import Obstacle
+    from usvcosim.services.algorithms.obstacles import GiveWay, ObstacleState
+
+    o = ObstacleState.start(Obstacle(name="x", north_m=-120.0, east_m=0.0, speed_mps=5.5, course_deg=0.0,
+                                     behaviour="colregs"))
+    rule = GiveWay(range_m=600.0, safety_angle_rad=22.5 * DEG)
+    h, u, actions, was, closest = 0.1, 4.0, 0, False, math.inf
+    for k in range(4000):
+        rule.update(o, body(k * h * u, 0.0, u, 0.0, 25.0))
+        actions += rule.active and not was
+        was = rule.active
+        o.advance(k * h, h, 3.0 * DEG, 0.1)
+        closest = min(closest, math.hypot(o.north_m - (k + 1) * h * u, o.east_m))
+    assert actions == 1 and not rule.active and o.north_m > 4000 * h * u  # resumed, ahead of the formation
+    assert closest > 25.0 + 5.0 + 0.5 * rule.margin_m
+
+
 # --- the generator ----------------------------------------------------------------------------------
 
 def test_the_generator_puts_every_target_on_its_requested_cpa_and_role():
