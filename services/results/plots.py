@@ -5,6 +5,7 @@ throttle and nozzle demands)."""
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +27,11 @@ def _hull_outline(north: float, east: float, heading: float, scale: float) -> np
     return np.c_[e, n]
 
 
-def make_plots(out_dir: str | Path, scenario: Scenario) -> list[Path]:
+def make_plots(out_dir: str | Path, scenario: Scenario,
+               ca_intervals: Mapping[str, Sequence[tuple[float, float]]] | None = None) -> list[Path]:
+    """The run's figures into `plots/`. `ca_intervals`: each obstacle's CA-mode intervals (the summary's
+    `obstacles.NAME.ca_intervals_s`), shaded on its distance plot; without them the `ca_mode` column,
+    which is CA mode for any obstacle."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -114,7 +119,8 @@ def make_plots(out_dir: str | Path, scenario: Scenario) -> list[Path]:
     for o in scenario.obstacles:
         if f"{o.name}_north_m" in d:
             written.append(_encounter_plot(t, d, scenario, o.name, o.radius_m, plots / f"encounter_{o.name}.png"))
-            written.append(_distance_plot(t, d, scenario, o.name, plots / f"distance_{o.name}.png"))
+            spans = None if ca_intervals is None else ca_intervals.get(o.name, [])
+            written.append(_distance_plot(t, d, scenario, o.name, spans, plots / f"distance_{o.name}.png"))
     if (out / "recording.mcap").exists():
         timing = read_timing(out / "recording.mcap")
         if timing.services:
@@ -210,19 +216,35 @@ def _encounter_plot(t, d, scenario: Scenario, name: str, radius: float, path: Pa
     return _save(fig, path)
 
 
-def _distance_plot(t, d, scenario: Scenario, name: str, path: Path) -> Path:
-    """Distance from the obstacle to the barycenter, CA mode shaded (figs. 8.14, 8.16, 8.18, 8.20)."""
+def ca_shading(t: np.ndarray, d: dict[str, np.ndarray], name: str, spans: Sequence[tuple[float, float]] | None
+               ) -> tuple[np.ndarray, str] | None:
+    """Where a distance plot shades CA mode, and its label: the obstacle's own intervals, from the step
+    that entered to the one that left (not shaded; an interval open at the end runs to the last row),
+    or without them the `ca_mode` column (CA mode for any obstacle); None when there is neither."""
+    if spans is not None:
+        inside = np.zeros(len(t), dtype=bool)
+        last = float(t[-1]) if len(t) else 0.0
+        for t_in, t_out in spans:
+            inside |= (t >= t_in - 1e-9) & ((t < t_out - 1e-9) | (t_out >= last - 1e-9))
+        return inside, f"collision avoidance mode for {name}"
+    if "ca_mode" in d:
+        return np.nan_to_num(d["ca_mode"]) > 0, "collision avoidance mode (any obstacle)"
+    return None
+
+
+def _distance_plot(t, d, scenario: Scenario, name: str, spans: Sequence[tuple[float, float]] | None,
+                   path: Path) -> Path:
+    """Distance from the obstacle to the barycenter, its CA mode shaded (figs. 8.14, 8.16, 8.18, 8.20)."""
     import matplotlib.pyplot as plt
 
     dist = _obstacle_distance(d, scenario, name)
     fig, ax = plt.subplots(figsize=(9, 4))
     ax.plot(t, dist, label=f"barycenter to {name}")
-    if "ca_mode" in d:
-        ax.fill_between(t, 0, dist.max() * 1.05, where=np.nan_to_num(d["ca_mode"]) > 0, color="C1", alpha=0.15,
-                        label="collision avoidance mode")
+    if (ca := ca_shading(t, d, name, spans)) is not None:
+        ax.fill_between(t, 0, dist.max() * 1.05, where=ca[0], color="C1", alpha=0.15, label=ca[1])
     if "critical_mode" in d and np.nansum(d["critical_mode"]) > 0:
         ax.fill_between(t, 0, dist.max() * 1.05, where=np.nan_to_num(d["critical_mode"]) > 0, color="C3",
-                        alpha=0.2, label="critical mode")
+                        alpha=0.2, label="critical mode (any obstacle)")
     k = int(np.nanargmin(dist))
     ax.annotate(f"min {dist[k]:.1f} m at {t[k]:.0f} s", (t[k], dist[k]), textcoords="offset points", xytext=(10, 10))
     ax.axhline(scenario.colav.d_ca_m, color="k", ls=":", lw=0.8, label="d_ca")

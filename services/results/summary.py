@@ -48,8 +48,9 @@ def timing(m: Measured, mode: str) -> Timing:
 
 def build_summary(scenario: Scenario, run_id: str, out_dir: Path, plant: PlantFmuInfo, measured: Measured,
                   services: Mapping[str, ServiceSummary], reports: Mapping[str, CoreReport],
-                  failure: Failure | None, in_process: bool, plots: Sequence[str] = ()) -> RunSummary:
-    """The run's summary: `reports` are the services' own (CoreReport), `services` how each ended."""
+                  failure: Failure | None, in_process: bool) -> RunSummary:
+    """The run's summary: `reports` are the services' own (CoreReport), `services` how each ended; its
+    `plots` are the runner's to fill in (the plots are drawn from it)."""
     sim = scenario.simulation
     mode = "lockstep" if in_process else sim.mode
     sim_time = round(measured.steps * sim.step_s, 9)
@@ -61,7 +62,7 @@ def build_summary(scenario: Scenario, run_id: str, out_dir: Path, plant: PlantFm
         requested_real_time_factor=sim.real_time_factor if mode == "realtime" else None,
         plant=PlantInfo(fmu=scenario.plant.fmu, path=plant.path, fmi_version=plant.fmi_version,
                         model_name=plant.model_name),
-        services=dict(services), timing=timing(measured, mode), failure=failure, plots=list(plots),
+        services=dict(services), timing=timing(measured, mode), failure=failure,
         links=metrics.links(list(reports.values())))
     csv = out_dir / "timeseries.csv"
     if csv.exists() and csv.stat().st_size > 0:  # empty: the recorder died before its header

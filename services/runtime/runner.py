@@ -442,17 +442,17 @@ def execute(p: Plan, progress: Progress | None = None, plots: bool | None = None
     p.out.mkdir(parents=True, exist_ok=True)
     with sigterm_as_interrupt():
         outcome = run_in_process(p, progress) if p.in_process else run_distributed(p, progress)
-    made: list[str] = []
     scenario = p.prep.scenario
+    summary = build_summary(scenario, outcome.run_id, p.out, p.prep.plant, outcome.measured, outcome.services,
+                            outcome.reports, outcome.failure, p.in_process)
     if (scenario.output.plots if plots is None else plots) and (p.out / "timeseries.csv").exists():
         from usvcosim.services.results.plots import make_plots
 
-        try:
-            made = [str(path.relative_to(p.out)) for path in make_plots(p.out, scenario)]
+        try:  # the summary first: the distance plots shade each obstacle's own CA intervals
+            spans = {name: o.ca_intervals_s for name, o in summary.obstacles.items()} if summary.obstacles else None
+            summary.plots = [str(path.relative_to(p.out)) for path in make_plots(p.out, scenario, spans)]
         except Exception as exc:  # a plot must never lose a run
             print(f"warning: plotting failed: {exc}", file=sys.stderr)
-    summary = build_summary(scenario, outcome.run_id, p.out, p.prep.plant, outcome.measured, outcome.services,
-                            outcome.reports, outcome.failure, p.in_process, made)
     try:
         write_summary(p.out, summary)
     except OSError as exc:
