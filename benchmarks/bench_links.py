@@ -17,10 +17,13 @@ For each rate (20, 50, 100 Hz):
 
 - scheduling: the loop's processes under SCHED_FIFO where the host allows it (`--priority`, what
   `deployment.realtime_priority` gives; auto, the default: 20 as root or with CAP_SYS_NICE), the floor's
-  processes and the runner's normal.
+  processes and the runner's normal;
+- idle polling (`--idle-poll`, what `deployment.idle_poll` gives; auto, the default: as root): the CPUs
+  kept out of idle states while the loop's processes run. It is system-wide, so where the run gets it
+  the benchmark holds it too, for its whole length: the floors are measured under the same idle policy.
 
     python benchmarks/bench_links.py [--duration 10] [--rates 20,50,100] [--processes auto|per-service|per-vessel]
-        [--priority auto|0|N]
+        [--priority auto|0|N] [--idle-poll auto|on|off]
 """
 
 from __future__ import annotations
@@ -28,11 +31,15 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing as mp
+import os
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 from usvcosim.contracts.scenario_file import load_scenario
+from usvcosim.services import kinds
+from usvcosim.services.runtime import priority as scheduling
 from usvcosim.services.runtime.runner import run_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -101,7 +108,7 @@ def _floor_later(rate_hz: float, n: int, after_s: float, out: mp.Queue) -> None:
 
 
 def measure_loaded(rate_hz: float, duration: float, tmp: Path, processes: str,
-                   priority: str = "auto") -> tuple[dict, tuple[float, float]]:
+                   priority: str = "auto", idle_poll: str = "auto") -> tuple[dict, tuple[float, float]]:
     """`measure` with the floor measured at the same time, in a process of its own (a spawned one: the
     benchmark's Zenoh sessions stay out of the run's process)."""
     ctx = mp.get_context("spawn")
@@ -111,20 +118,26 @@ def measure_loaded(rate_hz: float, duration: float, tmp: Path, processes: str,
     p = ctx.Process(target=_floor_later, args=(rate_hz, n, start_after, out))
     p.start()
     try:
-        r = measure(rate_hz, duration, tmp, processes=processes, priority=priority)
+        r = measure(rate_hz, duration, tmp, processes=processes, priority=priority, idle_poll=idle_poll)
         loaded = out.get(timeout=120)
     finally:
         p.join(30)
     return r, loaded
 
 
-def measure(rate_hz: float, duration: float, tmp: Path, delay_s: float = 0.0, processes: str = "per-service",
-            priority: str = "auto") -> dict:
-    sc = load_scenario(ROOT / "scenarios" / "thesis" / "give-way.toml", [
+def scenario(rate_hz: float, duration: float, delay_s: float = 0.0, processes: str = "per-service",
+             priority: str = "auto", idle_poll: str = "auto") -> Any:
+    return load_scenario(ROOT / "scenarios" / "thesis" / "give-way.toml", [
         'simulation.mode="realtime"', f"simulation.step_s={1.0 / rate_hz}", f"simulation.duration_s={duration}",
         "simulation.real_time_factor=1.0", 'formation.placement="per-vessel"', 'colav.placement="per-vessel"',
         f"links.radio.delay_s={delay_s}", f'deployment.processes="{processes}"',
-        f"deployment.realtime_priority={json.dumps(priority) if priority == 'auto' else priority}"])
+        f"deployment.realtime_priority={json.dumps(priority) if priority == 'auto' else priority}",
+        f'deployment.idle_poll="{idle_poll}"'])
+
+
+def measure(rate_hz: float, duration: float, tmp: Path, delay_s: float = 0.0, processes: str = "per-service",
+            priority: str = "auto", idle_poll: str = "auto") -> dict:
+    sc = scenario(rate_hz, duration, delay_s, processes, priority, idle_poll)
     s = run_scenario(sc, tmp / f"rt{rate_hz:g}-{delay_s:g}-{processes}", plots=False).summary
     radio = (s.links or {})["radio"]
     return {"jitter_p99": s.timing.tick_jitter_p99_ms, "misses": s.timing.deadline_misses,
@@ -144,18 +157,28 @@ def main() -> None:
                         "crosses the bus)")
     parser.add_argument("--priority", default="auto", help="deployment.realtime_priority: auto, 0 (normal "
                         "scheduling) or a SCHED_FIFO priority 1-99")
+    parser.add_argument("--idle-poll", default="auto", choices=["auto", "on", "off"],
+                        help="deployment.idle_poll: the CPUs kept out of idle states while the run goes")
     args = parser.parse_args()
     rates = [float(r) for r in args.rates.split(",")]
+    sc = scenario(rates[0], args.duration, processes=args.processes, priority=args.priority, idle_poll=args.idle_poll)
+    loop = [i for i in kinds.service_instances(sc) if not kinds.kind_of(i).observer]
+    polling = scheduling.polls(sc, loop) and (args.idle_poll == "on" or os.access(scheduling.CPU_LATENCY, os.W_OK))
+    if polling:
+        scheduling.hold_idle_poll()  # the floors under the run's idle policy (it is system-wide)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for hz in rates:
             n = int(min(2000, max(200, hz * args.duration)))
             f50, f99 = floor(hz, n)
-            r, (l50, l99) = measure_loaded(hz, args.duration, Path(tmp), args.processes, args.priority)
-            e = measure(hz, args.duration, Path(tmp), delay_s=0.010, processes=args.processes, priority=args.priority)
+            r, (l50, l99) = measure_loaded(hz, args.duration, Path(tmp), args.processes, args.priority,
+                                           args.idle_poll)
+            e = measure(hz, args.duration, Path(tmp), delay_s=0.010, processes=args.processes, priority=args.priority,
+                        idle_poll=args.idle_poll)
             rows.append((hz, f50, f99, r, e, l50, l99))
     print(f"realtime, give-way scenario, {args.processes}: {rows[0][3]['processes']} processes with the runner, "
-          f"services scheduled {rows[0][3]['scheduling']} (realtime_priority {args.priority}); "
+          f"services scheduled {rows[0][3]['scheduling']} (realtime_priority {args.priority}, idle_poll "
+          f"{args.idle_poll}: {'the CPUs polling' if polling else 'idle states'} throughout); "
           "floor: raw zenoh-python one-way, same rate, 400 B, alone and during the run (loaded)")
     print(f"{'rate':>6s} {'floor p50':>10s} {'floor p99':>10s} {'transp p50':>11s} {'transp p99':>11s} "
           f"{'x p50':>6s} {'x p99':>6s} {'loaded p50':>11s} {'loaded p99':>11s} {'jitter p99':>11s} {'misses':>7s} "

@@ -292,7 +292,8 @@ class ServiceStatus(Message):
     detail: str = ""
     report: CoreReport = Field(default_factory=CoreReport)
     scheduling: str = Field("", description="How its process is scheduled: \"normal\" or \"SCHED_FIFO 20\" "
-                            "(deployment.realtime_priority)")
+                            "(deployment.realtime_priority), \", idle polling\" after it where it holds the CPUs out "
+                            "of idle states (deployment.idle_poll)")
     scenario: str = Field("", description="The digest of the scenario it was started with "
                           "(contracts.scenario_file.scenario_digest); the runner refuses one that differs from "
                           "its own. Empty: not checked (an external participant need not send it)")

@@ -337,6 +337,13 @@ class Deployment(Section):
         "or `ulimit -r` at least that), normal scheduling elsewhere; 0: never. A number the host does not allow "
         "is refused before the run starts. Lockstep runs keep normal scheduling")
 
+    idle_poll: Literal["auto", "on", "off"] = Field(
+        "auto", description="Realtime runs: while the loop's processes run they ask Linux to keep the CPUs out "
+        "of idle states (PM QoS: 0 us written to /dev/cpu_dma_latency, as cyclictest does), so a message or a "
+        "tick wakes a process without an idle state's exit latency, at the price of CPUs that spin when idle; "
+        "auto (the default): where the host allows it (root), else nothing; on: refused before the run starts "
+        "where it does not; off: the host's power management as it is. Lockstep runs never ask")
+
     @field_validator("realtime_priority", mode="before")
     @classmethod
     def _priority(cls, v: Any) -> Any:

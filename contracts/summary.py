@@ -38,7 +38,8 @@ class ServiceSummary(Block):
     dropped_messages: int | None = None
     resends: int = 0
     scheduling: str | None = Field(None, description="How its process was scheduled: normal, or SCHED_FIFO and "
-                                   "the priority (deployment.realtime_priority)")
+                                   "the priority (deployment.realtime_priority); ', idle polling' after it "
+                                   "where it held the CPUs out of idle states (deployment.idle_poll)")
     detail: str | None = Field(None, description="Why it failed")
     encounters: list[EncounterRecord] | None = Field(None, description="A COLAV instance's encounter log")
     refused: dict[str, int] = Field(default_factory=dict, description="Messages it refused, by reason (malformed, "

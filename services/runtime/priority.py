@@ -13,12 +13,19 @@ The policy is set in the process's main thread before its Zenoh sessions open, s
 Zenoh and the adapters start afterwards inherits it; the threads already there are set too (not with
 SCHED_RESET_ON_FORK: Linux resets a new thread by it as well, and Zenoh's threads came up normal).
 Lockstep runs keep normal scheduling: they are paced by their inputs, not by the wall clock.
+
+`deployment.idle_poll`: the same processes also hold a PM QoS request of 0 µs CPU wake-up latency
+(/dev/cpu_dma_latency, open for the life of the process: Linux drops the request when it closes), so
+idle CPUs poll instead of halting. Measured with bench_links.py on this 2-core VM (cpuidle haltpoll),
+interleaved: the raw Zenoh floor p50 0.16-0.42 -> 0.07-0.18 ms, the run's transport p99 0.73-1.21 ->
+0.64-0.82 ms, the 10 ms link's p50 10.27-10.34 -> 10.17-10.24 ms.
 """
 
 from __future__ import annotations
 
 import os
 import resource
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -28,6 +35,9 @@ from usvcosim.services import kinds
 #: What `auto` asks for: above every normal process, below the kernel's own interrupt threads (50).
 AUTO_PRIORITY = 20
 CAP_SYS_NICE = 23
+#: Linux's PM QoS device for the CPUs' wake-up latency (a 32-bit request in µs, held while open).
+CPU_LATENCY = Path("/dev/cpu_dma_latency")
+_held_latency: list[int] = []  # this process's open request (one at most)
 
 
 def allowed(priority: int) -> bool:
@@ -65,11 +75,29 @@ def wanted(scenario: Scenario, instances: Sequence[str], *, may: bool | None = N
 
 def check(scenario: Scenario, started: Sequence[str]) -> None:
     """Before a run starts the services `started` here: a number this host does not allow is the user's
-    mistake (ValueError naming the key)."""
+    mistake (ValueError naming the key), and so is idle polling asked for where it cannot be had."""
     setting = scenario.deployment.realtime_priority
     if setting != "auto" and wanted(scenario, started) and not allowed(setting):
         raise ValueError(f"deployment.realtime_priority = {setting}: this host does not allow SCHED_FIFO at that "
                          f"priority (it needs CAP_SYS_NICE or `ulimit -r` of at least {setting}); use \"auto\" or 0")
+    if scenario.deployment.idle_poll == "on" and polls(scenario, started) and not os.access(CPU_LATENCY, os.W_OK):
+        raise ValueError(f"deployment.idle_poll = \"on\": this host does not let this user write {CPU_LATENCY} "
+                         "(it needs root); use \"auto\" or \"off\"")
+
+
+def polls(scenario: Scenario, instances: Sequence[str]) -> bool:
+    """Whether a process serving `instances` asks for idle polling (`deployment.idle_poll`): realtime, a
+    loop service among them, and not "off"."""
+    return (scenario.simulation.mode == "realtime" and scenario.deployment.idle_poll != "off"
+            and not all(kinds.kind_of(i).observer for i in instances))
+
+
+def hold_idle_poll() -> None:
+    """Hold a PM QoS request of 0 µs wake-up latency for the rest of this process (OSError: refused)."""
+    if not _held_latency:
+        fd = os.open(CPU_LATENCY, os.O_WRONLY)
+        os.write(fd, (0).to_bytes(4, sys.byteorder))
+        _held_latency.append(fd)
 
 
 def explain(scenario: Scenario) -> str:
@@ -79,10 +107,12 @@ def explain(scenario: Scenario) -> str:
         return "lockstep: normal scheduling"
     loop = [i for i in kinds.service_instances(scenario) if not kinds.kind_of(i).observer]
     n = wanted(scenario, loop)
+    poll = polls(scenario, loop) and os.access(CPU_LATENCY, os.W_OK)
+    idle = ", idle polling while they run" if poll else ""
     if n:
-        return f"realtime: the loop's processes under SCHED_FIFO {n}, the observers' and the runner's normal"
+        return f"realtime: the loop's processes under SCHED_FIFO {n}{idle}, the observers' and the runner's normal"
     why = "realtime_priority 0" if setting == 0 else "realtime_priority auto: this host does not allow SCHED_FIFO"
-    return f"realtime: normal scheduling ({why})"
+    return f"realtime: normal scheduling ({why}){idle}"
 
 
 def apply(priority: int) -> None:
@@ -101,31 +131,42 @@ def apply(priority: int) -> None:
 
 
 def take(scenario: Scenario, instances: Sequence[str]) -> str | None:
-    """In a service process, before its first session: take what `wanted` says. An explicit priority the
-    host refuses is the user's mistake (ValueError); `auto` falls back to normal scheduling and returns
-    the warning to print."""
+    """In a service process, before its first session: take what `wanted` says, and hold idle polling where
+    `polls`. An explicit priority or "on" the host refuses is the user's mistake (ValueError); `auto` falls
+    back (normal scheduling, idle states) and returns the warning to print."""
+    warnings = []
+    asked = scenario.deployment.idle_poll
+    if polls(scenario, instances) and (asked == "on" or os.access(CPU_LATENCY, os.W_OK)):
+        try:
+            hold_idle_poll()
+        except OSError as exc:
+            why = exc.strerror or str(exc)
+            if asked == "on":
+                raise ValueError(f"deployment.idle_poll = \"on\": {CPU_LATENCY} refused ({why})") from None
+            warnings.append(f"deployment.idle_poll auto: {CPU_LATENCY} refused ({why}); the CPUs may idle")
     n = wanted(scenario, instances)
-    if not n:
-        return None
-    try:
-        apply(n)
-    except OSError as exc:
-        why = exc.strerror or str(exc)
-        if scenario.deployment.realtime_priority != "auto":
-            raise ValueError(f"deployment.realtime_priority = {n}: this host refused SCHED_FIFO ({why})") from None
-        return f"deployment.realtime_priority auto: SCHED_FIFO {n} refused ({why}); normal scheduling"
-    return None
+    if n:
+        try:
+            apply(n)
+        except OSError as exc:
+            why = exc.strerror or str(exc)
+            if scenario.deployment.realtime_priority != "auto":
+                raise ValueError(f"deployment.realtime_priority = {n}: this host refused SCHED_FIFO ({why})") from None
+            warnings.append(f"deployment.realtime_priority auto: SCHED_FIFO {n} refused ({why}); normal scheduling")
+    return "; ".join(warnings) or None
 
 
 def describe(pid: int = 0) -> str:
-    """How a process (or thread) is scheduled: "SCHED_FIFO 20", or "normal"."""
+    """How a process (or thread) is scheduled: "SCHED_FIFO 20", or "normal"; ", idle polling" after it
+    where this process holds the wake-up latency request."""
+    polling = ", idle polling" if pid == 0 and _held_latency else ""
     if not hasattr(os, "sched_getscheduler"):
-        return "normal"
+        return "normal" + polling
     policy = os.sched_getscheduler(pid) & ~getattr(os, "SCHED_RESET_ON_FORK", 0)
     if policy in (os.SCHED_FIFO, os.SCHED_RR):
         name = "SCHED_FIFO" if policy == os.SCHED_FIFO else "SCHED_RR"
-        return f"{name} {os.sched_getparam(pid).sched_priority}"
-    return "normal"
+        return f"{name} {os.sched_getparam(pid).sched_priority}{polling}"
+    return "normal" + polling
 
 
 def _threads() -> list[int]:

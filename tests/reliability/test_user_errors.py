@@ -409,7 +409,7 @@ def test_a_realtime_priority_the_host_does_not_allow_is_refused_and_auto_falls_b
     ran = without_sys_nice("run", str(SCENARIO), "--out", str(tmp_path / "a"), *REALTIME, "--no-plots", "--quiet")
     assert ran.returncode == 0, ran.stderr
     services = json.loads((tmp_path / "a" / "summary.json").read_text())["services"]
-    assert {v["scheduling"] for v in services.values()} == {"normal"}, services
+    assert {v["scheduling"].split(",")[0] for v in services.values()} == {"normal"}, services  # idle polling aside
 
 
 @pytest.mark.parametrize("groups, named", [

@@ -332,8 +332,9 @@ def test_realtime_run_is_paced_and_measured(tmp_path):
     t = s["timing"]
     assert t["tick_jitter_p99_ms"] is not None
     # realtime_priority auto: the loop's services under SCHED_FIFO where this host allows it, the
-    # recorder (an observer) never; what each process reported of itself
+    # recorder (an observer) never; idle_poll auto likewise; what each process reported of itself
     loop = "SCHED_FIFO 20" if priority.allowed(priority.AUTO_PRIORITY) else "normal"
+    loop += ", idle polling" if os.access(priority.CPU_LATENCY, os.W_OK) else ""
     assert {n: v["scheduling"] for n, v in s["services"].items()} == {
         n: "normal" if n == "recorder" else loop for n in s["services"]}
     d = read_timeseries(tmp_path / "timeseries.csv")

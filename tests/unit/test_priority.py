@@ -98,9 +98,62 @@ def test_a_service_whose_host_refuses_says_so(monkeypatch):
         raise PermissionError(1, "Operation not permitted")
 
     monkeypatch.setattr(priority, "apply", refuse)
+    monkeypatch.setattr(priority, "hold_idle_poll", lambda: None)  # not in the test process
     monkeypatch.setattr(priority, "allowed", lambda p: True)
     assert "auto: SCHED_FIFO 20 refused (Operation not permitted); normal scheduling" in \
         priority.take(scenario(), VESSEL)
     with pytest.raises(ValueError, match=r"realtime_priority = 35: this host refused SCHED_FIFO"):
         priority.take(scenario("deployment.realtime_priority=35"), VESSEL)
     assert priority.take(scenario(), ["recorder"]) is None  # nothing asked, nothing refused
+
+
+# --- deployment.idle_poll --------------------------------------------------------------------------
+
+@pytest.mark.parametrize("sets, instances, expected", [
+    ([], VESSEL, True),
+    ([], ["traffic"], True),
+    (['deployment.idle_poll="on"'], VESSEL, True),
+    (['deployment.idle_poll="off"'], VESSEL, False),
+    ([], ["recorder"], False),  # an observer never asks
+])
+def test_which_processes_ask_for_idle_polling(sets, instances, expected):
+    assert priority.polls(scenario(*sets), instances) is expected
+    assert priority.polls(load_scenario(GIVE_WAY, sets), instances) is False  # lockstep never
+
+
+def _read_cpu_latency() -> int:
+    fd = os.open(priority.CPU_LATENCY, os.O_RDONLY)
+    try:
+        return int.from_bytes(os.read(fd, 4), "little")
+    finally:
+        os.close(fd)
+
+
+def _held_while_serving(out: mp.Queue) -> None:  # type: ignore[type-arg]
+    warning = priority.take(scenario("deployment.realtime_priority=0"), VESSEL)
+    out.put((warning, _read_cpu_latency(), priority.describe()))
+
+
+@pytest.mark.skipif(not os.access(priority.CPU_LATENCY, os.W_OK), reason="this host does not allow PM QoS requests")
+def test_a_realtime_loop_process_holds_zero_wakeup_latency_while_it_lives():
+    """The kernel's own aggregate (reading /dev/cpu_dma_latency) is 0 while the service process holds its
+    request, and what it was once the process has gone; the service says so in its scheduling."""
+    before = _read_cpu_latency()
+    warning, during, said = in_spawned(_held_while_serving, timeout_s=30)
+    assert warning is None and during == 0 and said == "normal, idle polling"
+    assert _read_cpu_latency() == before
+
+
+def test_idle_polling_asked_for_where_it_cannot_be_had_is_refused_before_the_run(tmp_path, monkeypatch):
+    monkeypatch.setattr(priority, "CPU_LATENCY", tmp_path / "no-such-device")
+    with pytest.raises(runner.InputError, match=r'deployment\.idle_poll = "on": this host does not let'):
+        runner.plan(scenario('deployment.idle_poll="on"'), tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+    runner.plan(scenario(), tmp_path / "a")  # auto: goes without
+    assert priority.take(scenario("deployment.realtime_priority=0"), VESSEL) is None  # nothing held, no warning
+    assert not priority._held_latency
+
+
+def test_a_bad_idle_poll_is_named():
+    with pytest.raises(ScenarioError, match=r"deployment\.idle_poll"):
+        scenario('deployment.idle_poll="always"')
