@@ -31,7 +31,6 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing as mp
-import os
 import tempfile
 import time
 from pathlib import Path
@@ -163,7 +162,7 @@ def main() -> None:
     rates = [float(r) for r in args.rates.split(",")]
     sc = scenario(rates[0], args.duration, processes=args.processes, priority=args.priority, idle_poll=args.idle_poll)
     loop = [i for i in kinds.service_instances(sc) if not kinds.kind_of(i).observer]
-    polling = scheduling.polls(sc, loop) and (args.idle_poll == "on" or os.access(scheduling.CPU_LATENCY, os.W_OK))
+    polling = scheduling.will_poll(sc, loop)
     if polling:
         scheduling.hold_idle_poll()  # the floors under the run's idle policy (it is system-wide)
     rows = []

@@ -16,9 +16,8 @@ Lockstep runs keep normal scheduling: they are paced by their inputs, not by the
 
 `deployment.idle_poll`: the same processes also hold a PM QoS request of 0 µs CPU wake-up latency
 (/dev/cpu_dma_latency, open for the life of the process: Linux drops the request when it closes), so
-idle CPUs poll instead of halting. Measured with bench_links.py on this 2-core VM (cpuidle haltpoll),
-interleaved: the raw Zenoh floor p50 0.16-0.42 -> 0.07-0.18 ms, the run's transport p99 0.73-1.21 ->
-0.64-0.82 ms, the 10 ms link's p50 10.27-10.34 -> 10.17-10.24 ms.
+idle CPUs poll instead of halting (README, "Realtime scheduling": on this 2-core VM the run's transport
+p99 about a third lower and no misses at 100 Hz, measured with bench_links.py).
 """
 
 from __future__ import annotations
@@ -92,6 +91,11 @@ def polls(scenario: Scenario, instances: Sequence[str]) -> bool:
             and not all(kinds.kind_of(i).observer for i in instances))
 
 
+def will_poll(scenario: Scenario, instances: Sequence[str]) -> bool:
+    """Whether such a process tries to hold idle polling: it `polls`, and the host lets it or "on" asks."""
+    return polls(scenario, instances) and (scenario.deployment.idle_poll == "on" or os.access(CPU_LATENCY, os.W_OK))
+
+
 def hold_idle_poll() -> None:
     """Hold a PM QoS request of 0 µs wake-up latency for the rest of this process (OSError: refused)."""
     if not _held_latency:
@@ -107,8 +111,7 @@ def explain(scenario: Scenario) -> str:
         return "lockstep: normal scheduling"
     loop = [i for i in kinds.service_instances(scenario) if not kinds.kind_of(i).observer]
     n = wanted(scenario, loop)
-    poll = polls(scenario, loop) and os.access(CPU_LATENCY, os.W_OK)
-    idle = ", idle polling while they run" if poll else ""
+    idle = ", idle polling while they run" if will_poll(scenario, loop) else ""
     if n:
         return f"realtime: the loop's processes under SCHED_FIFO {n}{idle}, the observers' and the runner's normal"
     why = "realtime_priority 0" if setting == 0 else "realtime_priority auto: this host does not allow SCHED_FIFO"
@@ -135,13 +138,12 @@ def take(scenario: Scenario, instances: Sequence[str]) -> str | None:
     `polls`. An explicit priority or "on" the host refuses is the user's mistake (ValueError); `auto` falls
     back (normal scheduling, idle states) and returns the warning to print."""
     warnings = []
-    asked = scenario.deployment.idle_poll
-    if polls(scenario, instances) and (asked == "on" or os.access(CPU_LATENCY, os.W_OK)):
+    if will_poll(scenario, instances):
         try:
             hold_idle_poll()
         except OSError as exc:
             why = exc.strerror or str(exc)
-            if asked == "on":
+            if scenario.deployment.idle_poll == "on":
                 raise ValueError(f"deployment.idle_poll = \"on\": {CPU_LATENCY} refused ({why})") from None
             warnings.append(f"deployment.idle_poll auto: {CPU_LATENCY} refused ({why}); the CPUs may idle")
     n = wanted(scenario, instances)
