@@ -21,7 +21,9 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from usvcosim.services.algorithms.angles import TWO_PI, wrap_pi
+import numpy as np
+
+from usvcosim.services.algorithms.angles import TWO_PI, wrap_pi, wrap_pi_array
 
 
 @dataclass(frozen=True)
@@ -97,6 +99,45 @@ def vision_cone(system: Body, obstacle: Body, safety_angle: float, system_speed:
     return Cone(port, starboard, gamma_o, d, safety_angle)
 
 
+@dataclass(slots=True)
+class Sightline:
+    """What (5.12a) seen from one obstacle needs besides the course tried: the obstacle's velocity, the
+    line of sight gamma_o (5.11a) and the cone's half-angle gamma_t + alpha_o (5.11c). A search over
+    many courses (the way out, the turn back) works it out once per obstacle."""
+
+    velocity_north: float
+    velocity_east: float
+    bearing: float
+    half: float
+
+    def leads_in(self, velocity_north: float, velocity_east: float, margin: float = 0.0) -> bool:
+        """The formation sailing with this velocity (its speed on the course tried) leads into the cone by
+        more than `margin`: its velocity relative to the obstacle points into it."""
+        rn = velocity_north - self.velocity_north
+        re = velocity_east - self.velocity_east
+        if math.hypot(rn, re) < 1e-9:
+            return False  # moving with it: never closer
+        return abs(wrap_pi(math.atan2(re, rn) - self.bearing)) < self.half - margin
+
+
+def leading_in(lines: list[Sightline], velocity_north: np.ndarray, velocity_east: np.ndarray) -> np.ndarray:
+    """`Sightline.leads_in` (margin 0) for many velocities at once: per velocity, whether it leads into any
+    of the cones (numpy's atan2 and hypot may differ from math's in the last bit, which moves an answer
+    only for a course within ~1e-16 rad of a cone's edge)."""
+    hit = np.zeros(np.shape(velocity_north), dtype=bool)
+    for line in lines:
+        rn, re = velocity_north - line.velocity_north, velocity_east - line.velocity_east
+        off = np.abs(wrap_pi_array(np.arctan2(re, rn) - line.bearing))
+        hit |= (off < line.half) & (np.hypot(rn, re) >= 1e-9)
+    return hit
+
+
+def sightline(system: Body, obstacle: Body, safety_angle: float) -> Sightline:
+    dn, de = obstacle.north_m - system.north_m, obstacle.east_m - system.east_m
+    half = tangent_angle(math.hypot(dn, de), obstacle.radius_m + system.radius_m) + safety_angle
+    return Sightline(obstacle.velocity_north, obstacle.velocity_east, math.atan2(de, dn), half)
+
+
 def on_collision_course(system: Body, obstacle: Body, course: float, speed: float, safety_angle: float,
                         margin: float = 0.0) -> bool:
     """(5.12a) seen from the obstacle: sailing `course` at `speed`, the formation's velocity relative to
@@ -108,13 +149,8 @@ def on_collision_course(system: Body, obstacle: Body, course: float, speed: floa
     runs along the cone's edges (a property test checks the two agree). It stays right where (5.10)'s
     interval does not: an obstacle faster than the formation (overtaking it from behind), for which
     the courses that lead into the cone are not the interval between the two compensated edges."""
-    rn = speed * math.cos(course) - obstacle.velocity_north
-    re = speed * math.sin(course) - obstacle.velocity_east
-    if math.hypot(rn, re) < 1e-9:
-        return False  # moving with it: never closer
-    dn, de = obstacle.north_m - system.north_m, obstacle.east_m - system.east_m
-    half = tangent_angle(math.hypot(dn, de), obstacle.radius_m + system.radius_m) + safety_angle
-    return abs(wrap_pi(math.atan2(re, rn) - math.atan2(de, dn))) < half - margin
+    return sightline(system, obstacle, safety_angle).leads_in(speed * math.cos(course), speed * math.sin(course),
+                                                              margin)
 
 
 def cpa(system: Body, obstacle: Body, eps: float = 1e-6) -> tuple[float, float]:

@@ -56,11 +56,13 @@ from usvcosim.services.algorithms.caa import (
     Body,
     Cone,
     MergedCone,
+    Sightline,
     classify,
     cpa,
+    leading_in,
     merge_cones,
     min_distance_safety_angle,
-    on_collision_course,
+    sightline,
     turning_edge,
     vision_cone,
 )
@@ -199,12 +201,17 @@ class Colav:
         return {n: vision_cone(system, obstacles[n], self._alpha(system, obstacles[n], critical), speed)
                 for n in names}
 
+    def _sightlines(self, system: Body, obstacles: dict[str, Body], names: list[str], critical: bool
+                    ) -> list[Sightline]:
+        return [sightline(system, obstacles[n], self._alpha(system, obstacles[n], critical)) for n in names]
+
     def _leads_in(self, system: Body, obstacles: dict[str, Body], names: list[str], course: float,
                   critical: bool, margin: float = 0.0, speed: float | None = None) -> list[str]:
         """The obstacles that sailing `course` (at the commanded speed) leads into the cone of."""
         u = self._speed(system) if speed is None else speed
-        return [n for n in names if on_collision_course(system, obstacles[n], course, u,
-                                                        self._alpha(system, obstacles[n], critical), margin)]
+        vn, ve = u * math.cos(course), u * math.sin(course)
+        return [n for n, line in zip(names, self._sightlines(system, obstacles, names, critical), strict=True)
+                if line.leads_in(vn, ve, margin)]
 
     def _reachable(self, system: Body, o: Body) -> bool:
         """Within d_ca, or (beyond the thesis) its CPA closer than t_ca_s on collision course."""
@@ -431,25 +438,28 @@ class Colav:
         until the course leads into no member's cone of safety angle `alpha` (then bisect to 0.01 deg);
         None if no course does."""
         speed = self._speed(system)
+        lines = [sightline(system, obstacles[n], alpha) for n in members]
 
         def leads_in(course: float) -> bool:
-            return any(on_collision_course(system, obstacles[n], course, speed, alpha) for n in members)
+            vn, ve = speed * math.cos(course), speed * math.sin(course)
+            return any(line.leads_in(vn, ve) for line in lines)
 
         sign = 1.0 if j == 2 else -1.0
         step = math.radians(2.0)
-        inside = start
-        for trial in self._trials(system, start, j):
-            if not leads_in(trial):
-                lo, hi = 0.0, step  # between the last course inside and the first outside
-                for _ in range(8):
-                    mid = 0.5 * (lo + hi)
-                    if leads_in(wrap_pi(inside + sign * mid)):
-                        lo = mid
-                    else:
-                        hi = mid
-                return wrap_pi(inside + sign * hi)
-            inside = trial
-        return None
+        trials = self._trials(system, start, j)
+        courses = np.array(trials)
+        clear = np.flatnonzero(~leading_in(lines, speed * np.cos(courses), speed * np.sin(courses)))
+        if not len(clear):
+            return None
+        inside = trials[clear[0] - 1] if clear[0] else start  # the last course inside, the first outside
+        lo, hi = 0.0, step
+        for _ in range(8):
+            mid = 0.5 * (lo + hi)
+            if leads_in(wrap_pi(inside + sign * mid)):
+                lo = mid
+            else:
+                hi = mid
+        return wrap_pi(inside + sign * hi)
 
     def _turn_back_clear(self, system: Body, obstacles: dict[str, Body], members: list[str], desired: float,
                          held: float, intervals: list[MergedCone], critical: bool) -> bool:
@@ -458,10 +468,14 @@ class Colav:
         for an obstacle faster than the formation)."""
         sweep = wrap_pi(desired - held)
         n = max(1, int(abs(sweep) / math.radians(1.0)))
+        speed, margin = self._speed(system), -self.p.exit_margin_rad
+        lines = self._sightlines(system, obstacles, members, critical)
         for i in range(1, n + 1):
             c = wrap_pi(held + sweep * i / n)
-            if _inside(c, intervals, -self.p.exit_margin_rad) is not None or self._leads_in(
-                    system, obstacles, members, c, critical, -self.p.exit_margin_rad):
+            if _inside(c, intervals, margin) is not None:
+                return False
+            vn, ve = speed * math.cos(c), speed * math.sin(c)
+            if any(line.leads_in(vn, ve, margin) for line in lines):
                 return False
         return True
 

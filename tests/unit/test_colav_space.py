@@ -14,7 +14,16 @@ from hypothesis import strategies as st
 
 from usvcosim.contracts.campaign import Encounters
 from usvcosim.services.algorithms.angles import wrap_pi, wrap_pi_array
-from usvcosim.services.algorithms.caa import Body, classify, cpa, merge_cones, on_collision_course, vision_cone
+from usvcosim.services.algorithms.caa import (
+    Body,
+    classify,
+    cpa,
+    leading_in,
+    merge_cones,
+    on_collision_course,
+    sightline,
+    vision_cone,
+)
 from usvcosim.services.algorithms.colav import Colav, ColavParameters, free_course
 from usvcosim.services.algorithms.formation_body import FormationBody, clearance_series, point_segment_distance
 from usvcosim.services.studies.encounters import ROLE_SECTORS, draw
@@ -373,6 +382,65 @@ def test_predicted_clearance_against_a_stepwise_simulation():
             h += step
             turn -= step
         assert colav.predicted_clearance(system, [other], [course])[0] == pytest.approx(least, abs=0.05)
+
+
+def _every_sample(system, others, courses, u, r, horizon, step):
+    """The oracle for predicted_clearance: every (course, time) sample of the same motion, one by one."""
+    out = []
+    for course in courses:
+        turn = wrap_pi(course - system.course)
+        sign = 1.0 if turn >= 0.0 else -1.0
+        t_turn = abs(turn) * r / u
+        least = math.inf
+        for k in range(int(horizon / step + 1e-9) + 1):
+            t = k * step
+            h = system.course + sign * u / r * min(t, t_turn)
+            n = system.north_m + sign * r * (math.sin(h) - math.sin(system.course))
+            e = system.east_m - sign * r * (math.cos(h) - math.cos(system.course))
+            n += u * max(t - t_turn, 0.0) * math.cos(h)
+            e += u * max(t - t_turn, 0.0) * math.sin(h)
+            for o in others:
+                d = math.hypot(o.north_m + o.velocity_north * t - n, o.east_m + o.velocity_east * t - e)
+                least = min(least, d - system.radius_m - o.radius_m)
+        out.append(least)
+    return out
+
+
+@given(st.integers(0, 2**32 - 1))
+def test_predicted_clearance_takes_the_least_of_every_sample(seed):
+    """It samples the arc as one track per side and the straight around its closest approach: the same
+    least clearance as every (course, sample) pair evaluated one by one - a turn longer than the
+    horizon, no turn at all, the reverse course, an obstacle moving with the formation (no closest
+    approach on the straight), several obstacles."""
+    rng = np.random.default_rng(seed)
+    h, speed = rng.uniform(-math.pi, math.pi), rng.uniform(0.5, 8.0)
+    system = body(rng.uniform(-100, 100), rng.uniform(-100, 100), speed * math.cos(h), speed * math.sin(h),
+                  rng.uniform(5.0, 30.0))
+    u, r = rng.uniform(0.5, 8.0), rng.uniform(20.0, 300.0)
+    horizon, step = float(rng.choice([7.5, 30.0, 120.0])), float(rng.choice([0.3, 1.0, 2.0]))
+    others = [body(*rng.uniform(-600.0, 600.0, 2), *rng.uniform(-8.0, 8.0, 2), rng.uniform(0.0, 10.0))
+              for _ in range(rng.integers(1, 4))]
+    others.append(body(system.north_m + 60.0, system.east_m, u * math.cos(h + 0.4), u * math.sin(h + 0.4)))
+    courses = [*rng.uniform(-4.0, 4.0, rng.integers(1, 40)), h, h + math.pi, h - 0.4 + 1e-12, h + 0.4]
+    colav = logic(turn_radius_m=r, predict_horizon_s=horizon, predict_step_s=step, speed_mps=u)
+    got = colav.predicted_clearance(system, others, courses)
+    assert got == pytest.approx(_every_sample(system, others, courses, u, r, horizon, step), abs=1e-9)
+    assert np.all(np.isinf(colav.predicted_clearance(system, [], courses)))
+
+
+@given(st.integers(0, 2**32 - 1))
+def test_the_way_out_scan_answers_course_by_course_as_the_collision_course_test(seed):
+    """The sweep for a way out asks every trial course at once (leading_in, numpy): the same answer as
+    (5.12a) asked course by course, for obstacles slower and faster than the formation."""
+    rng = np.random.default_rng(seed)
+    system = body(*rng.uniform(-50.0, 50.0, 2), *rng.uniform(-6.0, 6.0, 2), 25.0)
+    others = [body(*rng.uniform(-400.0, 400.0, 2), *rng.uniform(-9.0, 9.0, 2)) for _ in range(rng.integers(1, 4))]
+    alpha, speed = rng.uniform(0.0, 0.6), rng.uniform(0.5, 8.0)
+    courses = rng.uniform(-math.pi, math.pi, 200)
+    lines = [sightline(system, o, alpha) for o in others]
+    got = leading_in(lines, speed * np.cos(courses), speed * np.sin(courses))
+    want = [any(on_collision_course(system, o, c, speed, alpha) for o in others) for c in courses]
+    assert got.tolist() == want
 
 
 def test_overtaken_by_two_faster_targets_the_course_is_not_turned_past_the_reverse():
