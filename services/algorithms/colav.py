@@ -50,7 +50,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from usvcosim.services.algorithms.angles import wrap_pi
+from usvcosim.services.algorithms.angles import wrap_pi, wrap_pi_array
 from usvcosim.services.algorithms.caa import (
     ROLE_PRIORITY,
     Body,
@@ -430,7 +430,7 @@ class Colav:
         sign = 1.0 if j == 2 else -1.0
         turned = wrap_pi(sign * (start - system.course))
         n = max(0, int((math.pi - turned) / step))
-        return [wrap_pi(start + sign * step * i) for i in range(1, n + 1)]
+        return wrap_pi_array(start + sign * step * np.arange(1.0, n + 1.0)).tolist()  # the bits of wrap_pi
 
     def _sweep(self, system: Body, obstacles: dict[str, Body], members: list[str], start: float, j: int,
                alpha: float) -> float | None:
