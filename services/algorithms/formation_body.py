@@ -45,8 +45,7 @@ class FormationBody:
         """The radius about `centre` (default the barycenter) of the circle that holds the whole body:
         the farthest hull centre plus the hull radius (a sweep segment between two hull centres lies
         within that circle already)."""
-        cn, ce = centre if centre is not None else self.barycenter()
-        return max(math.hypot(n - cn, e - ce) for n, e in self.hulls) + self.hull_radius_m
+        return bounding_radius(self.hulls, self.hull_radius_m, centre if centre is not None else self.barycenter())
 
     def clearance(self, point: Point, radius_m: float) -> tuple[float, str]:
         """(clearance, part): distance from the circle (point, radius) to the nearest part of the body,
@@ -159,6 +158,12 @@ def kinematics(s: Any) -> tuple[float, float, float, float]:
     return s.north_m, s.east_m, s.surge_mps * c - s.sway_mps * sn, s.surge_mps * sn + s.sway_mps * c
 
 
+def bounding_radius(hulls: Sequence[Point], hull_radius_m: float, centre: Point) -> float:
+    """FormationBody.bounding_radius of hull centres `hulls` about `centre`."""
+    cn, ce = centre
+    return max(math.hypot(n - cn, e - ce) for n, e in hulls) + hull_radius_m
+
+
 def system_of(vessels: Sequence[tuple[float, float, float, float]], hull_radius_m: float) -> Body:
     """The formation as one system (6.2.3.3) from (north, east, velocity north, velocity east) per vessel:
     centre = barycenter, velocity = mean velocity, radius = the circle about the barycenter that holds
@@ -168,5 +173,4 @@ def system_of(vessels: Sequence[tuple[float, float, float, float]], hull_radius_
     be = sum(v[1] for v in vessels) / n
     vn = sum(v[2] for v in vessels) / n
     ve = sum(v[3] for v in vessels) / n
-    body = FormationBody.of([(v[0], v[1]) for v in vessels], hull_radius_m)
-    return Body(bn, be, vn, ve, body.bounding_radius((bn, be)))
+    return Body(bn, be, vn, ve, bounding_radius([(v[0], v[1]) for v in vessels], hull_radius_m, (bn, be)))
