@@ -22,9 +22,11 @@ p99 about a third lower and no misses at 100 Hz, measured with bench_links.py).
 
 from __future__ import annotations
 
+import contextlib
 import os
 import resource
 import sys
+import threading
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -37,6 +39,10 @@ CAP_SYS_NICE = 23
 #: Linux's PM QoS device for the CPUs' wake-up latency (a 32-bit request in µs, held while open).
 CPU_LATENCY = Path("/dev/cpu_dma_latency")
 _held_latency: list[int] = []  # this process's open request (one at most)
+#: A realtime loop process's GIL switch interval (Python's own is 5 ms): how long a sample that arrives
+#: while the main thread works off its step waits for the GIL at most.
+RECEIVE_SWITCH_S = 1e-4
+_receivers: list[int] = []  # the priority favour_receivers gave this process's other threads
 
 
 def allowed(priority: int) -> bool:
@@ -133,6 +139,37 @@ def apply(priority: int) -> None:
             pass
 
 
+def favour_receivers() -> int:
+    """In a loop process under SCHED_FIFO p, once its sessions are open: every thread but the calling one
+    (Zenoh's, which take the samples off the network) at p + 1, and the GIL switch interval at
+    RECEIVE_SWITCH_S. A sample that arrives while the loop's steps hold both cores then takes a core at
+    once and the GIL within 0.1 ms, instead of waiting for the step to end (README, "Realtime
+    scheduling": transport p99 at 50 Hz about a third lower). Returns that priority; 0 where the process
+    is not under SCHED_FIFO or the host refuses p + 1 (then nothing is changed)."""
+    if not hasattr(os, "sched_getscheduler") or os.sched_getscheduler(0) != os.SCHED_FIFO:
+        return 0
+    mine = os.sched_getparam(0).sched_priority
+    if mine >= 99:
+        return 0
+    me = threading.get_native_id()
+    param = os.sched_param(mine + 1)
+    others = [t for t in _threads() if t != me]
+    try:
+        for tid in others:
+            try:
+                os.sched_setscheduler(tid, os.SCHED_FIFO, param)
+            except ProcessLookupError:  # ended meanwhile
+                pass
+    except PermissionError:  # an RLIMIT_RTPRIO of exactly p: leave them all at p
+        for tid in others:
+            with contextlib.suppress(OSError):
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(mine))
+        return 0
+    sys.setswitchinterval(RECEIVE_SWITCH_S)
+    _receivers[:] = [mine + 1]
+    return mine + 1
+
+
 def take(scenario: Scenario, instances: Sequence[str]) -> str | None:
     """In a service process, before its first session: take what `wanted` says, and hold idle polling where
     `polls`. An explicit priority or "on" the host refuses is the user's mistake (ValueError); `auto` falls
@@ -159,9 +196,11 @@ def take(scenario: Scenario, instances: Sequence[str]) -> str | None:
 
 
 def describe(pid: int = 0) -> str:
-    """How a process (or thread) is scheduled: "SCHED_FIFO 20", or "normal"; ", idle polling" after it
-    where this process holds the wake-up latency request."""
-    polling = ", idle polling" if pid == 0 and _held_latency else ""
+    """How a process (or thread) is scheduled: "SCHED_FIFO 20", or "normal"; after it ", receivers 21"
+    where `favour_receivers` raised this process's other threads, ", idle polling" where it holds the
+    wake-up latency request."""
+    polling = (f", receivers {_receivers[0]}" if pid == 0 and _receivers else "") + (
+        ", idle polling" if pid == 0 and _held_latency else "")
     if not hasattr(os, "sched_getscheduler"):
         return "normal" + polling
     policy = os.sched_getscheduler(pid) & ~getattr(os, "SCHED_RESET_ON_FORK", 0)

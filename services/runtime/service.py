@@ -17,6 +17,7 @@ import zenoh
 from usvcosim.contracts import topics
 from usvcosim.contracts.messages import END_OF_RUN, ServiceStatus, encode
 from usvcosim.services.core import Core
+from usvcosim.services.runtime import priority
 from usvcosim.services.runtime.adapter import ServiceAdapter
 from usvcosim.services.runtime.clocks import frozen_heap
 from usvcosim.services.runtime.colocated import Colocated
@@ -119,6 +120,7 @@ def serve(instances: Sequence[str], buses: Sequence[Bus], run_id: str, build: Ca
         for session, core in zip(sessions, cores, strict=True):
             serving.append(ServiceAdapter(session, core, run_id, gate(core), faults=fault_of[core.instance],
                                           owners=owners, group=group, scenario_digest=scenario_digest))
+        priority.favour_receivers()  # realtime under SCHED_FIFO: Zenoh's threads, started with the sessions
         with frozen_heap():  # no collector pause of tens of ms in a step
             return _serve(serving)
 

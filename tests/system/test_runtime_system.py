@@ -333,7 +333,9 @@ def test_realtime_run_is_paced_and_measured(tmp_path):
     assert t["tick_jitter_p99_ms"] is not None
     # realtime_priority auto: the loop's services under SCHED_FIFO where this host allows it, the
     # recorder (an observer) never; idle_poll auto likewise; what each process reported of itself
+    # (and, under SCHED_FIFO, Zenoh's threads one above the loop's steps)
     loop = "SCHED_FIFO 20" if priority.allowed(priority.AUTO_PRIORITY) else "normal"
+    loop += ", receivers 21" if priority.allowed(priority.AUTO_PRIORITY + 1) else ""
     loop += ", idle polling" if os.access(priority.CPU_LATENCY, os.W_OK) else ""
     assert {n: v["scheduling"] for n, v in s["services"].items()} == {
         n: "normal" if n == "recorder" else loop for n in s["services"]}

@@ -87,6 +87,47 @@ def test_every_thread_of_the_process_runs_under_it_zenohs_too():
     assert set(threads.values()) == {f"SCHED_FIFO {priority.AUTO_PRIORITY}"}, threads
 
 
+def _threads_after_favour(out: mp.Queue) -> None:  # type: ignore[type-arg]
+    import sys
+    import threading
+
+    import zenoh
+
+    from usvcosim.services.runtime.session import configure_runtime
+
+    unfavoured = priority.favour_receivers()  # normal scheduling: nothing to do
+    interval = sys.getswitchinterval()
+    priority.apply(priority.AUTO_PRIORITY)
+    configure_runtime()
+    conf = zenoh.Config()
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("listen/endpoints", '["tcp/127.0.0.1:0"]')
+    with zenoh.open(conf) as s:
+        s.declare_subscriber("x/y", lambda sample: None)
+        favoured = priority.favour_receivers()
+        me = threading.get_native_id()
+        tasks = {int(t): Path(f"/proc/self/task/{t}/comm").read_text().strip() for t in os.listdir("/proc/self/task")}
+        out.put({"unfavoured": (unfavoured, interval), "favoured": (favoured, sys.getswitchinterval()),
+                 "main": priority.describe(me), "others": {f"{n}/{t}": priority.describe(t)
+                                                           for t, n in tasks.items() if t != me},
+                 "process": priority.describe()})
+
+
+@pytest.mark.skipif(not priority.allowed(priority.AUTO_PRIORITY + 1), reason="this host does not allow SCHED_FIFO")
+def test_a_loop_process_puts_zenohs_threads_one_above_its_steps():
+    """So that a sample arriving while the steps hold the cores is taken at once: every thread but the
+    main one at the loop's priority + 1 and a GIL switch interval of 0.1 ms; a process under normal
+    scheduling is left as it is."""
+    r = in_spawned(_threads_after_favour, timeout_s=30)
+    assert r["unfavoured"] == (0, 0.005)
+    assert r["favoured"][0] == priority.AUTO_PRIORITY + 1
+    assert r["favoured"][1] == pytest.approx(priority.RECEIVE_SWITCH_S, rel=1e-6)  # Python keeps it in µs
+    assert r["main"] == f"SCHED_FIFO {priority.AUTO_PRIORITY}"
+    assert any(n.startswith(("app-", "tx-")) for n in r["others"]), r
+    assert set(r["others"].values()) == {f"SCHED_FIFO {priority.AUTO_PRIORITY + 1}"}, r
+    assert r["process"] == f"SCHED_FIFO {priority.AUTO_PRIORITY}, receivers {priority.AUTO_PRIORITY + 1}"
+
+
 def test_describe_says_normal_for_this_process():
     assert priority.describe() == "normal"
     priority.apply(0)  # 0: left alone
