@@ -7,6 +7,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 from pathlib import Path
+from typing import Any
 
 import pytest
 from procs import in_spawned
@@ -64,7 +65,9 @@ def test_a_priority_the_host_does_not_allow_is_refused_before_the_run(tmp_path, 
                 external=[i for i in kinds.service_instances(sc) if not kinds.kind_of(i).observer])
 
 
-def _threads_after_apply(out: mp.Queue) -> None:  # type: ignore[type-arg]
+def _session_under_fifo() -> Any:
+    """In a spawned process: SCHED_FIFO at AUTO_PRIORITY, then a Zenoh session with a subscriber (its
+    threads started after it). Close it."""
     import zenoh
 
     from usvcosim.services.runtime.session import configure_runtime
@@ -74,10 +77,18 @@ def _threads_after_apply(out: mp.Queue) -> None:  # type: ignore[type-arg]
     conf = zenoh.Config()
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("listen/endpoints", '["tcp/127.0.0.1:0"]')
-    with zenoh.open(conf) as s:
-        s.declare_subscriber("x/y", lambda sample: None)
-        tasks = {t: Path(f"/proc/self/task/{t}/comm").read_text().strip() for t in os.listdir("/proc/self/task")}
-        out.put({name + "/" + t: priority.describe(int(t)) for t, name in tasks.items()})
+    s = zenoh.open(conf)
+    s.declare_subscriber("x/y", lambda sample: None)
+    return s
+
+
+def _tasks() -> dict[int, str]:
+    return {int(t): Path(f"/proc/self/task/{t}/comm").read_text().strip() for t in os.listdir("/proc/self/task")}
+
+
+def _threads_after_apply(out: mp.Queue) -> None:  # type: ignore[type-arg]
+    with _session_under_fifo():
+        out.put({f"{name}/{t}": priority.describe(t) for t, name in _tasks().items()})
 
 
 @pytest.mark.skipif(not priority.allowed(priority.AUTO_PRIORITY), reason="this host does not allow SCHED_FIFO")
@@ -91,22 +102,12 @@ def _threads_after_favour(out: mp.Queue) -> None:  # type: ignore[type-arg]
     import sys
     import threading
 
-    import zenoh
-
-    from usvcosim.services.runtime.session import configure_runtime
-
     unfavoured = priority.favour_receivers()  # normal scheduling: nothing to do
     interval = sys.getswitchinterval()
-    priority.apply(priority.AUTO_PRIORITY)
-    configure_runtime()
-    conf = zenoh.Config()
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    conf.insert_json5("listen/endpoints", '["tcp/127.0.0.1:0"]')
-    with zenoh.open(conf) as s:
-        s.declare_subscriber("x/y", lambda sample: None)
+    with _session_under_fifo():
         favoured = priority.favour_receivers()
         me = threading.get_native_id()
-        tasks = {int(t): Path(f"/proc/self/task/{t}/comm").read_text().strip() for t in os.listdir("/proc/self/task")}
+        tasks = _tasks()
         out.put({"unfavoured": (unfavoured, interval), "favoured": (favoured, sys.getswitchinterval()),
                  "main": priority.describe(me), "others": {f"{n}/{t}": priority.describe(t)
                                                            for t, n in tasks.items() if t != me},
