@@ -12,6 +12,9 @@ worse, not better (a FIFO router's work then preempts the loop's).
 The policy is set in the process's main thread before its Zenoh sessions open, so every thread
 Zenoh and the adapters start afterwards inherits it; the threads already there are set too (not with
 SCHED_RESET_ON_FORK: Linux resets a new thread by it as well, and Zenoh's threads came up normal).
+Once its sessions are open, such a process puts every thread but its main one (Zenoh's, which take
+the samples) a step above it and shortens its GIL switch interval (`favour_receivers`): a sample that
+arrives while the main thread works off its step is taken then, not when the step ends.
 Lockstep runs keep normal scheduling: they are paced by their inputs, not by the wall clock.
 
 `deployment.idle_poll`: the same processes also hold a PM QoS request of 0 µs CPU wake-up latency
@@ -199,15 +202,15 @@ def describe(pid: int = 0) -> str:
     """How a process (or thread) is scheduled: "SCHED_FIFO 20", or "normal"; after it ", receivers 21"
     where `favour_receivers` raised this process's other threads, ", idle polling" where it holds the
     wake-up latency request."""
-    polling = (f", receivers {_receivers[0]}" if pid == 0 and _receivers else "") + (
+    suffix = (f", receivers {_receivers[0]}" if pid == 0 and _receivers else "") + (
         ", idle polling" if pid == 0 and _held_latency else "")
     if not hasattr(os, "sched_getscheduler"):
-        return "normal" + polling
+        return "normal" + suffix
     policy = os.sched_getscheduler(pid) & ~getattr(os, "SCHED_RESET_ON_FORK", 0)
     if policy in (os.SCHED_FIFO, os.SCHED_RR):
         name = "SCHED_FIFO" if policy == os.SCHED_FIFO else "SCHED_RR"
-        return f"{name} {os.sched_getparam(pid).sched_priority}{polling}"
-    return "normal" + polling
+        return f"{name} {os.sched_getparam(pid).sched_priority}{suffix}"
+    return "normal" + suffix
 
 
 def _threads() -> list[int]:
