@@ -2,8 +2,8 @@
 into the recording.
 
 Row k holds the vessels' states stamped k (the state at t_k) and the commands stamped k (held by
-the plant over [t_k, t_k+1)). Floats are written with repr(), the shortest text that round-trips,
-so the same inputs give a byte-identical file in every mode.
+the plant over [t_k, t_k+1)). Floats are written as repr() writes them, the shortest text that
+round-trips (contracts.timeseries.row_text), so the same inputs give a byte-identical file in every mode.
 
 A row is written once its step is confirmed: by a lockstep tick whose step is at least its own (the
 recorder runs ahead of the clock's confirmation), by a realtime tick, or at the end up to the steps
@@ -39,6 +39,7 @@ from usvcosim.contracts.timeseries import (
     FORMATION_COLUMNS,
     OBSTACLE_FIELDS,
     STATE_FIELDS,
+    row_text,
 )
 from usvcosim.contracts.topology import colav_enabled, colav_for, primary_controller
 from usvcosim.services.core import Core, Need, Outputs
@@ -68,16 +69,10 @@ _autopilot_values = attrgetter(*AUTOPILOT_FIELDS)
 _obstacle_values = attrgetter(*OBSTACLE_FIELDS)
 
 
-def fmt(x: float | None) -> str:
-    if x.__class__ is float:  # the common case first: repr is the shortest text that round-trips
-        return repr(x)
-    return "" if x is None else repr(float(x))
-
-
 class RecordingSink(Protocol):
     """Where the recorder's rows and messages go (services.recorder.writer.RecordingWriter)."""
 
-    def row(self, values: list[str]) -> None: ...
+    def row(self, text: str) -> None: ...
     def message(self, key: str, message: Message, payload: bytes | None) -> None: ...
     def scene(self, update: SceneUpdate, sim_time_s: float) -> None: ...
     def close(self) -> None: ...
@@ -102,7 +97,7 @@ class RecorderCore(Core):
         self._row_keys = [*self._state_keys, *self._command_keys]
         self._row_keys += [key for key in (self._formation_key, self._truth_key, self._colav_key) if key]
         self._next_keys = [(key, f"{key}#next") for key in self._state_keys]
-        self._pending: deque[tuple[int, list[str]]] = deque()  # rows computed, not yet confirmed
+        self._pending: deque[tuple[int, str]] = deque()  # rows computed, not yet confirmed
         out = scenario.output
         self._scenes = SceneBuilder(scenario) if out.mcap and out.scene_hz > 0 else None
         self._scene_every = max(1, round(1.0 / (out.scene_hz * self.step_s))) if out.scene_hz > 0 else 0
@@ -121,29 +116,29 @@ class RecorderCore(Core):
     def step(self, k: int, inputs: Mapping[str, Message | None]) -> Outputs:
         """Row k. The command columns are what the plant applied over [t_k, t_k+1), from its state stamped
         k+1 (realtime has no such state yet when row k is written: there, what the controller sent)."""
-        values = [fmt(round(k * self.step_s, 9))]
+        values: list[float | int | None] = [round(k * self.step_s, 9)]
         for (skey, nkey), ckey in zip(self._next_keys, self._command_keys, strict=True):
             state, cmd = inputs.get(skey), inputs.get(ckey)
             after = inputs.get(nkey)
             if isinstance(state, VesselState):
-                values += map(fmt, _state_values(state))
+                values += _state_values(state)
             else:
-                values += [""] * len(STATE_FIELDS)
+                values += [None] * len(STATE_FIELDS)
             if isinstance(cmd, ActuatorCommand):
                 applied = after if isinstance(after, VesselState) and after.applied_throttle is not None else None
-                values += ([fmt(applied.applied_throttle), fmt(applied.applied_nozzle)] if applied is not None
-                           else map(fmt, _command_values(cmd)))
+                values += ((applied.applied_throttle, applied.applied_nozzle) if applied is not None
+                           else _command_values(cmd))
                 ap = cmd.autopilot
-                values += map(fmt, _autopilot_values(ap)) if ap else [""] * len(AUTOPILOT_FIELDS)
+                values += _autopilot_values(ap) if ap else [None] * len(AUTOPILOT_FIELDS)
             else:
-                values += [""] * (len(COMMAND_FIELDS) + len(AUTOPILOT_FIELDS))
+                values += [None] * (len(COMMAND_FIELDS) + len(AUTOPILOT_FIELDS))
         if self._formation_key:
             states = [inputs.get(key) for key in self._state_keys]
             f = inputs.get(self._formation_key)
             if isinstance(f, FormationStatus) and all(isinstance(x, VesselState) for x in states):
-                values += [fmt(x) for x in formation_values(states, f)]  # type: ignore[arg-type]
+                values += formation_values(states, f)  # type: ignore[arg-type]
             else:
-                values += [""] * len(FORMATION_COLUMNS)
+                values += [None] * len(FORMATION_COLUMNS)
         tracks = inputs.get(self._truth_key) if self._truth_key else None
         if self._scenes is not None and k % self._scene_every == 0:
             c = inputs.get(self._colav_key) if self._colav_key else None
@@ -155,15 +150,14 @@ class RecorderCore(Core):
             by_name = {t.name: t for t in tracks.tracks} if isinstance(tracks, ObstacleTracks) else {}
             for o in self.obstacles:
                 t = by_name.get(o)
-                values += map(fmt, _obstacle_values(t)) if t else [""] * len(OBSTACLE_FIELDS)
+                values += _obstacle_values(t) if t else [None] * len(OBSTACLE_FIELDS)
         if self._colav_key:
             c = inputs.get(self._colav_key)
             if isinstance(c, ColavStatus):
-                values += [str(int(c.ca_mode)), str(int(c.critical_mode)), fmt(c.avoidance_course_rad),
-                           fmt(c.safety_angle_rad)]
+                values += [int(c.ca_mode), int(c.critical_mode), c.avoidance_course_rad, c.safety_angle_rad]
             else:
-                values += [""] * len(COLAV_COLUMNS)
-        self._pending.append((k, values))
+                values += [None] * len(COLAV_COLUMNS)
+        self._pending.append((k, row_text(values)))
         self.steps += 1
         return []
 

@@ -75,8 +75,9 @@ class RecordingWriter:
             if metadata:
                 self._writer.write_metadata("usvcosim", metadata)
 
-    def row(self, values: list[str]) -> None:
-        self._csv.write(",".join(values) + "\n")
+    def row(self, text: str) -> None:
+        """One row's text (contracts.timeseries.row_text), its newline added here."""
+        self._csv.write(text + "\n")
         now = time.monotonic()
         if now - self._flushed >= FLUSH_S:
             self._csv.flush()

@@ -153,11 +153,11 @@ class DiskFullSink:
         self.sink = sink
         self.left = rows
 
-    def row(self, values: list[str]) -> None:
+    def row(self, text: str) -> None:
         if self.left <= 0:
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
         self.left -= 1
-        self.sink.row(values)
+        self.sink.row(text)
 
     def message(self, key: str, message: Message, payload: bytes | None) -> None:
         if self.left <= 0:
