@@ -4,8 +4,8 @@ the Zenoh adapter and the in-process executor (so the two cannot drift).
 Lockstep: step k runs once every `Need(key, stamp)` of `core.needs(k)` is in the inbox (by stamp,
 whatever the arrival order; through the links, the stamp delivered by step k) and k <= the clock's
 horizon. Realtime: step k runs on tick k with the latest message per key. The inbox keeps one
-message per (key, stamp) and forgets stamps older than the history window (stamp 0, known to all
-at t = 0, stays).
+message per (key, stamp), by stamp, and forgets stamps older than the history window (stamp 0, known
+to all at t = 0, stays).
 """
 
 from __future__ import annotations
@@ -24,14 +24,14 @@ class StepGate:
         self.core = core
         self.links = links
         self.window = window
-        self.inbox: dict[tuple[str, int], Message] = {}
+        self.inbox: dict[int, dict[str, Message]] = {}  # stamp -> key -> message (forgotten by stamp)
         self.latest: dict[str, Message] = {}
         self.next_step = 0
-        self._stamps: dict[int, list[str]] = {}  # stamp -> keys in the inbox with it (to forget by stamp)
-        # the step being waited for: its needs resolved once (through the links) and how many of them
-        # are known to be in the inbox (nothing leaves it before the step runs): a core polled on every
-        # arrival (the recorder takes in ~10 messages a step) asks and checks each need once, not each time
-        self._waiting: tuple[int, list[tuple[Need, int]]] | None = None
+        # the step being waited for: its needs resolved once (through the links) to (need, slot, stamp
+        # used) and how many of them are known to be in the inbox (nothing leaves it before the step
+        # runs): a core polled on every arrival (the recorder takes in ~10 messages a step) asks and
+        # checks each need once, not each time
+        self._waiting: tuple[int, list[tuple[Need, str, int]]] | None = None
         self._present = 0
         # through a link, the stamp each key's need used last: kept past the window, since a lossy link
         # falls back to it for as many steps as it goes on losing (ten losses in a row outlived a
@@ -41,9 +41,10 @@ class StepGate:
     def put(self, key: str, msg: Message) -> None:
         """A message has arrived (lockstep: every message; realtime: once its link delay has passed)."""
         stamp = msg.header.step
-        if (key, stamp) not in self.inbox:
-            self._stamps.setdefault(stamp, []).append(key)
-        self.inbox[(key, stamp)] = msg
+        at = self.inbox.get(stamp)
+        if at is None:
+            at = self.inbox[stamp] = {}
+        at[key] = msg
         self.latest[key] = msg
 
     def lockstep_inputs(self, k: int) -> Inputs | None:
@@ -53,22 +54,23 @@ class StepGate:
         if waiting is None or waiting[0] != k:
             links = self.links
             needs = self.core.needs(k)
-            waiting = self._waiting = (k, [(n, n.stamp if links is None else links.stamp(n.key, n.stamp))
+            waiting = self._waiting = (k, [(n, n.slot, n.stamp if links is None else links.stamp(n.key, n.stamp))
                                            for n in needs])
             self._present = 0
         resolved = waiting[1]
         inbox = self.inbox
         for i in range(self._present, len(resolved)):
-            n, used = resolved[i]
-            if (n.key, used) not in inbox:
+            n, _, used = resolved[i]
+            at = inbox.get(used)
+            if at is None or n.key not in at:
                 self._present = i
                 return None
         self._present = len(resolved)
         if self.links is not None:
-            for n, used in resolved:
+            for n, _, used in resolved:
                 self.links.record(n.key, n.stamp, used)
                 self._used[n.key] = used
-        return {n.slot: inbox[(n.key, used)] for n, used in resolved}
+        return {slot: inbox[used][n.key] for n, slot, used in resolved}
 
     def realtime_inputs(self, k: int) -> Inputs:
         """The latest message per needed key (None where nothing has arrived yet); a second stamp of a
@@ -82,15 +84,13 @@ class StepGate:
         oldest = k - self.window
         if oldest > 1 and k % PURGE_EVERY == 0:  # a stamp kept a few steps longer is never read
             used = self._used
-            for stamp in [s for s in self._stamps if 0 < s < oldest]:
-                kept = []
-                for key in self._stamps.pop(stamp):
-                    if used.get(key) == stamp:  # what a lossy link still delivers
-                        kept.append(key)
-                    else:
-                        self.inbox.pop((key, stamp), None)
-                if kept:
-                    self._stamps[stamp] = kept
+            inbox = self.inbox
+            for stamp in [s for s in inbox if 0 < s < oldest]:
+                at = inbox.pop(stamp)
+                if used:  # what a lossy link still delivers
+                    kept = {key: m for key, m in at.items() if used.get(key) == stamp}
+                    if kept:
+                        inbox[stamp] = kept
 
 
 def gate_for(core: Core, scenario: Scenario) -> StepGate:
