@@ -4,10 +4,12 @@ Schema, opens in Foxglove).
 
 The MCAP is written by the Foxglove SDK's writer (Rust; 1.6 µs a message against 4.7 µs for the
 pure-Python `mcap` writer, its zstd compression on a thread of its own) into a Python file object
-of ours, so a write error (a full disk) is seen here: the SDK itself does not report one."""
+of ours, so a write error (a full disk) is seen here: the SDK itself does not report one (it logs a
+warning for each message it could not write, which `_SdkWriteErrors` keeps off the terminal)."""
 
 from __future__ import annotations
 
+import logging
 import time
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -22,6 +24,24 @@ from usvcosim.services.scene import SCENE_TOPIC
 
 FLUSH_S = 0.2  # a flush per row cost 127 µs, a third of the recorder's time per step
 CHUNK_BYTES = 256 * 1024
+
+
+SDK_LOGGER = "foxglove.log_sink_set"  # where the SDK logs a message its MCAP sink could not write
+
+
+class _SdkWriteErrors(logging.Filter):
+    """Drops the SDK's record of a message its MCAP writer could not write: the write error itself is
+    the recorder's to report (`_Watched` keeps it, the recorder raises it, the run fails naming the
+    recorder), and the SDK's record quotes Python's traceback of it, once and then once per message."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not record.getMessage().startswith("error logging message: McapError(")
+
+
+def _quiet_sdk_write_errors() -> None:
+    sdk = logging.getLogger(SDK_LOGGER)
+    if not any(isinstance(f, _SdkWriteErrors) for f in sdk.filters):
+        sdk.addFilter(_SdkWriteErrors())
 
 
 class _Watched:
@@ -67,6 +87,7 @@ class RecordingWriter:
             import foxglove
             from foxglove.mcap import MCAPWriteOptions
 
+            _quiet_sdk_write_errors()
             self._context = foxglove.Context()  # this recording's own: several runs may share a process
             self._bus = BusChannels(self._context)
             self._file = _Watched(open(self.out / "recording.mcap", "wb"))

@@ -112,11 +112,14 @@ def tiny_disk(tmp_path):
         subprocess.run(["umount", "-l", str(mount)], capture_output=True)
 
 
-def test_a_really_full_disk_gives_a_one_line_reason_and_readable_files(tiny_disk):
+@pytest.mark.parametrize("mode", [[], ["--in-process"]], ids=["distributed", "in-process"])
+def test_a_really_full_disk_gives_a_one_line_reason_and_readable_files(tiny_disk, mode):
     out = tiny_disk / "run"
-    proc = start(out, "--set", "simulation.duration_s=600")
+    proc = start(out, *mode, "--set", "simulation.duration_s=600")
     _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 1 and "Traceback" not in err, err
+    # the MCAP writer's own record of each message it could not write (quoting Python's traceback) is
+    # not the user's to read: the recorder's reason is
+    assert proc.returncode == 1 and "Traceback" not in err and "McapError" not in err, err
     assert "No space left on device" in err
     assert not (out / "summary.json.part").exists()
     if (out / "summary.json").exists():
