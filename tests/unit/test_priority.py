@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import time
 from pathlib import Path
 from typing import Any
 
@@ -79,6 +80,10 @@ def _session_under_fifo() -> Any:
     conf.insert_json5("listen/endpoints", '["tcp/127.0.0.1:0"]')
     s = zenoh.open(conf)
     s.declare_subscriber("x/y", lambda sample: None)
+    # a thread is listed as "python" (its creator's name) until it names itself: wait for Zenoh's names
+    deadline = time.monotonic() + 5.0
+    while not any(n.startswith(("app-", "tx-")) for n in _tasks().values()) and time.monotonic() < deadline:
+        time.sleep(0.01)
     return s
 
 
