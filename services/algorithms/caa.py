@@ -19,16 +19,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from usvcosim.services.algorithms.angles import TWO_PI, wrap_pi, wrap_pi_array
 
 
-@dataclass(frozen=True)
-class Body:
-    """A circle moving with constant velocity: the formation system or an obstacle (3.20)."""
+class Body(NamedTuple):
+    """A circle moving with constant velocity: the formation system or an obstacle (3.20). A tuple, like
+    Cone: COLAV makes one per obstacle every step."""
 
     north_m: float
     east_m: float
@@ -45,8 +45,7 @@ class Body:
         return math.atan2(self.velocity_east, self.velocity_north)
 
 
-@dataclass(frozen=True)
-class Cone:
+class Cone(NamedTuple):
     """The obstacle-velocity compensated extended vision cone V_c: edges chi_dca^(1), chi_dca^(2)."""
 
     port: float  # chi_dca^(1) (5.10), j = 1

@@ -12,15 +12,16 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from usvcosim.services.algorithms.angles import wrap_pi
 from usvcosim.services.algorithms.nsb import NullSpaceController
 from usvcosim.services.algorithms.path import Line, PathGenerator
 
 
-@dataclass(frozen=True)
-class Kinematics:
-    """What guidance needs of one vessel: NED position, heading, body velocities."""
+class Kinematics(NamedTuple):
+    """What guidance needs of one vessel: NED position, heading, body velocities (a tuple: every
+    controller and COLAV makes one per vessel every step, 0.4 µs against a frozen dataclass's 1.0)."""
 
     north_m: float
     east_m: float
