@@ -85,7 +85,7 @@ def _repr_layout(s: bytes) -> bytes:
             end = len(s) if end < 0 else end
             spans[start] = end
             i = s.find(marker, end)
-    out = []
+    out: list[bytes] = []
     pos = 0
     for start in sorted(spans):
         end = spans[start]
