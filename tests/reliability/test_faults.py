@@ -146,8 +146,10 @@ def test_a_process_serving_several_is_named_by_its_services_and_the_run_stops(tm
 def test_a_core_that_does_not_return_from_its_step_is_named_not_those_waiting_for_it(tmp_path, who, placement):
     """The core sleeps in step 200; the barrier names it, not the first of the members waiting for its
     outputs (COLAV, alphabetically before either). Alone in its process, the Zenoh thread it sleeps on
-    is the one its ping would be answered on: the process does not answer. Sharing a process (`auto`
-    here: every member in one), the others' sessions answer for it: it is inside step 200."""
+    is most often the one its ping would be answered on: the process does not answer; when Zenoh hands
+    the runner's ping to another of its threads, the answer says it is inside step 200 (seen on a slow
+    machine, the tree before this change too). Sharing a process (`auto` here: every member in one),
+    the others' sessions answer for it: it is inside step 200."""
     out = tmp_path / "run"
     env = dict(os.environ, USVCOSIM_FAULTS=f"{who}:slow_at=200;{who}:slow_ms=600000")
     proc = start(out, "--set", f'deployment.processes="{placement}"', env=env)
@@ -157,8 +159,9 @@ def test_a_core_that_does_not_return_from_its_step_is_named_not_those_waiting_fo
     s = json.loads((out / "summary.json").read_text())
     f = s["failure"]
     assert f["service"] == who, f
-    assert ("its process does not answer" if placement == "per-service" else "its step 200 has not returned for") \
-        in f["reason"], f
+    inside = "its step 200 has not returned for"
+    assert any(r in f["reason"] for r in (("its process does not answer", inside) if placement == "per-service"
+                                          else (inside,))), f
     assert time.monotonic() - t0 < 60, "the run ends long before the core would return"
     assert service_pids(s["run_id"]) == []
 
