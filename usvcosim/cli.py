@@ -72,7 +72,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     from usvcosim.contracts.scenario_file import load_scenario
     from usvcosim.contracts.topics import safe_name
     from usvcosim.fmus.build import BuildError
-    from usvcosim.services.runtime.runner import InputError, execute, plan
+    from usvcosim.services.runtime.preflight import InputError, plan
+    from usvcosim.services.runtime.runner import execute
 
     overrides = list(args.set or [])
     if args.mode:

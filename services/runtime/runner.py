@@ -1,25 +1,21 @@
 """The runner: wiring only.
 
-`plan` checks everything a user can get wrong before anything starts (InputError and the contracts'
-errors: exit 2, nothing started, nothing written): the scenario's kinds (the plant FMU built, loaded
-and instantiated), the run id, the output folder, the external participants, the router to join.
-`execute` then runs the plan: every core in this process (`run_in_process`), or the services as
-processes on a Zenoh bus the runner hosts (`run_distributed`: the router with the run's
-authentication and access control, the supervisor, a clock); then the results: metrics, plots and
-summary.json, built once. SIGTERM is handled like Ctrl-C: the same orderly stop, the summary, exit 143.
+`execute` runs a `Plan` (`preflight.plan`: every check of a user's input, before anything starts):
+every core in this process (`run_in_process`), or the services as processes on a Zenoh bus the runner
+hosts (`run_distributed`: the router with the run's authentication and access control, the
+supervisor, a clock); then the results: metrics, plots and summary.json, built once. SIGTERM is
+handled like Ctrl-C: the same orderly stop, the summary, exit 143.
 """
 
 from __future__ import annotations
 
 import json
-import multiprocessing
 import shutil
 import signal
 import sys
 import tempfile
 import threading
 import time
-import uuid
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -28,45 +24,24 @@ from typing import Any
 
 from usvcosim.contracts import topics
 from usvcosim.contracts.messages import END_OF_RUN, CoreReport
-from usvcosim.contracts.plant import PlantFmuInfo, check_plant_fmu
 from usvcosim.contracts.scenario import Scenario
 from usvcosim.contracts.scenario_file import scenario_digest, scenario_document
 from usvcosim.contracts.summary import Failure, RunSummary, ServiceSummary
 from usvcosim.services import kinds
 from usvcosim.services.results.summary import Measured, build_summary, write_summary
-from usvcosim.services.runtime import launcher, priority
+from usvcosim.services.runtime import launcher
 from usvcosim.services.runtime.clocks import LockstepClock, Progress, RealtimeClock, TickSender, frozen_heap
+from usvcosim.services.runtime.preflight import Plan, plan
 from usvcosim.services.runtime.probe import ClockProbe
 from usvcosim.services.runtime.security import BusSecurity, access_control
-from usvcosim.services.runtime.session import (
-    ROUTER_WAIT_S,
-    check_endpoint,
-    configure_runtime,
-    free_ports,
-    open_linked,
-    peer_config,
-    router_config,
-    runner_on_bus,
-    wait_for_router,
-)
+from usvcosim.services.runtime.session import configure_runtime, free_ports, open_linked, peer_config, router_config
 from usvcosim.services.runtime.supervisor import RunFailed, Supervisor
 
-#: Files that make a folder recognisably a run's (only such a folder is cleared by --overwrite).
-RUN_FILES = ("summary.json", "run.json", "scenario.json", "timeseries.csv", "recording.mcap")
 #: Once a failure is known, how long the services get to answer the stop, then to exit, then to close
 #: their files after SIGTERM, before they are killed. The sum stays inside the 3 s a failed run may take
 #: to end (issue 13), with room for the detection itself.
 STOP_ON_FAILURE_S = 1.0
 EXIT_ON_FAILURE_S = 0.3
-# in-process, the observers in processes of their own from this many messages (steps x published
-# keys): what an interpreter takes to start is repaid at ~10 us a message; measured break-evens
-# (benchmarks/bench_inprocess.py) between 24,000 (autopilot, 6,000 steps, slower apart) and 42,000
-# (formation-route, 7,000 steps, faster apart)
-OBSERVER_PROCESS_MIN_MESSAGES = 40_000
-
-
-class InputError(ValueError):
-    """A user's mistake, found before anything starts: exit 2, the message names it."""
 
 
 class Terminated(KeyboardInterrupt):
@@ -88,28 +63,6 @@ class RunResult:
         return 1
 
 
-@dataclass(frozen=True)
-class Prepared:
-    """A scenario checked by every kind: `resolved` is what the services load (the FMU's path)."""
-
-    scenario: Scenario
-    resolved: Scenario
-    plant: PlantFmuInfo
-
-
-@dataclass(frozen=True)
-class Plan:
-    prep: Prepared
-    out: Path
-    run_id: str
-    in_process: bool = False
-    external: tuple[str, ...] = ()
-    connect: str | None = None
-    overwrite: bool = False
-    groups: tuple[tuple[str, ...], ...] = ()  # the processes a distributed run starts (kinds.process_groups)
-    observer_processes: bool = False  # in-process: the observers in processes of their own
-
-
 @dataclass
 class Outcome:
     """What a run produced, before the results are worked out."""
@@ -119,101 +72,6 @@ class Outcome:
     services: dict[str, ServiceSummary]
     reports: dict[str, CoreReport]
     failure: Failure | None = None
-
-
-def make_run_id(name: str) -> str:
-    return f"{topics.safe_name(name)}-{uuid.uuid4().hex[:8]}"
-
-
-def prepare(scenario: Scenario) -> Prepared:
-    """Every kind's check before anything starts (the plant's FMU built if needed, checked and loaded)."""
-    resolved = kinds.prepare(scenario)
-    return Prepared(scenario, resolved, check_plant_fmu(resolved.plant.fmu))
-
-
-def folder_problem(out: Path) -> str | None:
-    """Why `out` cannot be an output folder (it or a parent is a file, nothing may be written where it
-    would be), or None: a run's and a campaign's --out alike."""
-    for parent in [out, *out.parents]:
-        if parent.exists():
-            if not parent.is_dir():
-                return f"{parent} is a file"
-            break
-    probe = next((p for p in [out, *out.parents] if p.exists()), Path("."))
-    try:
-        with tempfile.NamedTemporaryFile(dir=probe, prefix=".usvcosim-probe-"):
-            pass
-    except OSError as exc:
-        return f"cannot write in {probe}: {exc.strerror or exc}"
-    return None
-
-
-def check_output(out: Path, overwrite: bool) -> None:
-    """The output folder can take a run: not a file, its parent a folder, empty (or a previous run's and
-    --overwrite), writable."""
-    if (problem := folder_problem(out)) is not None:
-        raise InputError(f"output folder {out}: {problem}")
-    if out.exists() and any(out.iterdir()):
-        if not overwrite:
-            raise InputError(f"output folder {out} is not empty (use --overwrite to replace the run in it)")
-        if not any((out / f).exists() for f in RUN_FILES):
-            raise InputError(f"output folder {out} holds no usvcosim run ({', '.join(RUN_FILES)}): "
-                             "not clearing it, even with --overwrite")
-
-
-def observers_apart(scenario: Scenario) -> bool:
-    """Whether an in-process run is faster with its observers in processes of their own: when they take
-    in enough messages to repay starting an interpreter (OBSERVER_PROCESS_MIN_MESSAGES), and this process
-    may start one (a daemon, a Dask worker's, may not; its cores are the campaign's anyway)."""
-    published = sum(len(keys) for keys in kinds.owned_keys(scenario, "run").values())
-    return (scenario.simulation.steps * published >= OBSERVER_PROCESS_MIN_MESSAGES
-            and not multiprocessing.current_process().daemon)
-
-
-def plan(scenario: Scenario, out_dir: str | Path, *, in_process: bool = False, external: list[str] | None = None,
-         connect: str | None = None, run_id: str | None = None, overwrite: bool = False,
-         observer_processes: bool | None = None) -> Plan:
-    """Every check a user's input needs, before anything starts. `observer_processes` (in-process): the
-    observers in processes of their own; None: when that is faster (`observers_apart`)."""
-    out = Path(out_dir)
-    if in_process and scenario.simulation.mode != "lockstep":
-        raise InputError("--in-process runs lockstep only (realtime needs real transport)")
-    if in_process and (external or connect):
-        raise InputError("--in-process cannot have --external services or --connect")
-    try:
-        rid = topics.check_run_id(run_id) if run_id else make_run_id(scenario.name)
-    except ValueError as exc:
-        raise InputError(f"--run-id: {exc}") from None
-    instances = kinds.service_instances(scenario)
-    ext = sorted(set(instances) if external and "all" in external else set(external or []))
-    unknown = sorted(set(ext) - set(instances))
-    if unknown:
-        raise InputError(f"--external {', '.join(unknown)}: not a service of this scenario ({', '.join(instances)})")
-    if connect:
-        try:
-            check_endpoint(connect)
-        except ValueError as exc:
-            raise InputError(f"--connect: {exc}") from None
-        why = wait_for_router(connect, ROUTER_WAIT_S, lambda why: print(
-            f"usvcosim: waiting for the Zenoh router at {connect} ({why}), up to {ROUTER_WAIT_S:g} s", file=sys.stderr))
-        if why is not None:
-            raise InputError(f"--connect: no Zenoh router answers at {connect} within {ROUTER_WAIT_S:g} s ({why})")
-        with open_linked(peer_config(connect, fail_fast=True)) as session:  # a router others share
-            if runner_on_bus(session, rid, 0.0):
-                raise InputError(f"--run-id {rid}: a run of that id is going on at {connect} already (its "
-                                 "participants would take each other's messages): choose another")
-    try:
-        groups = tuple(kinds.process_groups(scenario, ext))
-    except ValueError as exc:
-        raise InputError(str(exc)) from None
-    if not in_process:
-        try:
-            priority.check(scenario, [i for i in instances if i not in ext])
-        except ValueError as exc:
-            raise InputError(str(exc)) from None
-    check_output(out, overwrite)
-    apart = in_process and (observers_apart(scenario) if observer_processes is None else observer_processes)
-    return Plan(prepare(scenario), out, rid, in_process, tuple(ext), connect, overwrite, groups, apart)
 
 
 def _write_scenario(out_dir: Path, resolved: Scenario) -> Path:

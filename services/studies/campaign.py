@@ -219,7 +219,7 @@ class CampaignResult:
 def check_out_dir(out: Path, c: Campaign, resume: bool, overwrite: bool) -> None:
     """Whether `out` may take this campaign; changes nothing (`--overwrite` clears it once the campaign
     has its cluster: a scheduler that cannot be reached loses nothing)."""
-    from usvcosim.services.runtime.runner import folder_problem
+    from usvcosim.services.runtime.preflight import folder_problem
 
     if (problem := folder_problem(out)) is not None:
         raise CampaignInputError(f"--out {out}: {problem}")

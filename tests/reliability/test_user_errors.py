@@ -292,7 +292,8 @@ def test_a_core_that_cannot_be_built_in_process_stops_the_run_with_its_name(tmp_
     """The port taken after the checks (another program was quicker): the in-process run names the live
     service and ends with exit 1, as a service process that cannot build its core does; it was a traceback."""
     from usvcosim.contracts.scenario_file import load_scenario
-    from usvcosim.services.runtime.runner import execute, plan
+    from usvcosim.services.runtime.preflight import plan
+    from usvcosim.services.runtime.runner import execute
 
     port = free_port()
     sc = load_scenario(SCENARIO, [*SHORT[1::2], "output.live=true", f"output.live_port={port}"])

@@ -18,7 +18,7 @@ import pytest
 from usvcosim.contracts.scenario_file import load_scenario
 from usvcosim.services.results.recording import is_complete, read_messages
 from usvcosim.services.results.timeseries import read_timeseries
-from usvcosim.services.runtime import runner
+from usvcosim.services.runtime import preflight
 from usvcosim.services.runtime.runner import run_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -61,11 +61,11 @@ def test_the_files_are_the_same_as_with_the_recorder_inline(tmp_path, extra):
 
 def test_runs_whose_observers_take_in_enough_messages_put_them_apart():
     # the default scenario publishes 9 keys a step, two vessels under autopilot 4
-    assert runner.observers_apart(load_scenario(DEFAULT))  # 7,000 steps: 63,000 messages
-    assert not runner.observers_apart(load_scenario(DEFAULT, ["simulation.duration_s=10"]))
+    assert preflight.observers_apart(load_scenario(DEFAULT))  # 7,000 steps: 63,000 messages
+    assert not preflight.observers_apart(load_scenario(DEFAULT, ["simulation.duration_s=10"]))
     autopilot = ROOT / "scenarios" / "autopilot-step.toml"
-    assert not runner.observers_apart(load_scenario(autopilot, ["simulation.duration_s=600"]))  # 24,000
-    assert runner.observers_apart(load_scenario(autopilot, ["simulation.duration_s=1200"]))  # 48,000
+    assert not preflight.observers_apart(load_scenario(autopilot, ["simulation.duration_s=600"]))  # 24,000
+    assert preflight.observers_apart(load_scenario(autopilot, ["simulation.duration_s=1200"]))  # 48,000
 
 
 def cli(out: Path, *extra: str, faults: str = "") -> subprocess.CompletedProcess:

@@ -16,7 +16,7 @@ from procs import in_spawned
 from usvcosim.contracts.overrides import ScenarioError
 from usvcosim.contracts.scenario_file import load_scenario
 from usvcosim.services import kinds
-from usvcosim.services.runtime import priority, runner
+from usvcosim.services.runtime import preflight, priority
 
 ROOT = Path(__file__).resolve().parents[2]
 GIVE_WAY = ROOT / "scenarios" / "thesis" / "give-way.toml"
@@ -55,14 +55,14 @@ def test_a_bad_priority_is_named(value):
 
 def test_a_priority_the_host_does_not_allow_is_refused_before_the_run(tmp_path, monkeypatch):
     monkeypatch.setattr(priority, "allowed", lambda p: False)
-    with pytest.raises(runner.InputError, match=r"deployment\.realtime_priority = 35: this host does not allow"):
-        runner.plan(scenario("deployment.realtime_priority=35"), tmp_path / "out")
+    with pytest.raises(preflight.InputError, match=r"deployment\.realtime_priority = 35: this host does not allow"):
+        preflight.plan(scenario("deployment.realtime_priority=35"), tmp_path / "out")
     assert not (tmp_path / "out").exists()
     # auto falls back; a lockstep run and a run whose loop is all external do not ask
-    runner.plan(scenario(), tmp_path / "a")
-    runner.plan(load_scenario(GIVE_WAY, ["deployment.realtime_priority=35"]), tmp_path / "b")
+    preflight.plan(scenario(), tmp_path / "a")
+    preflight.plan(load_scenario(GIVE_WAY, ["deployment.realtime_priority=35"]), tmp_path / "b")
     sc = scenario("deployment.realtime_priority=35")
-    runner.plan(sc, tmp_path / "c",
+    preflight.plan(sc, tmp_path / "c",
                 external=[i for i in kinds.service_instances(sc) if not kinds.kind_of(i).observer])
 
 
@@ -193,10 +193,10 @@ def test_a_realtime_loop_process_holds_zero_wakeup_latency_while_it_lives():
 
 def test_idle_polling_asked_for_where_it_cannot_be_had_is_refused_before_the_run(tmp_path, monkeypatch):
     monkeypatch.setattr(priority, "CPU_LATENCY", tmp_path / "no-such-device")
-    with pytest.raises(runner.InputError, match=r'deployment\.idle_poll = "on": this host does not let'):
-        runner.plan(scenario('deployment.idle_poll="on"'), tmp_path / "out")
+    with pytest.raises(preflight.InputError, match=r'deployment\.idle_poll = "on": this host does not let'):
+        preflight.plan(scenario('deployment.idle_poll="on"'), tmp_path / "out")
     assert not (tmp_path / "out").exists()
-    runner.plan(scenario(), tmp_path / "a")  # auto: goes without
+    preflight.plan(scenario(), tmp_path / "a")  # auto: goes without
     assert priority.take(scenario("deployment.realtime_priority=0"), VESSEL) is None  # nothing held, no warning
     assert not priority._held_latency
 
