@@ -12,6 +12,12 @@ For each rate (20, 50, 100 Hz):
 - loaded floor: the same floor measured again while the usvcosim run goes (a process of the
   benchmark's own, started with the run): what Zenoh itself gives on this machine under the run's
   load, the oracle for how much of the transport is the middleware's and how much the machine's;
+- working floor: the same raw pair once more, its two processes scheduled as the run's loop processes
+  are (`--priority`; Zenoh's threads a step above the main one, the GIL switch interval of
+  `priority.favour_receivers`), the sender putting 0.3 ms after each tick (a plant's step) and the
+  receiver's main thread working off each tick in Python for as long as the run's step took (its
+  `step_wall_p50_ms`): what Zenoh gives a Python process that is busy with the same tick when the
+  message arrives, as the run's receiving services are;
 - emulated: the same with a 10 ms radio delay: what comes back (link latency) against 10 ms +
   transport.
 
@@ -31,6 +37,7 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing as mp
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -50,11 +57,29 @@ def _pct(values: list[float], q: float) -> float:
     return v[min(len(v) - 1, int(round(q / 100 * (len(v) - 1))))] if v else float("nan")
 
 
-def _receiver(listen: str, sender: str, ready: mp.Event, out: mp.Queue, n: int) -> None:  # type: ignore[type-arg]
+def _until(t: float) -> None:
+    """Wait for time.time() == t: sleeping, the last millisecond in short naps."""
+    while (left := t - time.time()) > 0:
+        time.sleep(min(left, 0.0005) if left > 0.001 else 0)
+
+
+def _work(seconds: float) -> None:
+    """Python bytecode for `seconds`, holding the GIL as a core's step does."""
+    end = time.perf_counter() + seconds
+    x = 0.0
+    while time.perf_counter() < end:
+        for i in range(50):
+            x += i * 0.5
+
+
+def _receiver(listen: str, sender: str, ready: Any, out: Any, n: int, ticks: Any, period: float, work_s: float,
+              prio: int) -> None:
+    """The floor's receiving process (`ready`, `out`, `ticks`: its spawn context's Event and Queues)."""
     import zenoh
 
     from usvcosim.services.runtime.session import configure_runtime, peer_config
 
+    scheduling.apply(prio)
     configure_runtime()
     got: list[float] = []
     with zenoh.open(peer_config(sender, listen=listen)) as s:
@@ -64,44 +89,59 @@ def _receiver(listen: str, sender: str, ready: mp.Event, out: mp.Queue, n: int) 
             got.append((now - sent) / 1e6)
 
         sub = s.declare_subscriber("floor/data", on)
+        scheduling.favour_receivers()
         ready.set()
+        t0 = ticks.get(timeout=60)
         deadline = time.monotonic() + 120
+        k = 0
         while len(got) < n and time.monotonic() < deadline:
-            time.sleep(0.05)
+            if work_s > 0:  # working off each tick, as the run's services do
+                _until(t0 + k * period)
+                _work(work_s)
+                k += 1
+            else:
+                time.sleep(0.05)
         sub.undeclare()
     out.put(got[:n])
 
 
-def floor(rate_hz: float, n: int) -> tuple[float, float]:
-    """One-way latency p50, p99 [ms] of one message per period between two peer processes."""
+def floor(rate_hz: float, n: int, work_ms: float = 0.0, prio: int = 0) -> tuple[float, float]:
+    """One-way latency p50, p99 [ms] of one message per period between two peer processes. With
+    `work_ms`, the working floor: both under SCHED_FIFO `prio` (0: normal), the sender putting 0.3 ms after
+    each tick and the receiver working `work_ms` of Python from each tick."""
     import zenoh
 
     from usvcosim.services.runtime.session import configure_runtime, free_ports, peer_config, publisher
 
     ctx = mp.get_context("spawn")
     listen, sender = (f"tcp/127.0.0.1:{port}" for port in free_ports(2))
-    ready, out = ctx.Event(), ctx.Queue()
-    p = ctx.Process(target=_receiver, args=(listen, sender, ready, out, n))
+    period = 1.0 / rate_hz
+    ready, out, ticks = ctx.Event(), ctx.Queue(), ctx.Queue()
+    p = ctx.Process(target=_receiver, args=(listen, sender, ready, out, n, ticks, period, work_ms / 1e3, prio))
     p.start()
     ready.wait(30)
     configure_runtime()
-    with zenoh.open(peer_config(listen, listen=sender)) as s:
-        pub = publisher(s, "floor/data")
-        time.sleep(0.5)  # routes
-        period = 1.0 / rate_hz
-        start = time.perf_counter() + 0.05
-        pad = bytes(PAYLOAD - 8)
-        for k in range(n + 20):
-            target = start + k * period
-            while (left := target - time.perf_counter()) > 0:
-                time.sleep(min(left, 0.0005) if left > 0.001 else 0)
-            pub.put(time.time_ns().to_bytes(8, "little") + pad)
-        got = out.get(timeout=60)
+    before = os.sched_getscheduler(0), os.sched_getparam(0)
+    scheduling.apply(prio)
+    try:
+        with zenoh.open(peer_config(listen, listen=sender)) as s:
+            pub = publisher(s, "floor/data")
+            time.sleep(0.5)  # routes
+            start = time.time() + 0.05
+            ticks.put(start)
+            pad = bytes(PAYLOAD - 8)
+            after = 0.0003 if work_ms > 0 else 0.0
+            for k in range(n + 20):
+                _until(start + k * period + after)
+                pub.put(time.time_ns().to_bytes(8, "little") + pad)
+            got = out.get(timeout=60)
+    finally:
+        os.sched_setscheduler(0, *before)
     p.join(10)
     return _pct(got, 50), _pct(got, 99)
 
 
-def _floor_later(rate_hz: float, n: int, after_s: float, out: mp.Queue) -> None:  # type: ignore[type-arg]
+def _floor_later(rate_hz: float, n: int, after_s: float, out: Any) -> None:
     time.sleep(after_s)  # the run's services start meanwhile; its ticks have begun by then
     out.put(floor(rate_hz, n))
 
@@ -142,8 +182,20 @@ def measure(rate_hz: float, duration: float, tmp: Path, delay_s: float = 0.0, pr
     return {"jitter_p99": s.timing.tick_jitter_p99_ms, "misses": s.timing.deadline_misses,
             "transport_p50": radio.transport_p50_ms, "transport_p99": radio.transport_p99_ms,
             "link_p50": radio.latency_p50_ms, "link_p99": radio.latency_p99_ms, "steps": s.steps,
+            "step_p50": s.timing.step_wall_p50_ms,
             "completed": s.completed, "processes": len({v.pid for v in s.services.values()}) + 1,
             "scheduling": ", ".join(sorted({f"{v.scheduling}" for v in s.services.values()}))}
+
+
+def floor_repeatability(rates: list[float], duration: float, repeat: int) -> None:
+    """The idle floor `repeat` times per rate, back to back, and the ratio of each p99 to the one before."""
+    print(f"the idle floor, {repeat} times at each rate, back to back ({duration:g} s each; ms)")
+    for hz in rates:
+        n = int(min(2000, max(200, hz * duration)))
+        p99 = [floor(hz, n)[1] for _ in range(repeat)]
+        ratios = [max(a, b) / min(a, b) for a, b in zip(p99, p99[1:], strict=False)]
+        print(f"{hz:6.0f} Hz  p99 {' '.join(f'{v:.3f}' for v in p99)}  consecutive ratio "
+              f"{' '.join(f'{r:.2f}' for r in ratios)}  (max {max(ratios, default=1.0):.2f})")
 
 
 def main() -> None:
@@ -158,13 +210,20 @@ def main() -> None:
                         "scheduling) or a SCHED_FIFO priority 1-99")
     parser.add_argument("--idle-poll", default="auto", choices=["auto", "on", "off"],
                         help="deployment.idle_poll: the CPUs kept out of idle states while the run goes")
+    parser.add_argument("--floor-repeat", type=int, default=0, metavar="N",
+                        help="only the idle floor, N times at each rate, back to back: how far the oracle itself "
+                        "moves between two measurements a few seconds apart")
     args = parser.parse_args()
     rates = [float(r) for r in args.rates.split(",")]
     sc = scenario(rates[0], args.duration, processes=args.processes, priority=args.priority, idle_poll=args.idle_poll)
     loop = [i for i in kinds.service_instances(sc) if not kinds.kind_of(i).observer]
     polling = scheduling.will_poll(sc, loop)
+    prio = scheduling.wanted(sc, loop)
     if polling:
         scheduling.hold_idle_poll()  # the floors under the run's idle policy (it is system-wide)
+    if args.floor_repeat:
+        floor_repeatability(rates, args.duration, args.floor_repeat)
+        return
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for hz in rates:
@@ -172,22 +231,26 @@ def main() -> None:
             f50, f99 = floor(hz, n)
             r, (l50, l99) = measure_loaded(hz, args.duration, Path(tmp), args.processes, args.priority,
                                            args.idle_poll)
+            w50, w99 = floor(hz, n, work_ms=r["step_p50"] or 0.0, prio=prio)
             e = measure(hz, args.duration, Path(tmp), delay_s=0.010, processes=args.processes, priority=args.priority,
                         idle_poll=args.idle_poll)
-            rows.append((hz, f50, f99, r, e, l50, l99))
+            rows.append((hz, f50, f99, r, e, l50, l99, w50, w99))
     print(f"realtime, give-way scenario, {args.processes}: {rows[0][3]['processes']} processes with the runner, "
           f"services scheduled {rows[0][3]['scheduling']} (realtime_priority {args.priority}, idle_poll "
           f"{args.idle_poll}: {'the CPUs polling' if polling else 'idle states'} throughout); "
           "floor: raw zenoh-python one-way, same rate, 400 B, alone and during the run (loaded)")
     print(f"{'rate':>6s} {'floor p50':>10s} {'floor p99':>10s} {'transp p50':>11s} {'transp p99':>11s} "
-          f"{'x p50':>6s} {'x p99':>6s} {'loaded p50':>11s} {'loaded p99':>11s} {'jitter p99':>11s} {'misses':>7s} "
-          f"{'10ms link p50':>14s}")
-    for hz, f50, f99, r, e, l50, l99 in rows:
+          f"{'x p50':>6s} {'x p99':>6s} {'loaded p50':>11s} {'loaded p99':>11s} {'step p50':>9s} "
+          f"{'working p50':>12s} {'working p99':>12s} {'jitter p99':>11s} {'misses':>7s} {'10ms link p50':>14s}")
+    for hz, f50, f99, r, e, l50, l99, w50, w99 in rows:
         print(f"{hz:6.0f} {f50:10.3f} {f99:10.3f} {r['transport_p50']:11.3f} {r['transport_p99']:11.3f} "
               f"{r['transport_p50'] / f50:6.2f} {r['transport_p99'] / f99:6.2f} {l50:11.3f} {l99:11.3f} "
-              f"{r['jitter_p99']:11.3f} {r['misses']:7d} {e['link_p50']:14.3f}")
-    print("(ms; x = usvcosim transport / floor; loaded: the floor measured while the run goes; misses: barrier "
-          f"members' steps not done by the next tick, over {args.duration:g} s)")
+              f"{r['step_p50'] or 0.0:9.3f} {w50:12.3f} {w99:12.3f} {r['jitter_p99']:11.3f} {r['misses']:7d} "
+              f"{e['link_p50']:14.3f}")
+    print("(ms; x = usvcosim transport / floor; loaded: the floor measured while the run goes; working: the floor "
+          f"with the run's scheduling (SCHED_FIFO {prio}: 0 is normal), the receiver working off each tick for the "
+          "run's step p50; misses: barrier members' steps not done by the next tick, over "
+          f"{args.duration:g} s)")
 
 
 if __name__ == "__main__":
