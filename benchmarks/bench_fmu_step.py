@@ -14,7 +14,7 @@ import time
 
 from usvcosim.contracts.plant import INPUTS, OUTPUTS
 from usvcosim.fmus.build import ensure_built
-from usvcosim.services.plant.fmu import PlantFmu, UnzippedFmu
+from usvcosim.services.plant.fmu import UnzippedFmu, open_plant
 
 
 def bench_fmpy_methods(fmu: UnzippedFmu, steps: int) -> float:
@@ -52,7 +52,7 @@ def bench_fmpy_methods(fmu: UnzippedFmu, steps: int) -> float:
 
 
 def bench_prebuilt(fmu: UnzippedFmu, steps: int) -> float:
-    plant = PlantFmu(fmu, "bench", {})
+    plant = open_plant(fmu, "bench", {})
     t0 = time.perf_counter()
     for _ in range(steps):
         plant.step(0.6, 0.55, 0.1)

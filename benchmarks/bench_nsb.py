@@ -11,8 +11,6 @@ import argparse
 import math
 import time
 
-import numpy as np
-
 from usvcosim.contracts.scenario import Autopilot as Gains
 from usvcosim.contracts.vessel import ODIN_FRIGG
 from usvcosim.services.algorithms.autopilot import Autopilot
@@ -35,9 +33,9 @@ def main() -> None:
                           10000.0, 1.0, 125.0, 0.01, 0.1)
     d = 20.0 / math.sqrt(2)
     vessels = [Kinematics(d, -d, math.pi / 4, 5.0, 0.0), Kinematics(-d, d, math.pi / 4, 5.0, 0.0)]
-    p = np.array([d, -d, -d, d])
-    close = np.array([1.0, -1.0, -1.0, 1.0])  # inside d_o: the collision task is active too
-    v_b = np.array([3.5, 3.5])
+    p = [d, -d, -d, d]  # plain floats, as FormationGuidance passes them
+    close = [1.0, -1.0, -1.0, 1.0]  # inside d_o: the collision task is active too
+    v_b = (3.5, 3.5)
     ap = Autopilot(Gains(), ODIN_FRIGG, 0.1, 5.0, 0.0)
     base = per_call_us(lambda i: ap.step(5.0, 0.3, 0.0, 5.0, 0.0, 0.0), n)
     nsb = per_call_us(lambda i: g.nsb.step(p, math.pi / 4, v_b), n)

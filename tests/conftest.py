@@ -21,20 +21,21 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "deterministic"))
 
 
 # The fault suites repeat one scenario per service; CI runs a subset that still covers each path (a
-# barrier member alone and sharing a process, the observer), `--all` the rest (marked `slow`).
+# barrier member alone and sharing a process, the observer), `--all` the rest (marked `slow`). So do
+# the benchmarks' smoke runs: those that start service processes but one are `slow`.
 def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addoption("--all", action="store_true", help="also run the tests marked slow (the fault suites' "
-                     "other repeats)")
+                     "other repeats, the benchmarks' runs with service processes)")
 
 
 def pytest_configure(config: pytest.Config) -> None:
-    config.addinivalue_line("markers", "slow: another repeat of a fault suite, run with --all")
+    config.addinivalue_line("markers", "slow: another repeat of a fault suite or a benchmark's run, run with --all")
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     if config.getoption("--all"):
         return
-    skip = pytest.mark.skip(reason="slow: another repeat of a fault suite (python -m pytest --all runs it)")
+    skip = pytest.mark.skip(reason="slow: a fault suite's repeat or a benchmark's run (python -m pytest --all runs it)")
     for item in items:
         if "slow" in item.keywords:
             item.add_marker(skip)
