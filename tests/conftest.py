@@ -22,10 +22,10 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "deterministic"))
 
 # The fault suites repeat one scenario per service; CI runs a subset that still covers each path (a
 # barrier member alone and sharing a process, the observer), `--all` the rest (marked `slow`). So do
-# the benchmarks' smoke runs: those that start service processes but one are `slow`.
+# the benchmarks' smoke runs: those that start a distributed run, but one, are `slow`.
 def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addoption("--all", action="store_true", help="also run the tests marked slow (the fault suites' "
-                     "other repeats, the benchmarks' runs with service processes)")
+                     "other repeats, the benchmarks' distributed runs)")
 
 
 def pytest_configure(config: pytest.Config) -> None:

@@ -3,7 +3,7 @@ it prints hold (the peers' final states agree, the placements' and runs' timeser
 identical, a campaign's rows are the same on every cluster). No timing is asserted: the figures are
 the benchmarks' business. A benchmark nobody runs rots (bench_fmu_step.py built a plant class that had
 become abstract and crashed; bench_nsb.py timed NSB on numpy arrays after NSB moved to plain floats).
-The ones that start service processes are marked slow (`--all`), but for one of them."""
+Those that start a distributed run are marked slow (`--all`), but for bench_peers.py."""
 
 from __future__ import annotations
 
