@@ -9,6 +9,7 @@ import json
 import threading
 import time
 import uuid
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -67,7 +68,7 @@ def clean(tmp_path_factory) -> Path:
 
 
 def test_sessions_without_the_runs_credentials_are_refused_everywhere(tmp_path, clean):
-    """Probed while the run goes on (each refusal takes the client's connect timeout)."""
+    """Probed while the run goes on, all at once (each refusal takes the client's connect timeout)."""
     out = tmp_path / "run"
     runner, info = start_run(out, f"sec-{uuid.uuid4().hex[:6]}", *SHORT, "--set", "simulation.barrier_timeout_s=60")
     probed = threading.Event()
@@ -80,14 +81,15 @@ def test_sessions_without_the_runs_credentials_are_refused_everywhere(tmp_path, 
             assert time.monotonic() < deadline
             time.sleep(0.1)
         endpoint = info["endpoint"]
-        probes = {"router, no credentials": refused_at_connect(endpoint),
-                  "router, wrong password": refused_at_connect(endpoint, client.user, "guess"),
-                  "router, made-up user": refused_at_connect(endpoint, "mallory", "x")}
+        attempts = {"router, no credentials": (endpoint,),
+                    "router, wrong password": (endpoint, client.user, "guess"),
+                    "router, made-up user": (endpoint, "mallory", "x")}
         for name, listen in listen_endpoints(info["run_id"]).items():
-            probes[f"{name}'s listener, no credentials"] = refused_at_connect(listen)
+            attempts[f"{name}'s listener, no credentials"] = (listen,)
             # the external participant's own valid credentials open the router only
-            probes[f"{name}'s listener, the external's credentials"] = refused_at_connect(
-                listen, client.user, client.password)
+            attempts[f"{name}'s listener, the external's credentials"] = (listen, client.user, client.password)
+        with ThreadPoolExecutor(len(attempts)) as pool:  # at once: each refusal waits out the connect timeout
+            probes = dict(zip(attempts, pool.map(lambda a: refused_at_connect(*a), attempts.values()), strict=True))
         probed.set()  # the run holds at step 5 (the external controller's) until the probes are done
         worker.join(timeout=120)
         _, err = runner.communicate(timeout=60)

@@ -13,6 +13,7 @@ import signal
 import subprocess
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pyarrow.parquet as pq
@@ -185,18 +186,18 @@ def test_an_unreachable_scheduler_and_a_bad_campaign_exit_2_before_anything_runs
     """Nothing written, nothing lost: the folder of an unreachable scheduler used to be left behind
     (a rerun was refused: "holds a campaign already"), and --overwrite cleared the old campaign first."""
     (tmp_path / "c.toml").write_text(CAMPAIGN)
-    t0 = time.perf_counter()
-    p = cli("campaign", str(tmp_path / "c.toml"), "--out", str(tmp_path / "o"), "--scheduler",
-            f"tcp://127.0.0.1:{free_port()}", "--quiet", timeout=120)
-    assert p.returncode == 2 and "cannot reach it" in p.stderr and "Traceback" not in p.stderr
-    assert time.perf_counter() - t0 < 60
-    assert not (tmp_path / "o").exists()
     kept = tmp_path / "kept"
     shutil.copytree(done, kept)
     before = {f.relative_to(kept): f.read_bytes() for f in kept.rglob("*") if f.is_file()}
-    p = cli("campaign", str(tmp_path / "c.toml"), "--out", str(kept), "--overwrite", "--scheduler",
-            f"tcp://127.0.0.1:{free_port()}", "--quiet", timeout=120)
-    assert p.returncode == 2 and "cannot reach it" in p.stderr
+    t0 = time.perf_counter()
+    with ThreadPoolExecutor(2) as pool:  # at once: each waits out the scheduler's connect timeout
+        fresh, over = pool.map(lambda extra: cli(
+            "campaign", str(tmp_path / "c.toml"), "--scheduler", f"tcp://127.0.0.1:{free_port()}", "--quiet",
+            *extra, timeout=120), [("--out", str(tmp_path / "o")), ("--out", str(kept), "--overwrite")])
+    assert fresh.returncode == 2 and "cannot reach it" in fresh.stderr and "Traceback" not in fresh.stderr
+    assert time.perf_counter() - t0 < 60
+    assert not (tmp_path / "o").exists()
+    assert over.returncode == 2 and "cannot reach it" in over.stderr
     assert {f.relative_to(kept): f.read_bytes() for f in kept.rglob("*") if f.is_file()} == before
     (tmp_path / "bad.toml").write_text('[encounters]\ncount = "many"\n')
     p = cli("campaign", str(tmp_path / "bad.toml"), "--out", str(tmp_path / "o2"))
@@ -209,7 +210,7 @@ def test_ctrl_c_keeps_the_finished_runs_and_says_interrupted_without_a_traceback
     """Ctrl-C reaches the terminal's whole process group, the Dask worker processes too: each printed its
     KeyboardInterrupt traceback. The campaign keeps the finished rows (none of them made up by the
     interrupt) and --resume runs the rest."""
-    (tmp_path / "c.toml").write_text('name = "ctrl-c"\n' + ENCOUNTERS.replace("count = 3", "count = 40"))
+    (tmp_path / "c.toml").write_text('name = "ctrl-c"\n' + ENCOUNTERS.replace("count = 3", "count = 12"))
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-m", "usvcosim", "campaign", str(tmp_path / "c.toml"), "--out", str(out),
                              "--workers", "2", "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -227,9 +228,9 @@ def test_ctrl_c_keeps_the_finished_runs_and_says_interrupted_without_a_traceback
     assert proc.returncode == 130 and "interrupted" in err, err
     assert "KeyboardInterrupt" not in err and "Process Dask Worker" not in err, err
     rows = [json.loads(ln) for ln in (out / "rows.jsonl").read_text().splitlines()]
-    assert 2 <= len(rows) < 40 and all(r["completed"] for r in rows), rows
+    assert 2 <= len(rows) < 12 and all(r["completed"] for r in rows), rows
     p = cli("campaign", str(tmp_path / "c.toml"), "--out", str(out), "--workers", "2", "--resume", "--quiet")
-    assert p.returncode == 0 and f"({40 - len(rows)} ran now, {len(rows)} already done)" in p.stderr, p.stderr
+    assert p.returncode == 0 and f"({12 - len(rows)} ran now, {len(rows)} already done)" in p.stderr, p.stderr
 
 
 def test_a_plant_fmu_of_the_users_goes_with_the_runs_to_hosts_that_lack_it(tmp_path):
