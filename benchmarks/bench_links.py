@@ -37,7 +37,6 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing as mp
-import os
 import tempfile
 import time
 from pathlib import Path
@@ -108,7 +107,9 @@ def _receiver(listen: str, sender: str, ready: Any, out: Any, n: int, ticks: Any
 def floor(rate_hz: float, n: int, work_ms: float = 0.0, prio: int = 0) -> tuple[float, float]:
     """One-way latency p50, p99 [ms] of one message per period between two peer processes. With
     `work_ms`, the working floor: both under SCHED_FIFO `prio` (0: normal), the sender putting 0.3 ms after
-    each tick and the receiver working `work_ms` of Python from each tick."""
+    each tick and the receiver working `work_ms` of Python from each tick. With `prio`, this process (every
+    thread of it, Zenoh's included) stays under SCHED_FIFO: call it in a process of its own
+    (`working_floor`)."""
     import zenoh
 
     from usvcosim.services.runtime.session import configure_runtime, free_ports, peer_config, publisher
@@ -121,22 +122,18 @@ def floor(rate_hz: float, n: int, work_ms: float = 0.0, prio: int = 0) -> tuple[
     p.start()
     ready.wait(30)
     configure_runtime()
-    before = os.sched_getscheduler(0), os.sched_getparam(0)
     scheduling.apply(prio)
-    try:
-        with zenoh.open(peer_config(listen, listen=sender)) as s:
-            pub = publisher(s, "floor/data")
-            time.sleep(0.5)  # routes
-            start = time.time() + 0.05
-            ticks.put(start)
-            pad = bytes(PAYLOAD - 8)
-            after = 0.0003 if work_ms > 0 else 0.0
-            for k in range(n + 20):
-                _until(start + k * period + after)
-                pub.put(time.time_ns().to_bytes(8, "little") + pad)
-            got = out.get(timeout=60)
-    finally:
-        os.sched_setscheduler(0, *before)
+    with zenoh.open(peer_config(listen, listen=sender)) as s:
+        pub = publisher(s, "floor/data")
+        time.sleep(0.5)  # routes
+        start = time.time() + 0.05
+        ticks.put(start)
+        pad = bytes(PAYLOAD - 8)
+        after = 0.0003 if work_ms > 0 else 0.0
+        for k in range(n + 20):
+            _until(start + k * period + after)
+            pub.put(time.time_ns().to_bytes(8, "little") + pad)
+        got = out.get(timeout=60)
     p.join(10)
     return _pct(got, 50), _pct(got, 99)
 
@@ -144,6 +141,24 @@ def floor(rate_hz: float, n: int, work_ms: float = 0.0, prio: int = 0) -> tuple[
 def _floor_later(rate_hz: float, n: int, after_s: float, out: Any) -> None:
     time.sleep(after_s)  # the run's services start meanwhile; its ticks have begun by then
     out.put(floor(rate_hz, n))
+
+
+def _floor_apart(out: Any, rate_hz: float, n: int, work_ms: float, prio: int) -> None:
+    out.put(floor(rate_hz, n, work_ms, prio))
+
+
+def working_floor(rate_hz: float, n: int, work_ms: float, prio: int) -> tuple[float, float]:
+    """`floor` with `work_ms` and `prio`, its sender in a spawned process: the benchmark's own process,
+    which hosts the runs' router and clock, keeps its scheduling (SCHED_FIFO spreads to every thread of the
+    process that takes it, Zenoh's too, and would stay there for the runs after)."""
+    ctx = mp.get_context("spawn")
+    out = ctx.Queue()
+    p = ctx.Process(target=_floor_apart, args=(out, rate_hz, n, work_ms, prio))
+    p.start()
+    try:
+        return out.get(timeout=180)
+    finally:
+        p.join(30)
 
 
 def measure_loaded(rate_hz: float, duration: float, tmp: Path, processes: str,
@@ -231,7 +246,7 @@ def main() -> None:
             f50, f99 = floor(hz, n)
             r, (l50, l99) = measure_loaded(hz, args.duration, Path(tmp), args.processes, args.priority,
                                            args.idle_poll)
-            w50, w99 = floor(hz, n, work_ms=r["step_p50"] or 0.0, prio=prio)
+            w50, w99 = working_floor(hz, n, r["step_p50"] or 0.0, prio)
             e = measure(hz, args.duration, Path(tmp), delay_s=0.010, processes=args.processes, priority=args.priority,
                         idle_poll=args.idle_poll)
             rows.append((hz, f50, f99, r, e, l50, l99, w50, w99))
