@@ -138,45 +138,49 @@ def floor(rate_hz: float, n: int, work_ms: float = 0.0, prio: int = 0) -> tuple[
     return _pct(got, 50), _pct(got, 99)
 
 
-def _floor_later(rate_hz: float, n: int, after_s: float, out: Any) -> None:
-    time.sleep(after_s)  # the run's services start meanwhile; its ticks have begun by then
-    out.put(floor(rate_hz, n))
-
-
-def _floor_apart(out: Any, rate_hz: float, n: int, work_ms: float, prio: int) -> None:
+def _floor_child(out: Any, after_s: float, rate_hz: float, n: int, work_ms: float, prio: int) -> None:
+    time.sleep(after_s)
     out.put(floor(rate_hz, n, work_ms, prio))
 
 
-def working_floor(rate_hz: float, n: int, work_ms: float, prio: int) -> tuple[float, float]:
-    """`floor` with `work_ms` and `prio`, its sender in a spawned process: the benchmark's own process,
-    which hosts the runs' router and clock, keeps its scheduling (SCHED_FIFO spreads to every thread of the
-    process that takes it, Zenoh's too, and would stay there for the runs after)."""
+def floor_apart(rate_hz: float, n: int, work_ms: float = 0.0, prio: int = 0, after_s: float = 0.0) -> Any:
+    """`floor` in a spawned process, started now, measuring after `after_s`; returns (process, queue) for
+    `floor_result`. The benchmark's own process, which hosts the runs' router and clock, keeps its Zenoh
+    sessions and its scheduling (SCHED_FIFO spreads to every thread of the process that takes it, Zenoh's
+    too, and would stay there for the runs after)."""
     ctx = mp.get_context("spawn")
     out = ctx.Queue()
-    p = ctx.Process(target=_floor_apart, args=(out, rate_hz, n, work_ms, prio))
+    p = ctx.Process(target=_floor_child, args=(out, after_s, rate_hz, n, work_ms, prio))
     p.start()
+    return p, out
+
+
+def floor_result(started: Any, timeout_s: float = 180.0) -> tuple[float, float]:
+    p, out = started
     try:
-        return out.get(timeout=180)
+        return out.get(timeout=timeout_s)
     finally:
         p.join(30)
+
+
+def working_floor(rate_hz: float, n: int, work_ms: float, prio: int) -> tuple[float, float]:
+    """The working floor (`floor` with `work_ms` and `prio`), in a process of its own."""
+    return floor_result(floor_apart(rate_hz, n, work_ms, prio))
 
 
 def measure_loaded(rate_hz: float, duration: float, tmp: Path, processes: str,
                    priority: str = "auto", idle_poll: str = "auto") -> tuple[dict, tuple[float, float]]:
     """`measure` with the floor measured at the same time, in a process of its own (a spawned one: the
     benchmark's Zenoh sessions stay out of the run's process)."""
-    ctx = mp.get_context("spawn")
-    out = ctx.Queue()
     start_after = 2.0  # the run's start-up (interpreters, sessions) before its first tick
     n = max(50, int(rate_hz * max(1.0, duration - start_after - 1.0)))  # ends before the run does
-    p = ctx.Process(target=_floor_later, args=(rate_hz, n, start_after, out))
-    p.start()
+    started = floor_apart(rate_hz, n, after_s=start_after)
     try:
         r = measure(rate_hz, duration, tmp, processes=processes, priority=priority, idle_poll=idle_poll)
-        loaded = out.get(timeout=120)
-    finally:
-        p.join(30)
-    return r, loaded
+    except BaseException:
+        started[0].join(30)  # the floor ends by itself: n messages, bounded waits
+        raise
+    return r, floor_result(started, timeout_s=120)
 
 
 def scenario(rate_hz: float, duration: float, delay_s: float = 0.0, processes: str = "per-service",
