@@ -108,7 +108,10 @@ class InProcessRun:
             self.step_wall_ns.append(time.perf_counter_ns() - t0)
             done = k + 1
             for core in confirming:
-                core.confirm(k)
+                try:
+                    core.confirm(k)
+                except Exception as exc:  # its rows' write (a full disk): the run stops with its name
+                    raise RunFailed(core.instance, f"{type(exc).__name__}: {exc}") from exc
             for o in self.observers:
                 o.completed = done
             if progress:
