@@ -8,6 +8,7 @@ contracts/schemas/, so non-Python clients (a C++ HIL rig, a Rust tool) can rely 
 from __future__ import annotations
 
 import json
+from importlib.resources import files
 from pathlib import Path
 
 from usvcosim.contracts.campaign import Campaign
@@ -16,7 +17,7 @@ from usvcosim.contracts.plant import interface_as_json
 from usvcosim.contracts.scenario import Scenario
 from usvcosim.contracts.summary import RunSummary
 
-SCHEMA_DIR = Path(__file__).resolve().parent / "schemas"
+SCHEMA_DIR = Path(str(files("usvcosim.contracts").joinpath("schemas")))  # package data: a folder on disk
 
 
 def _dump(doc: dict) -> str:

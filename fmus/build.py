@@ -4,8 +4,14 @@
 
 For each model in `fmus.models` this writes config.h (value-reference table, start values,
 instantiation token), the modelDescription.xml of each standard, compiles model.c + fmu_common.c +
-the standard's glue into a shared library, and zips `<name>-fmi2.fmu` / `<name>-fmi3.fmu` into
-`fmus/build/` with the sources inside. A build is skipped when its inputs have not changed.
+the standard's glue into a shared library, and zips `<name>-fmi2.fmu` / `<name>-fmi3.fmu` with the
+sources inside. A build is skipped when its inputs have not changed.
+
+Where they go: `--out DIR` (or `USVCOSIM_FMU_DIR`) if given, else the user's cache
+(`$XDG_CACHE_HOME/usvcosim/fmus`, `~/.cache/usvcosim/fmus`), in a folder named by the digest of the
+build's inputs: never into the installed package (read-only or shared in a wheel install, and left
+behind by `pip uninstall`), and two checkouts or versions of the project on one machine, whose sources
+differ, never build over each other's files.
 """
 
 from __future__ import annotations
@@ -19,13 +25,13 @@ import sys
 import tempfile
 import uuid
 import zipfile
+from importlib.resources import files
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 from usvcosim.fmus.models import MODELS, UNITS, PlantModel
 
-SRC_DIR = Path(__file__).resolve().parent / "src"
-DEFAULT_BUILD_DIR = Path(os.environ.get("USVCOSIM_FMU_DIR", Path(__file__).resolve().parent / "build"))
+SRC_DIR = Path(str(files("usvcosim.fmus").joinpath("src")))  # package data: a plain folder on disk
 C_SOURCES = ("model.c", "fmu_common.c")
 HEADERS = ("model.h", "fmu_common.h")
 GLUE = {2: "fmi2_glue.c", 3: "fmi3_glue.c"}
@@ -36,9 +42,20 @@ class BuildError(RuntimeError):
     """The compiler failed or is missing; the message carries its output."""
 
 
+def cache_dir() -> Path:
+    """The user's cache of built FMUs (`USVCOSIM_FMU_DIR` replaces it)."""
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "usvcosim" / "fmus"
+
+
 def fmu_path(name: str, fmi_version: int, build_dir: Path | None = None) -> Path:
-    """Where the built-in FMU `name` for FMI `fmi_version` lives."""
-    return (build_dir or DEFAULT_BUILD_DIR) / f"{name}-fmi{fmi_version}.fmu"
+    """Where the built-in FMU `name` for FMI `fmi_version` is built: `build_dir` or `USVCOSIM_FMU_DIR` as
+    given, else a folder of the user's cache named by the digest of its inputs."""
+    file = f"{name}-fmi{fmi_version}.fmu"
+    chosen = build_dir or (Path(d) if (d := os.environ.get("USVCOSIM_FMU_DIR")) else None)
+    if chosen is not None:
+        return chosen / file
+    return cache_dir() / _inputs_digest(MODELS[name], fmi_version)[:16] / file
 
 
 def _token(model: PlantModel) -> str:
@@ -260,7 +277,8 @@ def build_all(build_dir: Path | None = None, force: bool = False) -> list[Path]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m usvcosim.fmus.build", description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=None, help="output folder (default fmus/build)")
+    parser.add_argument("--out", type=Path, default=None, help="output folder (default: the user's cache, "
+                        "~/.cache/usvcosim/fmus/<digest>/, or USVCOSIM_FMU_DIR)")
     parser.add_argument("--force", action="store_true", help="rebuild even if up to date")
     args = parser.parse_args(argv)
     try:

@@ -35,14 +35,7 @@ class PlantModel:
     name: str
     identifier: str
     description: str
-    variables: tuple[Variable, ...] = field(default_factory=tuple)
-
-    def value_reference(self, name: str) -> int:
-        """Value references are the 1-based position in `variables` (0 is FMI 3's `time`)."""
-        for i, var in enumerate(self.variables):
-            if var.name == name:
-                return i + 1
-        raise KeyError(name)
+    variables: tuple[Variable, ...] = field(default_factory=tuple)  # value reference = position + 1
 
 
 # Units used anywhere; each maps to SI base-unit exponents and a factor for the UnitDefinitions.

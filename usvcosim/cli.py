@@ -16,15 +16,15 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from importlib.resources import files
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from usvcosim.contracts.scenario import Scenario
 
-#: The built-in scenarios ship inside the package (usvcosim/scenarios is the top-level scenarios/).
-SCENARIOS = Path(__file__).resolve().parent / "scenarios"
-DEFAULT_SCENARIO = SCENARIOS / "default.toml"
+#: The built-in default scenario, package data (usvcosim/scenarios is the top-level scenarios/).
+DEFAULT_SCENARIO = Path(str(files("usvcosim").joinpath("scenarios", "default.toml")))
 
 
 def _progress_printer(stream=sys.stderr):

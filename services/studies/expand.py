@@ -9,6 +9,7 @@ from __future__ import annotations
 import hashlib
 import json
 import tomllib
+from importlib.resources import files
 from itertools import product
 from pathlib import Path
 from typing import Any
@@ -19,7 +20,7 @@ from usvcosim.contracts.scenario_file import fmu_relative_to
 from usvcosim.services.studies.store import RunSpec
 
 #: The built-in scenarios and campaigns ship inside the package.
-PACKAGE_SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
+PACKAGE_SCENARIOS = Path(str(files("usvcosim").joinpath("scenarios")))  # package data: a folder on disk
 BUILTIN_CAMPAIGNS = PACKAGE_SCENARIOS / "campaigns"
 #: What every campaign run gets unless the campaign sets it: nothing the run's numbers depend on (a
 #: base scenario's live view would be a server per run on one port, on every worker at once).

@@ -128,10 +128,10 @@ def test_a_worst_run_reproduces_from_its_toml(done, tmp_path):
 
 
 def test_the_report_loads_in_a_headless_browser_with_every_image_and_no_error(done):
+    from browser import chromium as find_chromium
     from playwright.sync_api import sync_playwright
 
-    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
-    assert chromium, "the report test needs Debian's chromium (apt-get install chromium)"
+    chromium = find_chromium()
     errors: list[str] = []
     with sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=chromium, args=["--no-sandbox"])

@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import time
+import uuid
 from collections import defaultdict
 from pathlib import Path
 
@@ -24,6 +25,9 @@ from usvcosim.services.runtime.runner import run_scenario
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT = ROOT / "scenarios" / "default.toml"
 SHORT = ["simulation.duration_s=100", "output.plots=false"]  # 1,000 steps
+#: In the environment of every run these tests start, inherited by the processes it starts: the observer
+#: processes counted are this test session's only, not another run's of the project on the same machine.
+MARK = f"USVCOSIM_TEST_MARK={uuid.uuid4().hex}"
 
 
 def by_topic(path: Path) -> dict[str, list[tuple[int, object]]]:
@@ -69,7 +73,7 @@ def test_runs_whose_observers_take_in_enough_messages_put_them_apart():
 
 
 def cli(out: Path, *extra: str, faults: str = "") -> subprocess.CompletedProcess:
-    env = dict(os.environ, USVCOSIM_FAULTS=faults)
+    env = dict(os.environ, USVCOSIM_FAULTS=faults, **marked())
     return subprocess.run([sys.executable, "-m", "usvcosim", "run", str(DEFAULT), "--out", str(out), "--quiet",
                            "--no-plots", "--in-process", *extra], cwd=ROOT, capture_output=True, text=True,
                           env=env, timeout=180)
@@ -79,12 +83,19 @@ def summary(out: Path) -> dict:
     return json.loads((out / "summary.json").read_text())
 
 
+def marked() -> dict[str, str]:
+    name, value = MARK.split("=")
+    return {name: value}
+
+
 def observer_pids() -> list[int]:
+    """The observer processes of the runs these tests started (their environment holds MARK)."""
     pids = []
     for proc in Path("/proc").iterdir():
         if proc.name.isdigit():
             try:
-                if b"usvcosim.services.runtime.observer_process" in (proc / "cmdline").read_bytes():
+                if (b"usvcosim.services.runtime.observer_process" in (proc / "cmdline").read_bytes()
+                        and MARK.encode() in (proc / "environ").read_bytes().split(b"\0")):
                     pids.append(int(proc.name))
             except OSError:
                 continue
@@ -120,7 +131,7 @@ def start_long(out: Path, **popen: object) -> subprocess.Popen:
     """A 30,000-step in-process run of the default scenario from the command line (the recorder apart)."""
     return subprocess.Popen([sys.executable, "-m", "usvcosim", "run", str(DEFAULT), "--out", str(out), "--quiet",
                              "--no-plots", "--in-process", "--set", "simulation.duration_s=3000"], cwd=ROOT,
-                            **popen)  # type: ignore[call-overload]
+                            env=dict(os.environ, **marked()), **popen)  # type: ignore[call-overload]
 
 
 def wait_rows(out: Path, proc: subprocess.Popen, n: int, timeout_s: float = 60.0) -> None:
