@@ -8,6 +8,7 @@ clients can rely on the JSON Schemas exported into contracts/schemas/.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import ClassVar, Literal
 
 from pydantic import Field, ValidationError
@@ -320,11 +321,14 @@ class RunControl(Message):
                                                "only (barrier members stay up and keep their sessions)")
 
 
-MESSAGE_TYPES: dict[str, type[Message]] = {
-    m.topic: m
-    for m in (VesselState, ActuatorCommand, FormationStatus, ObstacleTracks, ColavStatus, ClockTick, StepDone,
-              ServiceStatus, RunControl, Telemetry, ClockOffsets, DeadlineMiss)
-}
+#: The runtime's own messages (the clock, the barrier, the supervisor, the stop): every run has them. The
+#: service kinds' messages are declared by their kinds (`Core.messages`), and the registry of kinds
+#: (usvcosim.services.kinds.message_types) joins the two into the table every receiver decodes by.
+PROTOCOL_MESSAGES: tuple[type[Message], ...] = (ClockTick, StepDone, ServiceStatus, RunControl, Telemetry,
+                                                 ClockOffsets, DeadlineMiss)
+#: Every message defined here, the built-in kinds' among them (their JSON Schemas are exported).
+CONTRACT_MESSAGES: tuple[type[Message], ...] = (VesselState, ActuatorCommand, FormationStatus, ObstacleTracks,
+                                                ColavStatus, *PROTOCOL_MESSAGES)
 
 
 class MalformedMessage(ValueError):
@@ -335,9 +339,10 @@ def encode(msg: Message) -> bytes:
     return msg.__pydantic_serializer__.to_json(msg)
 
 
-def decode(topic: str, payload: bytes) -> Message:
-    """Decode a payload by its topic; raises MalformedMessage naming the first problem."""
-    cls = MESSAGE_TYPES.get(topic)
+def decode(topic: str, payload: bytes, types: Mapping[str, type[Message]]) -> Message:
+    """Decode a payload by its topic in `types` (topic -> message type: the registry's table); raises
+    MalformedMessage naming the first problem."""
+    cls = types.get(topic)
     if cls is None:
         raise MalformedMessage(f"no message type for topic {topic!r}")
     try:

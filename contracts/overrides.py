@@ -6,7 +6,11 @@ from __future__ import annotations
 
 import re
 import tomllib
-from typing import Any
+from typing import Any, TypeVar
+
+from pydantic import BaseModel, ValidationError
+
+M = TypeVar("M", bound=BaseModel)
 
 
 class ScenarioError(ValueError):
@@ -42,6 +46,18 @@ def problem(loc: tuple[Any, ...], msg: str) -> str:
         if re.match(r"[A-Za-z_][\w.\[\]]*: ", msg):
             return msg
     return f"{key_path(loc)}: {msg}"
+
+
+def validate_table(model: type[M], table: Any, where: str, source: str = "scenario") -> M:
+    """A table of the scenario that a plug-in (a service kind, a COLAV method) validates with its own
+    pydantic model: its problems named by their key paths under `where` (`kinds.sonar.range_m`), a
+    ScenarioError as for the scenario's own sections."""
+    try:
+        return model.model_validate(table if table is not None else {})
+    except ValidationError as exc:
+        raise ScenarioError(source, [f"{where}.{problem(e['loc'], e['msg'])}" if e["loc"]
+                                     else f"{where}: {e['msg'].removeprefix('Value error, ')}"
+                                     for e in exc.errors()]) from None
 
 
 _PATH_CHUNK = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)$")

@@ -219,6 +219,9 @@ class Colav(Section):
     hull_radius_m: float = Field(5.0, ge=0.0, description="added to half the inter-vessel distance")
     path_update: Literal["continue", "restart"] = Field("continue", description="suggestion 2 (6.57) or 1 (6.56)")
     placement: Literal["central", "per-vessel"] = "central"
+    tracks_from: segment_name("colav.tracks_from") = Field(  # type: ignore[valid-type]
+        "traffic", description="The service kind whose sensed obstacle tracks COLAV reads: traffic's, or a "
+        "plug-in kind's that publishes its own (a sonar, a radar tracker) under [kinds]")
     t_ca_s: float = Field(45.0, ge=0.0, description="Also enter CA mode when the CPA of an obstacle on collision "
                           "course is less than this away (fast targets); 0: d_ca only, as the thesis")
     cpa_margin_m: float = Field(30.0, ge=0.0, description="On collision course by the CPA: d_CPA below the system "
@@ -369,6 +372,10 @@ class Scenario(Section):
     links: dict[str, Link] = Field(default_factory=dict, description=", ".join(LINK_NAMES))
     output: Output = Output()
     deployment: Deployment = Deployment()
+    kinds: dict[str, dict[str, Any]] = Field(
+        default_factory=dict, description="Service kinds of other installed packages (entry-point group "
+        "usvcosim.service_kinds) that take part in this run, each with its settings table ([kinds.<name>], "
+        "validated by the kind's own model); the built-in kinds always take part and are set in their sections")
     source_dir: str = Field(".", exclude=True, description="Folder of the scenario file (for paths)")
 
     @field_validator("vessels")

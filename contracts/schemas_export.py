@@ -12,7 +12,7 @@ from importlib.resources import files
 from pathlib import Path
 
 from usvcosim.contracts.campaign import Campaign
-from usvcosim.contracts.messages import MESSAGE_TYPES, SCHEMA_VERSION, PingAnswer
+from usvcosim.contracts.messages import CONTRACT_MESSAGES, SCHEMA_VERSION, PingAnswer
 from usvcosim.contracts.plant import interface_as_json
 from usvcosim.contracts.scenario import Scenario
 from usvcosim.contracts.summary import RunSummary
@@ -27,7 +27,7 @@ def _dump(doc: dict) -> str:
 def schema_documents() -> dict[str, str]:
     """File name -> content for every exported schema."""
     docs: dict[str, str] = {}
-    for topic, cls in sorted(MESSAGE_TYPES.items()):
+    for topic, cls in sorted((m.topic, m) for m in CONTRACT_MESSAGES):
         schema = cls.model_json_schema()
         schema["$id"] = f"usvcosim/messages/v{SCHEMA_VERSION}/{cls.__name__}"
         schema["x-usvcosim-topic"] = topic

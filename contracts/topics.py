@@ -2,10 +2,11 @@
 
     usvcosim/<run>/<service>/<vessel>/<topic>
 
-`<service>` is the service kind (plant, controller, colav, traffic, recorder, clock, runner),
-`<vessel>` a vessel name or `_` where the message is not per vessel, `<topic>` the message's topic
-(contracts.messages.MESSAGE_TYPES). Liveliness tokens live at usvcosim/<run>/<instance>/_/alive,
-where the instance name replaces '@' by '.' (`controller@odin` -> `controller.odin`).
+`<service>` is the service kind (plant, controller, colav, traffic, recorder, clock, runner, or a
+plug-in kind's name), `<vessel>` a vessel name or `_` where the message is not per vessel, `<topic>`
+the message's topic (its type's `topic`: services.kinds.message_types). Liveliness tokens live at
+usvcosim/<run>/<instance>/_/alive, where the instance name replaces '@' by '.' (`controller@odin` ->
+`controller.odin`).
 """
 
 from __future__ import annotations
@@ -88,8 +89,10 @@ def formation(run: str, vessel: str | None = None) -> str:
     return key(run, "controller", "formation", vessel)
 
 
-def tracks(run: str, ground_truth: bool = False) -> str:
-    return key(run, "traffic", "tracks", "truth" if ground_truth else NONE)
+def tracks(run: str, ground_truth: bool = False, source: str = "traffic") -> str:
+    """The obstacle tracks the sensors see (traffic's, or another kind's: `colav.tracks_from`), or traffic's
+    ground truth."""
+    return key(run, source, "tracks", "truth" if ground_truth else NONE)
 
 
 def colav(run: str, vessel: str | None = None) -> str:

@@ -1,8 +1,9 @@
-"""Which service instances a scenario has and who reads whom: a pure function of the scenario, the
-same in the runner, every service process, --in-process and an external participant.
+"""Who reads whom in a scenario: a pure function of the scenario, the same in the runner, every
+service process, --in-process and an external participant. Which instances each service kind has is
+the kind's own declaration (its `instances`, in its package); the registry of service kinds
+(usvcosim.services.kinds) lists them and turns them into cores.
 
-Instance names are `KIND` or `KIND@VESSEL` (`controller@odin`); the registry of service kinds
-(usvcosim.services.kinds) turns them into cores.
+Instance names are `KIND` or `KIND@VESSEL` (`controller@odin`).
 """
 
 from __future__ import annotations
@@ -20,38 +21,14 @@ def per_vessel(kind: str, scenario: Scenario) -> list[str]:
     return [f"{kind}@{v.name}" for v in scenario.vessels]
 
 
-def plant_instances(scenario: Scenario) -> list[str]:
-    """One plant per vessel (each steps its vessel as soon as that vessel's command is in), or one."""
-    return ["plant"] if scenario.plant.placement == "central" else per_vessel("plant", scenario)
-
-
-def controller_instances(scenario: Scenario) -> list[str]:
-    """One controller per vessel (thesis 8.2), or one central controller (8.1)."""
-    return ["controller"] if scenario.formation.placement == "central" else per_vessel("controller", scenario)
-
-
 def primary_controller(scenario: Scenario) -> str | None:
     """The vessel of the controller whose FormationStatus goes into timeseries.csv (None: the central one)."""
     return None if scenario.formation.placement == "central" else scenario.vessels[0].name
 
 
-def traffic_enabled(scenario: Scenario) -> bool:
-    return bool(scenario.obstacles)
-
-
-def traffic_instances(scenario: Scenario) -> list[str]:
-    return ["traffic"] if traffic_enabled(scenario) else []
-
-
 def colav_enabled(scenario: Scenario) -> bool:
     """COLAV updates the formation's route: it needs a mission and something to avoid."""
     return scenario.mission is not None and bool(scenario.obstacles)
-
-
-def colav_instances(scenario: Scenario) -> list[str]:
-    if not colav_enabled(scenario):
-        return []
-    return per_vessel("colav", scenario) if scenario.colav.placement == "per-vessel" else ["colav"]
 
 
 def colav_for(scenario: Scenario, controller_vessel: str | None) -> str | None:
@@ -61,20 +38,10 @@ def colav_for(scenario: Scenario, controller_vessel: str | None) -> str | None:
 
 def primary_colav(scenario: Scenario) -> str | None:
     """The COLAV instance whose decisions and encounter log the recording and summary report."""
-    names = colav_instances(scenario)
-    if not names:
+    if not colav_enabled(scenario):
         return None
     vessel = colav_for(scenario, primary_controller(scenario))
     return f"colav@{vessel}" if vessel else "colav"
-
-
-def recorder_instances(scenario: Scenario) -> list[str]:
-    return ["recorder"]
-
-
-def live_instances(scenario: Scenario) -> list[str]:
-    """The live view's observer, when the scenario asks for one (`output.live`, `usvcosim run --live`)."""
-    return ["live"] if scenario.output.live else []
 
 
 def state_link(receiver_vessel: str | None, state_vessel: str) -> tuple[str, ...]:

@@ -10,8 +10,11 @@ gate (usvcosim.services.runtime.gate), under the semantics defined here once:
 * Within a step, cores run in the order of their kinds (usvcosim.services.kinds); a core may only
   need a same-step stamp from a kind earlier in that order (`kinds.check_schedule`).
 
-A core's class says, once, what the runtime must know of its kind: `kind`, `stamp_offset` and
-whether it is an `observer` (outside the lockstep barrier after step 0: the recorder).
+A core's class says, once, what the bus must know of its kind: its `kind`, the `messages` it
+publishes (the registry builds the message table from them), the keys it publishes on
+(`keys_published`, known without building it: the router's access control; `publications()` is the
+same list for a built instance), its `stamp_offset` and whether it is an `observer` (outside the
+lockstep barrier after step 0: the recorder).
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from typing import ClassVar, NamedTuple
 
 from usvcosim.contracts.messages import CoreReport, Header, Message
 from usvcosim.contracts.scenario import Scenario
+from usvcosim.contracts.topology import split_instance
 
 Outputs = list[tuple[str, Message]]
 
@@ -44,33 +48,40 @@ class Core(ABC):
     """Base of every service core."""
 
     kind: ClassVar[str] = ""
+    #: The message types it publishes (their topics are the last segment of its keys).
+    messages: ClassVar[tuple[type[Message], ...]] = ()
     #: Outputs of step k are stamped k + stamp_offset.
     stamp_offset: ClassVar[int] = 0
     #: An observer sends no per-step `done` after step 0: the plant/controller loop never waits for it
     #: (step 0 waits for it once, which proves every route to it exists; the runner waits for it at the end).
     observer: ClassVar[bool] = False
 
-    def __init__(self, instance: str, run_id: str, step_s: float):
+    def __init__(self, instance: str, run_id: str, scenario: Scenario):
         self.instance = instance
+        self.vessel = split_instance(instance)[1]
         self.run_id = run_id
-        self.step_s = step_s
+        self.scenario = scenario
+        self.step_s = scenario.simulation.step_s
         self.steps = 0
         self._seq: dict[str, int] = {}
+        self._published: list[str] | None = None
 
     # --- the contract ------------------------------------------------------------------------------
     @abstractmethod
     def subscriptions(self) -> list[str]:
         """Key expressions this core listens to."""
 
-    @abstractmethod
-    def publications(self) -> list[str]:
-        """Keys this core publishes on (declared once by the adapter): `keys_published` of its instance."""
-
     @classmethod
     def keys_published(cls, scenario: Scenario, run_id: str, vessel: str | None) -> list[str]:
         """The keys an instance of this kind publishes on, known without building it (the router's access
-        control gives each participant exactly these, whoever runs the instance)."""
+        control gives each participant exactly these, whoever runs the instance): the one declaration."""
         return []
+
+    def publications(self) -> list[str]:
+        """Keys this core publishes on (declared once by the adapter): `keys_published` of its instance."""
+        if self._published is None:
+            self._published = self.keys_published(self.scenario, self.run_id, self.vessel)
+        return list(self._published)
 
     @abstractmethod
     def needs(self, k: int) -> list[Need]:

@@ -1,39 +1,52 @@
 """The registry of service kinds: the one place that knows which kinds exist, in which order they
-compute within a step, which instances a scenario has of each, how each core is built and which
-logical links its inputs cross.
+compute within a step, which instances a scenario has of each, how each core is built, which messages
+travel on the bus and which logical links a kind's inputs cross.
 
-Each service package declares its kind (`KIND = ServiceKind(...)` in its `__init__`) and registers
-it under the entry-point group `usvcosim.service_kinds` (pyproject.toml); the registry loads them
-on first use. So the runtime never imports a concrete core, and another installed package can add
-a kind of its own (mosaik's STARTERS table, as a plugin table).
+A kind is declared once, in its own package: `KIND = ServiceKind(...)` in its `__init__`, registered
+under the entry-point group `usvcosim.service_kinds`, and its core's class (services.core.Core) says
+what the bus must know of it (its messages, the keys it publishes, its stamp offset, whether it is an
+observer). Everything else is derived here from those declarations: the message table `decode` uses,
+the keys the router lets each instance put (`owned_keys`), the step order (`after` / `before`), and
+the layer test's list of kinds. So the runtime never imports a concrete core, and another installed
+package adds a kind of its own with a package and an entry point (mosaik's STARTERS table, as a
+plug-in table): a kind from another package takes part in the scenarios that name it under
+`[kinds.<name>]`, with that table as its settings, validated by the kind's own model.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cache
 from importlib.metadata import entry_points
 from pathlib import Path
 
-from usvcosim.contracts import topics
+from pydantic import BaseModel
+
+from usvcosim.contracts import messages, topics
+from usvcosim.contracts.messages import Message
+from usvcosim.contracts.overrides import ScenarioError, validate_table
 from usvcosim.contracts.scenario import Scenario
 from usvcosim.contracts.topics import Key
 from usvcosim.contracts.topology import split_instance
 from usvcosim.services.core import Core
 
 ENTRY_POINT_GROUP = "usvcosim.service_kinds"
+#: The distribution whose kinds are built in (they take part in every scenario, set in its sections).
+BUILTIN_DISTRIBUTION = "usvcosim"
 
 
 @dataclass(frozen=True)
 class BuildContext:
-    """What a builder gets to make one instance's core."""
+    """What a builder gets to make one instance's core: its `settings` are the scenario's
+    `[kinds.<name>]` table validated by the kind's `settings` model (None for a kind without one)."""
 
     instance: str
     vessel: str | None
     scenario: Scenario
     run_id: str
     out_dir: Path
+    settings: BaseModel | None = None
 
 
 def no_links(vessel: str | None, key: Key, scenario: Scenario) -> tuple[str, ...]:
@@ -44,25 +57,29 @@ def no_links(vessel: str | None, key: Key, scenario: Scenario) -> tuple[str, ...
 class ServiceKind:
     """One kind of service.
 
-    `core` is the core's class: its `kind`, `stamp_offset` and `observer` are the kind's. `order`
-    places the kind within a step (lower computes first). `instances(scenario)` names this kind's
-    instances in a scenario. `build(ctx)` makes one instance's core. `links(vessel, key, scenario)`
-    names the logical links (contracts.scenario.LINK_NAMES) a message on `key` crosses to reach
-    this kind's instance on `vessel` (None: a central instance). `prepare(scenario)` runs in the
-    runner before anything starts: it checks what the kind needs (the plant's FMU) and may return
-    the scenario with resolved values (the FMU's path) for every process to use; it raises
-    ValueError (or a subclass) naming the problem. `recorded(out_dir)` (observers that write files)
-    counts the steps its files hold, read from disk once its process has ended: when it could not
-    report how it ended, the summary says what the files hold, not its last status.
+    `core` is the core's class: its `kind`, `messages`, `keys_published`, `stamp_offset` and
+    `observer` are the kind's. `instances(scenario)` names this kind's instances in a scenario.
+    `build(ctx)` makes one instance's core. `after` / `before`: the kinds whose same-step outputs this
+    kind's step reads / that read this kind's same-step outputs (the step order is worked out from
+    them; observers come after every other kind). `links(vessel, key, scenario)` names the logical
+    links (contracts.scenario.LINK_NAMES) a message on `key` crosses to reach this kind's instance on
+    `vessel` (None: a central instance). `prepare(scenario)` runs in the runner before anything starts:
+    it checks what the kind needs (the plant's FMU) and may return the scenario with resolved values
+    (the FMU's path) for every process to use; it raises ValueError (or a subclass) naming the problem.
+    `recorded(out_dir)` (observers that write files) counts the steps its files hold, read from disk
+    once its process has ended. `settings`: the pydantic model of a plug-in kind's `[kinds.<name>]`
+    table.
     """
 
     core: type[Core]
-    order: int
     instances: Callable[[Scenario], list[str]]
     build: Callable[[BuildContext], Core]
+    after: tuple[str, ...] = ()
+    before: tuple[str, ...] = ()
     links: Callable[[str | None, Key, Scenario], tuple[str, ...]] = no_links
     prepare: Callable[[Scenario], Scenario] | None = None
     recorded: Callable[[Path], int | None] | None = None
+    settings: type[BaseModel] | None = None
     description: str = field(default="", compare=False)
 
     @property
@@ -77,20 +94,76 @@ class ServiceKind:
     def stamp_offset(self) -> int:
         return self.core.stamp_offset
 
+    @property
+    def package(self) -> str:
+        """The module its core lives in, less the last part: the kind's package."""
+        return self.core.__module__.rpartition(".")[0]
+
+
+@dataclass(frozen=True)
+class Registered:
+    kind: ServiceKind
+    distribution: str
+
+    @property
+    def builtin(self) -> bool:
+        return self.distribution == BUILTIN_DISTRIBUTION
+
+
+def step_order(found: Sequence[ServiceKind]) -> tuple[ServiceKind, ...]:
+    """The kinds in step order: each after the kinds it names in `after` and those that name it in
+    `before`, observers after every other kind, ties by name; TypeError for a cycle or an unknown name."""
+    by_name = {k.name: k for k in found}
+    first: dict[str, set[str]] = {k.name: set() for k in found}  # kind -> the kinds that compute before it
+    for k in found:
+        for other in (*k.after, *k.before):
+            if other not in by_name:
+                raise TypeError(f"service kind {k.name!r} orders itself against {other!r}, which is not registered")
+        first[k.name] |= set(k.after)
+        for other in k.before:
+            first[other].add(k.name)
+        if k.observer:
+            first[k.name] |= {o.name for o in found if not o.observer}
+    ordered: list[ServiceKind] = []
+    while first:
+        ready = sorted(n for n, deps in first.items() if not deps)
+        if not ready:
+            raise TypeError(f"service kinds ordered in a cycle: {', '.join(sorted(first))}")
+        for n in ready:
+            ordered.append(by_name[n])
+            del first[n]
+        for deps in first.values():
+            deps.difference_update(ready)
+    return tuple(ordered)
+
 
 @cache
-def kinds() -> tuple[ServiceKind, ...]:
-    """Every registered kind, in step order."""
-    found = []
+def registered() -> tuple[Registered, ...]:
+    """Every kind of every installed package, in step order."""
+    found: dict[str, Registered] = {}
     for ep in entry_points(group=ENTRY_POINT_GROUP):
         kind = ep.load()
         if not isinstance(kind, ServiceKind) or kind.name != ep.name:
             raise TypeError(f"entry point {ep.name} = {ep.value} is not the ServiceKind of kind {ep.name!r}")
-        found.append(kind)
+        dist = ep.dist.name if ep.dist is not None else ""
+        if ep.name in found and found[ep.name].kind != kind:
+            raise TypeError(f"service kind {ep.name!r} is registered twice ({found[ep.name].distribution}, {dist})")
+        found[ep.name] = Registered(kind, dist)
     if not found:
         raise RuntimeError(f"no service kinds registered under {ENTRY_POINT_GROUP!r}: is usvcosim installed "
                            "(pip install -e .)?")
-    return tuple(sorted(found, key=lambda k: (k.order, k.name)))
+    order = step_order([r.kind for r in found.values()])
+    return tuple(found[k.name] for k in order)
+
+
+def kinds() -> tuple[ServiceKind, ...]:
+    """Every registered kind, in step order."""
+    return tuple(r.kind for r in registered())
+
+
+def builtin_kinds() -> tuple[ServiceKind, ...]:
+    """The kinds of this package (the layer test's list of independent kinds)."""
+    return tuple(r.kind for r in registered() if r.builtin)
 
 
 def kind(name: str) -> ServiceKind:
@@ -104,14 +177,77 @@ def kind_of(instance: str) -> ServiceKind:
     return kind(split_instance(instance)[0])
 
 
+def taking_part(scenario: Scenario) -> tuple[ServiceKind, ...]:
+    """The kinds of a run, in step order: the built-in ones and the plug-ins its `[kinds]` names."""
+    return tuple(r.kind for r in registered() if r.builtin or r.kind.name in scenario.kinds)
+
+
+@cache
+def message_types() -> Mapping[str, type[Message]]:
+    """Topic -> message type: the runtime's protocol messages and every registered kind's. TypeError when
+    two kinds claim one topic for different types."""
+    table: dict[str, type[Message]] = {m.topic: m for m in messages.PROTOCOL_MESSAGES}
+    owner = dict.fromkeys(table, "the runtime")
+    for k in kinds():
+        for m in k.core.messages:
+            if table.get(m.topic, m) is not m:
+                raise TypeError(f"message topic {m.topic!r}: {k.name}'s {m.__name__} and {owner[m.topic]}'s "
+                                f"{table[m.topic].__name__}")
+            table[m.topic], owner[m.topic] = m, k.name
+    return table
+
+
+def decode(topic: str, payload: bytes) -> Message:
+    """A bus payload by its topic, as every receiver decodes it (contracts.messages.decode over the
+    registry's message table)."""
+    return messages.decode(topic, payload, message_types())
+
+
+def check_kinds(scenario: Scenario) -> dict[str, BaseModel | None]:
+    """Every `[kinds.<name>]` of the scenario names an installed plug-in kind and its table is valid by that
+    kind's settings model: name -> the validated settings. ScenarioError naming `kinds.<name>` otherwise
+    (a package installed but not yet registered, `pip install` not run again after its entry point was
+    added: the kind would not exist, and the run would go on without it)."""
+    by_name = {r.kind.name: r for r in registered()}
+    problems, out = [], {}
+    for name, table in scenario.kinds.items():
+        r = by_name.get(name)
+        if r is None:
+            plugins = sorted(n for n, x in by_name.items() if not x.builtin)
+            problems.append(f"kinds.{name}: no service kind {name!r} is installed (entry-point group "
+                            f"{ENTRY_POINT_GROUP}; plug-in kinds installed: {', '.join(plugins) or 'none'}); "
+                            "install its package, or reinstall it (pip install -e) after adding its entry point")
+        elif r.builtin:
+            problems.append(f"kinds.{name}: {name} is a built-in kind: it takes part in every run, set it in its "
+                            "own section")
+        elif r.kind.settings is None:
+            if table:
+                problems.append(f"kinds.{name}: the {name} kind takes no settings (its table must be empty)")
+            out[name] = None
+        else:
+            try:
+                out[name] = validate_table(r.kind.settings, table, f"kinds.{name}")
+            except ScenarioError as exc:
+                problems += exc.problems
+    if problems:
+        raise ScenarioError("scenario", problems)
+    return out
+
+
+def settings_of(k: ServiceKind, scenario: Scenario) -> BaseModel | None:
+    if k.settings is None:
+        return None
+    return validate_table(k.settings, scenario.kinds.get(k.name), f"kinds.{k.name}")
+
+
 def service_instances(scenario: Scenario) -> list[str]:
     """Every instance of the scenario, in step order of their kinds."""
-    return [i for k in kinds() for i in k.instances(scenario)]
+    return [i for k in taking_part(scenario) for i in k.instances(scenario)]
 
 
 def barrier_instances(scenario: Scenario) -> list[str]:
     """The instances the lockstep clock waits for after step 0 (all but the observers)."""
-    return [i for k in kinds() if not k.observer for i in k.instances(scenario)]
+    return [i for k in taking_part(scenario) if not k.observer for i in k.instances(scenario)]
 
 
 def check_group(instances: Sequence[str], scenario: Scenario, where: str = "") -> None:
@@ -131,13 +267,12 @@ def check_group(instances: Sequence[str], scenario: Scenario, where: str = "") -
 
 
 def placement(scenario: Scenario) -> str:
-    """deployment.processes with `auto` resolved, by what was measured (README, "Which services share a
-    process"): in lockstep, a central service (no vessel of its own: traffic, a central COLAV or plant)
-    couples every vessel every step, so one process for every member takes the loop off the bus
-    (`shared`, ~3x one process per service in the default scenario); vessels coupled at most through
-    each other's states (autopilot, formation) step in parallel (`per-vessel`, ~1.7-2.7x). In realtime,
-    `per-vessel`: the fewest processes waking per tick that still carry the vessel-to-vessel (radio)
-    link over the bus."""
+    """deployment.processes with `auto` resolved, by what was measured (docs/deployment.md): in lockstep,
+    a central service (no vessel of its own: traffic, a central COLAV or plant) couples every vessel
+    every step, so one process for every member takes the loop off the bus (`shared`, ~3x one process
+    per service in the default scenario); vessels coupled at most through each other's states
+    (autopilot, formation) step in parallel (`per-vessel`, ~1.7-2.7x). In realtime, `per-vessel`: the
+    fewest processes waking per tick that still carry the vessel-to-vessel (radio) link over the bus."""
     processes = scenario.deployment.processes
     if processes != "auto":
         return processes
@@ -209,8 +344,10 @@ def owners(scenario: Scenario, run_id: str) -> dict[str, str]:
 
 
 def prepare(scenario: Scenario) -> Scenario:
-    """Every kind's check before anything starts; the scenario with resolved values."""
-    for k in kinds():
+    """Every kind's check before anything starts (the plug-ins' settings first); the scenario with
+    resolved values."""
+    check_kinds(scenario)
+    for k in taking_part(scenario):
         if k.prepare is not None and k.instances(scenario):
             scenario = k.prepare(scenario)
     return scenario
@@ -228,11 +365,13 @@ def build_core(instance: str, scenario: Scenario, run_id: str, out_dir: str | Pa
     if instance not in known:
         raise ValueError(f"{instance!r} is not a service of this scenario (its services: {', '.join(known)})")
     kind_name, vessel = split_instance(instance)
-    return kind(kind_name).build(BuildContext(instance, vessel, scenario, run_id, Path(out_dir)))
+    k = kind(kind_name)
+    return k.build(BuildContext(instance, vessel, scenario, run_id, Path(out_dir), settings_of(k, scenario)))
 
 
 def order_of(core: Core) -> int:
-    return kind(core.kind).order
+    """A core's place in the step order."""
+    return kinds().index(kind(core.kind))
 
 
 def sort_cores(cores: list[Core]) -> list[Core]:

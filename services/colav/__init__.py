@@ -3,15 +3,34 @@
 from __future__ import annotations
 
 from usvcosim.contracts import topics
+from usvcosim.contracts.overrides import ScenarioError
 from usvcosim.contracts.scenario import Scenario
 from usvcosim.contracts.topics import Key
-from usvcosim.contracts.topology import colav_instances, state_link
+from usvcosim.contracts.topology import colav_enabled, per_vessel, state_link
 from usvcosim.services.colav.core import ColavCore
-from usvcosim.services.kinds import BuildContext, ServiceKind
+from usvcosim.services.kinds import BuildContext, ServiceKind, owned_keys
+
+
+def instances(scenario: Scenario) -> list[str]:
+    """With a mission and something to avoid: one COLAV for the formation, or one per vessel."""
+    if not colav_enabled(scenario):
+        return []
+    return per_vessel("colav", scenario) if scenario.colav.placement == "per-vessel" else ["colav"]
 
 
 def build(ctx: BuildContext) -> ColavCore:
     return ColavCore(ctx.scenario, ctx.run_id, ctx.vessel)
+
+
+def prepare(scenario: Scenario) -> Scenario:
+    """The sensed tracks COLAV reads (`colav.tracks_from`) come from a service of this run."""
+    source = scenario.colav.tracks_from
+    key = topics.tracks("run", source=source)
+    if not any(key in keys for keys in owned_keys(scenario, "run").values()):
+        raise ScenarioError("scenario", [f"colav.tracks_from: no service of this run publishes tracks as "
+                                         f"{source!r} ({topics.tracks('RUN', source=source)}); traffic does, or a "
+                                         "plug-in kind named under [kinds]"])
+    return scenario
 
 
 def links(vessel: str | None, key: Key, scenario: Scenario) -> tuple[str, ...]:
@@ -24,5 +43,5 @@ def links(vessel: str | None, key: Key, scenario: Scenario) -> tuple[str, ...]:
     return ()
 
 
-KIND = ServiceKind(core=ColavCore, order=20, instances=colav_instances, build=build, links=links,
-                   description="constant avoidance angle + COLREGs for the formation as one system")
+KIND = ServiceKind(core=ColavCore, instances=instances, build=build, after=("traffic",), links=links,
+                   prepare=prepare, description="constant avoidance angle + COLREGs for the formation as one system")

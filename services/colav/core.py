@@ -59,18 +59,18 @@ def track_body(t) -> Body:
 
 class ColavCore(Core):
     kind = "colav"
+    messages = (ColavStatus,)
 
     def __init__(self, scenario: Scenario, run_id: str, vessel: str | None = None):
-        super().__init__(f"colav@{vessel}" if vessel else "colav", run_id, scenario.simulation.step_s)
+        super().__init__(f"colav@{vessel}" if vessel else "colav", run_id, scenario)
         if scenario.mission is None:
             raise ValueError("COLAV needs a [mission]: it updates the formation's route")
-        self.vessel = vessel
         self.logic = Colav(parameters(scenario))
         self.hull_radius = scenario.colav.hull_radius_m
         self.path_update = scenario.colav.path_update
         self.waypoints = [tuple(w) for w in scenario.mission.waypoints]
         self._state_keys = [topics.state(run_id, v.name) for v in scenario.vessels]
-        self._tracks_key = topics.tracks(run_id)
+        self._tracks_key = topics.tracks(run_id, source=scenario.colav.tracks_from)
         controller_vessel = vessel if vessel else primary_controller(scenario)
         self._formation_key = topics.formation(run_id, controller_vessel)
         self._key = topics.colav(run_id, vessel)
@@ -82,9 +82,6 @@ class ColavCore(Core):
     @classmethod
     def keys_published(cls, scenario: Scenario, run_id: str, vessel: str | None) -> list[str]:
         return [topics.colav(run_id, vessel)]
-
-    def publications(self) -> list[str]:
-        return [self._key]
 
     def needs(self, k: int) -> list[Need]:
         needs = [Need(key, k) for key in self._state_keys] + [Need(self._tracks_key, k)]

@@ -5,9 +5,14 @@ from __future__ import annotations
 
 from usvcosim.contracts.scenario import Scenario
 from usvcosim.contracts.topics import Key
-from usvcosim.contracts.topology import controller_instances, state_link
+from usvcosim.contracts.topology import per_vessel, state_link
 from usvcosim.services.controller.core import ControllerCore
 from usvcosim.services.kinds import BuildContext, ServiceKind
+
+
+def instances(scenario: Scenario) -> list[str]:
+    """One controller per vessel (thesis 8.2), or one central controller (8.1)."""
+    return ["controller"] if scenario.formation.placement == "central" else per_vessel("controller", scenario)
 
 
 def build(ctx: BuildContext) -> ControllerCore:
@@ -23,5 +28,5 @@ def links(vessel: str | None, key: Key, scenario: Scenario) -> tuple[str, ...]:
     return ()
 
 
-KIND = ServiceKind(core=ControllerCore, order=30, instances=controller_instances, build=build, links=links,
+KIND = ServiceKind(core=ControllerCore, instances=instances, build=build, after=("colav",), links=links,
                    description="guidance and the thesis ch. 4 autopilot")

@@ -82,14 +82,14 @@ def state_kinematics(s: VesselState) -> Kinematics:
 
 class ControllerCore(Core):
     kind = "controller"
+    messages = (ActuatorCommand, FormationStatus)
 
     def __init__(self, scenario: Scenario, run_id: str, vessel: str | None = None):
         """vessel=None: the central controller for every vessel."""
-        super().__init__(f"controller@{vessel}" if vessel else "controller", run_id, scenario.simulation.step_s)
+        super().__init__(f"controller@{vessel}" if vessel else "controller", run_id, scenario)
         self.all_vessels = [v.name for v in scenario.vessels]
         self.controlled = [vessel] if vessel else list(self.all_vessels)
         specs = {v.name: v for v in scenario.vessels}
-        self.vessel = vessel
         self.guidance = make_formation_guidance(scenario) if scenario.mission else None
         self.plans = {v: Plan(specs[v].plan, specs[v].heading_deg, specs[v].surge_mps) for v in self.controlled}
         self.autopilots = {v: Autopilot(scenario.controller, ODIN_FRIGG, self.step_s, specs[v].surge_mps,
@@ -98,7 +98,6 @@ class ControllerCore(Core):
         self._state_keys = {v: topics.state(run_id, v) for v in read}
         self._command_keys = {v: topics.command(run_id, v) for v in self.controlled}
         self._formation_key = topics.formation(run_id, vessel)
-        self._published = self.keys_published(scenario, run_id, vessel)
         self._colav_key = None
         if self.guidance is not None and colav_enabled(scenario):
             self._colav_key = topics.colav(run_id, colav_for(scenario, vessel))
@@ -112,9 +111,6 @@ class ControllerCore(Core):
 
     def subscriptions(self) -> list[str]:
         return list(self._state_keys.values()) + ([self._colav_key] if self._colav_key else [])
-
-    def publications(self) -> list[str]:
-        return list(self._published)
 
     def needs(self, k: int) -> list[Need]:
         needs = [Need(key, k) for key in self._state_keys.values()]

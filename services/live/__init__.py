@@ -7,9 +7,13 @@ import socket
 
 from usvcosim.contracts.overrides import ScenarioError
 from usvcosim.contracts.scenario import Scenario
-from usvcosim.contracts.topology import live_instances
 from usvcosim.services.kinds import BuildContext, ServiceKind
 from usvcosim.services.live.core import LiveCore
+
+
+def instances(scenario: Scenario) -> list[str]:
+    """The live view's observer, when the scenario asks for one (`output.live`, `usvcosim run --live`)."""
+    return ["live"] if scenario.output.live else []
 
 
 def build(ctx: BuildContext) -> LiveCore:
@@ -39,5 +43,5 @@ def prepare(scenario: Scenario) -> Scenario:
     return scenario
 
 
-KIND = ServiceKind(core=LiveCore, order=95, instances=live_instances, build=build, prepare=prepare,
+KIND = ServiceKind(core=LiveCore, instances=instances, build=build, prepare=prepare,
                    description="a Foxglove live server: the scene and every bus topic (an observer)")

@@ -30,7 +30,7 @@ class LiveCore(Core):
     observer = True
 
     def __init__(self, scenario: Scenario, run_id: str, sink: LiveSink, instance: str = "live"):
-        super().__init__(instance, run_id, scenario.simulation.step_s)
+        super().__init__(instance, run_id, scenario)
         self.sink = sink
         self.builder = SceneBuilder(scenario)
         self._state_keys = [topics.state(run_id, v.name) for v in scenario.vessels]
@@ -42,9 +42,6 @@ class LiveCore(Core):
 
     def subscriptions(self) -> list[str]:
         return [topics.all_pattern(self.run_id)]
-
-    def publications(self) -> list[str]:
-        return []
 
     def needs(self, k: int) -> list[Need]:
         return [Need(key, k) for key in self._keys]

@@ -8,11 +8,16 @@ from usvcosim.contracts.overrides import ScenarioError
 from usvcosim.contracts.plant import check_plant_fmu
 from usvcosim.contracts.scenario import Scenario
 from usvcosim.contracts.topics import Key
-from usvcosim.contracts.topology import plant_instances
+from usvcosim.contracts.topology import per_vessel
 from usvcosim.fmus.build import resolve
 from usvcosim.services.kinds import BuildContext, ServiceKind
 from usvcosim.services.plant.core import PlantCore
 from usvcosim.services.plant.fmu import check_loadable
+
+
+def instances(scenario: Scenario) -> list[str]:
+    """One plant per vessel (each steps its vessel as soon as that vessel's command is in), or one."""
+    return ["plant"] if scenario.plant.placement == "central" else per_vessel("plant", scenario)
 
 
 def fmu_file(scenario: Scenario) -> str:
@@ -47,5 +52,5 @@ def links(vessel: str | None, key: Key, scenario: Scenario) -> tuple[str, ...]:
     return ("actuator",) if key.topic == "command" else ()
 
 
-KIND = ServiceKind(core=PlantCore, order=40, instances=plant_instances, build=build, links=links, prepare=prepare,
-                   description="the vessels' FMU instances")
+KIND = ServiceKind(core=PlantCore, instances=instances, build=build, after=("controller",), links=links,
+                   prepare=prepare, description="the vessels' FMU instances")

@@ -25,12 +25,13 @@ NEUTRAL_COMMAND = (0.0, 0.5)  # idle throttle, centred nozzle: used before the f
 
 class PlantCore(Core):
     kind = "plant"
+    messages = (VesselState,)
     stamp_offset = 1  # step k integrates over [t_k, t_k+1): the state it publishes is stamped k+1
 
     def __init__(self, scenario: Scenario, run_id: str, fmu_path: str, instance: str = "plant",
                  vessel: str | None = None):
         """vessel=None: one plant for every vessel; else this vessel's FMU instance only."""
-        super().__init__(instance, run_id, scenario.simulation.step_s)
+        super().__init__(instance, run_id, scenario)
         specs = [v for v in scenario.vessels if vessel is None or v.name == vessel]
         self.vessels = [v.name for v in specs]
         self.fmu = UnzippedFmu.open(fmu_path)
@@ -63,9 +64,6 @@ class PlantCore(Core):
 
     def subscriptions(self) -> list[str]:
         return list(self._command_keys.values())
-
-    def publications(self) -> list[str]:
-        return list(self._state_keys.values())
 
     def needs(self, k: int) -> list[Need]:
         return [Need(key, k) for key in self._command_keys.values()]

@@ -4,11 +4,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from usvcosim.contracts.scenario import Scenario
 from usvcosim.contracts.timeseries import timeseries_columns
-from usvcosim.contracts.topology import recorder_instances
 from usvcosim.services.kinds import BuildContext, ServiceKind
 from usvcosim.services.recorder.core import RecorderCore
 from usvcosim.services.recorder.writer import RecordingWriter, count_rows
+
+
+def instances(scenario: Scenario) -> list[str]:
+    return ["recorder"]
 
 
 def build(ctx: BuildContext) -> RecorderCore:
@@ -24,5 +28,5 @@ def recorded(out_dir: Path) -> int | None:
     return count_rows(csv) if csv.exists() else None
 
 
-KIND = ServiceKind(core=RecorderCore, order=90, instances=recorder_instances, build=build, recorded=recorded,
+KIND = ServiceKind(core=RecorderCore, instances=instances, build=build, recorded=recorded,
                    description="timeseries.csv and recording.mcap (an observer)")

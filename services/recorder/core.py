@@ -83,7 +83,7 @@ class RecorderCore(Core):
     observer = True
 
     def __init__(self, scenario: Scenario, run_id: str, sink: RecordingSink, instance: str = "recorder"):
-        super().__init__(instance, run_id, scenario.simulation.step_s)
+        super().__init__(instance, run_id, scenario)
         self.sink = sink
         self.vessels = [v.name for v in scenario.vessels]
         self._state_keys = [topics.state(run_id, v) for v in self.vessels]
@@ -105,9 +105,6 @@ class RecorderCore(Core):
 
     def subscriptions(self) -> list[str]:
         return [topics.all_pattern(self.run_id)]
-
-    def publications(self) -> list[str]:
-        return []
 
     def needs(self, k: int) -> list[Need]:
         # the command the plant applied over [t_k, t_k+1) comes with its state stamped k+1

@@ -33,10 +33,10 @@ from usvcosim.contracts.messages import (
     ServiceStatus,
     StepDone,
     StepInProgress,
-    decode,
     encode,
 )
 from usvcosim.services.core import Core, Outputs
+from usvcosim.services.kinds import decode
 from usvcosim.services.runtime import priority
 from usvcosim.services.runtime.admission import Admission
 from usvcosim.services.runtime.colocated import Colocated

@@ -15,8 +15,9 @@ from typing import Any, Protocol
 import zenoh
 
 from usvcosim.contracts import topics
-from usvcosim.contracts.messages import MalformedMessage, Message, decode
+from usvcosim.contracts.messages import MalformedMessage, Message
 from usvcosim.services.core import Core
+from usvcosim.services.kinds import decode
 
 log = logging.getLogger("usvcosim.service")
 

@@ -86,7 +86,7 @@ class FailingCore(Core):
 
     def __init__(self, inner: Core, at: int | None, slow_ms: float = 0.0, slow_at: int | None = None,
                  exit_at: int | None = None):
-        super().__init__(inner.instance, inner.run_id, inner.step_s)
+        super().__init__(inner.instance, inner.run_id, inner.scenario)
         self.inner = inner
         self.at = at
         self.slow_s = slow_ms / 1000.0

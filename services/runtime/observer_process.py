@@ -38,7 +38,7 @@ from pathlib import Path
 from typing import Any
 
 from usvcosim.contracts import topics
-from usvcosim.contracts.messages import CoreReport, Message, decode, encode
+from usvcosim.contracts.messages import CoreReport, Message, encode
 from usvcosim.contracts.scenario import Scenario
 from usvcosim.services.runtime.supervisor import RunFailed
 
@@ -126,7 +126,7 @@ def main() -> None:
 
 def _serve(conn: Connection, instance: str, scenario: Scenario, run_id: str, out_dir: str) -> None:
     """Build the core, then decode, gate, observe and step until the run ends."""
-    from usvcosim.services.kinds import build_core
+    from usvcosim.services.kinds import build_core, decode
     from usvcosim.services.runtime.faults import from_environment
     from usvcosim.services.runtime.gate import gate_for, gate_report
 

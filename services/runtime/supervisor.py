@@ -24,10 +24,10 @@ from usvcosim.contracts.messages import (
     ServiceStatus,
     StepDone,
     StepInProgress,
-    decode,
     encode,
 )
 from usvcosim.contracts.summary import Failure, ServiceSummary
+from usvcosim.services.kinds import decode
 from usvcosim.services.runtime import launcher
 from usvcosim.services.runtime.session import publisher
 

@@ -6,9 +6,13 @@ import numpy as np
 
 from usvcosim.contracts.overrides import ScenarioError
 from usvcosim.contracts.scenario import Scenario
-from usvcosim.contracts.topology import traffic_instances
 from usvcosim.services.kinds import BuildContext, ServiceKind
 from usvcosim.services.traffic.core import TrafficCore
+
+
+def instances(scenario: Scenario) -> list[str]:
+    """One traffic service when there are obstacles."""
+    return ["traffic"] if scenario.obstacles else []
 
 
 def build(ctx: BuildContext) -> TrafficCore:
@@ -36,5 +40,5 @@ def prepare(scenario: Scenario) -> Scenario:
     return scenario
 
 
-KIND = ServiceKind(core=TrafficCore, order=10, instances=traffic_instances, build=build, prepare=prepare,
+KIND = ServiceKind(core=TrafficCore, instances=instances, build=build, prepare=prepare,
                    description="obstacles (3.20) and the tracks the sensors see")

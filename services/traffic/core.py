@@ -29,9 +29,10 @@ def track_of(o: ObstacleState) -> ObstacleTrack:
 
 class TrafficCore(Core):
     kind = "traffic"
+    messages = (ObstacleTracks,)
 
     def __init__(self, scenario: Scenario, run_id: str, instance: str = "traffic"):
-        super().__init__(instance, run_id, scenario.simulation.step_s)
+        super().__init__(instance, run_id, scenario)
         t = scenario.traffic
         self.obstacles = [ObstacleState.start(o) for o in scenario.obstacles]
         self.max_turn = math.radians(t.max_turn_rate_deg_s)
@@ -54,9 +55,6 @@ class TrafficCore(Core):
     @classmethod
     def keys_published(cls, scenario: Scenario, run_id: str, vessel: str | None) -> list[str]:
         return [topics.tracks(run_id, ground_truth=True), topics.tracks(run_id)]
-
-    def publications(self) -> list[str]:
-        return [self._truth_key, self._sensed_key]
 
     def needs(self, k: int) -> list[Need]:
         return [Need(key, k) for key in self._state_keys]

@@ -10,6 +10,7 @@ from typing import Any
 
 from usvcosim.contracts import topics
 from usvcosim.contracts.messages import Header, Message, VesselState, encode
+from usvcosim.contracts.scenario import Scenario
 from usvcosim.services.core import Core, Need, Outputs
 from usvcosim.services.runtime.colocated import Colocated
 
@@ -20,7 +21,7 @@ class Stub(Core):
     kind = "test"
 
     def __init__(self, instance: str, subs: list[str], pubs: list[str]):
-        super().__init__(instance, RUN, 0.1)
+        super().__init__(instance, RUN, Scenario.model_validate({"vessels": [{"name": "v"}]}))
         self._subs, self._pubs = subs, pubs
 
     def subscriptions(self) -> list[str]:

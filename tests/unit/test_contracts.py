@@ -10,17 +10,17 @@ import pytest
 
 from usvcosim.contracts import topics
 from usvcosim.contracts.messages import (
-    MESSAGE_TYPES,
+    CONTRACT_MESSAGES,
     ActuatorCommand,
     Header,
     MalformedMessage,
     VesselState,
-    decode,
     encode,
 )
 from usvcosim.contracts.overrides import ScenarioError
 from usvcosim.contracts.scenario_file import load_scenario
 from usvcosim.contracts.schemas_export import check_schemas
+from usvcosim.services.kinds import decode, message_types
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -38,9 +38,12 @@ def test_message_round_trip_is_exact():
 
 
 def test_every_topic_has_a_message_type_and_schema_file():
-    assert set(MESSAGE_TYPES) == {"state", "command", "formation", "tracks", "colav", "tick", "done", "status",
-                                  "control", "telemetry", "clock_offset", "deadline_miss"}
-    for cls in MESSAGE_TYPES.values():
+    """The registry's table: the runtime's protocol messages and the built-in kinds' own, each with its
+    exported JSON Schema."""
+    assert set(message_types()) == {"state", "command", "formation", "tracks", "colav", "tick", "done", "status",
+                                    "control", "telemetry", "clock_offset", "deadline_miss"}
+    assert set(message_types().values()) == set(CONTRACT_MESSAGES)
+    for cls in CONTRACT_MESSAGES:
         assert (ROOT / "contracts" / "schemas" / f"{cls.__name__}.json").exists()
 
 

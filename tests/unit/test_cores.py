@@ -77,7 +77,7 @@ def test_schedule_check_rejects_a_deadlocking_need(tmp_path):
     plant = build_core("plant", sc, "r", tmp_path)
     try:
         with pytest.raises(ValueError, match="produces it in step"):
-            check_schedule([plant, _Greedy("controller@odin", "r", 0.1)])
+            check_schedule([plant, _Greedy("controller@odin", "r", sc)])
         with pytest.raises(ValueError, match="which no service publishes"):
             check_schedule([plant])
     finally:

@@ -7,6 +7,7 @@ import itertools
 from collections.abc import Mapping
 
 from usvcosim.contracts.messages import Header, Message, RunControl
+from usvcosim.contracts.scenario import Scenario
 from usvcosim.services.core import Core, Need, Outputs
 from usvcosim.services.runtime.gate import StepGate
 
@@ -19,7 +20,7 @@ class Counting(Core):
     kind = "test"
 
     def __init__(self) -> None:
-        super().__init__("test", "run", 0.1)
+        super().__init__("test", "run", Scenario.model_validate({"vessels": [{"name": "v"}]}))
         self.asked: list[int] = []
 
     def subscriptions(self) -> list[str]:
