@@ -5,11 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 
 from usvcosim.contracts.overrides import ScenarioError
-from usvcosim.contracts.plant import check_plant_fmu
 from usvcosim.contracts.scenario import Scenario
 from usvcosim.contracts.topics import Key
 from usvcosim.contracts.topology import per_vessel
 from usvcosim.fmus.build import resolve
+from usvcosim.fmus.inspect import check_plant_fmu
 from usvcosim.services.kinds import BuildContext, ServiceKind
 from usvcosim.services.plant.core import PlantCore
 from usvcosim.services.plant.fmu import check_loadable

@@ -19,7 +19,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from usvcosim.contracts.plant import INPUTS, OUTPUTS, PlantFmuInfo, check_plant_fmu
+from usvcosim.contracts.plant import INPUTS, OUTPUTS, PlantFmuInfo
+from usvcosim.fmus.inspect import check_plant_fmu
 
 
 class FmuError(RuntimeError):

@@ -14,8 +14,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from usvcosim.contracts import topics
-from usvcosim.contracts.plant import PlantFmuInfo, check_plant_fmu
+from usvcosim.contracts.plant import PlantFmuInfo
 from usvcosim.contracts.scenario import Scenario
+from usvcosim.fmus.inspect import check_plant_fmu
 from usvcosim.services import kinds
 from usvcosim.services.runtime import priority
 from usvcosim.services.runtime.session import (

@@ -1,7 +1,9 @@
 """The layers of docs/ARCHITECTURE.md, enforced: every import of every module of `usvcosim` (at module
-level or inside a function) goes to its own layer or one below; the service kinds do not know each
-other; Zenoh is imported by the runtime only, fmpy by the plant and the FMU tooling only; no import
-cycle anywhere; nothing imports the old top-level names (`services`, `contracts`, `fmus`)."""
+level or inside a function) goes to its own layer or one below; every module sits in exactly one
+layer (a new folder is named here, not filed by a prefix); the service kinds, read from the registry,
+do not know each other; Zenoh is imported by the runtime only, fmpy by the plant and the FMU tooling
+only, foxglove and mcap by the recording and the live view only; no import cycle between modules or
+between packages; nothing imports the old top-level names (`services`, `contracts`, `fmus`)."""
 
 from __future__ import annotations
 
@@ -11,36 +13,48 @@ from pathlib import Path
 
 import pytest
 
+from usvcosim.services.kinds import builtin_kinds
+
 PACKAGE = Path(__file__).resolve().parents[2] / "usvcosim"
 
-#: Top to bottom; a module may import its own layer and the layers below it.
+#: The packages of the built-in service kinds, as the registry has them (services/plant, ...).
+KIND_PACKAGES: tuple[str, ...] = tuple(sorted(k.package for k in builtin_kinds()))
+
+#: Top to bottom; a module may import its own layer and the layers below it. Each entry is a package
+#: (the module itself and everything below it) or, for the last layer, exactly one module.
 LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("cli", ("usvcosim.cli", "usvcosim.__main__")),
     ("studies", ("usvcosim.services.studies",)),
     ("runtime", ("usvcosim.services.runtime",)),
     ("results", ("usvcosim.services.results",)),
-    ("services", ("usvcosim.services.plant", "usvcosim.services.controller", "usvcosim.services.colav",
-                  "usvcosim.services.traffic", "usvcosim.services.recorder", "usvcosim.services.live")),
+    ("services", KIND_PACKAGES),
     ("kinds", ("usvcosim.services.kinds", "usvcosim.services.core", "usvcosim.services.scene",
                "usvcosim.services.channels", "usvcosim.fmus")),
     ("algorithms", ("usvcosim.services.algorithms",)),
     ("contracts", ("usvcosim.contracts",)),
-    ("package", ("usvcosim.services", "usvcosim")),  # the docstring-only package roots
+    ("package", ("usvcosim.services", "usvcosim")),  # the docstring-only package roots, exactly
 ]
+EXACT = {"package"}
 #: Siblings of the `services` layer that must not import each other (each kind stands alone).
-INDEPENDENT = LAYERS[4][1]
+INDEPENDENT = KIND_PACKAGES
 #: Third-party packages only some layers may import.
 RESTRICTED = {
     "zenoh": ("usvcosim.services.runtime",),
-    "fmpy": ("usvcosim.services.plant", "usvcosim.contracts.plant", "usvcosim.fmus"),
+    "fmpy": ("usvcosim.services.plant", "usvcosim.fmus"),
     "matplotlib": ("usvcosim.services.results", "usvcosim.services.studies"),
     "distributed": ("usvcosim.services.studies",),  # campaigns run on Dask; nothing below knows it
     "dask": ("usvcosim.services.studies",),
     "pyarrow": ("usvcosim.services.results", "usvcosim.services.studies"),  # Parquet; the CSV reader
     "rich": ("usvcosim.services.studies",),
     "numpy": ("usvcosim.services", "usvcosim.fmus"),  # never in contracts
+    # the Foxglove scene and channels, the recorder's MCAP and the live server; the MCAP reader
+    "foxglove": ("usvcosim.services.scene", "usvcosim.services.channels", "usvcosim.services.recorder",
+                 "usvcosim.services.live"),
+    "mcap": ("usvcosim.services.results",),
 }
 OLD_NAMES = ("services", "contracts", "fmus")
+#: Layers above the kinds that know them only through the registry (never a concrete core).
+THROUGH_THE_REGISTRY = ("usvcosim.services.runtime", "usvcosim.services.results", "usvcosim.services.studies")
 
 
 def within(module: str, prefix: str) -> bool:
@@ -48,14 +62,30 @@ def within(module: str, prefix: str) -> bool:
 
 
 def layer_of(module: str) -> int:
-    best, best_len = None, -1
-    for i, (_, prefixes) in enumerate(LAYERS):
-        for p in prefixes:
-            if within(module, p) and len(p) > best_len:
-                best, best_len = i, len(p)
-    if best is None:
+    """The one layer `module` sits in: its own package's, never a catch-all's (a new `services/x/`
+    that no layer names is an error, not a member of the bottom layer)."""
+    found = [i for i, (name, entries) in enumerate(LAYERS) for p in entries
+             if (module == p if name in EXACT else within(module, p))]
+    if not found:
         raise AssertionError(f"{module} is in no layer: add it to LAYERS and docs/ARCHITECTURE.md")
-    return best
+    if len(set(found)) > 1:
+        raise AssertionError(f"{module} is in layers {', '.join(LAYERS[i][0] for i in sorted(set(found)))}")
+    return found[0]
+
+
+def package_of(module: str, packages: set[str]) -> str:
+    """A package is itself; a module belongs to the package it is in."""
+    return module if module in packages else module.rpartition(".")[0]
+
+
+def package_graph(graph: dict[str, set[str]], packages: set[str]) -> dict[str, set[str]]:
+    """Package -> the packages of ours its modules import (itself left out)."""
+    out: dict[str, set[str]] = {}
+    for module, targets in graph.items():
+        mine = package_of(module, packages)
+        theirs = {package_of(t, packages) for t in targets if within(t, "usvcosim") and t in graph}
+        out.setdefault(mine, set()).update(theirs - {mine})
+    return out
 
 
 def discover(root: Path = PACKAGE) -> dict[str, Path]:
@@ -114,7 +144,13 @@ def violations(graph: dict[str, set[str]]) -> list[str]:
                 for b in INDEPENDENT:
                     if a != b and within(module, a) and within(t, b):
                         problems.append(f"{module} imports {t}: service kinds are independent")
+            if any(within(module, p) for p in THROUGH_THE_REGISTRY) and any(within(t, k) for k in INDEPENDENT):
+                problems.append(f"{module} imports {t}: a concrete kind (ask services.kinds)")
     return problems + [f"import cycle: {' -> '.join(c)}" for c in cycles(graph)]
+
+
+def package_violations(graph: dict[str, set[str]], packages: set[str]) -> list[str]:
+    return [f"package cycle: {' -> '.join(c)}" for c in cycles(package_graph(graph, packages))]
 
 
 def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
@@ -155,22 +191,31 @@ def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
 
 
 @pytest.fixture(scope="module")
-def graph() -> dict[str, set[str]]:
-    modules = discover()
+def modules() -> dict[str, Path]:
+    return discover()
+
+
+@pytest.fixture(scope="module")
+def graph(modules) -> dict[str, set[str]]:
     known = set(modules)
     return {m: imports_of(m, p, known) for m, p in modules.items()}
 
 
-def test_every_module_sits_in_a_layer_and_keeps_to_the_rules(graph):
+def packages_of(modules: dict[str, Path]) -> set[str]:
+    return {m for m, p in modules.items() if p.name == "__init__.py"}
+
+
+def test_every_module_sits_in_a_layer_and_keeps_to_the_rules(graph, modules):
     assert len(graph) > 40
     assert violations(graph) == []
+    assert package_violations(graph, packages_of(modules)) == []
 
 
-def test_the_runtime_never_imports_a_concrete_core(graph):
-    runtime = [m for m in graph if within(m, "usvcosim.services.runtime")]
-    assert runtime
-    for m in runtime:
-        assert not any(within(t, k) for t in graph[m] for k in INDEPENDENT), m
+def test_the_kinds_are_the_registry_s():
+    """The independent kinds are whatever the registry lists (a seventh kind is checked without editing
+    this test), and they are the six built in today."""
+    assert {p.rpartition(".")[2] for p in KIND_PACKAGES} == {"plant", "controller", "colav", "traffic", "recorder",
+                                                             "live"}
 
 
 def test_the_checker_catches_each_kind_of_violation():
@@ -182,6 +227,20 @@ def test_the_checker_catches_each_kind_of_violation():
     assert violations({"usvcosim.services.runtime.a": {"usvcosim.services.runtime.b"},
                        "usvcosim.services.runtime.b": {"usvcosim.services.runtime.a"}})
     assert violations({"usvcosim.services.runtime.a": {"usvcosim.services.kinds", "zenoh"}}) == []
+    assert violations({"usvcosim.services.algorithms.x": {"foxglove"}})
+    assert violations({"usvcosim.services.runtime.x": {"mcap"}})
+    # a new folder under services/ is in no layer (it used to fall into the bottom one by prefix)
+    with pytest.raises(AssertionError, match="in no layer"):
+        violations({"usvcosim.services.sonar.core": set()})
+    # the runtime importing a kind, COLAV importing a plug-in's kind: the kinds come from the registry
+    assert violations({"usvcosim.services.runtime.a": {KIND_PACKAGES[0] + ".core"}})
+    assert violations({KIND_PACKAGES[0] + ".core": {KIND_PACKAGES[1] + ".core"}})
+    # two packages that import each other, through modules that do not form a module cycle
+    packages = {"usvcosim.services.runtime", "usvcosim.services.results"}
+    assert package_violations({"usvcosim.services.runtime.a": {"usvcosim.services.results.b"},
+                               "usvcosim.services.results.b": set(),
+                               "usvcosim.services.results.c": {"usvcosim.services.runtime.d"},
+                               "usvcosim.services.runtime.d": set()}, packages)
 
 
 def test_docs_name_every_layer():

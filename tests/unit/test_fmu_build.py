@@ -12,8 +12,9 @@ import pytest
 from conftest import rewrite_model_description
 from fmpy.validation import validate_fmu
 
-from usvcosim.contracts.plant import PLANT_INTERFACE, PlantInterfaceError, check_plant_fmu
+from usvcosim.contracts.plant import PLANT_INTERFACE, PlantInterfaceError
 from usvcosim.fmus.build import build_fmu, config_header
+from usvcosim.fmus.inspect import check_plant_fmu
 from usvcosim.fmus.models import BASE, MODELS
 
 
