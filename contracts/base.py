@@ -11,6 +11,8 @@ Finite = Annotated[float, Field(allow_inf_nan=False)]
 #: COLREGs roles of the own formation towards an obstacle (thesis 5.17-5.25), and the turn taken.
 ColregsRole = Literal["head-on", "give-way", "stand-on", "overtaking", "overtaken", "static"]
 Turn = Literal["starboard", "port", "none"]
+#: What the formation's path is made of (6.51-6.60): straight lines and the arcs of inscribed circles.
+SegmentKind = Literal["line", "arc"]
 
 
 class Strict(BaseModel):

@@ -13,9 +13,11 @@ from typing import ClassVar, Literal
 
 from pydantic import Field, ValidationError
 
-from usvcosim.contracts.base import ColregsRole, Finite, Strict, Turn
+from usvcosim.contracts.base import ColregsRole, Finite, SegmentKind, Strict, Turn
 
 SCHEMA_VERSION: Literal[1] = 1
+ServiceState = Literal["ready", "running", "stopped", "failed"]
+ClockMode = Literal["lockstep", "realtime"]
 
 
 class Header(Strict):
@@ -87,7 +89,7 @@ class FormationStatus(Message):
     topic: ClassVar[str] = "formation"
     vessel: str = Field(description="The controller's vessel, or '_' for the central controller")
     theta: Finite
-    segment: Literal["line", "arc"]
+    segment: SegmentKind
     path_north_m: Finite
     path_east_m: Finite
     path_angle_rad: Finite
@@ -149,7 +151,7 @@ class ClockTick(Message):
     due now (`horizon` = `header.step`)."""
 
     topic: ClassVar[str] = "tick"
-    mode: Literal["lockstep", "realtime"]
+    mode: ClockMode
     final_step: int = Field(ge=0, description="Index of the last step of the run")
     horizon: int = Field(ge=0, description="Last step that may be computed now")
     report_every: int = Field(1, ge=1, description="Send `done` for the steps k with k % report_every == 0 "
@@ -289,7 +291,7 @@ class ServiceStatus(Message):
     topic: ClassVar[str] = "status"
     service: str
     pid: int
-    state: Literal["ready", "running", "stopped", "failed"]
+    state: ServiceState
     detail: str = ""
     report: CoreReport = Field(default_factory=CoreReport)
     scheduling: str = Field("", description="How its process is scheduled: \"normal\" or \"SCHED_FIFO 20\" "

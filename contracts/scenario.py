@@ -22,9 +22,14 @@ def builtin_fmu(fmu: str) -> bool:
     return not fmu.endswith(".fmu")
 
 
-def segment_name(what: str) -> Any:
+def _segment(what: str) -> AfterValidator:
     """A name that becomes a key segment (contracts.topics.check_segment)."""
-    return Annotated[str, AfterValidator(lambda v: check_segment(v, what))]
+    return AfterValidator(lambda v: check_segment(v, what))
+
+
+VesselName = Annotated[str, _segment("vessel name")]
+ObstacleName = Annotated[str, _segment("obstacle name")]
+KindName = Annotated[str, _segment("a service kind's name")]
 
 
 #: The logical links a message may cross (services.runtime.links emulates them; each service kind says
@@ -137,7 +142,7 @@ class SetPoint(Section):
 
 
 class Vessel(Section):
-    name: segment_name("vessel name")  # type: ignore[valid-type]
+    name: VesselName
     north_m: float = 0.0
     east_m: float = 0.0
     heading_deg: float = 0.0
@@ -219,7 +224,7 @@ class Colav(Section):
     hull_radius_m: float = Field(5.0, ge=0.0, description="added to half the inter-vessel distance")
     path_update: Literal["continue", "restart"] = Field("continue", description="suggestion 2 (6.57) or 1 (6.56)")
     placement: Literal["central", "per-vessel"] = "central"
-    tracks_from: segment_name("colav.tracks_from") = Field(  # type: ignore[valid-type]
+    tracks_from: KindName = Field(
         "traffic", description="The service kind whose sensed obstacle tracks COLAV reads: traffic's, or a "
         "plug-in kind's that publishes its own (a sonar, a radar tracker) under [kinds]")
     t_ca_s: float = Field(45.0, ge=0.0, description="Also enter CA mode when the CPA of an obstacle on collision "
@@ -266,7 +271,7 @@ class Manoeuvre(Section):
 class Obstacle(Section):
     """An obstacle with the kinematics of (3.20); speed 0 = static."""
 
-    name: segment_name("obstacle name")  # type: ignore[valid-type]
+    name: ObstacleName
     north_m: float
     east_m: float
     course_deg: float = 0.0

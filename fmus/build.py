@@ -229,8 +229,8 @@ def build_fmu(
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as z:
             z.writestr("modelDescription.xml", model_description(model, fmi_version))
             z.write(lib, f"binaries/{_platform(fmi_version)}/{model.identifier}.so")
-            for f in sorted(gen.iterdir()):
-                z.write(f, f"sources/{f.name}")
+            for source in sorted(gen.iterdir()):
+                z.write(source, f"sources/{source.name}")
             z.writestr("documentation/index.html", _documentation(model))
         partial.replace(out)  # atomic: a reader sees the old file or the new one, never half of one
     stamp_partial = stamp.with_name(f"{stamp.name}.{os.getpid()}.part")

@@ -21,14 +21,27 @@ from __future__ import annotations
 
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Mapping
-from typing import ClassVar, NamedTuple
+from collections.abc import Mapping, Sequence
+from typing import ClassVar, NamedTuple, TypeVar
 
 from usvcosim.contracts.messages import CoreReport, Header, Message
 from usvcosim.contracts.scenario import Scenario
 from usvcosim.contracts.topology import split_instance
 
 Outputs = list[tuple[str, Message]]
+M = TypeVar("M", bound=Message)
+
+
+def all_of(inputs: Mapping[str, Message | None], keys: Sequence[str], cls: type[M]) -> list[M] | None:
+    """The messages on `keys`, each of type `cls`, in that order; None while any is missing (realtime,
+    before everything a step reads has arrived)."""
+    out = []
+    for key in keys:
+        m = inputs.get(key)
+        if not isinstance(m, cls):
+            return None
+        out.append(m)
+    return out
 
 
 class Need(NamedTuple):

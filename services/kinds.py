@@ -209,7 +209,8 @@ def check_kinds(scenario: Scenario) -> dict[str, BaseModel | None]:
     (a package installed but not yet registered, `pip install` not run again after its entry point was
     added: the kind would not exist, and the run would go on without it)."""
     by_name = {r.kind.name: r for r in registered()}
-    problems, out = [], {}
+    problems: list[str] = []
+    out: dict[str, BaseModel | None] = {}
     for name, table in scenario.kinds.items():
         r = by_name.get(name)
         if r is None:

@@ -32,17 +32,19 @@ def _progress_printer(stream=sys.stderr):
     campaign's worker), a line of its own every 10 s and at the end: no carriage returns."""
     terminal = stream.isatty()
     every, start, end = (0.5, "\r", "") if terminal else (10.0, "", "\n")
-    state = {"t0": None, "last": 0.0}
+    t0: float | None = None
+    last_shown = 0.0
 
     def show(k: int, n: int) -> None:
+        nonlocal t0, last_shown
         now = time.perf_counter()
-        if state["t0"] is None:  # the clock starts with the first step, not with the service start-up
-            state["t0"] = now - 1e-3
-            state["last"] = now if not terminal else 0.0
-        if k < n and now - state["last"] < every:
+        if t0 is None:  # the clock starts with the first step, not with the service start-up
+            t0 = now - 1e-3
+            last_shown = now if not terminal else 0.0
+        if k < n and now - last_shown < every:
             return
-        state["last"] = now
-        rate = k / max(now - state["t0"], 1e-9)
+        last_shown = now
+        rate = k / max(now - t0, 1e-9)
         last = "\n" if k >= n else end
         stream.write(f"{start}  step {k}/{n} ({100.0 * k / n:5.1f} %), {rate:8.0f} steps/s{last}")
         stream.flush()
@@ -196,8 +198,9 @@ def _campaign_done(result, name: str) -> int:
 
 def cmd_campaign(args: argparse.Namespace) -> int:
     from usvcosim.contracts.campaign import CampaignError
-    from usvcosim.services.studies.campaign import check_out_dir, run_campaign
+    from usvcosim.services.studies.campaign import run_campaign
     from usvcosim.services.studies.expand import CampaignInputError, expand, load_campaign
+    from usvcosim.services.studies.folder import check_out_dir
 
     if args.workers is not None and args.workers < 1:  # a campaign's or a study's
         return _campaign_error(ValueError("--workers: need at least 1"))
@@ -230,8 +233,8 @@ def cmd_report(args: argparse.Namespace) -> int:
 def cmd_study(args: argparse.Namespace) -> int:
     from usvcosim.contracts.overrides import ScenarioError
     from usvcosim.contracts.scenario_file import load_scenario
-    from usvcosim.services.studies.campaign import check_out_dir
     from usvcosim.services.studies.expand import CampaignInputError, expand
+    from usvcosim.services.studies.folder import check_out_dir
     from usvcosim.services.studies.latency import latency_campaign, latency_study
 
     overrides = list(args.set or [])

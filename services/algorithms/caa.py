@@ -23,6 +23,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from usvcosim.contracts.base import ColregsRole
 from usvcosim.services.algorithms.angles import TWO_PI, wrap_pi, wrap_pi_array
 
 
@@ -181,7 +182,7 @@ HEAD_ON = 29.0 * math.pi / 30.0
 ABAFT = 3.0 * math.pi / 8.0
 
 
-def classify(system: Body, obstacle: Body, static_speed_mps: float, own_speed: float | None = None) -> str:
+def classify(system: Body, obstacle: Body, static_speed_mps: float, own_speed: float | None = None) -> ColregsRole:
     """'static' | 'head-on' | 'give-way' | 'stand-on' | 'overtaking' | 'overtaken' by course difference;
     overtaking or overtaken by comparing `own_speed` (default the system's speed) with the obstacle's."""
     if obstacle.speed < static_speed_mps:
@@ -252,4 +253,4 @@ def merge_cones(cones: list[Cone], reference: float, system_radius_m: float) -> 
 
 
 #: Which role's action wins when obstacles of one merged cone disagree (document: README, COLAV).
-ROLE_PRIORITY = ("head-on", "give-way", "overtaking", "static", "stand-on", "overtaken")
+ROLE_PRIORITY: tuple[ColregsRole, ...] = ("head-on", "give-way", "overtaking", "static", "stand-on", "overtaken")

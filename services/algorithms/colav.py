@@ -50,6 +50,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from usvcosim.contracts.base import ColregsRole, Turn
 from usvcosim.services.algorithms.angles import wrap_pi, wrap_pi_array
 from usvcosim.services.algorithms.caa import (
     ROLE_PRIORITY,
@@ -100,8 +101,8 @@ class Decision:
     critical_mode: bool = False
     avoidance_course: float | None = None  # the course to follow; None: keep to the route
     obstacle: str | None = None
-    colregs: str | None = None
-    turn: str = "none"
+    colregs: ColregsRole | None = None
+    turn: Turn = "none"
     safety_angle: float | None = None
     distance_m: float | None = None
     t_cpa_s: float | None = None
@@ -110,17 +111,20 @@ class Decision:
 @dataclass
 class Encounter:
     obstacle: str
-    colregs: str
-    turn: str
+    colregs: ColregsRole
+    turn: Turn
     critical_mode: bool
     t_in: float
     t_out: float | None = None
 
 
+TURNS: dict[int | None, Turn] = {1: "port", 2: "starboard", None: "none"}  # the edge j followed
+
+
 @dataclass
 class _Active:
     members: list[str]
-    role: str
+    role: ColregsRole
     j: int | None  # the edge followed; None: keep course (stand-on) or keep to the route (overtaken)
     course: float | None  # the avoidance course commanded now (held between turns)
     hold_until: float  # (5.29)
@@ -129,8 +133,8 @@ class _Active:
     encounters: dict[str, Encounter] = field(default_factory=dict)  # one per obstacle taking part
 
     @property
-    def turn(self) -> str:
-        return {1: "port", 2: "starboard", None: "none"}[self.j]
+    def turn(self) -> Turn:
+        return TURNS[self.j]
 
 
 #: Roles of vessels for which the formation does not turn to port (COLREG rules 14, 15 and 17(c)):
@@ -225,13 +229,14 @@ class Colav:
         names = list(cones)
         return next((m for m in merged if names.index(primary) in m.members), merged[0])
 
-    def _role(self, system: Body, obstacles: dict[str, Body], members: list[str]) -> tuple[str, dict[str, str]]:
+    def _role(self, system: Body, obstacles: dict[str, Body], members: list[str]
+              ) -> tuple[ColregsRole, dict[str, ColregsRole]]:
         """The one role applied to all members (ROLE_PRIORITY), and each member's own."""
         roles = {n: classify(system, obstacles[n], self.p.static_speed_mps, self._speed(system)) for n in members}
-        dynamic = [r for r in roles.values() if r != "static"]
+        dynamic: list[ColregsRole] = [r for r in roles.values() if r != "static"]
         return min(dynamic or ["static"], key=ROLE_PRIORITY.index), roles
 
-    def _join(self, t: float, names: list[str], roles: dict[str, str]) -> None:
+    def _join(self, t: float, names: list[str], roles: dict[str, ColregsRole]) -> None:
         """Start the encounter records of obstacles taking part from now on."""
         a = self.active
         assert a is not None

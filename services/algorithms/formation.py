@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
+from usvcosim.contracts.base import SegmentKind
 from usvcosim.services.algorithms.angles import wrap_pi
 from usvcosim.services.algorithms.nsb import NullSpaceController
 from usvcosim.services.algorithms.path import Line, PathGenerator
@@ -52,7 +53,7 @@ class FormationTelemetry:
     path_north_m: float
     path_east_m: float
     path_angle_rad: float
-    segment: str
+    segment: SegmentKind
     barycenter_north_m: float
     barycenter_east_m: float
     along_track_error_m: float
@@ -92,7 +93,7 @@ class FormationGuidance:
                  gains_path_frame: tuple[float, float], inter_vessel_min_m: float, inter_vessel_gain: float,
                  lookahead_mu: float, k_theta: float, inscribed_radius_m: float, circle_frequency: float,
                  step_s: float, rotation_feedforward: bool = True):
-        self.path = PathGenerator([tuple(w) for w in waypoints], inscribed_radius_m, circle_frequency)
+        self.path = PathGenerator([(w[0], w[1]) for w in waypoints], inscribed_radius_m, circle_frequency)
         self.nsb = NullSpaceController(offsets, gains_path_frame, inter_vessel_min_m, inter_vessel_gain)
         self.speed = speed_mps
         self.mu = lookahead_mu

@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from usvcosim.contracts.base import SegmentKind
 from usvcosim.services.algorithms.angles import wrap_pi
 
 
@@ -34,7 +35,7 @@ class Line:
     origin: tuple[float, float]
     angle: float
     target: int | None = None  # index of the waypoint this line leads to (None: avoidance / beyond)
-    kind: str = "line"
+    kind: SegmentKind = "line"
 
     def point(self, theta: float) -> tuple[float, float]:
         return (self.origin[0] + theta * math.cos(self.angle), self.origin[1] + theta * math.sin(self.angle))
@@ -57,7 +58,7 @@ class Arc:
     direction: float  # +1 turns starboard (clockwise seen from above in NED), -1 port
     radius: float
     frequency: float
-    kind: str = "arc"
+    kind: SegmentKind = "arc"
     centre: tuple[float, float] = field(init=False)
 
     def __post_init__(self) -> None:
@@ -90,7 +91,7 @@ class PathSample:
     point: tuple[float, float]
     angle: float  # gamma_p(theta)
     curvature: float
-    kind: str
+    kind: SegmentKind
 
 
 class PathGenerator:
@@ -100,7 +101,7 @@ class PathGenerator:
                  switch_epsilon_rad: float = math.radians(0.5)):
         if len(waypoints) < 2:
             raise ValueError("a route needs at least two waypoints")
-        self.waypoints = [tuple(map(float, w)) for w in waypoints]
+        self.waypoints = [(float(w[0]), float(w[1])) for w in waypoints]
         self.radius = radius
         self.frequency = frequency
         self.epsilon = switch_epsilon_rad
@@ -159,7 +160,7 @@ class PathGenerator:
                 self._mark_reached(s.target, t_s)
                 self.finished = True  # keep going straight along the last leg
             return
-        if to_go <= self._switch_distance(s.target, s.angle, self._leg_length(s)):
+        if to_go <= self._switch_distance(s.target, s.angle, self._leg_length(s.origin, goal)):
             self._mark_reached(s.target, t_s)
             self.next_waypoint = s.target + 1
             self._begin_turn(here, s.angle, self.next_waypoint)
@@ -190,9 +191,9 @@ class PathGenerator:
             else:
                 self.next_waypoint = i + 1
 
-    def _leg_length(self, s: Line) -> float:
-        goal = self.waypoints[s.target]  # type: ignore[index]
-        return math.hypot(goal[0] - s.origin[0], goal[1] - s.origin[1])
+    @staticmethod
+    def _leg_length(origin: tuple[float, float], goal: tuple[float, float]) -> float:
+        return math.hypot(goal[0] - origin[0], goal[1] - origin[1])
 
     def _last_leg_angle(self) -> float:
         return self._bearing(self.waypoints[-2], self.waypoints[-1])

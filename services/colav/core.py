@@ -29,7 +29,7 @@ from usvcosim.contracts.topology import primary_controller
 from usvcosim.services.algorithms.caa import Body
 from usvcosim.services.algorithms.colav import Colav, ColavParameters, course_to
 from usvcosim.services.algorithms.formation_body import kinematics, system_of
-from usvcosim.services.core import Core, Need, Outputs
+from usvcosim.services.core import Core, Need, Outputs, all_of
 
 
 def parameters(scenario: Scenario) -> ColavParameters:
@@ -68,7 +68,7 @@ class ColavCore(Core):
         self.logic = Colav(parameters(scenario))
         self.hull_radius = scenario.colav.hull_radius_m
         self.path_update = scenario.colav.path_update
-        self.waypoints = [tuple(w) for w in scenario.mission.waypoints]
+        self.waypoints = [(w[0], w[1]) for w in scenario.mission.waypoints]
         self._state_keys = [topics.state(run_id, v.name) for v in scenario.vessels]
         self._tracks_key = topics.tracks(run_id, source=scenario.colav.tracks_from)
         controller_vessel = vessel if vessel else primary_controller(scenario)
@@ -105,12 +105,12 @@ class ColavCore(Core):
         return formation.los_course_rad
 
     def step(self, k: int, inputs: Mapping[str, Message | None]) -> Outputs:
-        states = [inputs.get(key) for key in self._state_keys]
+        states = all_of(inputs, self._state_keys, VesselState)
         tracks = inputs.get(self._tracks_key)
-        if not all(isinstance(s, VesselState) for s in states) or not isinstance(tracks, ObstacleTracks):
+        if states is None or not isinstance(tracks, ObstacleTracks):
             return []
         formation = inputs.get(self._formation_key)
-        system = formation_system(states, self.hull_radius)  # type: ignore[arg-type]
+        system = formation_system(states, self.hull_radius)
         chi_d = self.desired_course(system, formation if isinstance(formation, FormationStatus) else None)
         obstacles = {t.name: track_body(t) for t in tracks.tracks}
         f = formation if isinstance(formation, FormationStatus) else None
@@ -120,6 +120,6 @@ class ColavCore(Core):
         self.steps += 1
         return [(self._key, ColavStatus(
             header=self.header(self._key, k), vessel=self.vessel or topics.NONE, ca_mode=d.ca_mode,
-            critical_mode=d.critical_mode, obstacle=d.obstacle, colregs=d.colregs, turn=d.turn,  # type: ignore[arg-type]
-            avoidance_course_rad=d.avoidance_course, path_update=self.path_update,  # type: ignore[arg-type]
+            critical_mode=d.critical_mode, obstacle=d.obstacle, colregs=d.colregs, turn=d.turn,
+            avoidance_course_rad=d.avoidance_course, path_update=self.path_update,
             safety_angle_rad=d.safety_angle, distance_m=d.distance_m, t_cpa_s=d.t_cpa_s))]

@@ -117,13 +117,16 @@ class ControllerCore(Core):
         return needs + ([Need(self._colav_key, k)] if self._colav_key else [])
 
     def step(self, k: int, inputs: Mapping[str, Message | None]) -> Outputs:
-        states = {v: inputs.get(key) for v, key in self._state_keys.items()}
-        if any(not isinstance(s, VesselState) for s in states.values()):
-            return []  # realtime, before every state it needs has arrived: nothing to act on
+        states: dict[str, VesselState] = {}
+        for v, key in self._state_keys.items():
+            s = inputs.get(key)
+            if not isinstance(s, VesselState):
+                return []  # realtime, before every state it needs has arrived: nothing to act on
+            states[v] = s
         t = k * self.step_s
         status: list[tuple[str, Message]] = []
         if self.guidance is not None:
-            kin = [state_kinematics(states[v]) for v in self.all_vessels]  # type: ignore[arg-type]
+            kin = [state_kinematics(states[v]) for v in self.all_vessels]
             colav = inputs.get(self._colav_key) if self._colav_key else None
             if isinstance(colav, ColavStatus):
                 self.guidance.apply_colav(colav.ca_mode, colav.avoidance_course_rad, colav.path_update, kin,

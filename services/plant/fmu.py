@@ -81,7 +81,8 @@ class PlantFmu(ABC):
         except Exception:
             self.close()
             raise
-        self._component = self._slave.component
+        slave: Any = self._slave  # set by _instantiate (mypy sees the None it started as)
+        self._component = slave.component
         refs = {n: by_name[n].valueReference for n in (*INPUTS, *self.output_names)}
         self._in_vr = (ctypes.c_uint * len(INPUTS))(*(refs[n] for n in INPUTS))
         self._in_val = (ctypes.c_double * len(INPUTS))()
@@ -89,7 +90,7 @@ class PlantFmu(ABC):
         self.outputs = (ctypes.c_double * len(self.output_names))()
         self._n_in = ctypes.c_size_t(len(INPUTS))
         self._n_out = ctypes.c_size_t(len(self.output_names))
-        self._bind(self._slave.dll)
+        self._bind(slave.dll)
         self._read_outputs()
 
     # --- one per FMI version -----------------------------------------------------------------------

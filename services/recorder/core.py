@@ -42,7 +42,7 @@ from usvcosim.contracts.timeseries import (
     row_text,
 )
 from usvcosim.contracts.topology import colav_enabled, colav_for, primary_controller
-from usvcosim.services.core import Core, Need, Outputs
+from usvcosim.services.core import Core, Need, Outputs, all_of
 from usvcosim.services.scene import SceneBuilder
 
 
@@ -67,6 +67,10 @@ _state_values = attrgetter(*STATE_FIELDS)
 _command_values = attrgetter(*COMMAND_FIELDS)
 _autopilot_values = attrgetter(*AUTOPILOT_FIELDS)
 _obstacle_values = attrgetter(*OBSTACLE_FIELDS)
+
+
+def _state(m: Message | None) -> VesselState | None:
+    return m if isinstance(m, VesselState) else None
 
 
 class RecordingSink(Protocol):
@@ -130,24 +134,24 @@ class RecorderCore(Core):
             else:
                 values += [None] * (len(COMMAND_FIELDS) + len(AUTOPILOT_FIELDS))
         if self._formation_key:
-            states = [inputs.get(key) for key in self._state_keys]
+            states = all_of(inputs, self._state_keys, VesselState)
             f = inputs.get(self._formation_key)
-            if isinstance(f, FormationStatus) and all(isinstance(x, VesselState) for x in states):
-                values += formation_values(states, f)  # type: ignore[arg-type]
+            if isinstance(f, FormationStatus) and states is not None:
+                values += formation_values(states, f)
             else:
                 values += [None] * len(FORMATION_COLUMNS)
         tracks = inputs.get(self._truth_key) if self._truth_key else None
         if self._scenes is not None and k % self._scene_every == 0:
             c = inputs.get(self._colav_key) if self._colav_key else None
             t = round(k * self.step_s, 9)
-            states = [s if isinstance(s := inputs.get(key), VesselState) else None for key in self._state_keys]
-            self.sink.scene(self._scenes.build(t, states, tracks.tracks if isinstance(tracks, ObstacleTracks) else [],
+            seen = [_state(inputs.get(key)) for key in self._state_keys]
+            self.sink.scene(self._scenes.build(t, seen, tracks.tracks if isinstance(tracks, ObstacleTracks) else [],
                                                c if isinstance(c, ColavStatus) else None), t)
         if self._truth_key:
             by_name = {t.name: t for t in tracks.tracks} if isinstance(tracks, ObstacleTracks) else {}
             for o in self.obstacles:
-                t = by_name.get(o)
-                values += _obstacle_values(t) if t else [None] * len(OBSTACLE_FIELDS)
+                track = by_name.get(o)
+                values += _obstacle_values(track) if track else [None] * len(OBSTACLE_FIELDS)
         if self._colav_key:
             c = inputs.get(self._colav_key)
             if isinstance(c, ColavStatus):

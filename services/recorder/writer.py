@@ -58,11 +58,11 @@ class _Watched:
             self.error = self.error or exc
             raise
 
-    def write(self, data: bytes) -> int:
+    def write(self, data: bytes | bytearray) -> int:
         return self._guard(self.f.write, data)
 
-    def seek(self, *args: Any) -> int:
-        return self._guard(self.f.seek, *args)
+    def seek(self, offset: int, whence: int = 0) -> int:
+        return self._guard(self.f.seek, offset, whence)
 
     def flush(self) -> None:
         self._guard(self.f.flush)

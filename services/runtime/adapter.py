@@ -30,6 +30,7 @@ from usvcosim.contracts.messages import (
     Message,
     PingAnswer,
     RunControl,
+    ServiceState,
     ServiceStatus,
     StepDone,
     StepInProgress,
@@ -183,9 +184,9 @@ class ServiceAdapter:
         return self.core.report().model_copy(update={"dropped_messages": a.dropped, "resends": self.resends,
                                                       "links": links, "refused": dict(a.refused)})
 
-    def status(self, state: str, detail: str = "") -> None:
+    def status(self, state: ServiceState, detail: str = "") -> None:
         h = self.core.header(self._status_key, self.core.steps)
-        msg = ServiceStatus(header=h, service=self.core.instance, pid=os.getpid(), state=state,  # type: ignore[arg-type]
+        msg = ServiceStatus(header=h, service=self.core.instance, pid=os.getpid(), state=state,
                             detail=detail, report=self.report(), scheduling=priority.describe(),
                             scenario=self.scenario_digest)
         self._status_pub.put(encode(msg))
@@ -411,7 +412,7 @@ class ServiceAdapter:
         with self._lock:
             self._closed = True
 
-    def close(self, state: str, detail: str = "") -> None:
+    def close(self, state: ServiceState, detail: str = "") -> None:
         self.quiesce()
         try:
             self.status(state, detail)

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import zenoh
 
 from usvcosim.contracts import topics
-from usvcosim.contracts.messages import ClockTick, DeadlineMiss, Header, encode
+from usvcosim.contracts.messages import ClockMode, ClockTick, DeadlineMiss, Header, encode
 from usvcosim.contracts.scenario import Simulation
 from usvcosim.services.runtime.session import publisher
 from usvcosim.services.runtime.supervisor import RunFailed, Supervisor
@@ -81,10 +81,10 @@ class TickSender:
         self._miss_seq += 1
         self._miss_pub.put(encode(DeadlineMiss(header=self._header(self._miss_seq, k), services=services)))
 
-    def __call__(self, k: int, mode: str, horizon: int, report_every: int = 1, resend: bool = False) -> None:
+    def __call__(self, k: int, mode: ClockMode, horizon: int, report_every: int = 1, resend: bool = False) -> None:
         self._seq += 1
         h = self._header(self._seq, k)
-        self._pub.put(encode(ClockTick(header=h, mode=mode, final_step=self.sim.steps - 1,  # type: ignore[arg-type]
+        self._pub.put(encode(ClockTick(header=h, mode=mode, final_step=self.sim.steps - 1,
                                        horizon=horizon, report_every=report_every, resend=resend)))
 
 

@@ -15,7 +15,7 @@ from typing import Any
 import zenoh
 
 from usvcosim.contracts import topics
-from usvcosim.contracts.messages import END_OF_RUN, ServiceStatus, encode
+from usvcosim.contracts.messages import END_OF_RUN, ServiceState, ServiceStatus, encode
 from usvcosim.services.core import Core
 from usvcosim.services.runtime import priority
 from usvcosim.services.runtime.adapter import ServiceAdapter
@@ -165,7 +165,8 @@ def _serve(adapters: list[ServiceAdapter]) -> int:
 def _end(a: ServiceAdapter, failure: BaseException | None) -> int:
     """One service ends: an observer first works through its queue; then the core finishes and the
     status says how it ended. Its exit code (0: stopped)."""
-    state, detail, code = "stopped", "", 0
+    state: ServiceState = "stopped"
+    detail, code = "", 0
     if failure is None:
         try:
             a.drain_after_stop()

@@ -93,7 +93,7 @@ def _sources(c: Campaign, where: Path) -> list[tuple[str, str, dict[str, Any], s
     from usvcosim.services.studies.encounters import Encounter, draw
     from usvcosim.services.studies.imazu import situations
 
-    out = []
+    out: list[tuple[str, str, dict[str, Any], str, dict[str, Any]]] = []
     for i, case in enumerate(c.cases):
         doc, source_dir = _read_scenario(case.scenario, where, f"cases[{i}].scenario")
         before = json.loads(json.dumps(doc))

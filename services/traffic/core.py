@@ -19,7 +19,7 @@ from usvcosim.contracts.scenario import Scenario
 from usvcosim.services.algorithms.angles import wrap_pi
 from usvcosim.services.algorithms.formation_body import kinematics, system_of
 from usvcosim.services.algorithms.obstacles import GiveWay, ObstacleState
-from usvcosim.services.core import Core, Need, Outputs
+from usvcosim.services.core import Core, Need, Outputs, all_of
 
 
 def track_of(o: ObstacleState) -> ObstacleTrack:
@@ -83,9 +83,9 @@ class TrafficCore(Core):
                                               tracks=self._last_sensed)),
         ]
         if self.rules:
-            states = [inputs.get(key) for key in self._state_keys]
-            if all(isinstance(s, VesselState) for s in states):
-                formation = system_of([kinematics(s) for s in states], self.hull_radius)  # type: ignore[arg-type]
+            states = all_of(inputs, self._state_keys, VesselState)
+            if states is not None:
+                formation = system_of([kinematics(s) for s in states], self.hull_radius)
                 for i, rule in self.rules.items():
                     rule.update(self.obstacles[i], formation)
         for o in self.obstacles:

@@ -238,8 +238,8 @@ def test_a_plant_fmu_of_the_users_goes_with_the_runs_to_hosts_that_lack_it(tmp_p
     runs (scattered once to every worker), used on a host where the campaign machine's path is not.
     Oracle: the user's FMU is a copy of the built-in one, so every number equals the built-in's."""
     from usvcosim.fmus.build import ensure_built
-    from usvcosim.services.studies.campaign import execute_run
     from usvcosim.services.studies.expand import expand, load_campaign
+    from usvcosim.services.studies.worker import execute_run
 
     mine = tmp_path / "plants" / "my-plant.fmu"
     mine.parent.mkdir()

@@ -19,7 +19,7 @@ from usvcosim.contracts import topics
 from usvcosim.contracts.base import Finite, Strict
 from usvcosim.contracts.messages import Message, ObstacleTracks, VesselState
 from usvcosim.contracts.scenario import Scenario
-from usvcosim.services.core import Core, Need, Outputs
+from usvcosim.services.core import Core, Need, Outputs, all_of
 from usvcosim.services.kinds import BuildContext, ServiceKind
 
 
@@ -69,12 +69,12 @@ class SonarCore(Core):
         return [Need(key, k) for key in self.subscriptions()]
 
     def step(self, k: int, inputs: Mapping[str, Message | None]) -> Outputs:
-        states = [inputs.get(key) for key in self._states]
+        states = all_of(inputs, self._states, VesselState)
         truth = inputs.get(self._truth)
-        if not all(isinstance(s, VesselState) for s in states) or not isinstance(truth, ObstacleTracks):
+        if states is None or not isinstance(truth, ObstacleTracks):
             return []
-        n = sum(s.north_m for s in states) / len(states)  # type: ignore[union-attr]
-        e = sum(s.east_m for s in states) / len(states)  # type: ignore[union-attr]
+        n = sum(s.north_m for s in states) / len(states)
+        e = sum(s.east_m for s in states) / len(states)
         seen = [(t, math.hypot(t.north_m - n, t.east_m - e)) for t in truth.tracks]
         seen = [(t, r) for t, r in seen if r < self.range_m]
         self.steps += 1
