@@ -1,6 +1,7 @@
-"""The Zenoh adapter around a core: transport only. Samples in -> decode -> the step gate decides
-what may run -> core.step -> encode -> publish; `done` on the report steps; the status at the end.
-A malformed or foreign message is dropped, counted and logged; the service goes on.
+"""The Zenoh adapter around a core: transport only. Samples in -> decode -> the service protocol
+(services.runtime.protocol: what it takes, when the core steps, what it publishes, done, resends) ->
+bytes out on the Zenoh publishers; its liveliness token, the runner's watch and the ping queryable.
+A malformed message is dropped, counted and logged; the service goes on.
 
 Threads: a barrier member (on the plant/controller loop) handles every sample inside the Zenoh
 callback, under one lock, and steps right there: handing it to the main thread cost a second
@@ -14,8 +15,6 @@ share their lock and hand each other their messages through services.runtime.col
 from __future__ import annotations
 
 import logging
-import os
-import socket
 import threading
 import time
 from typing import Any
@@ -24,38 +23,25 @@ import zenoh
 
 from usvcosim.contracts import topics
 from usvcosim.contracts.messages import (
-    ClockTick,
     CoreReport,
     MalformedMessage,
     Message,
     PingAnswer,
-    RunControl,
     ServiceState,
-    ServiceStatus,
-    StepDone,
     StepInProgress,
-    encode,
 )
-from usvcosim.services.core import Core, Outputs
+from usvcosim.services.core import Core
 from usvcosim.services.kinds import decode
-from usvcosim.services.runtime import priority
-from usvcosim.services.runtime.admission import Admission
 from usvcosim.services.runtime.colocated import Colocated
 from usvcosim.services.runtime.faults import Faults
 from usvcosim.services.runtime.gate import StepGate
-from usvcosim.services.runtime.links import HeldMessages
+from usvcosim.services.runtime.protocol import HOST, ServiceFailed, ServiceProtocol
 from usvcosim.services.runtime.session import publisher
-from usvcosim.services.runtime.telemetry import StepTelemetry
 
 log = logging.getLogger("usvcosim.service")
 
 OBSERVER_POLL_S = 0.005
 OBSERVER_FIFO = 1 << 20  # samples an observer may have queued (a bounded channel would stall the sender)
-HOST = socket.gethostname()
-
-
-class ServiceFailed(RuntimeError):
-    pass
 
 
 class ServiceAdapter:
@@ -63,19 +49,10 @@ class ServiceAdapter:
                  idle_timeout_s: float = 120.0, faults: Faults | None = None, owners: dict[str, str] | None = None,
                  group: Colocated | None = None, scenario_digest: str = ""):
         self.session = session
-        self.scenario_digest = scenario_digest
         self.core = core
         self.run_id = run_id
         self.gate = gate
         self.idle_timeout_s = idle_timeout_s
-        self.last_tick: ClockTick | None = None
-        self.stop_steps: int | None = None  # the steps the run completed, once the runner said stop
-        self.stop_reason = ""  # and why (messages.END_OF_RUN, or who failed)
-        self.stopped = False
-        self.admission = Admission(core.instance, run_id, owners)
-        self.resends = 0
-        self._held = HeldMessages()
-        self._initial_sent = False
         self._key_info: dict[str, tuple[str, bool]] = {}
         self._data_patterns = core.subscriptions()
         self._group = group
@@ -88,18 +65,12 @@ class ServiceAdapter:
         self._last_rx = time.monotonic()
         self.inline = not core.observer
         faults = faults or Faults()
-
+        self.protocol = ServiceProtocol(
+            core, run_id, gate, self._put, route=group.route if group else None,
+            done_later=(lambda k, compute_ns: group.done_later(self, k, compute_ns)) if group else None,
+            owners=owners, scenario_digest=scenario_digest)
         self._pubs = {k: faults.wrap_publisher(publisher(session, k)) for k in core.publications()}
-        self._done_key = topics.done(run_id, core.instance)
-        self._done_pub = publisher(session, self._done_key)
-        self._telemetry_key = topics.telemetry(run_id, core.instance)
-        self._telemetry_pub = publisher(session, self._telemetry_key)
-        self.telemetry = StepTelemetry(core.instance, HOST, core.step_s, gate.links)
-        self._eligible_ns: int | None = None  # lockstep: when the clock let the next step run
-        self._in_step: tuple[int, float] | None = None  # (k, monotonic start) while core.step(k) runs: pings say it
-        self._status_key = topics.status(run_id, core.instance)
-        self._status_pub = publisher(session, self._status_key)
-        self._sent: dict[int, list[tuple[Any, bytes]]] = {}  # step -> (publisher, payload) (-1: initial outputs)
+        self._pubs.update({k: publisher(session, k) for k in self.protocol.keys if k not in self._pubs})
         # subscribers last but one: in a barrier member their callbacks step the core at once
         # a co-located service's keys come in memory, the runner's through the group (Colocated)
         local = group.local_keys | group.relayed_keys if group else frozenset()
@@ -134,62 +105,26 @@ class ServiceAdapter:
     def wake(self) -> threading.Event:
         return self._wake
 
-    # --- publishing --------------------------------------------------------------------------------
-    def _publish(self, outputs: Outputs, step: int) -> None:
-        """Put each output; its header's send time is stamped here, just before it is encoded and put, so
-        the transport measured at the receiver is the bus's, not the rest of the step's compute."""
-        cache = self._sent.setdefault(step, [])
-        for key, msg in outputs:
-            pub = self._pubs.get(key)
-            if pub is None:
-                raise ServiceFailed(f"{self.core.instance} published on undeclared key {key}")
-            msg.header.sent_ns = time.time_ns()
-            payload = encode(msg)
-            pub.put(payload)
-            cache.append((pub, payload))
-            if self._group is not None:
-                self._group.route(key, msg, payload)
+    @property
+    def stop_steps(self) -> int | None:
+        return self.protocol.stop_steps
 
-    def _done(self, k: int, compute_ns: int) -> None:
-        tick = self.last_tick
-        if self._group is not None and tick is not None and tick.mode == "realtime":
-            self._group.done_later(self, k, compute_ns)
-        else:
-            self.send_done(k, compute_ns)
+    @property
+    def stop_reason(self) -> str:
+        return self.protocol.stop_reason
+
+    def _put(self, key: str, payload: bytes) -> None:
+        self._pubs[key].put(payload)
 
     def send_done(self, k: int, compute_ns: int, also: list[str] | None = None) -> None:
-        h = self.core.header(self._done_key, k)
-        payload = encode(StepDone(header=h, service=self.core.instance, compute_ns=compute_ns, also=also or []))
-        self._done_pub.put(payload)
-        self._sent.setdefault(k, []).append((self._done_pub, payload))
-
-    def _telemetry(self, k: int) -> None:
-        """Publish what the telemetry gathered since the last time (kept for a barrier resend like every
-        output: a first one sent before its route existed is recovered)."""
-        payload = encode(self.telemetry.take(self.core.header(self._telemetry_key, k)))
-        self._telemetry_pub.put(payload)
-        self._sent.setdefault(k, []).append((self._telemetry_pub, payload))
-
-    def _resend(self, k: int) -> None:
-        """Answer a stalled barrier: publish again what this service produced from step k-1 on."""
-        for step in sorted(s for s in self._sent if s == -1 or s >= k - 1):
-            for pub, payload in self._sent[step]:
-                pub.put(payload)
-        self.resends += 1
+        """(Colocated, realtime) one `done` for this and the other services of the process that finished k."""
+        self.protocol.send_done(k, compute_ns, also)
 
     def report(self) -> CoreReport:
-        """The core's report with what the transport counted."""
-        links = self.gate.links.samples() if self.gate.links is not None else {}
-        a = self.admission
-        return self.core.report().model_copy(update={"dropped_messages": a.dropped, "resends": self.resends,
-                                                      "links": links, "refused": dict(a.refused)})
+        return self.protocol.report()
 
     def status(self, state: ServiceState, detail: str = "") -> None:
-        h = self.core.header(self._status_key, self.core.steps)
-        msg = ServiceStatus(header=h, service=self.core.instance, pid=os.getpid(), state=state,
-                            detail=detail, report=self.report(), scheduling=priority.describe(),
-                            scenario=self.scenario_digest)
-        self._status_pub.put(encode(msg))
+        self._put(self.protocol.status_key, self.protocol.status(state, detail))
 
     # --- receiving ---------------------------------------------------------------------------------
     def _on_runner(self, kind: zenoh.SampleKind) -> None:
@@ -221,8 +156,8 @@ class ServiceAdapter:
             return
         self._last_rx = time.monotonic()
         try:
-            self._admit(key, msg, payload, time.time_ns() if arrived_ns is None else arrived_ns,
-                        observed=self._classify(key)[1])
+            self.protocol.admit(key, msg, payload, time.time_ns() if arrived_ns is None else arrived_ns,
+                                observed=self._classify(key)[1])
             self._advance()
         except BaseException as exc:
             self._failure = exc
@@ -231,24 +166,13 @@ class ServiceAdapter:
     def malformed(self, key: str, detail: str) -> None:
         """A sample the group could not decode (lock held): refused, counted and logged in this service's name."""
         if not self._closed:
-            self.admission.refuse("malformed", key, detail)
+            self.protocol.admission.refuse("malformed", key, detail)
 
     def _advance(self) -> None:
-        if self._held:
-            now = time.time_ns()
-            links = self.gate.links
-            for key, msg, transport_ms in self._held.due(now):
-                self.gate.latest[key] = msg
-                ch = links.channel(key) if links else None
-                if ch is not None and links is not None:
-                    step = self.last_tick.header.step if self.last_tick is not None else msg.header.step
-                    links.delivered(ch, key, msg.header.step, step, round((now - msg.header.sent_ns) / 1e6, 4),
-                                    transport_ms)
-        if not self.stopped:
-            self._try_step()
+        self.protocol.advance()
         if self._group is not None:
             self._group.flush()
-        if self.stopped or self._held:
+        if self.protocol.stopped or self.protocol.held:
             self._wake.set()
 
     def terminate(self) -> None:
@@ -283,103 +207,30 @@ class ServiceAdapter:
         try:
             msg = decode(topic, payload)
         except MalformedMessage as exc:
-            self.admission.refuse("malformed", key, str(exc))
+            self.protocol.admission.refuse("malformed", key, str(exc))
             return
-        self._admit(key, msg, payload, arrived_ns, observed)
-
-    def _admit(self, key: str, msg: Message, payload: bytes, arrived_ns: int, observed: bool) -> None:
-        fresh = self.admission.admit(key, msg, self.last_tick)
-        if fresh is None:
-            return
-        if observed and fresh:  # a barrier resend's duplicates are not recorded twice
-            self.core.observe(key, msg, payload)
-        if isinstance(msg, ClockTick):
-            self._on_tick(msg)
-        elif isinstance(msg, RunControl):
-            if msg.scope == "all" or self.core.observer:  # a barrier member outlasts the observers' stop
-                self.stopped = True
-                self.stop_steps = msg.completed_steps
-                self.stop_reason = msg.reason
-        elif (self.gate.links is not None and self.last_tick is not None and self.last_tick.mode == "realtime"
-              and (ch := self.gate.links.channel(key)) is not None):
-            self._held.hold(key, msg, ch, arrived_ns)
-        else:
-            self.gate.put(key, msg)
-
-    def _on_tick(self, msg: ClockTick) -> None:
-        last = self.last_tick
-        if last is None or (msg.horizon, msg.header.step) >= (last.horizon, last.header.step):
-            if last is None or msg.header.step > last.header.step:
-                for old in [s for s in self._sent if 0 <= s < msg.header.step - 1]:  # kept for _resend
-                    del self._sent[old]
-            self.last_tick = msg
-        if msg.resend:
-            self.admission.resend_seen()
-            self._resend(msg.header.step)
-
-    def _try_step(self) -> None:
-        """Run every step the gate lets run now (services.runtime.gate): lockstep up to the horizon as
-        inputs come in, trailing the clock's confirmation by up to 2 report_every - 1 steps; realtime on
-        each tick with the latest inputs."""
-        tick = self.last_tick
-        if tick is None:
-            return
-        if not self._initial_sent:
-            self._publish(self.core.initial_outputs(), -1)
-            self._initial_sent = True
-        gate = self.gate
-        while True:
-            k = gate.next_step
-            if tick.mode == "lockstep":
-                if k > tick.final_step or k > tick.horizon:
-                    return
-                if self._eligible_ns is None:  # the clock lets k run and k - 1 is done: from here it waits
-                    self._eligible_ns = time.perf_counter_ns()
-                inputs = gate.lockstep_inputs(k)
-                if inputs is None:
-                    return
-                t0 = time.perf_counter_ns()
-                wait_ns = t0 - self._eligible_ns
-            else:
-                if k > tick.header.step:
-                    return
-                k = tick.header.step  # skip ticks we were too slow for
-                inputs = gate.realtime_inputs(k)
-                t0 = time.perf_counter_ns()
-                wait_ns = max(0, time.time_ns() - tick.header.sent_ns)  # the tick's transport and our queue
-            self._eligible_ns = None
-            self._in_step = (k, time.monotonic())
-            outputs = self.core.step(k, inputs)
-            self._in_step = None
-            compute_ns = time.perf_counter_ns() - t0
-            self._publish(outputs, k)
-            self.telemetry.stepped(k, compute_ns, wait_ns)
-            report = tick.is_report_step(k, tick.report_every, tick.final_step)
-            if k == 0 or (not self.core.observer and report):
-                self._done(k, compute_ns)  # observers too at 0: proves every route to them
-            if report and self.telemetry.due(tick.mode == "realtime", k, tick.final_step):
-                self._telemetry(k)
-            gate.stepped(k)
+        self.protocol.admit(key, msg, payload, arrived_ns, observed)
 
     def poll(self) -> float | None:
         """One pass of the process's main loop (lock held): work off the observer's queue and the held
         messages that are due; raise what failed on a Zenoh thread; None once the runner said stop
         (or went away), else how long the main thread may wait for the next pass."""
+        held = self.protocol.held
         if not self.inline:
             self._drain_fifos()
             self._advance()
-        elif self._held:
+        elif held:
             self._advance()
         if self._terminated:
             raise SystemExit(143)
         if self._failure is not None:
             raise self._failure
-        if self.stopped:
+        if self.protocol.stopped:
             return None
-        if not self._held and time.monotonic() - self._last_rx >= self.idle_timeout_s:
+        if not held and time.monotonic() - self._last_rx >= self.idle_timeout_s:
             raise ServiceFailed(f"{self.core.instance}: nothing received for {self.idle_timeout_s} s")
         wait = OBSERVER_POLL_S if not self.inline else 0.5
-        release = self._held.next_release_ns()
+        release = held.next_release_ns()
         if release is not None:
             wait = max(0.0, min(wait, (release - time.time_ns()) / 1e9))
         return wait
@@ -388,22 +239,23 @@ class ServiceAdapter:
         """An observer may get the stop before the last messages of other links, or be behind (a slow
         disk, many vessels): it works on through its queue to the last completed step, as long as it
         makes progress; the runner waits for it (and names it if it stalls)."""
-        if self.inline or self.stop_steps is None:
+        p = self.protocol
+        if self.inline or p.stop_steps is None:
             return
         last_progress, done = time.monotonic(), self.core.steps
         heartbeat = time.monotonic()
         while time.monotonic() - last_progress < stall_s and not self._terminated:
             with self._lock:
-                self.stopped = False
+                p.stopped = False
                 self._drain_fifos()
-                self._try_step()
-                self.stopped = True
-                if self.core.steps >= self.stop_steps:
+                p.try_step()
+                p.stopped = True
+                if self.core.steps >= p.stop_steps:
                     return
                 if self.core.steps > done:
                     last_progress, done = time.monotonic(), self.core.steps
                 if time.monotonic() - heartbeat >= 1.0:  # the runner waits while it hears we are working on
-                    self.status("running", f"{self.core.steps} of {self.stop_steps} steps")
+                    self.status("running", f"{self.core.steps} of {p.stop_steps} steps")
                     heartbeat = time.monotonic()
             time.sleep(OBSERVER_POLL_S)
 
@@ -428,7 +280,7 @@ class ServiceAdapter:
         this host's name and its clock, for the runner's clock-offset probe (services.runtime.probe),
         and, while the core is inside a step, which one and for how long, so a stalled barrier names
         the core that does not return rather than those waiting for its outputs (Supervisor.ping)."""
-        busy = self._in_step
+        busy = self.protocol.in_step
         answer = PingAnswer(host=HOST, time_ns=time.time_ns(), stepping=None if busy is None else StepInProgress(
             step=busy[0], for_s=round(max(0.0, time.monotonic() - busy[1]), 3)))
         query.reply(query.key_expr, answer.model_dump_json().encode())
