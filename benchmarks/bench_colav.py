@@ -13,7 +13,8 @@ import time
 import numpy as np
 
 from usvcosim.services.algorithms.caa import Body
-from usvcosim.services.algorithms.colav import Colav, ColavParameters
+from usvcosim.services.algorithms.colav import Colav
+from usvcosim.services.algorithms.colav_geometry import ColavParameters
 
 
 def obstacles(n: int, rng: np.random.Generator) -> dict[str, Body]:
@@ -28,7 +29,7 @@ def obstacles(n: int, rng: np.random.Generator) -> dict[str, Body]:
 def per_step_us(n: int, steps: int) -> float:
     rng = np.random.default_rng(n)
     obs = obstacles(n, rng)
-    colav = Colav(ColavParameters())
+    colav = Colav(ColavParameters.defaults())
     system = Body(0.0, 0.0, 3.5, 3.5, 25.0)
     t0 = time.perf_counter()
     for k in range(steps):

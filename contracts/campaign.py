@@ -20,6 +20,7 @@ from typing import Any, Literal
 
 from pydantic import Field, ValidationError, field_validator, model_validator
 
+from usvcosim.contracts.errors import UserError
 from usvcosim.contracts.overrides import problem
 from usvcosim.contracts.scenario import Section
 
@@ -28,7 +29,7 @@ EncounterRole = Literal["head-on", "give-way", "stand-on", "overtaking", "overta
 ENCOUNTER_ROLES: tuple[EncounterRole, ...] = ("head-on", "give-way", "stand-on", "overtaking", "overtaken")
 
 
-class CampaignError(ValueError):
+class CampaignError(UserError, ValueError):
     """The campaign is invalid; `problems` holds one 'key.path: reason' line per problem."""
 
     def __init__(self, source: str, problems: list[str]):

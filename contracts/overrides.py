@@ -10,10 +10,12 @@ from typing import Any, TypeVar
 
 from pydantic import BaseModel, ValidationError
 
+from usvcosim.contracts.errors import UserError
+
 M = TypeVar("M", bound=BaseModel)
 
 
-class ScenarioError(ValueError):
+class ScenarioError(UserError, ValueError):
     """The scenario is invalid; `problems` holds one 'key.path: reason' line per problem."""
 
     def __init__(self, source: str, problems: list[str]):

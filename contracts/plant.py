@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
+from usvcosim.contracts.errors import UserError
+
 
 @dataclass(frozen=True)
 class InterfaceVariable:
@@ -36,6 +38,16 @@ PLANT_INTERFACE: tuple[InterfaceVariable, ...] = (
     InterfaceVariable("yaw_rate_0", "parameter", "Real", "rad/s", "Initial yaw rate"),
 )
 
+#: The plant models built in (usvcosim.fmus.models builds them from C): a `plant.fmu` that names one of
+#: these is built here; any other value is a path to an FMU file.
+BUILTIN_PLANTS: tuple[str, ...] = ("odin-frigg-3dof", "odin-frigg-3dof-current")
+
+
+def builtin_fmu(fmu: str) -> bool:
+    """Whether a `plant.fmu` value names a built-in model rather than a path to a .fmu file."""
+    return fmu in BUILTIN_PLANTS
+
+
 #: Outputs a plant may offer beyond the interface; recorded when present.
 OPTIONAL_OUTPUTS: tuple[str, ...] = ("rpm", "nozzle_angle", "thrust", "tau_u", "tau_v", "tau_r")
 
@@ -47,7 +59,7 @@ PARAMETERS = tuple(v.name for v in PLANT_INTERFACE if v.causality == "parameter"
 REAL_TYPES = frozenset({"Real", "Float64", "Float32"})
 
 
-class PlantInterfaceError(ValueError):
+class PlantInterfaceError(UserError, ValueError):
     """The FMU does not meet the plant interface; `problems` lists every mismatch."""
 
     def __init__(self, path: str, problems: list[str]):

@@ -14,12 +14,8 @@ from typing import Annotated, Any, Literal
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from usvcosim.contracts import stability
+from usvcosim.contracts.plant import BUILTIN_PLANTS, builtin_fmu
 from usvcosim.contracts.topics import check_segment
-
-
-def builtin_fmu(fmu: str) -> bool:
-    """Whether a `plant.fmu` value names a built-in model (fmus.models) rather than a path to a .fmu file."""
-    return not fmu.endswith(".fmu")
 
 
 def _segment(what: str) -> AfterValidator:
@@ -82,6 +78,13 @@ class Plant(Section):
     def builtin(self) -> bool:
         """A built-in model's name (fmus.models), not a path to a .fmu file."""
         return builtin_fmu(self.fmu)
+
+    @field_validator("fmu")
+    @classmethod
+    def _builtin_or_file(cls, v: str) -> str:
+        if not builtin_fmu(v) and not v.endswith(".fmu"):
+            raise ValueError(f"{v!r}: a built-in plant ({', '.join(BUILTIN_PLANTS)}) or the path of a .fmu file")
+        return v
 
     @field_validator("parameters")
     @classmethod

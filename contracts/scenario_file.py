@@ -14,7 +14,8 @@ from typing import Any
 from pydantic import ValidationError
 
 from usvcosim.contracts.overrides import ScenarioError, apply_override, problem
-from usvcosim.contracts.scenario import Scenario, builtin_fmu
+from usvcosim.contracts.plant import builtin_fmu
+from usvcosim.contracts.scenario import Scenario
 
 
 def validate_scenario(doc: dict[str, Any], source: str = "<scenario>", source_dir: str = ".") -> Scenario:

@@ -14,6 +14,8 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
+from usvcosim.contracts.errors import InputError
+
 PREFIX = "usvcosim"
 NONE = "_"
 _SEGMENT = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_\-]*$")
@@ -24,7 +26,7 @@ def check_segment(value: str, what: str) -> str:
     command-line word: letters, digits, '_' and '-', starting with a letter or digit ('_' alone is the
     segment for "no vessel")."""
     if not _SEGMENT.match(value):
-        raise ValueError(f"{what} {value!r}: use letters, digits, '_' and '-', starting with a letter or digit")
+        raise InputError(f"{what} {value!r}: use letters, digits, '_' and '-', starting with a letter or digit")
     return value
 
 
@@ -35,7 +37,7 @@ def check_run_id(value: str) -> str:
     """A run id: one key segment that also works as a command-line word and a file name (it starts
     with a letter or digit, at most 64 characters)."""
     if not _RUN_ID.match(value):
-        raise ValueError(f"run id {value!r}: use 1-64 letters, digits, '_' and '-', starting with a letter or digit")
+        raise InputError(f"run id {value!r}: use 1-64 letters, digits, '_' and '-', starting with a letter or digit")
     return value
 
 

@@ -29,6 +29,8 @@ from importlib.resources import files
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
+from usvcosim.contracts.errors import UserError
+from usvcosim.contracts.plant import builtin_fmu
 from usvcosim.fmus.models import MODELS, UNITS, PlantModel
 
 SRC_DIR = Path(str(files("usvcosim.fmus").joinpath("src")))  # package data: a plain folder on disk
@@ -38,7 +40,7 @@ GLUE = {2: "fmi2_glue.c", 3: "fmi3_glue.c"}
 CFLAGS = ["-O2", "-fPIC", "-shared", "-std=c99", "-Wall", "-Wextra", "-ffp-contract=off"]
 
 
-class BuildError(RuntimeError):
+class BuildError(UserError, RuntimeError):
     """The compiler failed or is missing; the message carries its output."""
 
 
@@ -264,7 +266,7 @@ def ensure_built(name: str, fmi_version: int = 2, build_dir: Path | None = None)
 def resolve(fmu: str, fmi_version: int, source_dir: str | Path = ".") -> Path:
     """A scenario's `plant.fmu`: a built-in name (built here if missing or stale) or a path to a .fmu
     file (relative to the scenario's folder)."""
-    if fmu in MODELS:
+    if builtin_fmu(fmu):
         return ensure_built(fmu, fmi_version)
     p = Path(fmu).expanduser()
     return p if p.is_absolute() else (Path(source_dir) / p).resolve()

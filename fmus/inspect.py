@@ -33,7 +33,7 @@ def check_plant_fmu(path: str | Path) -> PlantFmuInfo:
 
     path = str(path)
     if not Path(path).exists():
-        raise FileNotFoundError(f"plant FMU not found: {path}")
+        raise PlantInterfaceError(path, ["no such file"])
     version = fmi_version_of(path)
     if version not in ("2.0", "3.0"):
         raise PlantInterfaceError(path, [f"FMI {version} is not supported (FMI 2.0 and 3.0 are)"])

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from usvcosim.contracts.plant import BUILTIN_PLANTS
 from usvcosim.contracts.vessel import ODIN_FRIGG, VesselParameters
 
 
@@ -173,5 +174,10 @@ CURRENT = PlantModel(
 
 MODELS: dict[str, PlantModel] = {m.name: m for m in (BASE, CURRENT)}
 
-assert all(v.unit is None or v.unit in UNITS for m in MODELS.values() for v in m.variables)
-assert math.isfinite(sum(v.start or 0.0 for v in BASE.variables))
+# the table's own invariants, checked on import (an `assert` would vanish under python -O)
+if unknown := sorted({v.unit for m in MODELS.values() for v in m.variables if v.unit is not None} - set(UNITS)):
+    raise RuntimeError(f"fmus.models: variables with units not in UNITS: {', '.join(unknown)}")
+if tuple(MODELS) != BUILTIN_PLANTS:
+    raise RuntimeError(f"fmus.models: the models {', '.join(MODELS)} must be contracts.plant.BUILTIN_PLANTS")
+if not all(math.isfinite(v.start) for m in MODELS.values() for v in m.variables if v.start is not None):
+    raise RuntimeError("fmus.models: a start value is not finite")

@@ -24,6 +24,7 @@ from pathlib import Path
 from pydantic import BaseModel
 
 from usvcosim.contracts import messages, topics
+from usvcosim.contracts.errors import InputError
 from usvcosim.contracts.messages import Message
 from usvcosim.contracts.overrides import ScenarioError, validate_table
 from usvcosim.contracts.scenario import Scenario
@@ -170,7 +171,7 @@ def kind(name: str) -> ServiceKind:
     for k in kinds():
         if k.name == name:
             return k
-    raise ValueError(f"unknown service kind {name!r} (known: {', '.join(k.name for k in kinds())})")
+    raise InputError(f"unknown service kind {name!r} (known: {', '.join(k.name for k in kinds())})")
 
 
 def kind_of(instance: str) -> ServiceKind:
@@ -252,19 +253,19 @@ def barrier_instances(scenario: Scenario) -> list[str]:
 
 
 def check_group(instances: Sequence[str], scenario: Scenario, where: str = "") -> None:
-    """ValueError unless `instances` can share a process: services of this scenario, each once, and an
+    """InputError unless `instances` can share a process: services of this scenario, each once, and an
     observer only alone (it drains its queue on its own thread and paces nothing)."""
     known = service_instances(scenario)
     at = f"{where}: " if where else ""
     for i in instances:
         if i not in known:
-            raise ValueError(f"{at}{i!r} is not a service of this scenario (its services: {', '.join(known)})")
+            raise InputError(f"{at}{i!r} is not a service of this scenario (its services: {', '.join(known)})")
     dup = sorted({i for i in instances if list(instances).count(i) > 1})
     if dup:
-        raise ValueError(f"{at}{', '.join(dup)} named twice")
+        raise InputError(f"{at}{', '.join(dup)} named twice")
     observers = [i for i in instances if kind_of(i).observer]
     if observers and len(instances) > 1:
-        raise ValueError(f"{at}{observers[0]} is an observer: it runs in a process of its own")
+        raise InputError(f"{at}{observers[0]} is an observer: it runs in a process of its own")
 
 
 def placement(scenario: Scenario) -> str:
@@ -284,7 +285,7 @@ def placement(scenario: Scenario) -> str:
 def process_groups(scenario: Scenario, external: Sequence[str] = ()) -> list[tuple[str, ...]]:
     """The processes a distributed run starts (contracts.scenario.Deployment): each a tuple of the
     instances it serves, in step order, ordered by their first instance; external instances join by
-    themselves and are in none. ValueError naming the key path for groups that cannot be."""
+    themselves and are in none. InputError naming the key path for groups that cannot be."""
     instances = [i for i in service_instances(scenario) if i not in external]
     dep = scenario.deployment
     if dep.groups:
@@ -292,13 +293,13 @@ def process_groups(scenario: Scenario, external: Sequence[str] = ()) -> list[tup
         for n, group in enumerate(dep.groups):
             where = f"deployment.groups[{n}]"
             if not group:
-                raise ValueError(f"{where}: an empty group")
+                raise InputError(f"{where}: an empty group")
             check_group(group, scenario, where)
             for i in group:
                 if i in external:
-                    raise ValueError(f"{where}: {i} is external (--external): it joins by itself, in no group")
+                    raise InputError(f"{where}: {i} is external (--external): it joins by itself, in no group")
                 if i in seen:
-                    raise ValueError(f"{where}: {i} is in deployment.groups[{seen[i]}] already")
+                    raise InputError(f"{where}: {i} is in deployment.groups[{seen[i]}] already")
                 seen[i] = n
         placed = [tuple(i for i in instances if i in group) for group in dep.groups]
         placed += [(i,) for i in instances if i not in seen]
@@ -364,7 +365,7 @@ def build_core(instance: str, scenario: Scenario, run_id: str, out_dir: str | Pa
     """The core of one service instance of this scenario."""
     known = service_instances(scenario)
     if instance not in known:
-        raise ValueError(f"{instance!r} is not a service of this scenario (its services: {', '.join(known)})")
+        raise InputError(f"{instance!r} is not a service of this scenario (its services: {', '.join(known)})")
     kind_name, vessel = split_instance(instance)
     k = kind(kind_name)
     return k.build(BuildContext(instance, vessel, scenario, run_id, Path(out_dir), settings_of(k, scenario)))

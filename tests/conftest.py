@@ -13,10 +13,12 @@ from hypothesis import settings
 from usvcosim.fmus.build import ensure_built
 from usvcosim.fmus.models import MODELS
 
-# CI must not depend on luck: property tests draw the same examples every run. `HYPOTHESIS_PROFILE=explore`
-# draws fresh random examples (and more of them) to hunt for new counter-examples locally.
-settings.register_profile("deterministic", derandomize=True, database=None)
-settings.register_profile("explore", derandomize=False, max_examples=500)
+# CI must not depend on luck: property tests draw the same examples every run, and no example fails for being
+# slow (hypothesis' per-example deadline is a timing threshold: a loaded machine failed it). Speed is measured
+# in benchmarks/. `HYPOTHESIS_PROFILE=explore` draws fresh random examples (and more of them) to hunt for new
+# counter-examples locally.
+settings.register_profile("deterministic", derandomize=True, database=None, deadline=None)
+settings.register_profile("explore", derandomize=False, max_examples=500, deadline=None)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "deterministic"))
 
 

@@ -69,12 +69,10 @@ def _advise(scenario: Scenario) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from usvcosim.contracts.overrides import ScenarioError
-    from usvcosim.contracts.plant import PlantInterfaceError
+    from usvcosim.contracts.errors import UserError
     from usvcosim.contracts.scenario_file import load_scenario
     from usvcosim.contracts.topics import safe_name
-    from usvcosim.fmus.build import BuildError
-    from usvcosim.services.runtime.preflight import InputError, plan
+    from usvcosim.services.runtime.preflight import plan
     from usvcosim.services.runtime.runner import execute
 
     overrides = list(args.set or [])
@@ -90,7 +88,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         external = [x for item in (args.external or []) for x in item.split(",") if x]
         p = plan(scenario, out, in_process=args.in_process, external=external, connect=args.connect,
                  run_id=args.run_id, overwrite=args.overwrite)
-    except (ScenarioError, PlantInterfaceError, FileNotFoundError, BuildError, InputError) as exc:
+    except UserError as exc:
         return _refused(exc, args.scenario)
     _advise(scenario)
     mode = "in-process lockstep" if args.in_process else scenario.simulation.mode
@@ -122,10 +120,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_validate(args: argparse.Namespace) -> int:
     """The scenario contract, and what every kind checks before a run (the plant FMU and its parameters)."""
-    from usvcosim.contracts.overrides import ScenarioError
-    from usvcosim.contracts.plant import PlantInterfaceError
+    from usvcosim.contracts.errors import UserError
     from usvcosim.contracts.scenario_file import load_scenario
-    from usvcosim.fmus.build import BuildError
     from usvcosim.services.kinds import placement, prepare, process_groups, service_instances
     from usvcosim.services.runtime import priority
 
@@ -134,7 +130,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
         prepare(sc)
         groups = process_groups(sc)
         priority.check(sc, service_instances(sc))
-    except (ScenarioError, PlantInterfaceError, FileNotFoundError, BuildError, ValueError) as exc:
+    except UserError as exc:
         return _refused(exc, args.scenario)
     _advise(sc)
     shared = ", ".join(f"[{' + '.join(g)}]" for g in groups if len(g) > 1)
@@ -148,12 +144,12 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 def cmd_validate_fmu(args: argparse.Namespace) -> int:
     """Against the plant interface and fmpy's validation, and by loading and instantiating its binary."""
-    from usvcosim.contracts.plant import PlantInterfaceError
+    from usvcosim.contracts.errors import UserError
     from usvcosim.services.plant.fmu import check_loadable
 
     try:
         info = check_loadable(args.path)
-    except (PlantInterfaceError, FileNotFoundError) as exc:
+    except UserError as exc:
         print(f"usvcosim: error: {exc}", file=sys.stderr)
         return 2
     print(f"{args.path}: meets the plant interface (FMI {info.fmi_version}, model {info.model_name}, "
@@ -197,62 +193,63 @@ def _campaign_done(result, name: str) -> int:
 
 
 def cmd_campaign(args: argparse.Namespace) -> int:
-    from usvcosim.contracts.campaign import CampaignError
+    from usvcosim.contracts.errors import InputError, UserError
     from usvcosim.services.studies.campaign import run_campaign
-    from usvcosim.services.studies.expand import CampaignInputError, expand, load_campaign
+    from usvcosim.services.studies.expand import expand, load_campaign
     from usvcosim.services.studies.folder import check_out_dir
 
     if args.workers is not None and args.workers < 1:  # a campaign's or a study's
-        return _campaign_error(ValueError("--workers: need at least 1"))
+        return _campaign_error(InputError("--workers: need at least 1"))
     try:
         campaign, where = load_campaign(args.campaign)
         runs = expand(campaign, where)
         out = Path(args.out) if args.out else Path("campaigns") / campaign.name
         check_out_dir(out, campaign, args.resume, args.overwrite)
-    except (CampaignError, CampaignInputError) as exc:
+    except UserError as exc:
         return _campaign_error(exc)
     try:
         result = run_campaign(campaign, runs, out, workers=args.workers, scheduler=args.scheduler,
                               resume=args.resume, overwrite=args.overwrite, progress=not args.quiet,
                               retry_failed=args.retry_failed)
-    except CampaignInputError as exc:  # the scheduler cannot be reached
+    except UserError as exc:  # the scheduler cannot be reached
         return _campaign_error(exc)
     return _campaign_done(result, campaign.name)
 
 
 def cmd_report(args: argparse.Namespace) -> int:
+    from usvcosim.contracts.errors import InputError
     from usvcosim.services.studies.report import write_report
 
     out = Path(args.dir)
     if not (out / "campaign.json").is_file() or not (out / "runs.parquet").is_file():
-        return _campaign_error(ValueError(f"{out}: not a campaign folder (no campaign.json / runs.parquet)"))
+        return _campaign_error(InputError(f"{out}: not a campaign folder (no campaign.json / runs.parquet)"))
     print(write_report(out))
     return 0
 
 
 def cmd_study(args: argparse.Namespace) -> int:
-    from usvcosim.contracts.overrides import ScenarioError
+    from usvcosim.contracts.errors import InputError, UserError
     from usvcosim.contracts.scenario_file import load_scenario
-    from usvcosim.services.studies.expand import CampaignInputError, expand
+    from usvcosim.services.studies.expand import expand
     from usvcosim.services.studies.folder import check_out_dir
     from usvcosim.services.studies.latency import latency_campaign, latency_study
 
     overrides = list(args.set or [])
     if args.workers is not None and args.workers < 1:  # a campaign's or a study's
-        return _campaign_error(ValueError("--workers: need at least 1"))
+        return _campaign_error(InputError("--workers: need at least 1"))
     try:
         load_scenario(args.scenario, overrides)
         try:
             delays = [float(x) for x in args.delays.split(",") if x.strip()]
         except ValueError:
-            raise ValueError(f"--delays {args.delays!r}: a comma list of delays in seconds, e.g. 0,0.25,0.5") from None
+            raise InputError(f"--delays {args.delays!r}: a comma list of delays in seconds, e.g. 0,0.25,0.5") from None
         if not delays or args.repeat < 1:
-            raise ValueError("--delays needs at least one delay and --repeat at least 1")
+            raise InputError("--delays needs at least one delay and --repeat at least 1")
         c = latency_campaign(args.scenario, args.link, delays, args.jitter, args.loss, args.repeat, args.distributed,
                              args.seed, overrides)
         runs = expand(c, Path.cwd())  # every run's scenario: a delay, jitter or loss out of range is named here
         check_out_dir(Path(args.out), c, False, args.overwrite)
-    except (ScenarioError, ValueError, CampaignInputError) as exc:
+    except UserError as exc:
         return _campaign_error(exc)
     result = latency_study(c, runs, args.link, Path(args.out), workers=args.workers, overwrite=args.overwrite,
                            progress=not args.quiet)
@@ -267,17 +264,18 @@ def cmd_study(args: argparse.Namespace) -> int:
 
 def _per_name(option: str, value: str | None, names: list[str]) -> list[str | None]:
     """A comma list with one entry per service name (--credentials, --listen), or nothing."""
+    from usvcosim.contracts.errors import InputError
     if not value:
         return [None] * len(names)
     items = value.split(",")
     if len(items) != len(names):
-        raise ValueError(f"{option}: {len(items)} value(s) for {len(names)} service(s) ({', '.join(names)}): "
+        raise InputError(f"{option}: {len(items)} value(s) for {len(names)} service(s) ({', '.join(names)}): "
                          "give one per service, in the same order")
     return list(items)
 
 
 def cmd_service(args: argparse.Namespace) -> int:
-    from usvcosim.contracts.overrides import ScenarioError
+    from usvcosim.contracts.errors import InputError, UserError
     from usvcosim.contracts.scenario_file import load_scenario, scenario_digest
     from usvcosim.contracts.topics import check_run_id
     from usvcosim.services.kinds import build_core, check_group, owners
@@ -300,14 +298,14 @@ def cmd_service(args: argparse.Namespace) -> int:
                 check_endpoint(ep)
         for c in filter(None, credentials):
             if not Path(c).is_file():
-                raise ValueError(f"--credentials {c}: no such file")
+                raise InputError(f"--credentials {c}: no such file")
             read_credentials(c, peer=False)
-    except (ScenarioError, ValueError) as exc:
+    except UserError as exc:
         print(f"usvcosim: error: {exc}", file=sys.stderr)
         return 2
     try:
         warning = priority.take(scenario, names)  # before any session: Zenoh's threads inherit it
-    except ValueError as exc:
+    except UserError as exc:
         print(f"usvcosim: error: {exc}", file=sys.stderr)
         return 2
     if warning:

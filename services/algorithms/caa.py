@@ -62,13 +62,6 @@ class Cone(NamedTuple):
     def edge(self, j: int) -> float:
         return self.port if j == 1 else self.starboard
 
-    def outside_on_side(self, course: float, j: int) -> bool:
-        """(5.13)-(5.15): leaving is allowed once the desired course lies outside the cone on the side
-        the manoeuvre went round, so that turning back does not cross the cone."""
-        if j == 2:
-            return wrap_pi(course - self.starboard) >= 0.0
-        return wrap_pi(course - self.port) <= 0.0
-
 
 def tangent_angle(distance_m: float, radius_m: float) -> float:
     """gamma_t = asin(R / d) (7.6); pi/2 inside the circle."""

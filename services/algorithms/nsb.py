@@ -25,12 +25,6 @@ Vector = list[float]
 Matrix = list[list[float]]
 
 
-def rot(angle: float) -> Matrix:
-    """R(gamma) in SO(2), path frame -> NED."""
-    c, s = math.cos(angle), math.sin(angle)
-    return [[c, -s], [s, c]]
-
-
 def dot(a: Sequence[float], b: Sequence[float]) -> float:
     """a . b, summed left to right."""
     acc = 0.0

@@ -27,24 +27,10 @@ from usvcosim.contracts.messages import (
 from usvcosim.contracts.scenario import Scenario
 from usvcosim.contracts.topology import primary_controller
 from usvcosim.services.algorithms.caa import Body
-from usvcosim.services.algorithms.colav import Colav, ColavParameters, course_to
+from usvcosim.services.algorithms.colav import Colav, course_to
+from usvcosim.services.algorithms.colav_geometry import ColavParameters
 from usvcosim.services.algorithms.formation_body import kinematics, system_of
 from usvcosim.services.core import Core, Need, Outputs, all_of
-
-
-def parameters(scenario: Scenario) -> ColavParameters:
-    c = scenario.colav
-    return ColavParameters(
-        d_ca_m=c.d_ca_m, d_critical_m=c.d_critical_m, alpha_o_rad=math.radians(c.alpha_o_deg),
-        alpha_critical_rad=math.radians(c.alpha_critical_deg), min_distance_m=c.min_distance_m,
-        min_distance_method=c.min_distance_method, epsilon_overtake_rad=math.radians(c.epsilon_overtake_deg),
-        tie_band_rad=math.radians(c.tie_band_deg), static_speed_mps=c.static_speed_mps,
-        critical_extra_hysteresis_s=c.critical_extra_hysteresis_s,
-        speed_mps=scenario.mission.speed_mps if scenario.mission else 5.0, t_ca_s=c.t_ca_s,
-        cpa_margin_m=c.cpa_margin_m, stand_on_tcpa_s=c.stand_on_tcpa_s, exit_margin_rad=math.radians(c.exit_margin_deg),
-        reentry_delay_s=c.reentry_delay_s, retarget_margin_rad=math.radians(c.retarget_margin_deg),
-        turn_radius_m=scenario.trajectory.inscribed_radius_m, predict_turn_rad=math.radians(c.predict_turn_deg),
-        predict_horizon_s=c.predict_horizon_s)
 
 
 def formation_system(states: list[VesselState], hull_radius_m: float) -> Body:
@@ -65,7 +51,8 @@ class ColavCore(Core):
         super().__init__(f"colav@{vessel}" if vessel else "colav", run_id, scenario)
         if scenario.mission is None:
             raise ValueError("COLAV needs a [mission]: it updates the formation's route")
-        self.logic = Colav(parameters(scenario))
+        self.logic = Colav(ColavParameters.of(scenario.colav, scenario.mission.speed_mps,
+                                              scenario.trajectory.inscribed_radius_m))
         self.hull_radius = scenario.colav.hull_radius_m
         self.path_update = scenario.colav.path_update
         self.waypoints = [(w[0], w[1]) for w in scenario.mission.waypoints]

@@ -11,7 +11,7 @@ from typing import Protocol
 from foxglove.messages import SceneUpdate
 
 from usvcosim.contracts import topics
-from usvcosim.contracts.messages import ColavStatus, CoreReport, Message, ObstacleTracks, VesselState
+from usvcosim.contracts.messages import ColavStatus, Message, ObstacleTracks, VesselState
 from usvcosim.contracts.scenario import Scenario
 from usvcosim.contracts.topology import colav_enabled, colav_for, primary_controller
 from usvcosim.services.core import Core, Need, Outputs
@@ -38,7 +38,6 @@ class LiveCore(Core):
         self._colav_key = (topics.colav(run_id, colav_for(scenario, primary_controller(scenario)))
                            if colav_enabled(scenario) else None)
         self._keys = [*self._state_keys, *(k for k in (self._truth_key, self._colav_key) if k)]
-        self.scenes = 0
 
     def subscriptions(self) -> list[str]:
         return [topics.all_pattern(self.run_id)]
@@ -58,11 +57,8 @@ class LiveCore(Core):
             t = round(k * self.step_s, 9)
             self.sink.scene(self.builder.build(t, states, truth.tracks if isinstance(truth, ObstacleTracks) else [],
                                                colav if isinstance(colav, ColavStatus) else None), t)
-            self.scenes += 1
         return []
 
-    def report(self) -> CoreReport:
-        return CoreReport(steps=self.steps)
 
     def finish(self, completed_steps: int | None = None) -> None:
         self.sink.close()

@@ -31,7 +31,6 @@ class LiveServer:
         self._scene = SceneUpdateChannel(SCENE_TOPIC, context=self._context)
         self._bus = BusChannels(self._context)
         self._last: dict[str, float] = {}
-        self.sent = 0
 
     def _due(self, key: str) -> bool:
         now = time.monotonic()
@@ -44,14 +43,12 @@ class LiveServer:
         if not isinstance(message, DeadlineMiss) and not self._due(key):  # an event is never left out
             return
         self._bus.log(key, message, payload)
-        self.sent += 1
 
     def scene_due(self) -> bool:
         return self._due(SCENE_TOPIC)
 
     def scene(self, update: SceneUpdate, sim_time_s: float) -> None:
         self._scene.log(update, log_time=int(round(sim_time_s * 1e9)))
-        self.sent += 1
 
     def close(self) -> None:
         self.server.stop()

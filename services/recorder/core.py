@@ -61,8 +61,10 @@ def formation_values(states: list[VesselState], f: FormationStatus) -> list[floa
             float(f.collision_task_active)]
 
 
-# attrgetter of two or more names returns a tuple (of one name, the bare value)
-assert min(map(len, (STATE_FIELDS, COMMAND_FIELDS, AUTOPILOT_FIELDS, OBSTACLE_FIELDS))) > 1
+# attrgetter of two or more names returns a tuple (of one name, the bare value): checked on import (an
+# `assert` would vanish under python -O)
+if min(map(len, (STATE_FIELDS, COMMAND_FIELDS, AUTOPILOT_FIELDS, OBSTACLE_FIELDS))) < 2:
+    raise RuntimeError("recorder: a field group of contracts.timeseries has fewer than two fields")
 _state_values = attrgetter(*STATE_FIELDS)
 _command_values = attrgetter(*COMMAND_FIELDS)
 _autopilot_values = attrgetter(*AUTOPILOT_FIELDS)

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from usvcosim.contracts import topics
+from usvcosim.contracts.errors import InputError
 from usvcosim.contracts.plant import PlantFmuInfo
 from usvcosim.contracts.scenario import Scenario
 from usvcosim.fmus.inspect import check_plant_fmu
@@ -35,10 +36,6 @@ RUN_FILES = ("summary.json", "run.json", "scenario.json", "timeseries.csv", "rec
 # (benchmarks/bench_inprocess.py) between 24,000 (autopilot, 6,000 steps, slower apart) and 42,000
 # (formation-route, 7,000 steps, faster apart)
 OBSERVER_PROCESS_MIN_MESSAGES = 40_000
-
-
-class InputError(ValueError):
-    """A user's mistake, found before anything starts: exit 2, the message names it."""
 
 
 @dataclass(frozen=True)
@@ -125,7 +122,7 @@ def plan(scenario: Scenario, out_dir: str | Path, *, in_process: bool = False, e
         raise InputError("--in-process cannot have --external services or --connect")
     try:
         rid = topics.check_run_id(run_id) if run_id else make_run_id(scenario.name)
-    except ValueError as exc:
+    except InputError as exc:
         raise InputError(f"--run-id: {exc}") from None
     instances = kinds.service_instances(scenario)
     ext = sorted(set(instances) if external and "all" in external else set(external or []))
@@ -135,7 +132,7 @@ def plan(scenario: Scenario, out_dir: str | Path, *, in_process: bool = False, e
     if connect:
         try:
             check_endpoint(connect)
-        except ValueError as exc:
+        except InputError as exc:
             raise InputError(f"--connect: {exc}") from None
         why = wait_for_router(connect, ROUTER_WAIT_S, lambda why: print(
             f"usvcosim: waiting for the Zenoh router at {connect} ({why}), up to {ROUTER_WAIT_S:g} s", file=sys.stderr))
@@ -145,15 +142,9 @@ def plan(scenario: Scenario, out_dir: str | Path, *, in_process: bool = False, e
             if runner_on_bus(session, rid, 0.0):
                 raise InputError(f"--run-id {rid}: a run of that id is going on at {connect} already (its "
                                  "participants would take each other's messages): choose another")
-    try:
-        groups = tuple(kinds.process_groups(scenario, ext))
-    except ValueError as exc:
-        raise InputError(str(exc)) from None
+    groups = tuple(kinds.process_groups(scenario, ext))
     if not in_process:
-        try:
-            priority.check(scenario, [i for i in instances if i not in ext])
-        except ValueError as exc:
-            raise InputError(str(exc)) from None
+        priority.check(scenario, [i for i in instances if i not in ext])
     check_output(out, overwrite)
     apart = in_process and (observers_apart(scenario) if observer_processes is None else observer_processes)
     return Plan(prepare(scenario), out, rid, in_process, tuple(ext), connect, overwrite, groups, apart)

@@ -33,6 +33,7 @@ import threading
 from collections.abc import Sequence
 from pathlib import Path
 
+from usvcosim.contracts.errors import InputError
 from usvcosim.contracts.scenario import Scenario
 from usvcosim.services import kinds
 
@@ -86,10 +87,10 @@ def check(scenario: Scenario, started: Sequence[str]) -> None:
     mistake (ValueError naming the key), and so is idle polling asked for where it cannot be had."""
     setting = scenario.deployment.realtime_priority
     if setting != "auto" and wanted(scenario, started) and not allowed(setting):
-        raise ValueError(f"deployment.realtime_priority = {setting}: this host does not allow SCHED_FIFO at that "
+        raise InputError(f"deployment.realtime_priority = {setting}: this host does not allow SCHED_FIFO at that "
                          f"priority (it needs CAP_SYS_NICE or `ulimit -r` of at least {setting}); use \"auto\" or 0")
     if scenario.deployment.idle_poll == "on" and polls(scenario, started) and not os.access(CPU_LATENCY, os.W_OK):
-        raise ValueError(f"deployment.idle_poll = \"on\": this host does not let this user write {CPU_LATENCY} "
+        raise InputError(f"deployment.idle_poll = \"on\": this host does not let this user write {CPU_LATENCY} "
                          "(it needs root); use \"auto\" or \"off\"")
 
 
@@ -184,7 +185,7 @@ def take(scenario: Scenario, instances: Sequence[str]) -> str | None:
         except OSError as exc:
             why = exc.strerror or str(exc)
             if scenario.deployment.idle_poll == "on":
-                raise ValueError(f"deployment.idle_poll = \"on\": {CPU_LATENCY} refused ({why})") from None
+                raise InputError(f"deployment.idle_poll = \"on\": {CPU_LATENCY} refused ({why})") from None
             warnings.append(f"deployment.idle_poll auto: {CPU_LATENCY} refused ({why}); the CPUs may idle")
     n = wanted(scenario, instances)
     if n:
@@ -193,7 +194,7 @@ def take(scenario: Scenario, instances: Sequence[str]) -> str | None:
         except OSError as exc:
             why = exc.strerror or str(exc)
             if scenario.deployment.realtime_priority != "auto":
-                raise ValueError(f"deployment.realtime_priority = {n}: this host refused SCHED_FIFO ({why})") from None
+                raise InputError(f"deployment.realtime_priority = {n}: this host refused SCHED_FIFO ({why})") from None
             warnings.append(f"deployment.realtime_priority auto: SCHED_FIFO {n} refused ({why}); normal scheduling")
     return "; ".join(warnings) or None
 

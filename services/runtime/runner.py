@@ -16,9 +16,9 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -140,6 +140,63 @@ def run_in_process(p: Plan, progress: Progress | None = None) -> Outcome:
 
 # --- distributed -----------------------------------------------------------------------------------
 
+@dataclass
+class HostedBus:
+    """The bus a distributed run hosts (or joins, with `--connect`): the runner's session on it, where it
+    listens, the run's credentials and each internal service's own listener, the service processes
+    started on it, and the private folder (secrets, the services' temporary files) that goes with it."""
+
+    endpoint: str
+    security: BusSecurity | None
+    listen: dict[str, str]
+    private: Path
+    session: Any = None
+    procs: list[launcher.ServiceProcess] = field(default_factory=list)
+
+    def buses(self, group: tuple[str, ...], started: Sequence[tuple[str, ...]]) -> list[launcher.Bus]:
+        """Each service's way onto the bus: its credentials, its listener, and the listeners of the
+        services of the processes started before it (its peers)."""
+        peers = tuple(self.listen[j] for g in started for j in g if j in self.listen)
+        return [launcher.Bus(self.endpoint, self.security.service_file(i) if self.security else None,
+                             self.listen.get(i), peers) for i in group]
+
+
+@contextmanager
+def hosted_bus(p: Plan, instances: list[str]) -> Iterator[HostedBus]:
+    """The run's Zenoh router in this process with the run's authentication and access control (or a
+    session on the router of `--connect`), the runner's liveliness token on it, the external
+    participants' credential files; at the end every service process it started is stopped, the
+    session closed and the private folder removed, however the run ended."""
+    configure_runtime()  # inherited by the services too
+    internal = [i for i in instances if i not in p.external]
+    ports = free_ports(0 if p.connect else 1 + len(internal))  # one draw: no port twice in a run
+    endpoint = p.connect or f"tcp/127.0.0.1:{ports.pop()}"
+    private = Path(tempfile.mkdtemp(prefix=f"usvcosim-{p.run_id}-"))  # secrets, the services' temp files
+    try:
+        security = None if p.connect else BusSecurity.create(private / "secrets", instances, p.external)
+        listen = {i: f"tcp/127.0.0.1:{port}" for i, port in zip(internal, ports, strict=True)} if security else {}
+        bus = HostedBus(endpoint, security, listen, private)
+        if security is not None:
+            for i in p.external:
+                security.external_file(p.out, i, endpoint)
+            config = router_config(endpoint, security.router_auth(),
+                                   access_control(p.run_id, kinds.owned_keys(p.prep.scenario, p.run_id)))
+        else:
+            config = peer_config(endpoint, fail_fast=True)
+        try:
+            with open_linked(config) as session:
+                bus.session = session
+                token = session.liveliness().declare_token(topics.alive(p.run_id, "runner"))
+                try:
+                    yield bus
+                finally:
+                    token.undeclare()
+        finally:
+            launcher.stop_all(bus.procs, grace_s=0.0, term_s=STOP_ON_FAILURE_S)  # none outlives the session
+    finally:
+        shutil.rmtree(private, ignore_errors=True)
+
+
 def run_distributed(p: Plan, progress: Progress | None = None) -> Outcome:
     """All services as processes, except the external ones, which join by themselves (a HIL rig, another
     host, a program in another language) with the credentials in <out>/credentials/; `connect` joins
@@ -148,14 +205,8 @@ def run_distributed(p: Plan, progress: Progress | None = None) -> Outcome:
     sim = scenario.simulation
     scenario_json = _write_scenario(p.out, p.prep.resolved)
     (p.out / "logs").mkdir(exist_ok=True)
-    configure_runtime()  # inherited by the services too
     instances = kinds.service_instances(scenario)
-    internal = [i for i in instances if i not in p.external]
-    ports = free_ports(0 if p.connect else 1 + len(internal))  # one draw: no port twice in a run
-    endpoint = p.connect or f"tcp/127.0.0.1:{ports.pop()}"
-    private = Path(tempfile.mkdtemp(prefix=f"usvcosim-{p.run_id}-"))  # secrets, the services' temp files
-    security = None if p.connect else BusSecurity.create(private / "secrets", instances, p.external)
-    listen = {i: f"tcp/127.0.0.1:{port}" for i, port in zip(internal, ports, strict=True)} if security else {}
+    endpoint = ""
 
     def run_info(**state: Any) -> None:
         """run.json, for tools that join the bus; replaced atomically, best effort (a full disk)."""
@@ -165,48 +216,38 @@ def run_distributed(p: Plan, progress: Progress | None = None) -> Outcome:
                 {"run_id": p.run_id, "endpoint": endpoint, "services": instances, "external": list(p.external),
                  "mode": sim.mode, "scenario": str(scenario_json),
                  "credentials": {i: str(p.out / "credentials" / f"{topics.instance_segment(i)}.json")
-                                 for i in p.external} if security else {}, **state}, indent=2))
+                                 for i in p.external} if not p.connect else {}, **state}, indent=2))
             tmp.replace(p.out / "run.json")
         except OSError as exc:
             tmp.unlink(missing_ok=True)
             print(f"usvcosim: warning: cannot write {p.out / 'run.json'}: {exc.strerror or exc}", file=sys.stderr)
 
     failure: Failure | None = None
-    procs: list[launcher.ServiceProcess] = []
     measured = Measured(steps=0, wall_s=0.0)
     services: dict[str, ServiceSummary] = {}
     reports: dict[str, CoreReport] = {}
-    if security is not None:
-        for i in p.external:
-            security.external_file(p.out, i, endpoint)
-        config = router_config(endpoint, security.router_auth(),
-                               access_control(p.run_id, kinds.owned_keys(scenario, p.run_id)))
-    else:
-        config = peer_config(endpoint, fail_fast=True)
     try:
-        with open_linked(config) as session:
-            token = session.liveliness().declare_token(topics.alive(p.run_id, "runner"))
-            supervisor = Supervisor(session, p.run_id, instances, sim.step_s, router=p.connect,
+        with hosted_bus(p, instances) as bus:
+            endpoint = bus.endpoint
+            supervisor = Supervisor(bus.session, p.run_id, instances, sim.step_s, router=p.connect,
                                     scenario_digest=scenario_digest(p.prep.resolved))
             supervisor.final_steps = sim.steps
-            tick = TickSender(session, p.run_id, sim)
+            tick = TickSender(bus.session, p.run_id, sim)
             barrier = kinds.barrier_instances(scenario)
             clock: LockstepClock | RealtimeClock = (
                 LockstepClock(tick, supervisor, sim, instances, barrier) if sim.mode == "lockstep"
                 else RealtimeClock(tick, supervisor, sim, instances, barrier))
-            probe = ClockProbe(session, p.run_id, instances, sim.step_s, lambda: supervisor.completed_steps)
+            probe = ClockProbe(bus.session, p.run_id, instances, sim.step_s, lambda: supervisor.completed_steps)
             t0 = time.perf_counter()
             try:
                 for n, group in enumerate(p.groups):
-                    peers = tuple(listen[j] for g in p.groups[:n] for j in g if j in listen)  # earlier processes'
-                    buses = [launcher.Bus(endpoint, security.service_file(i) if security else None, listen.get(i),
-                                          peers) for i in group]
-                    proc = launcher.start(group, p.run_id, scenario_json, p.out, buses, env={"TMPDIR": str(private)})
-                    procs.append(proc)
+                    proc = launcher.start(group, p.run_id, scenario_json, p.out, bus.buses(group, p.groups[:n]),
+                                          env={"TMPDIR": str(bus.private)})
+                    bus.procs.append(proc)
                     supervisor.started(proc)
                 run_info(ready=False)
                 if p.external:
-                    where = f" (credentials in {p.out / 'credentials'})" if security else ""  # --connect: the router's
+                    where = f" (credentials in {p.out / 'credentials'})" if bus.security else ""  # --connect: its own
                     print(f"usvcosim: waiting for external {', '.join(p.external)} to join run {p.run_id} at "
                           f"{endpoint}{where}", file=sys.stderr)
                 supervisor.wait_up(sim.startup_timeout_s)
@@ -223,7 +264,7 @@ def run_distributed(p: Plan, progress: Progress | None = None) -> Outcome:
                 probe.stop()
                 wall = clock.stats.wall_s if sim.mode == "realtime" and failure is None else time.perf_counter() - t0
                 observers = [i for i in instances if kinds.kind_of(i).observer]
-                failure = _stop(supervisor, procs, failure, observers, p.out)
+                failure = _stop(supervisor, bus.procs, failure, observers, p.out)
                 st = clock.stats
                 measured = Measured(steps=supervisor.completed_steps, wall_s=wall, step_wall_ns=st.step_wall_ns,
                                     tick_jitter_ns=st.tick_jitter_ns, deadline_misses=st.deadline_misses,
@@ -232,10 +273,7 @@ def run_distributed(p: Plan, progress: Progress | None = None) -> Outcome:
                 services = supervisor.service_summaries(list(p.external))
                 reports = {name: s.report for name, s in supervisor.statuses.items()}
                 supervisor.close()
-                token.undeclare()
     finally:
-        launcher.stop_all(procs, grace_s=0.0, term_s=STOP_ON_FAILURE_S)  # none outlives the runner's session
-        shutil.rmtree(private, ignore_errors=True)
         if (p.out / "run.json").exists():
             run_info(ready=False, finished=True)
     return Outcome(p.run_id, measured, services, reports, failure)

@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from usvcosim.contracts import topics
+from usvcosim.contracts.errors import InputError
 
 RUNNER_USER = "runner"
 #: Every message kind of Zenoh 1.x access control.
@@ -61,9 +62,9 @@ def read_credentials(path: str | Path, peer: bool) -> dict[str, str]:
     try:
         doc = json.loads(Path(path).read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"--credentials {path}: cannot read it as JSON ({exc})") from None
+        raise InputError(f"--credentials {path}: cannot read it as JSON ({exc})") from None
     if not isinstance(doc, dict) or not all(isinstance(doc.get(k), str) and doc[k] for k in ("user", "password")):
-        raise ValueError(f"--credentials {path}: expected a JSON object with a \"user\" and a \"password\" "
+        raise InputError(f"--credentials {path}: expected a JSON object with a \"user\" and a \"password\" "
                          "(the file the runner wrote, <out>/credentials/<instance>.json)")
     keys = ("user", "password", "dictionary_file") if peer else ("user", "password")
     return {k: str(doc[k]) for k in keys if k in doc}

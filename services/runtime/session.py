@@ -24,6 +24,7 @@ from typing import Any
 import zenoh
 
 from usvcosim.contracts import topics
+from usvcosim.contracts.errors import InputError
 from usvcosim.services.runtime.security import read_credentials
 
 LOCALHOST = "127.0.0.1"
@@ -92,7 +93,7 @@ def check_endpoint(endpoint: str) -> str:
     """A Zenoh locator like tcp/127.0.0.1:7447; ValueError naming it otherwise."""
     m = ENDPOINT.match(endpoint)
     if m is None or not 0 < int(m.group(3)) < 65536:
-        raise ValueError(f"{endpoint!r} is not a Zenoh endpoint (write it as tcp/HOST:PORT, e.g. tcp/127.0.0.1:7447)")
+        raise InputError(f"{endpoint!r} is not a Zenoh endpoint (write it as tcp/HOST:PORT, e.g. tcp/127.0.0.1:7447)")
     return endpoint
 
 
@@ -170,7 +171,7 @@ def peer_config(connect: str, credentials: str | Path | None = None, listen: str
     USVCOSIM_LISTEN_HOST sets the listening address of a hand-started peer (0.0.0.0 in containers)."""
     mode = os.environ.get("USVCOSIM_ZENOH_MODE") or ("peer" if listen else "client")
     if mode not in ("peer", "client"):
-        raise ValueError(f"USVCOSIM_ZENOH_MODE must be peer or client, not {mode!r}")
+        raise InputError(f"USVCOSIM_ZENOH_MODE must be peer or client, not {mode!r}")
     conf = _base(mode)
     conf.insert_json5("connect/endpoints", json.dumps([connect, *(peers if mode == "peer" else ())]))
     if mode == "peer":

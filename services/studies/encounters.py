@@ -22,17 +22,20 @@ import numpy as np
 from usvcosim.contracts.campaign import ENCOUNTER_ROLES, Encounters
 from usvcosim.contracts.scenario import Scenario
 from usvcosim.contracts.scenario_file import validate_scenario
+from usvcosim.services.algorithms.caa import ABAFT, HEAD_ON
 
-#: Course difference own - target (5.17) per role, radians: (low, high).
+#: Course difference own - target (5.17) per role, radians: (low, high), drawn inside the classifier's own
+#: sectors (algorithms.caa: HEAD_ON, ABAFT), 0.05 rad clear of their borders.
 ROLE_SECTORS: dict[str, tuple[float, float]] = {
-    "head-on": (29 * math.pi / 30, math.pi),  # (5.18), either sign
-    "give-way": (3 * math.pi / 8 + 0.05, 29 * math.pi / 30 - 0.05),  # (5.20): target crossing from starboard
-    "stand-on": (-(29 * math.pi / 30 - 0.05), -(3 * math.pi / 8 + 0.05)),  # (5.22): from port
+    "head-on": (HEAD_ON, math.pi),  # (5.18), either sign
+    "give-way": (ABAFT + 0.05, HEAD_ON - 0.05),  # (5.20): target crossing from starboard
+    "stand-on": (-(HEAD_ON - 0.05), -(ABAFT + 0.05)),  # (5.22): from port
     "overtaking": (-math.pi / 8, math.pi / 8),  # (5.24), the formation faster
     "overtaken": (-math.pi / 8, math.pi / 8),  # (5.24), the target faster
 }
 ROLES = tuple(ROLE_SECTORS)
-assert ROLES == ENCOUNTER_ROLES  # the campaign contract names the same roles, in the same order
+if ROLES != ENCOUNTER_ROLES:  # checked on import (an `assert` would vanish under python -O)
+    raise RuntimeError("encounters: the campaign contract must name the generator's roles, in the same order")
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from usvcosim.contracts.campaign import Campaign, CampaignError, validate_campaign
+from usvcosim.contracts.errors import UserError
 from usvcosim.contracts.overrides import ScenarioError, apply_override, set_key
 from usvcosim.contracts.scenario_file import fmu_relative_to
 from usvcosim.services.studies.store import RunSpec
@@ -27,7 +28,7 @@ BUILTIN_CAMPAIGNS = PACKAGE_SCENARIOS / "campaigns"
 RUN_DEFAULTS = ("output.plots=false", "output.mcap=false", "output.live=false")
 
 
-class CampaignInputError(ValueError):
+class CampaignInputError(UserError, ValueError):
     """A user's mistake found before any run starts: exit 2, the message names it."""
 
 

@@ -22,7 +22,8 @@ from usvcosim.services.algorithms.caa import (
     turning_edge,
     vision_cone,
 )
-from usvcosim.services.algorithms.colav import Colav, ColavParameters
+from usvcosim.services.algorithms.colav import Colav
+from usvcosim.services.algorithms.colav_geometry import ColavParameters
 
 DEG = math.pi / 180
 
@@ -168,7 +169,7 @@ def test_min_distance_safety_angle_5_28_5_31():
 
 
 def logic(**kw):
-    return Colav(ColavParameters(**kw))
+    return Colav(ColavParameters.defaults(**kw))
 
 
 def run_logic(colav, system_course_deg, obstacle, steps, h=0.1, follow=True):

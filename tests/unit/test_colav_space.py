@@ -24,7 +24,8 @@ from usvcosim.services.algorithms.caa import (
     sightline,
     vision_cone,
 )
-from usvcosim.services.algorithms.colav import Colav, ColavParameters, free_course
+from usvcosim.services.algorithms.colav import Colav
+from usvcosim.services.algorithms.colav_geometry import ColavParameters, free_course
 from usvcosim.services.algorithms.formation_body import FormationBody, clearance_series, point_segment_distance
 from usvcosim.services.studies.encounters import ROLE_SECTORS, draw
 
@@ -145,7 +146,7 @@ def test_free_course_goes_round_every_cone_on_its_side():
 # --- the mode logic over time -------------------------------------------------------------------------
 
 def logic(**kw) -> Colav:
-    return Colav(ColavParameters(**kw))
+    return Colav(ColavParameters.defaults(**kw))
 
 
 def test_a_static_obstacle_found_within_d_critical_is_avoided_in_critical_mode():
@@ -381,7 +382,7 @@ def test_predicted_clearance_against_a_stepwise_simulation():
             e += 5.0 * math.sin(h_mid) * dt
             h += step
             turn -= step
-        assert colav.predicted_clearance(system, [other], [course])[0] == pytest.approx(least, abs=0.05)
+        assert colav.sight.predicted_clearance(system, [other], [course])[0] == pytest.approx(least, abs=0.05)
 
 
 def _every_sample(system, others, courses, u, r, horizon, step):
@@ -423,9 +424,9 @@ def test_predicted_clearance_takes_the_least_of_every_sample(seed):
     others.append(body(system.north_m + 60.0, system.east_m, u * math.cos(h + 0.4), u * math.sin(h + 0.4)))
     courses = [*rng.uniform(-4.0, 4.0, rng.integers(1, 40)), h, h + math.pi, h - 0.4 + 1e-12, h + 0.4]
     colav = logic(turn_radius_m=r, predict_horizon_s=horizon, predict_step_s=step, speed_mps=u)
-    got = colav.predicted_clearance(system, others, courses)
+    got = colav.sight.predicted_clearance(system, others, courses)
     assert got == pytest.approx(_every_sample(system, others, courses, u, r, horizon, step), abs=1e-9)
-    assert np.all(np.isinf(colav.predicted_clearance(system, [], courses)))
+    assert np.all(np.isinf(colav.sight.predicted_clearance(system, [], courses)))
 
 
 @given(st.integers(0, 2**32 - 1))
@@ -455,8 +456,8 @@ def test_overtaken_by_two_faster_targets_the_course_is_not_turned_past_the_rever
     d = colav.step(108.8, system, 0.0, obstacles, turning=True)
     assert d.ca_mode and d.critical_mode
     j = 2 if d.turn == "starboard" else 1
-    assert colav._within(system, d.avoidance_course, j)
-    clearance = colav.predicted_clearance(system, list(obstacles.values()), [d.avoidance_course])[0]
+    assert colav.sight.within(system, d.avoidance_course, j)
+    clearance = colav.sight.predicted_clearance(system, list(obstacles.values()), [d.avoidance_course])[0]
     assert clearance >= colav.p.cpa_margin_m
 
 

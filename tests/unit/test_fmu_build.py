@@ -64,7 +64,7 @@ def test_broken_fmu_names_every_missing_or_wrong_variable(base_fmu, tmp_path):
 
 
 def test_missing_fmu_file_is_a_clear_error(tmp_path):
-    with pytest.raises(FileNotFoundError, match="plant FMU not found"):
+    with pytest.raises(PlantInterfaceError, match="no such file"):
         check_plant_fmu(tmp_path / "nope.fmu")
 
 

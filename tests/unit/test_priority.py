@@ -13,6 +13,7 @@ from typing import Any
 import pytest
 from procs import in_spawned
 
+from usvcosim.contracts.errors import InputError
 from usvcosim.contracts.overrides import ScenarioError
 from usvcosim.contracts.scenario_file import load_scenario
 from usvcosim.services import kinds
@@ -55,7 +56,7 @@ def test_a_bad_priority_is_named(value):
 
 def test_a_priority_the_host_does_not_allow_is_refused_before_the_run(tmp_path, monkeypatch):
     monkeypatch.setattr(priority, "allowed", lambda p: False)
-    with pytest.raises(preflight.InputError, match=r"deployment\.realtime_priority = 35: this host does not allow"):
+    with pytest.raises(InputError, match=r"deployment\.realtime_priority = 35: this host does not allow"):
         preflight.plan(scenario("deployment.realtime_priority=35"), tmp_path / "out")
     assert not (tmp_path / "out").exists()
     # auto falls back; a lockstep run and a run whose loop is all external do not ask
@@ -193,7 +194,7 @@ def test_a_realtime_loop_process_holds_zero_wakeup_latency_while_it_lives():
 
 def test_idle_polling_asked_for_where_it_cannot_be_had_is_refused_before_the_run(tmp_path, monkeypatch):
     monkeypatch.setattr(priority, "CPU_LATENCY", tmp_path / "no-such-device")
-    with pytest.raises(preflight.InputError, match=r'deployment\.idle_poll = "on": this host does not let'):
+    with pytest.raises(InputError, match=r'deployment\.idle_poll = "on": this host does not let'):
         preflight.plan(scenario('deployment.idle_poll="on"'), tmp_path / "out")
     assert not (tmp_path / "out").exists()
     preflight.plan(scenario(), tmp_path / "a")  # auto: goes without
