@@ -19,3 +19,10 @@ class Strict(BaseModel):
     """A contract model: unknown fields are refused, floats must be finite."""
 
     model_config = ConfigDict(extra="forbid", strict=True, frozen=False, allow_inf_nan=False)
+
+
+class Section(BaseModel):
+    """A section of a scenario or campaign file: unknown keys are refused, floats must be finite, defaults are
+    validated too."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_default=True)

@@ -20,9 +20,9 @@ from typing import Any, Literal
 
 from pydantic import Field, ValidationError, field_validator, model_validator
 
+from usvcosim.contracts.base import Section
 from usvcosim.contracts.errors import UserError
 from usvcosim.contracts.overrides import problem
-from usvcosim.contracts.scenario import Section
 
 #: The COLREGs roles the random generator can draw (thesis 5.18-5.24; `overtaken`: the target overtakes).
 EncounterRole = Literal["head-on", "give-way", "stand-on", "overtaking", "overtaken"]

@@ -35,6 +35,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from usvcosim.contracts.campaign import Scores
+from usvcosim.services.algorithms.angles import wrap_pi, wrap_pi_array
 
 OVERTAKING_MIN = math.radians(112.5)  # abaft the beam: 22.5 deg behind it (rule 13(b))
 OVERTAKING_AHEAD = math.radians(45.0)  # the overtaking vessel is within this of the other's bow
@@ -76,11 +77,6 @@ class EncounterScore:
         return asdict(self)
 
 
-def wrap(a: np.ndarray | float) -> np.ndarray:
-    """To (-pi, pi] (element-wise)."""
-    return np.pi - np.mod(np.pi - np.asarray(a, dtype=float), 2.0 * np.pi)
-
-
 def _clip(x: float) -> float:
     return float(min(1.0, max(0.0, x)))
 
@@ -102,8 +98,8 @@ def bearings(own: Track, target: Track, i: int) -> tuple[float, float]:
     """(beta, alpha) at sample i: the target's bearing relative to the own course, and the own ship's
     relative to the target's course."""
     dn, de = target.north[i] - own.north[i], target.east[i] - own.east[i]
-    beta = float(wrap(math.atan2(de, dn) - own.course[i]))
-    alpha = float(wrap(math.atan2(-de, -dn) - target.course[i]))
+    beta = wrap_pi(math.atan2(de, dn) - float(own.course[i]))
+    alpha = wrap_pi(math.atan2(-de, -dn) - float(target.course[i]))
     return beta, alpha
 
 
@@ -158,7 +154,7 @@ def score_encounter(own: Track, target: Track, clearance: np.ndarray, p: Scores,
     safety = safety_score(r_cpa, p)
 
     # What the own ship did between detection and CPA: course change (signed, + starboard) and speed.
-    d_chi = wrap(own.course[i0:i_cpa + 1] - own.course[i0])
+    d_chi = wrap_pi_array(own.course[i0:i_cpa + 1] - own.course[i0])
     d_u = own.speed[i0:i_cpa + 1] - own.speed[i0]
     u0 = max(float(own.speed[i0]), 1e-6)
     k_max = int(np.argmax(np.abs(d_chi)))
@@ -201,7 +197,7 @@ def score_encounter(own: Track, target: Track, clearance: np.ndarray, p: Scores,
     elif role in ("stand-on", "overtaken"):  # rule 17: keep course and speed until it may act
         may_act = np.nonzero(rng[i0:] <= p.act_range_m)[0]
         i_act = i0 + int(may_act[0]) if len(may_act) else len(rng) - 1
-        early_chi = float(np.max(np.abs(wrap(own.course[i0:i_act + 1] - own.course[i0]))))
+        early_chi = float(np.max(np.abs(wrap_pi_array(own.course[i0:i_act + 1] - own.course[i0]))))
         early_u = float(np.max(np.abs(own.speed[i0:i_act + 1] - own.speed[i0])))
         md, app = math.radians(p.course_detectable_deg), math.radians(p.course_apparent_deg)
         p_chi = _clip((early_chi - md) / (app - md))
@@ -210,7 +206,7 @@ def score_encounter(own: Track, target: Track, clearance: np.ndarray, p: Scores,
         p_so = max(p_chi, p_u)
         port = 0.0
         if role == "stand-on":  # 17(c): not to port for a vessel on the own port side
-            after = wrap(own.course[i_act:i_cpa + 1] - own.course[i0]) if i_act <= i_cpa else np.zeros(1)
+            after = wrap_pi_array(own.course[i_act:i_cpa + 1] - own.course[i0]) if i_act <= i_cpa else np.zeros(1)
             port = 1.0 if float(np.min(after)) <= -md else 0.0
         extra.update(p_stand_on=p_so, p_port_turn=port)
         rule = safety * _clip(1.0 - p.gamma_stand_on * p_so - p.gamma_port_turn * port)

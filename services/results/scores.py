@@ -8,6 +8,7 @@ import numpy as np
 from usvcosim.contracts.campaign import Scores
 from usvcosim.contracts.scenario import Scenario
 from usvcosim.services.algorithms.colregs_scores import EncounterScore, Track, score_encounter
+from usvcosim.services.algorithms.stats import percentile
 from usvcosim.services.results.metrics import Series, clearances
 from usvcosim.services.results.timeseries import barycenter
 
@@ -40,5 +41,5 @@ def run_scores(d: Series, scenario: Scenario, params: Scores) -> dict[str, tuple
         score = score_encounter(own, target, clearance, params)
         rng = np.hypot(target.north - own.north, target.east - own.east)
         near = clearance[rng <= params.detect_range_m]
-        out[name] = (score, float(np.percentile(near, 5)) if len(near) else None)
+        out[name] = (score, percentile(near, 5))
     return out

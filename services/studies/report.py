@@ -24,6 +24,7 @@ import numpy as np
 
 from usvcosim.contracts.campaign import Campaign
 from usvcosim.contracts.scenario_file import standalone_document, validate_scenario
+from usvcosim.services.algorithms.stats import percentile
 from usvcosim.services.studies.store import read_specs, read_table
 
 Row = dict[str, Any]
@@ -228,8 +229,9 @@ def _table(rows: list[list[Any]], head: list[str]) -> str:
 
 
 def _pct(values: list[float], q: float) -> float:
-    v = [x for x in values if math.isfinite(x)]
-    return float(np.percentile(v, q)) if v else math.nan
+    """stats.percentile of the finite values; NaN (shown as "nan") when there are none."""
+    p = percentile([x for x in values if math.isfinite(x)], q)
+    return math.nan if p is None else p
 
 
 def _mean(values: list[float]) -> float:
