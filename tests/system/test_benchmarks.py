@@ -1,4 +1,4 @@
-"""Every benchmark the README lists runs to its end with its smallest arguments, and the cross-checks
+"""Every benchmark docs/BENCHMARKS.md lists runs to its end with its smallest arguments, and the cross-checks
 it prints hold (the peers' final states agree, the placements' and runs' timeseries.csv are
 identical, a campaign's rows are the same on every cluster). No timing is asserted: the figures are
 the benchmarks' business. A benchmark nobody runs rots (bench_fmu_step.py built a plant class that had
@@ -40,12 +40,13 @@ FAST = [c for c in CASES if c[0] in ("bench_fmu_step.py", "bench_nsb.py", "bench
 DISAGREES = re.compile(r"DIFFERS|identical to in-process: False|same rows: False")
 
 
-def test_the_readme_lists_every_benchmark():
-    readme = (ROOT / "README.md").read_text()
+def test_the_benchmarks_page_lists_every_benchmark_and_the_readme_points_to_it():
+    page = (ROOT / "docs" / "BENCHMARKS.md").read_text()
     scripts = sorted(p.name for p in (ROOT / "benchmarks").glob("bench_*.py"))
     assert scripts == sorted({c[0] for c in CASES}), "a benchmark without a smoke case here"
     for name in scripts:
-        assert f"python benchmarks/{name}" in readme, f"{name} is not in the README's Benchmarks"
+        assert f"python benchmarks/{name}" in page, f"{name} is not in docs/BENCHMARKS.md's list"
+    assert "docs/BENCHMARKS.md" in (ROOT / "README.md").read_text()
 
 
 @pytest.mark.parametrize(("script", "args", "ran"), some_slow(CASES, FAST), ids=lambda v: v if isinstance(v, str)
