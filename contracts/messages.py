@@ -140,9 +140,13 @@ class ColavStatus(Message):
     avoidance_course_rad: Finite | None = Field(None, description="Course of the replacement segment; None: "
                                                 "keep to the route (or, in ca_mode, keep course and speed)")
     path_update: Literal["continue", "restart"] = "continue"
+    speed_mps: Finite | None = Field(None, ge=0.0, description="The along-track speed the formation is to sail "
+                                     "(U_d, 6.32); None: the mission speed")
     safety_angle_rad: Finite | None = None
     distance_m: Finite | None = None
     t_cpa_s: Finite | None = None
+    diagnostics: dict[str, Finite] = Field(default_factory=dict, description="What the method wants recorded "
+                                           "(SB-MPC: its hazard, the chosen offset and speed factor)")
 
 
 class ClockTick(Message):

@@ -208,8 +208,17 @@ class Trajectory(Section):
 
 
 class Colav(Section):
-    """Constant avoidance angle with COLREGs (thesis ch. 5); defaults are the thesis 8.2 values. The
-    parameters after `placement` are this project's additions to the method (README, "How it decides")."""
+    """COLAV: which method (`method`) and, for the default one, the thesis's constant avoidance angle with
+    COLREGs (ch. 5), its parameters (defaults are the thesis 8.2 values; those after `placement` are this
+    project's additions to the method: docs/colav.md). Another method's parameters are its own table under
+    `methods`."""
+
+    method: str = Field("caa", description="The COLAV method: caa (the thesis's constant avoidance angle), sbmpc "
+                        "(Johansen et al. 2016), a method of an installed package (entry-point group "
+                        "usvcosim.colav_methods) or \"package.module:Class\"")
+    methods: dict[str, dict[str, Any]] = Field(
+        default_factory=dict, description="Each method's own parameters, [colav.methods.<name>], validated by the "
+        "method's model; caa's are this section's")
 
     d_ca_m: float = Field(345.0, gt=0.0, description="d_ca (5.12): 300 m + 40 m formation + 5 m hull")
     d_critical_m: float = Field(195.0, gt=0.0, description="d_critical (5.26)")

@@ -191,6 +191,36 @@ def classify(system: Body, obstacle: Body, static_speed_mps: float, own_speed: f
     return "overtaking" if own > obstacle.speed else "overtaken"  # (5.24)
 
 
+#: Rule 13(b): a vessel is overtaking when it comes up from more than 22.5 deg abaft the other's beam.
+ABAFT_THE_BEAM = math.pi / 2 + math.pi / 8
+
+
+def rule_situation(system: Body, obstacle: Body, static_speed_mps: float, own_speed: float | None = None
+                   ) -> ColregsRole:
+    """The COLREGS situation by the rules' own definitions rather than the thesis's course-difference sectors:
+    overtaking and being overtaken by rule 13(b)'s bearing (the one coming up from more than 22.5 deg
+    abaft the other's beam; the faster of the two when both are), head-on by (5.18)'s reciprocal courses
+    with the other ahead of the beam (rule 14), and any other vessel crossing (rule 15): from starboard
+    the formation gives way, from port it stands on. A vessel crossing from the starboard bow at a fine
+    angle, which (5.24)'s sectors call overtaking, is a crossing vessel here."""
+    if obstacle.speed < static_speed_mps:
+        return "static"
+    own = system.speed if own_speed is None else own_speed
+    dn, de = obstacle.north_m - system.north_m, obstacle.east_m - system.east_m
+    bearing = wrap_pi(math.atan2(de, dn) - system.course)  # of the obstacle, from the formation's course
+    back = wrap_pi(math.atan2(-de, -dn) - obstacle.course)  # of the formation, from the obstacle's course
+    we_overtake, it_overtakes = abs(back) > ABAFT_THE_BEAM, abs(bearing) > ABAFT_THE_BEAM
+    if we_overtake and it_overtakes:
+        return "overtaking" if own > obstacle.speed else "overtaken"
+    if we_overtake:
+        return "overtaking"
+    if it_overtakes:
+        return "overtaken"
+    if abs(wrap_pi(system.course - obstacle.course)) >= HEAD_ON and abs(bearing) < math.pi / 2:
+        return "head-on"
+    return "give-way" if bearing > 0.0 else "stand-on"
+
+
 def nearest_edge(cone: Cone, course: float, tie_band_rad: float) -> int:
     """(5.16)/(5.27): the edge closest to the current course; starboard inside the tie band, so that
     two vessels computing it apart with slightly different inputs agree."""

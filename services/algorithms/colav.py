@@ -52,6 +52,7 @@ from usvcosim.contracts.base import ColregsRole, Turn
 from usvcosim.services.algorithms.angles import wrap_pi
 from usvcosim.services.algorithms.caa import ROLE_PRIORITY, Body, classify, cpa, turning_edge, vision_cone
 from usvcosim.services.algorithms.colav_geometry import ColavParameters, Sight, distance, edges
+from usvcosim.services.algorithms.colav_method import Encounter
 
 
 @dataclass
@@ -65,16 +66,6 @@ class Decision:
     safety_angle: float | None = None
     distance_m: float | None = None
     t_cpa_s: float | None = None
-
-
-@dataclass
-class Encounter:
-    obstacle: str
-    colregs: ColregsRole
-    turn: Turn
-    critical_mode: bool
-    t_in: float
-    t_out: float | None = None
 
 
 TURNS: dict[int | None, Turn] = {1: "port", 2: "starboard", None: "none"}  # the edge j followed
@@ -310,12 +301,6 @@ class Colav:
             enc.turn = a.turn
         t_cpa = max(cpa(system, obstacles[n])[0] for n in members)
         a.hold_until = max(a.hold_until, t + t_cpa + self.p.critical_extra_hysteresis_s)
-
-    def finish(self, t: float) -> None:
-        if self.active is not None:
-            for enc in self.active.encounters.values():
-                if enc.t_out is None:
-                    enc.t_out = round(t, 6)
 
 
 def course_to(system: Body, point: tuple[float, float]) -> float:

@@ -95,7 +95,8 @@ class FormationGuidance:
                  step_s: float, rotation_feedforward: bool = True):
         self.path = PathGenerator([(w[0], w[1]) for w in waypoints], inscribed_radius_m, circle_frequency)
         self.nsb = NullSpaceController(offsets, gains_path_frame, inter_vessel_min_m, inter_vessel_gain)
-        self.speed = speed_mps
+        self.speed = speed_mps  # U_d (6.32): the mission's, or COLAV's while it commands one
+        self.mission_speed = speed_mps
         self.mu = lookahead_mu
         self.k_theta = k_theta
         self.h = step_s
@@ -106,14 +107,16 @@ class FormationGuidance:
         self.last_telemetry: FormationTelemetry | None = None
 
     def apply_colav(self, ca_mode: bool, course: float | None, mode: str, vessels: Sequence[Kinematics],
-                    episode: tuple = ()) -> None:
+                    episode: tuple = (), speed: float | None = None) -> None:
         """Path update from COLAV (6.3.2): a replacement segment at `course` while in CA mode, entered and
-        left through inscribed circles with suggestion 2, then the route again.
+        left through inscribed circles with suggestion 2, then the route again; the along-track speed U_d
+        (6.32) is COLAV's `speed` while it commands one, the mission's otherwise.
 
         During a turn the circle's target angle follows `course` (6.60, "updated while turning"); on
         the straight segment a `course` that differs from it starts a new turn (COLAV changes the held
         course only when it leads into the cone again). A new `episode` (another obstacle, turning
         direction or critical mode) starts a new turn too."""
+        self.speed = self.mission_speed if speed is None else speed
         bary = barycenter(vessels)
         if ca_mode and course is not None:
             segment = self.path.segment

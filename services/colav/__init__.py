@@ -8,6 +8,7 @@ from usvcosim.contracts.scenario import Scenario
 from usvcosim.contracts.topics import Key
 from usvcosim.contracts.topology import colav_enabled, per_vessel, state_link
 from usvcosim.services.colav.core import ColavCore
+from usvcosim.services.colav.methods import parameters_of
 from usvcosim.services.kinds import BuildContext, ServiceKind, owned_keys
 
 
@@ -23,7 +24,9 @@ def build(ctx: BuildContext) -> ColavCore:
 
 
 def prepare(scenario: Scenario) -> Scenario:
-    """The sensed tracks COLAV reads (`colav.tracks_from`) come from a service of this run."""
+    """The method `colav.method` names exists and its parameters are valid (services.colav.methods); the
+    sensed tracks COLAV reads (`colav.tracks_from`) come from a service of this run."""
+    parameters_of(scenario)
     source = scenario.colav.tracks_from
     key = topics.tracks("run", source=source)
     if not any(key in keys for keys in owned_keys(scenario, "run").values()):

@@ -130,7 +130,7 @@ class ControllerCore(Core):
             colav = inputs.get(self._colav_key) if self._colav_key else None
             if isinstance(colav, ColavStatus):
                 self.guidance.apply_colav(colav.ca_mode, colav.avoidance_course_rad, colav.path_update, kin,
-                                          (colav.obstacle, colav.turn, colav.critical_mode))
+                                          (colav.obstacle, colav.turn, colav.critical_mode), colav.speed_mps)
             refs, tel = self.guidance.step(t, kin)
             setpoints = {v: (r.surge_mps, r.heading_rad) for v, r in zip(self.all_vessels, refs, strict=True)}
             status.append((self._formation_key, formation_status(
