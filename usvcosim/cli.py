@@ -7,6 +7,7 @@
     usvcosim export-schemas [--check]               write / check contracts/schemas/*.json
     usvcosim campaign FILE|imazu|thesis [--out DIR] [--workers N | --scheduler ADDR] [--resume]
     usvcosim report DIR                             rebuild a campaign's report.html
+    usvcosim report --compare DIR1 DIR2 [--out F]   campaigns side by side on their common encounters
     usvcosim study latency SCENARIO --link L --delays ... [--set K=V] --out DIR   a latency campaign
     usvcosim service NAME... --connect EP --run ID --scenario FILE --out DIR   services, by hand
 """
@@ -217,13 +218,23 @@ def cmd_campaign(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
+    """A campaign's report.html again, or (--compare) campaigns side by side on their common encounters."""
     from usvcosim.contracts.errors import InputError
+
+    folders = [Path(d) for d in ([args.dir] if args.dir else []) + (args.compare or [])]
+    if not folders or (args.compare and len(folders) < 2):
+        return _campaign_error(InputError("report: a campaign folder, or --compare DIR1 DIR2 [...]"))
+    for out in folders:
+        if not (out / "campaign.json").is_file() or not (out / "runs.parquet").is_file():
+            return _campaign_error(InputError(f"{out}: not a campaign folder (no campaign.json / runs.parquet)"))
+    if args.compare:
+        from usvcosim.services.studies.compare import write_comparison
+
+        print(write_comparison(folders, Path(args.out)))
+        return 0
     from usvcosim.services.studies.report import write_report
 
-    out = Path(args.dir)
-    if not (out / "campaign.json").is_file() or not (out / "runs.parquet").is_file():
-        return _campaign_error(InputError(f"{out}: not a campaign folder (no campaign.json / runs.parquet)"))
-    print(write_report(out))
+    print(write_report(folders[0]))
     return 0
 
 
@@ -388,8 +399,11 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--quiet", action="store_true", help="no progress bar")
     c.set_defaults(func=cmd_campaign)
 
-    rep = sub.add_parser("report", help="rebuild the report of a campaign folder")
-    rep.add_argument("dir")
+    rep = sub.add_parser("report", help="rebuild the report of a campaign folder, or compare campaigns")
+    rep.add_argument("dir", nargs="?", help="a campaign folder")
+    rep.add_argument("--compare", nargs="+", metavar="DIR", help="campaign folders (with DIR, if given) side by side "
+                     "on the encounters they all ran")
+    rep.add_argument("--out", default="compare.html", help="where --compare writes its page (compare.html)")
     rep.set_defaults(func=cmd_report)
 
     s = sub.add_parser("service", help="run one service, or several in one process (as the runner does, or by hand)")

@@ -57,16 +57,17 @@ def method_class(name: str) -> type[ColavMethod]:
 
 def parameters_of(scenario: Scenario) -> tuple[type[ColavMethod], BaseModel]:
     """The scenario's method and its validated parameters. ScenarioError naming `colav.methods.<name>...` for
-    a bad value, a table of a method that does not exist, or a table given to `caa`."""
+    a bad value in any method's table, a table of a method that does not exist, or a table given to `caa`."""
     c = scenario.colav
-    for name in c.methods:
+    tables: dict[str, BaseModel] = {}
+    for name, table in c.methods.items():  # every table, the chosen method's or not: a typo is no unused setting
         if name == "caa":
             raise _refused("colav.methods.caa: the constant avoidance angle's parameters are [colav]'s own keys")
-        method_class(name)  # a table of a method that does not exist is a typo, not a method left unused
+        tables[name] = validate_table(method_class(name).Parameters, table, f"colav.methods.{name}")
     cls = method_class(c.method)
     if cls.Parameters is ColavSection:
         return cls, c
-    return cls, validate_table(cls.Parameters, c.methods.get(c.method), f"colav.methods.{c.method}")
+    return cls, tables.get(c.method) or validate_table(cls.Parameters, None, f"colav.methods.{c.method}")
 
 
 def build_method(scenario: Scenario) -> ColavMethod:

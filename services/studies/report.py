@@ -11,9 +11,7 @@ and the table of failed runs.
 
 from __future__ import annotations
 
-import base64
 import html
-import io
 import json
 import math
 from collections import defaultdict
@@ -24,44 +22,20 @@ import numpy as np
 
 from usvcosim.contracts.campaign import Campaign
 from usvcosim.contracts.scenario_file import standalone_document, validate_scenario
-from usvcosim.services.algorithms.stats import percentile
+from usvcosim.services.studies.compare import by_method, comparison_html, on_the_same_encounters
+from usvcosim.services.studies.pages import (
+    CSS,
+    ROLE_ORDER,
+    Row,
+    finite_mean,
+    html_table,
+    num,
+    pct,
+    png,
+    pyplot,
+    targets_of,
+)
 from usvcosim.services.studies.store import read_specs, read_table
-
-Row = dict[str, Any]
-
-
-def _plt() -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _png(fig: Any) -> str:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=96)
-    _plt().close(fig)
-    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode()
-
-
-def _num(x: Any) -> float:
-    return float(x) if isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) else math.nan
-
-
-def targets_of(rows: list[Row]) -> list[dict[str, Any]]:
-    """One record per (run, obstacle): the o{i}.* columns without their prefix, with the run's name."""
-    out = []
-    for r in rows:
-        i = 0
-        while r.get(f"o{i}.name") is not None:
-            rec = {k[len(f"o{i}."):]: v for k, v in r.items() if k.startswith(f"o{i}.")}
-            rec.update(run=r["name"], completed=r.get("completed"), drawn_role=r.get(f"t{i}.drawn_role"),
-                       behaviour=r.get(f"t{i}.behaviour"))
-            out.append(rec)
-            i += 1
-    return out
 
 
 def worst_runs(rows: list[Row], n: int) -> list[Row]:
@@ -70,9 +44,9 @@ def worst_runs(rows: list[Row], n: int) -> list[Row]:
     done = [r for r in rows if r.get("completed")]
 
     def key(r: Row) -> tuple[float, float, float]:
-        c = _num(r.get("min_clearance_m"))
-        s = _num(r.get("score_min"))
-        f = _num(r.get("max_formation_error_m"))
+        c = num(r.get("min_clearance_m"))
+        s = num(r.get("score_min"))
+        f = num(r.get("max_formation_error_m"))
         return (c if not math.isnan(c) else math.inf, s if not math.isnan(s) else math.inf,
                 -f if not math.isnan(f) else 0.0)
 
@@ -82,11 +56,11 @@ def worst_runs(rows: list[Row], n: int) -> list[Row]:
 # --- figures ---------------------------------------------------------------------------------------
 
 def fig_clearance_histogram(targets: list[dict[str, Any]], campaign: Campaign) -> str | None:
-    c = np.array([_num(t.get("min_clearance_m")) for t in targets])
+    c = np.array([num(t.get("min_clearance_m")) for t in targets])
     c = c[np.isfinite(c)]
     if not len(c):
         return None
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 3.6))
     ax.hist(c, bins=min(60, max(10, len(c) // 5)), color="C0", alpha=0.8)
     p = campaign.scores
@@ -98,19 +72,19 @@ def fig_clearance_histogram(targets: list[dict[str, Any]], campaign: Campaign) -
     ax.legend(fontsize=8)
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    return _png(fig)
+    return png(fig)
 
 
 def fig_clearance_map(targets: list[dict[str, Any]]) -> str | None:
-    pts = [t for t in targets if math.isfinite(_num(t.get("relative_bearing_deg")))
-           and math.isfinite(_num(t.get("speed_mps")))]
+    pts = [t for t in targets if math.isfinite(num(t.get("relative_bearing_deg")))
+           and math.isfinite(num(t.get("speed_mps")))]
     if not pts:
         return None
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.2))
-    b = np.array([_num(t["relative_bearing_deg"]) for t in pts])
-    u = np.array([_num(t["speed_mps"]) for t in pts])
-    c = np.array([_num(t.get("min_clearance_m")) for t in pts])
+    b = np.array([num(t["relative_bearing_deg"]) for t in pts])
+    u = np.array([num(t["speed_mps"]) for t in pts])
+    c = np.array([num(t.get("min_clearance_m")) for t in pts])
     sc = ax.scatter(b, u, c=np.clip(c, 0, 200), cmap="viridis", s=18, vmin=0, vmax=200)
     fig.colorbar(sc, ax=ax, label="least clearance [m] (200+ clipped)")
     hit = c <= 0.0
@@ -128,22 +102,19 @@ def fig_clearance_map(targets: list[dict[str, Any]]) -> str | None:
         ax.legend(fontsize=8, loc="upper right")
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    return _png(fig)
-
-
-ROLE_ORDER = ("head-on", "give-way", "stand-on", "overtaking", "overtaken", "static", "none")
+    return png(fig)
 
 
 def fig_scores_by_role(targets: list[dict[str, Any]]) -> str | None:
     by: dict[str, list[float]] = defaultdict(list)
     for t in targets:
-        s = _num(t.get("rule"))
+        s = num(t.get("rule"))
         if math.isfinite(s):
             by[str(t.get("role"))].append(s)
     roles = [r for r in ROLE_ORDER if by.get(r)] + sorted(set(by) - set(ROLE_ORDER))
     if not roles:
         return None
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 3.6))
     ax.boxplot([by[r] for r in roles], showmeans=True)
     ax.set_xticks(range(1, len(roles) + 1), [f"{r}\n(n={len(by[r])})" for r in roles])
@@ -151,25 +122,25 @@ def fig_scores_by_role(targets: list[dict[str, Any]]) -> str | None:
     ax.set_ylabel("COLREGs score of the role's rule")
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    return _png(fig)
+    return png(fig)
 
 
 def fig_sweeps(rows: list[Row]) -> str | None:
     params = sorted({k for r in rows for k in r if k.startswith("param.")})
     params = [p for p in params if len({json.dumps(r.get(p)) for r in rows}) > 1]
     metrics = [m for m in ("min_clearance_m", "score_min", "max_formation_error_m", "max_cross_track_error_m")
-               if any(math.isfinite(_num(r.get(m))) for r in rows)]
+               if any(math.isfinite(num(r.get(m))) for r in rows)]
     if not params or not metrics:
         return None
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(len(params), len(metrics), figsize=(3.0 * len(metrics) + 0.5, 2.6 * len(params) + 0.4),
                              squeeze=False)
     failed = [not r.get("completed") for r in rows]
     for i, p in enumerate(params):
-        x = [_num(r.get(p)) for r in rows]
+        x = [num(r.get(p)) for r in rows]
         for j, m in enumerate(metrics):
             ax = axes[i][j]
-            y = [_num(r.get(m)) for r in rows]
+            y = [num(r.get(m)) for r in rows]
             ax.plot(x, y, "o", ms=4, alpha=0.7)
             bad = [(a, b) for a, b, f in zip(x, y, failed, strict=True) if f]
             if bad:
@@ -178,7 +149,7 @@ def fig_sweeps(rows: list[Row]) -> str | None:
             ax.set_title(m, fontsize=9)
             ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    return _png(fig)
+    return png(fig)
 
 
 def fig_track(out: Path, row: Row, vessels: list[str], obstacles: list[str]) -> str | None:
@@ -186,7 +157,7 @@ def fig_track(out: Path, row: Row, vessels: list[str], obstacles: list[str]) -> 
     if not path.exists():
         return None
     tr = np.load(path)
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(4.6, 4.2))
     for i, v in enumerate(vessels):
         if f"{v}_east_m" in tr:
@@ -198,7 +169,7 @@ def fig_track(out: Path, row: Row, vessels: list[str], obstacles: list[str]) -> 
     for j, o in enumerate(obstacles):
         if f"{o}_east_m" in tr:
             ax.plot(tr[f"{o}_east_m"], tr[f"{o}_north_m"], lw=1, ls="--", color=f"C{j + 3}", label=o)
-            t_min = _num(row.get(f"o{j}.t_min_clearance_s"))
+            t_min = num(row.get(f"o{j}.t_min_clearance_s"))
             if math.isfinite(t_min):
                 k = int(np.argmin(np.abs(tr["t_s"] - t_min)))
                 ax.plot(tr[f"{o}_east_m"][k], tr[f"{o}_north_m"][k], "o", color=f"C{j + 3}")
@@ -207,38 +178,15 @@ def fig_track(out: Path, row: Row, vessels: list[str], obstacles: list[str]) -> 
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("east [m]")
     ax.set_ylabel("north [m]")
-    c = _num(row.get("min_clearance_m"))
+    c = num(row.get("min_clearance_m"))
     ax.set_title(f"{row['name']}\nleast clearance {c:.1f} m" if math.isfinite(c) else row["name"], fontsize=8)
     ax.legend(fontsize=7)
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    return _png(fig)
+    return png(fig)
 
 
 # --- the page ----------------------------------------------------------------------------------------
-
-def _table(rows: list[list[Any]], head: list[str]) -> str:
-    def cell(x: Any) -> str:
-        if isinstance(x, float):
-            return f"{x:.4g}" if math.isfinite(x) else ""
-        return html.escape("" if x is None else str(x))
-
-    out = ["<table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in head) + "</tr>"]
-    out += ["<tr>" + "".join(f"<td>{cell(x)}</td>" for x in r) + "</tr>" for r in rows]
-    return "\n".join(out) + "</table>"
-
-
-def _pct(values: list[float], q: float) -> float:
-    """stats.percentile of the finite values; NaN (shown as "nan") when there are none."""
-    p = percentile([x for x in values if math.isfinite(x)], q)
-    return math.nan if p is None else p
-
-
-def _mean(values: list[float]) -> float:
-    """The mean of the finite values (NaN when there are none: no numpy warning on the console)."""
-    v = [x for x in values if math.isfinite(x)]
-    return float(np.mean(v)) if v else math.nan
-
 
 def _fixed(x: float) -> str:
     return f"{x:.3f}" if math.isfinite(x) else ""
@@ -246,7 +194,7 @@ def _fixed(x: float) -> str:
 
 def summary_figures(rows: list[Row], meta: dict[str, Any]) -> list[list[Any]]:
     targets = targets_of(rows)
-    clear = [_num(t.get("min_clearance_m")) for t in targets]
+    clear = [num(t.get("min_clearance_m")) for t in targets]
     done = [r for r in rows if r.get("completed")]
     last = meta.get("last", {})
     figures: list[list[Any]] = [
@@ -255,10 +203,10 @@ def summary_figures(rows: list[Row], meta: dict[str, Any]) -> list[list[Any]]:
         ["runs with a hit (clearance <= 0)", sum(bool(r.get("collision")) for r in rows)],
         ["targets", len(targets)],
         ["least clearance p01 / p05 / median [m]",
-         " / ".join(f"{_pct(clear, q):.1f}" for q in (1, 5, 50)) if targets else ""],
+         " / ".join(f"{pct(clear, q):.1f}" for q in (1, 5, 50)) if targets else ""],
         ["runs that needed critical mode", sum(bool(r.get("critical_mode")) for r in rows)],
         ["mean COLREGs score (rule of the role)",
-         _fixed(_mean([_num(t.get('rule')) for t in targets]))],
+         _fixed(finite_mean([num(t.get('rule')) for t in targets]))],
         ["wall time of the last session [s]", last.get("wall_s")],
         ["runs per minute", last.get("runs_per_min")], ["Dask workers", last.get("workers")],
         ["scheduler", last.get("scheduler")],
@@ -275,19 +223,13 @@ def role_table(targets: list[dict[str, Any]]) -> list[list[Any]]:
         ts = by[role]
 
         def mean(key: str, ts: list[dict[str, Any]] = ts) -> float:
-            return _mean([_num(t.get(key)) for t in ts])
+            return finite_mean([num(t.get(key)) for t in ts])
 
         agree = [t for t in ts if t.get("colav_role") is not None]
         out.append([role, len(ts), mean("safety"), mean("rule8"), mean("rule"),
-                    sum(_num(t.get("min_clearance_m")) <= 0 for t in ts),
+                    sum(num(t.get("min_clearance_m")) <= 0 for t in ts),
                     f"{sum(t.get('colav_role') == role for t in agree)}/{len(agree)}" if agree else ""])
     return out
-
-
-CSS = """body{font-family:sans-serif;max-width:1100px;margin:1em auto;padding:0 1em;color:#222}
-table{border-collapse:collapse;margin:.5em 0 1.5em}td,th{border:1px solid #ccc;padding:3px 8px;font-size:13px}
-th{background:#f3f3f3}img{max-width:100%}.grid{display:flex;flex-wrap:wrap;gap:8px}.grid img{width:340px}
-code{background:#f3f3f3;padding:1px 4px}"""
 
 
 def write_report(out: Path, runs: list[Any] | None = None) -> Path:
@@ -320,7 +262,7 @@ def write_report(out: Path, runs: list[Any] | None = None) -> Path:
              f"<style>{CSS}</style></head><body>",
              f"<h1>Campaign {html.escape(campaign.name)}</h1>",
              f"<p>{html.escape(campaign.description)}</p>" if campaign.description else "",
-             "<h2>Figures</h2>", _table(summary_figures(rows, meta), ["", ""])]
+             "<h2>Figures</h2>", html_table(summary_figures(rows, meta), ["", ""])]
     images = [("Least clearance of every target", fig_clearance_histogram(targets, campaign)),
               ("Clearance over relative bearing and target speed", fig_clearance_map(targets)),
               ("COLREGs scores by role (Woerner 2016, 2019; services/algorithms/colregs_scores.py)",
@@ -332,12 +274,15 @@ def write_report(out: Path, runs: list[Any] | None = None) -> Path:
     if targets:
         parts += ["<h2>By role</h2>", "<p>role: the evaluator's, from the geometry at detection; COLAV agrees: "
                   "how often the COLAV under test classified it the same.</p>",
-                  _table(role_table(targets), ["role", "targets", "safety", "rule 8", "rule score", "hits",
+                  html_table(role_table(targets), ["role", "targets", "safety", "rule 8", "rule score", "hits",
                                                "COLAV agrees"])]
+    methods = by_method(rows)
+    if len(methods) > 1:  # a sweep over colav.method or a method's parameters
+        parts += ["<h2>COLAV methods side by side</h2>", *comparison_html(on_the_same_encounters(methods))]
     if worst:
         parts.append(f"<h2>The worst {len(worst)} runs</h2><p>Each one's scenario is in <code>worst/</code>: "
                      "<code>usvcosim run worst/NAME.toml</code> reproduces it.</p>")
-        parts.append(_table([[r["name"], r.get("source"), _num(r.get("min_clearance_m")), _num(r.get("score_min")),
+        parts.append(html_table([[r["name"], r.get("source"), num(r.get("min_clearance_m")), num(r.get("score_min")),
                               r.get("collision_parts"), r.get("critical_mode")] for r in worst],
                             ["run", "from", "least clearance [m]", "least score", "hit parts", "critical mode"]))
         cells = []
@@ -352,7 +297,7 @@ def write_report(out: Path, runs: list[Any] | None = None) -> Path:
     parts.append(f"<h2>Failed runs ({len(failed)})</h2>")
     if failed:
         parts.append("<p>Each one's scenario is in <code>failed/</code>.</p>")
-        parts.append(_table([[r["name"], r.get("failed_service"), r.get("failure"), r.get("timed_out"),
+        parts.append(html_table([[r["name"], r.get("failed_service"), r.get("failure"), r.get("timed_out"),
                               r.get("steps")] for r in failed],
                             ["run", "failed", "reason", "timed out", "steps done"]))
     else:

@@ -29,6 +29,7 @@ def summary_row(s: RunSummary, scenario: Scenario) -> dict[str, Any]:
         "failure": s.failure.reason if s.failure else None,
         "timed_out": bool(s.failure and s.failure.service == "runner" and s.failure.reason.startswith("timed out")),
         "collision": s.collision, "collisions": len(s.collisions or []),
+        "colav_method": scenario.colav.method,
         "collision_parts": ",".join(sorted({c.part for c in s.collisions or []})) or None,
     }
     if s.path is not None:
@@ -84,6 +85,33 @@ def obstacle_columns(s: RunSummary, scenario: Scenario, d: dict[str, np.ndarray]
         row["score_min"] = _r(min(rule_scores))
         row["score_mean"] = _r(sum(rule_scores) / len(rule_scores))
     return row
+
+
+def route_progress_m(north: float, east: float, waypoints: list[tuple[float, float]]) -> float:
+    """How far along the route (its legs, the last one extended beyond its waypoint) the point's projection
+    onto the nearest leg lies."""
+    best, best_d, done = 0.0, math.inf, 0.0
+    for i, (a, b) in enumerate(zip(waypoints, waypoints[1:], strict=False)):
+        ln, le = b[0] - a[0], b[1] - a[1]
+        length = math.hypot(ln, le)
+        s = ((north - a[0]) * ln + (east - a[1]) * le) / length
+        s = max(0.0, s if i == len(waypoints) - 2 else min(s, length))
+        d = math.hypot(a[0] + ln * s / length - north, a[1] + le * s / length - east)
+        if d < best_d:
+            best, best_d = done + s, d
+        done += length
+    return best
+
+
+def route_columns(d: dict[str, np.ndarray], scenario: Scenario) -> dict[str, Any]:
+    """`time_lost_s`: the run's time less the time the route's progress at its end takes at the mission
+    speed (what avoiding cost, and what a speed reduction cost: both show as progress not made)."""
+    m = scenario.mission
+    if m is None or "barycenter_north_m" not in d or not len(d["t_s"]):
+        return {}
+    progress = route_progress_m(float(d["barycenter_north_m"][-1]), float(d["barycenter_east_m"][-1]),
+                                [(w[0], w[1]) for w in m.waypoints])
+    return {"time_lost_s": _r(float(d["t_s"][-1]) - progress / m.speed_mps, 3)}
 
 
 def track_of(d: dict[str, np.ndarray], scenario: Scenario, step_s: float) -> dict[str, np.ndarray]:

@@ -16,7 +16,7 @@ import numpy as np
 
 from usvcosim.contracts.campaign import Scores
 from usvcosim.contracts.scenario import Plant, Scenario
-from usvcosim.services.studies.rows import obstacle_columns, summary_row, track_of
+from usvcosim.services.studies.rows import obstacle_columns, route_columns, summary_row, track_of
 from usvcosim.services.studies.store import RunSpec
 
 
@@ -76,6 +76,8 @@ def execute_run(spec: RunSpec, params: Scores, timeout_s: float, mode: str, fmu:
             d = read_timeseries(csv) if csv.exists() else None
         row.update(summary_row(s, scenario))
         row.update(obstacle_columns(s, scenario, d, params))
+        if d is not None:
+            row.update(route_columns(d, scenario))
         if d is not None and len(d["t_s"]):
             track = track_of(d, scenario, scenario.simulation.step_s)
         row["steps_per_s"] = s.timing.steps_per_s
