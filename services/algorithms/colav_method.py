@@ -18,7 +18,7 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import ClassVar
 
-from pydantic import BaseModel
+from pydantic import BaseModel, ConfigDict
 
 from usvcosim.contracts.base import ColregsRole, Turn
 from usvcosim.contracts.scenario import Scenario
@@ -97,6 +97,12 @@ class Encounter:
     critical_mode: bool
     t_in: float
     t_out: float | None = None
+
+
+class NoParameters(BaseModel):
+    """The table of a method that takes no parameters: it must be empty."""
+
+    model_config = ConfigDict(extra="forbid")
 
 
 class ColavMethod(ABC):

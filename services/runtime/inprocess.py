@@ -27,8 +27,12 @@ from usvcosim.services.runtime.supervisor import RunFailed
 
 
 class InProcessRun:
-    def __init__(self, scenario: Scenario, run_id: str, out_dir: str | Path, observer_processes: bool = False):
+    def __init__(self, scenario: Scenario, run_id: str, out_dir: str | Path, observer_processes: bool = False,
+                 tap: Callable[[str, Message], None] | None = None):
+        """`tap(key, message)`: every message published, as it is (a Gymnasium environment's ground truth)."""
         self.scenario = scenario
+        self.tap = tap
+        self._confirming: list[Core] = []
         self.run_id = run_id
         self.out_dir = Path(out_dir)
         self.cores: list[Core] = []
@@ -75,6 +79,8 @@ class InProcessRun:
         return out
 
     def _publish(self, key: str, msg: Message) -> None:
+        if self.tap is not None:
+            self.tap(key, msg)
         receivers = self._receivers.get(key)
         if receivers is None:
             receivers = self._receivers[key] = self._deliveries(key)
@@ -86,37 +92,43 @@ class InProcessRun:
             except Exception as exc:  # an observer's write (a full disk): the run stops with its name
                 raise RunFailed(instance, f"{type(exc).__name__}: {exc}") from exc
 
-    def run(self, steps: int, progress: Callable[[int], None] | None = None) -> int:
+    def start(self) -> None:
+        """Before step 0: the initial outputs (the plant's initial states)."""
         for core in self.cores:
             for key, msg in core.initial_outputs():
                 self._publish(key, msg)
-        done = 0
-        confirming = [g.core for g in self.gates if g.core.observer]  # rows written as the run goes
+        self._confirming = [g.core for g in self.gates if g.core.observer]  # rows written as the run goes
+
+    def advance(self, k: int) -> None:
+        """Step k of every core, in step order; the observers write what it completed."""
+        t0 = time.perf_counter_ns()
+        for gate in self.gates:
+            inputs = gate.lockstep_inputs(k)
+            if inputs is None:  # check_schedule and the gate make this impossible; say so if it ever is not
+                raise RunFailed(gate.core.instance, f"inputs of step {k} missing in-process")
+            try:
+                outputs = gate.core.step(k, inputs)
+            except Exception as exc:  # as a service process's would, the run stops with the core's name
+                raise RunFailed(gate.core.instance, f"{type(exc).__name__}: {exc}") from exc
+            for key, msg in outputs:
+                self._publish(key, msg)
+            gate.stepped(k)
+        self.step_wall_ns.append(time.perf_counter_ns() - t0)
+        for core in self._confirming:
+            try:
+                core.confirm(k)
+            except Exception as exc:  # its rows' write (a full disk): the run stops with its name
+                raise RunFailed(core.instance, f"{type(exc).__name__}: {exc}") from exc
+        for o in self.observers:
+            o.completed = k + 1
+
+    def run(self, steps: int, progress: Callable[[int], None] | None = None) -> int:
+        self.start()
         for k in range(steps):
-            t0 = time.perf_counter_ns()
-            for gate in self.gates:
-                inputs = gate.lockstep_inputs(k)
-                if inputs is None:  # check_schedule and the gate make this impossible; say so if it ever is not
-                    raise RunFailed(gate.core.instance, f"inputs of step {k} missing in-process")
-                try:
-                    outputs = gate.core.step(k, inputs)
-                except Exception as exc:  # as a service process's would, the run stops with the core's name
-                    raise RunFailed(gate.core.instance, f"{type(exc).__name__}: {exc}") from exc
-                for key, msg in outputs:
-                    self._publish(key, msg)
-                gate.stepped(k)
-            self.step_wall_ns.append(time.perf_counter_ns() - t0)
-            done = k + 1
-            for core in confirming:
-                try:
-                    core.confirm(k)
-                except Exception as exc:  # its rows' write (a full disk): the run stops with its name
-                    raise RunFailed(core.instance, f"{type(exc).__name__}: {exc}") from exc
-            for o in self.observers:
-                o.completed = done
+            self.advance(k)
             if progress:
-                progress(done)
-        return done
+                progress(k + 1)
+        return steps
 
     def reports(self) -> dict[str, CoreReport]:
         """Every core's report, with its links' samples; an observer process that never reported: the

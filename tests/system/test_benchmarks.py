@@ -22,6 +22,8 @@ CASES = [
     ("bench_fmu_step.py", ["--steps", "200"], "target <= 10 µs per vessel per step"),
     ("bench_nsb.py", ["--steps", "200"], "full formation guidance step"),
     ("bench_colav.py", ["--steps", "20"], "100 obstacles"),
+    ("bench_sbmpc.py", ["--decisions", "3"], "20 targets"),
+    ("bench_gym.py", ["--repeat", "1"], "overhead (plain / gym)"),
     ("bench_cores.py", ["--set", "simulation.duration_s=20"], "the cores but the recorder"),
     ("bench_cores.py", ["--encounters", "3", "--set", "simulation.duration_s=20"], "encounter-42-00003"),
     ("bench_inprocess.py", ["--scenario", "autopilot", "--duration", "10", "--repeat", "1"], "observers apart"),
@@ -35,7 +37,7 @@ CASES = [
     ("bench_links.py", ["--rates", "100", "--duration", "2", "--floor-repeat", "2"], "consecutive ratio"),
 ]
 FAST = [c for c in CASES if c[0] in ("bench_fmu_step.py", "bench_nsb.py", "bench_colav.py", "bench_cores.py",
-                                      "bench_inprocess.py", "bench_peers.py")]
+                                      "bench_inprocess.py", "bench_peers.py", "bench_sbmpc.py")]
 #: what a benchmark prints when its own oracle disagrees
 DISAGREES = re.compile(r"DIFFERS|identical to in-process: False|same rows: False")
 

@@ -24,6 +24,7 @@ KIND_PACKAGES: tuple[str, ...] = tuple(sorted(k.package for k in builtin_kinds()
 #: (the module itself and everything below it) or, for the last layer, exactly one module.
 LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("cli", ("usvcosim.cli", "usvcosim.__main__")),
+    ("gym", ("usvcosim.gym",)),  # the Gymnasium environment: episodes of in-process runs, the agent as COLAV
     ("studies", ("usvcosim.services.studies",)),
     ("runtime", ("usvcosim.services.runtime",)),
     ("results", ("usvcosim.services.results",)),
@@ -46,7 +47,8 @@ RESTRICTED = {
     "dask": ("usvcosim.services.studies",),
     "pyarrow": ("usvcosim.services.results", "usvcosim.services.studies"),  # Parquet; the CSV reader
     "rich": ("usvcosim.services.studies",),
-    "numpy": ("usvcosim.services", "usvcosim.fmus"),  # never in contracts
+    "gymnasium": ("usvcosim.gym",),
+    "numpy": ("usvcosim.services", "usvcosim.fmus", "usvcosim.gym"),  # never in contracts
     # the Foxglove scene and channels, the recorder's MCAP and the live server; the MCAP reader
     "foxglove": ("usvcosim.services.scene", "usvcosim.services.channels", "usvcosim.services.recorder",
                  "usvcosim.services.live"),
