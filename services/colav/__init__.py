@@ -1,4 +1,5 @@
-"""The colav service kind: constant avoidance angle with COLREGs for the formation (thesis ch. 5)."""
+"""The colav service kind: the formation's COLAV, by the method `colav.method` names (services.colav.methods:
+the thesis's constant avoidance angle with COLREGs, ch. 5, SB-MPC, or a method of another package)."""
 
 from __future__ import annotations
 
