@@ -1,7 +1,7 @@
 """The same two-vessel autopilot scenario (scenarios/autopilot-step.toml: same FMU, same gains, same
 steps) run by other ways of stepping an FMU, in one run, interleaved:
 
-1. floor: a plain Python loop over the FMU with pre-built ctypes buffers (services.plant.fmu) and
+1. floor: a plain Python loop over the FMU with pre-built ctypes buffers (usvcosim.fmus.instance) and
    the autopilot called inline: no middleware at all;
 2. libcosimpy (the Open Simulation Platform's libcosim): both FMUs in one execution, the autopilot
    applied from Python every step through an override manipulator, states read by a last-value
@@ -27,14 +27,15 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from usvcosim.contracts.plant import INPUTS, OUTPUTS
+from usvcosim.contracts.plant import ACTUATOR_INPUTS as INPUTS
+from usvcosim.contracts.plant import OUTPUTS
 from usvcosim.contracts.scenario import Scenario
 from usvcosim.contracts.scenario_file import load_scenario
 from usvcosim.contracts.vessel import ODIN_FRIGG
 from usvcosim.fmus.build import ensure_built
+from usvcosim.fmus.instance import UnzippedFmu, open_instance
 from usvcosim.services.algorithms.autopilot import Autopilot
 from usvcosim.services.controller.core import Plan
-from usvcosim.services.plant.fmu import UnzippedFmu, initial_parameters, open_plant
 
 ROOT = Path(__file__).resolve().parents[1]
 STATE = ("north_m", "east_m", "heading_rad", "surge_mps", "sway_mps", "yaw_rate_rps")  # = OUTPUTS[:6], in order
@@ -56,12 +57,14 @@ def command(plan: Plan, ap: Autopilot, t: float, s: tuple[float, ...]) -> tuple[
 
 
 def params(v: object) -> dict[str, float]:
-    return initial_parameters(v.north_m, v.east_m, math.radians(v.heading_deg), v.surge_mps)  # type: ignore[attr-defined]
+    """The FMU's initial-state parameters of a vessel (the plant interface's *_0)."""
+    return {"north_0": v.north_m, "east_0": v.east_m, "heading_0": math.radians(v.heading_deg),  # type: ignore[attr-defined]
+            "surge_0": v.surge_mps, "sway_0": 0.0, "yaw_rate_0": 0.0}  # type: ignore[attr-defined]
 
 
 def floor(sc: Scenario, fmu_path: str) -> tuple[float, Final]:
     fmu = UnzippedFmu.open(fmu_path)
-    plants = {v.name: open_plant(fmu, v.name, params(v)) for v in sc.vessels}
+    plants = {v.name: open_instance(fmu, v.name, params(v), INPUTS, OUTPUTS) for v in sc.vessels}
     ctl = controllers(sc)
     names = list(plants)
     h, n = sc.simulation.step_s, sc.simulation.steps
@@ -70,8 +73,8 @@ def floor(sc: Scenario, fmu_path: str) -> tuple[float, Final]:
         t = k * h
         for name in names:
             p = plants[name]
-            throttle, nozzle = command(*ctl[name], t, tuple(p.outputs[:6]))
-            p.step(throttle, nozzle, h)
+            p.inputs[0], p.inputs[1] = command(*ctl[name], t, tuple(p.outputs[:6]))
+            p.step(h)
     wall = time.perf_counter() - t0
     final = {name: tuple(p.outputs[:6]) for name, p in plants.items()}
     for p in plants.values():

@@ -83,6 +83,18 @@ class ActuatorCommand(Message):
     autopilot: AutopilotTelemetry | None = None
 
 
+class ReferenceCommand(Message):
+    """Controller output for a vessel whose plant brings its own low-level control (plant.interface =
+    reference), held over [t_k, t_k+1): the guidance's references; the thesis's autopilot is not run."""
+
+    topic: ClassVar[str] = "reference"
+    vessel: str
+    surge_mps: Finite = Field(description="The surge speed set-point (the formation guidance's or the plan's)")
+    heading_rad: Finite = Field(description="The heading set-point psi_d (4.5)")
+    yaw_rate_rps: Finite = Field(description="r_d = -sat(k_f (psi - psi_d)) (4.6-4.7), for a plant that takes a "
+                                 "yaw-rate reference")
+
+
 class FormationStatus(Message):
     """Formation guidance state of one controller instance at t_k (thesis ch. 6)."""
 
@@ -333,8 +345,8 @@ class RunControl(Message):
 PROTOCOL_MESSAGES: tuple[type[Message], ...] = (ClockTick, StepDone, ServiceStatus, RunControl, Telemetry,
                                                  ClockOffsets, DeadlineMiss)
 #: Every message defined here, the built-in kinds' among them (their JSON Schemas are exported).
-CONTRACT_MESSAGES: tuple[type[Message], ...] = (VesselState, ActuatorCommand, FormationStatus, ObstacleTracks,
-                                                ColavStatus, *PROTOCOL_MESSAGES)
+CONTRACT_MESSAGES: tuple[type[Message], ...] = (VesselState, ActuatorCommand, ReferenceCommand, FormationStatus,
+                                                ObstacleTracks, ColavStatus, *PROTOCOL_MESSAGES)
 
 
 class MalformedMessage(ValueError):

@@ -16,7 +16,7 @@ from pydantic import AfterValidator, Field, field_validator, model_validator
 from usvcosim.contracts import stability
 from usvcosim.contracts.base import Section
 from usvcosim.contracts.deployment import Deployment, Output
-from usvcosim.contracts.plant import BUILTIN_PLANTS, builtin_fmu
+from usvcosim.contracts.plant import BUILTIN_PLANTS, BY_NAME, PLANT_FILE_SUFFIXES, builtin_fmu
 from usvcosim.contracts.topics import check_segment
 
 
@@ -64,33 +64,103 @@ class Simulation(Section):
         return self
 
 
-class Plant(Section):
-    fmu: str = Field("odin-frigg-3dof", description="Built-in name or path to a .fmu")
-    fmi_version: Literal[2, 3] = Field(2, description="Which build of a built-in FMU")
-    parameters: dict[str, float] = Field(default_factory=dict, description="Extra FMU parameters")
+class PlantSignal(Section):
+    """One signal of the plant interface (contracts.plant.INTERFACE) mapped to a variable of the plant (an FMU
+    variable, or an SSP's connector or `component.variable`): the plant's value = scale x the bus's + offset,
+    in the bus's units (SI, rpm for shaft speed). Give `scale` / `offset`, or leave them out to have them
+    from the units: the variable's declared unit (its FMU's or SSP's), else `unit` here (`deg`, `kn`, `%`,
+    `km/h`, `rpm`, ...). An explicit conversion is checked against a declared unit of the same dimension."""
+
+    variable: str = Field(min_length=1)
+    scale: float | None = Field(None, description="plant value = scale x bus value + offset")
+    offset: float | None = None
+    unit: str | None = Field(None, description="The variable's unit, when the plant declares none")
+    neutral: float | None = Field(None, description="Inputs: the bus value held before the first command "
+                                  "(default: idle throttle, centred nozzle, the initial speed and heading)")
+
+    @field_validator("scale")
+    @classmethod
+    def _nonzero(cls, v: float | None) -> float | None:
+        if v is not None and (v == 0.0 or not math.isfinite(v)):
+            raise ValueError("scale must be finite and not 0")
+        return v
+
+
+def _signals(v: dict[str, str | PlantSignal]) -> dict[str, PlantSignal]:
+    bad = sorted(set(v) - set(BY_NAME))
+    if bad:
+        raise ValueError(f"{', '.join(bad)}: not a signal of the plant interface; the signals are "
+                         f"{', '.join(BY_NAME)}")
+    return {k: PlantSignal(variable=x) if isinstance(x, str) else x for k, x in v.items()}
+
+
+def _plant_file(v: str) -> str:
+    if not builtin_fmu(v) and not v.endswith(PLANT_FILE_SUFFIXES):
+        raise ValueError(f"{v!r}: a built-in plant ({', '.join(BUILTIN_PLANTS)}) or the path of an .fmu or an .ssp "
+                         "file")
+    return v
+
+
+def _finite_parameters(v: dict[str, float]) -> dict[str, float]:
+    bad = [k for k, x in v.items() if not math.isfinite(x)]
+    if bad:
+        raise ValueError(f"non-finite parameter value(s): {', '.join(bad)}")
+    return v
+
+
+class PlantModelSettings(Section):
+    """What a vessel's plant is: the file, its parameters, how the interface maps onto it and, for a plant of
+    several FMUs (an SSP), how the master steps them. `[plant]` for every vessel; `vessels[i].plant` replaces
+    any of these keys for one vessel (a table given there replaces the whole table)."""
+
+    fmu: Annotated[str, AfterValidator(_plant_file)] = Field(
+        "odin-frigg-3dof", description="Built-in name, or the path of an .fmu or an .ssp (a system of FMUs)")
+    fmi_version: Literal[1, 2, 3] = Field(2, description="Which build of a built-in plant (FMI 1.0, 2.0, 3.0)")
+    parameters: Annotated[dict[str, float], AfterValidator(_finite_parameters)] = Field(
+        default_factory=dict, description="Parameters to set: FMU variables; for an SSP its parameter connectors "
+        "or `component.variable`")
+    interface: Literal["actuator", "reference"] = Field(
+        "actuator", description="What the plant takes: both jets' demands from the thesis's autopilot "
+        "(actuator), or the guidance's speed and heading references for its own low-level control (reference)")
+    variables: Annotated[dict[str, str | PlantSignal], AfterValidator(_signals)] = Field(
+        default_factory=dict, description="The plant interface's signals mapped to the plant's variables "
+        "(default: each the variable of its own name)")
+    substeps: int = Field(1, ge=1, le=1000, description="An SSP's components step this many times per "
+                          "communication step (the bus sees one)")
+    algorithm: Literal["jacobi", "gauss-seidel"] = Field(
+        "jacobi", description="An SSP's master: every component on the outputs of the step before (jacobi), or "
+        "one after another in `order`, each on the outputs of those before it (gauss-seidel)")
+    order: list[str] = Field(default_factory=list, description="gauss-seidel: the components in the order they "
+                             "step (default: the SSD's)")
+
+    @property
+    def builtin(self) -> bool:
+        """A built-in model's name (fmus.models), not a path to an .fmu or .ssp file."""
+        return builtin_fmu(self.fmu)
+
+    def signal(self, name: str) -> PlantSignal:
+        """The interface signal `name`'s mapping (its own name by default)."""
+        given = self.variables.get(name)
+        return given if isinstance(given, PlantSignal) else PlantSignal(variable=name)
+
+
+class Plant(PlantModelSettings):
     placement: Literal["central", "per-vessel"] = Field(
         "per-vessel", description="One plant process per vessel (each boat its own simulator, the vessels' "
         "loops run concurrently) or one for all")
 
-    @property
-    def builtin(self) -> bool:
-        """A built-in model's name (fmus.models), not a path to a .fmu file."""
-        return builtin_fmu(self.fmu)
 
-    @field_validator("fmu")
-    @classmethod
-    def _builtin_or_file(cls, v: str) -> str:
-        if not builtin_fmu(v) and not v.endswith(".fmu"):
-            raise ValueError(f"{v!r}: a built-in plant ({', '.join(BUILTIN_PLANTS)}) or the path of a .fmu file")
-        return v
+class VesselPlant(Section):
+    """A vessel's own plant settings: any key of `[plant]` but `placement`, replacing `[plant]`'s."""
 
-    @field_validator("parameters")
-    @classmethod
-    def _finite(cls, v: dict[str, float]) -> dict[str, float]:
-        bad = [k for k, x in v.items() if not math.isfinite(x)]
-        if bad:
-            raise ValueError(f"non-finite parameter value(s): {', '.join(bad)}")
-        return v
+    fmu: Annotated[str, AfterValidator(_plant_file)] | None = None
+    fmi_version: Literal[1, 2, 3] | None = None
+    parameters: Annotated[dict[str, float], AfterValidator(_finite_parameters)] | None = None
+    interface: Literal["actuator", "reference"] | None = None
+    variables: Annotated[dict[str, str | PlantSignal], AfterValidator(_signals)] | None = None
+    substeps: int | None = Field(None, ge=1, le=1000)
+    algorithm: Literal["jacobi", "gauss-seidel"] | None = None
+    order: list[str] | None = None
 
 
 class ReferenceModel(Section):
@@ -149,6 +219,7 @@ class Vessel(Section):
     heading_deg: float = 0.0
     surge_mps: float = Field(0.0, ge=0.0)
     plan: list[SetPoint] = Field(default_factory=list)
+    plant: VesselPlant | None = Field(None, description="This vessel's own plant: [plant]'s keys it replaces")
 
     @field_validator("plan")
     @classmethod
@@ -343,6 +414,18 @@ class Scenario(Section):
         "usvcosim.service_kinds) that take part in this run, each with its settings table ([kinds.<name>], "
         "validated by the kind's own model); the built-in kinds always take part and are set in their sections")
     source_dir: str = Field(".", exclude=True, description="Folder of the scenario file (for paths)")
+
+    def plant_of(self, vessel: str) -> Plant:
+        """The plant settings of `vessel`: [plant] with the keys its `vessels[i].plant` gives replaced."""
+        spec = next(v for v in self.vessels if v.name == vessel)
+        if spec.plant is None:
+            return self.plant
+        own = {k: v for k, v in spec.plant.model_dump(exclude_none=True).items()}
+        return Plant.model_validate({**self.plant.model_dump(), **own})
+
+    def plants(self) -> dict[str, Plant]:
+        """Every vessel's plant settings, by vessel."""
+        return {v.name: self.plant_of(v.name) for v in self.vessels}
 
     @field_validator("vessels")
     @classmethod

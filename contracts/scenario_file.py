@@ -58,18 +58,27 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scena
     return validate_scenario(doc, str(path), str(path.resolve().parent))
 
 
-def fmu_relative_to(before: dict[str, Any], after: dict[str, Any], where: Path) -> None:
-    """A relative `plant.fmu` that overrides gave (`before` -> `after`) is relative to where they were
-    given, `where`: the working folder for `--set` on the command line, the campaign file's folder for a
-    campaign's settings. One the scenario file itself has stays relative to that file (`source_dir`)."""
-    def fmu(doc: dict[str, Any]) -> Any:
-        plant = doc.get("plant")
-        return plant.get("fmu") if isinstance(plant, dict) else None
+def plant_tables(doc: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """The tables of a scenario document that may name a plant file, by key path: `plant` and each
+    `vessels[i].plant`."""
+    tables = {"plant": doc.get("plant")}
+    vessels = doc.get("vessels")
+    if isinstance(vessels, list):
+        tables |= {f"vessels[{i}].plant": v.get("plant") for i, v in enumerate(vessels) if isinstance(v, dict)}
+    return {k: t for k, t in tables.items() if isinstance(t, dict)}
 
-    given = fmu(after)
-    if (isinstance(given, str) and not builtin_fmu(given) and given != fmu(before)
-            and not Path(given).expanduser().is_absolute()):
-        after["plant"]["fmu"] = str((where / given).resolve())
+
+def fmu_relative_to(before: dict[str, Any], after: dict[str, Any], where: Path) -> None:
+    """A relative plant file (`plant.fmu`, `vessels[i].plant.fmu`) that overrides gave (`before` -> `after`)
+    is relative to where they were given, `where`: the working folder for `--set` on the command line, the
+    campaign file's folder for a campaign's settings. One the scenario file itself has stays relative to that
+    file (`source_dir`)."""
+    earlier = {k: t.get("fmu") for k, t in plant_tables(before).items()}
+    for key, table in plant_tables(after).items():
+        given = table.get("fmu")
+        if (isinstance(given, str) and not builtin_fmu(given) and given != earlier.get(key)
+                and not Path(given).expanduser().is_absolute()):
+            table["fmu"] = str((where / given).resolve())
 
 
 def scenario_document(scenario: Scenario) -> dict[str, Any]:
@@ -83,7 +92,8 @@ def scenario_digest(scenario: Scenario) -> str:
     FMU lies on each host (a built-in name in the file, the built file's path in the runner's scenario.json,
     /opt/usvcosim/... in a container)."""
     doc = scenario_document(scenario)
-    doc["plant"].pop("fmu", None)
+    for table in plant_tables(doc).values():
+        table.pop("fmu", None)
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -99,8 +109,9 @@ def standalone_document(scenario: Scenario) -> dict[str, Any]:
     """The fully-defaulted scenario as a document that loads the same from any folder: a plant FMU given
     by a relative path is made absolute; no None (TOML has none; every such key defaults to None)."""
     doc = _without_none(scenario_document(scenario))
-    fmu = scenario.plant.fmu
-    if not scenario.plant.builtin and not Path(fmu).is_absolute():
-        doc["plant"]["fmu"] = str((Path(scenario.source_dir) / fmu).resolve())
+    for table in plant_tables(doc).values():
+        fmu = table.get("fmu")
+        if isinstance(fmu, str) and not builtin_fmu(fmu) and not Path(fmu).is_absolute():
+            table["fmu"] = str((Path(scenario.source_dir) / fmu).resolve())
     return doc
 

@@ -22,9 +22,13 @@ class Block(BaseModel):
 
 class PlantInfo(Block):
     fmu: str = Field(description="As the scenario names it (built-in name or path)")
-    path: str = Field(description="The FMU file that ran")
-    fmi_version: str
+    path: str = Field(description="The FMU or SSP file that ran")
+    fmi_version: str = Field(description="Its FMI version (an SSP's components': 1.0+2.0 when mixed)")
     model_name: str
+    kind: Literal["fmu", "ssp"] = "fmu"
+    interface: Literal["actuator", "reference"] = Field("actuator", description="The level it meets "
+                                                        "(contracts.plant)")
+    components: list[str] = Field(default_factory=list, description="An SSP's components")
 
 
 class ServiceSummary(Block):
@@ -136,7 +140,8 @@ class RunSummary(Block):
     wall_time_s: float
     real_time_factor: float | None = None
     requested_real_time_factor: float | None = None
-    plant: PlantInfo
+    plant: PlantInfo = Field(description="The first vessel's plant")
+    plants: dict[str, PlantInfo] = Field(default_factory=dict, description="Every vessel's plant, by vessel")
     services: dict[str, ServiceSummary]
     timing: Timing
     failure: Failure | None = None
@@ -148,3 +153,32 @@ class RunSummary(Block):
     obstacles: dict[str, ObstacleSummary] | None = None
     links: dict[str, LinkSummary] | None = None
     plots: list[str] = Field(default_factory=list)
+
+
+class SspComponent(Block):
+    name: str
+    source: str = Field(description="Its FMU in the archive")
+    fmi_version: str
+    model_name: str
+
+
+class SspRunSummary(Block):
+    """summary.json of `usvcosim ssp run`: an SSP stepped open-loop by the master (fmus.system)."""
+
+    ssp: str = Field(description="The file (or built-in name) as given")
+    path: str = Field(description="The SSP file that ran")
+    system: str
+    ssp_version: str
+    components: list[SspComponent]
+    step_s: float
+    substeps: int
+    algorithm: Literal["jacobi", "gauss-seidel"]
+    order: list[str]
+    steps: int
+    sim_time_s: float
+    wall_time_s: float
+    columns: int = Field(description="Columns of timeseries.csv: t_s and every component output")
+    completed: bool
+    failure: str | None = None
+    notes: list[str] = Field(default_factory=list, description="What the SSD gives that has no effect (a "
+                             "parameter that matches no variable)")

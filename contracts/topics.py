@@ -86,6 +86,11 @@ def command(run: str, vessel: str) -> str:
     return key(run, "controller", "command", vessel)
 
 
+def reference(run: str, vessel: str) -> str:
+    """The references a vessel whose plant brings its own low-level control takes (plant.interface = reference)."""
+    return key(run, "controller", "reference", vessel)
+
+
 def formation(run: str, vessel: str | None = None) -> str:
     """FormationStatus of controller@vessel, or of the central controller (vessel None)."""
     return key(run, "controller", "formation", vessel)

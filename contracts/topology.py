@@ -8,6 +8,7 @@ Instance names are `KIND` or `KIND@VESSEL` (`controller@odin`).
 
 from __future__ import annotations
 
+from usvcosim.contracts import topics
 from usvcosim.contracts.scenario import Scenario
 
 
@@ -48,3 +49,11 @@ def state_link(receiver_vessel: str | None, state_vessel: str) -> tuple[str, ...
     """The logical link a vessel's state crosses to a controller or COLAV: `nav` to its own vessel's
     (or a central) instance, `radio` to another vessel's."""
     return ("nav",) if receiver_vessel is None or state_vessel == receiver_vessel else ("radio",)
+
+
+def command_key(scenario: Scenario, run_id: str, vessel: str) -> str:
+    """The key of a vessel's commands, by the level its plant meets (plant.interface): both jets' demands
+    (`command`, ActuatorCommand) or the guidance's references (`reference`, ReferenceCommand)."""
+    if scenario.plant_of(vessel).interface == "reference":
+        return topics.reference(run_id, vessel)
+    return topics.command(run_id, vessel)

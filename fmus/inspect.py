@@ -1,17 +1,55 @@
-"""What an FMU file offers, read from its modelDescription.xml (fmpy's reader): its FMI version, and whether
-it meets the plant interface (contracts.plant) - every missing or wrong variable named."""
+"""What an FMU file offers, read from its modelDescription.xml (fmpy's reader): its FMI version, its
+Co-Simulation model identifier and every variable with its causality, variability, type, start value and
+unit (resolved through the FMU's own unit definitions, fmus.units)."""
 
 from __future__ import annotations
 
+import zipfile
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
-from usvcosim.contracts.plant import OPTIONAL_OUTPUTS, PLANT_INTERFACE, REAL_TYPES, PlantFmuInfo, PlantInterfaceError
+from usvcosim.contracts.plant import PlantInterfaceError
+from usvcosim.fmus.units import BASE, NAMED, Unit
+
+SUPPORTED_VERSIONS = ("1.0", "2.0", "3.0")
+
+
+@dataclass(frozen=True)
+class VariableInfo:
+    name: str
+    value_reference: int
+    causality: str  # input | output | parameter | calculatedParameter | local | independent
+    variability: str
+    type: str
+    start: float | None
+    initial: str | None
+    unit: Unit | None  # None: no unit declared, or one fmus.units does not know
+    unit_name: str | None  # as declared
+
+    @property
+    def settable_before_start(self) -> bool:
+        """A value may be given before initialization (a parameter, an input, or a variable with a start value
+        that is exact or approximate; SSP 1.0's rule for parameter bindings)."""
+        if self.variability == "constant":
+            return False
+        return self.causality in ("parameter", "input") or self.initial in ("exact", "approx") or (
+            self.initial is None and self.start is not None and self.causality not in ("output", "independent"))
+
+
+@dataclass(frozen=True)
+class FmuDescription:
+    path: str
+    fmi_version: str
+    model_name: str
+    model_identifier: str
+    guid: str
+    variables: dict[str, VariableInfo]
+    model_description: Any  # fmpy's, for instantiation
 
 
 def fmi_version_of(path: str | Path) -> str:
-    """The fmiVersion attribute of an FMU's modelDescription.xml (read before fmpy parses it: fmpy fails
-    obscurely on FMI 1.0)."""
-    import zipfile
+    """The fmiVersion attribute of an FMU's modelDescription.xml (read before fmpy parses it)."""
     from xml.etree import ElementTree
 
     try:
@@ -23,57 +61,52 @@ def fmi_version_of(path: str | Path) -> str:
     return "unknown"
 
 
-def check_plant_fmu(path: str | Path) -> PlantFmuInfo:
-    """Read the FMU's modelDescription and check it against PLANT_INTERFACE.
+def _units(md: Any) -> dict[str, Unit]:
+    out: dict[str, Unit] = {}
+    for u in getattr(md, "unitDefinitions", None) or []:
+        base = getattr(u, "baseUnit", None)
+        if base is None:
+            if u.name in NAMED:
+                out[u.name] = NAMED[u.name]
+            continue
+        exps = tuple(int(getattr(base, b, 0) or 0) for b in BASE)
+        out[u.name] = Unit(u.name, exps, float(getattr(base, "factor", 1.0) or 1.0),
+                           float(getattr(base, "offset", 0.0) or 0.0))
+    return out
 
-    Raises FileNotFoundError for a missing file and PlantInterfaceError naming every missing or
-    wrong variable (name, causality, type) and a missing Co-Simulation interface.
-    """
+
+def _number(x: Any) -> float | None:
+    try:
+        return float(x) if x is not None else None
+    except (TypeError, ValueError):
+        return None
+
+
+def describe_fmu(path: str | Path) -> FmuDescription:
+    """Read an FMU's modelDescription: raises PlantInterfaceError for a file that is not an FMU, an FMI
+    version other than 1.0, 2.0 and 3.0, or an FMU without Co-Simulation."""
     from fmpy import read_model_description
 
     path = str(path)
     if not Path(path).exists():
         raise PlantInterfaceError(path, ["no such file"])
     version = fmi_version_of(path)
-    if version not in ("2.0", "3.0"):
-        raise PlantInterfaceError(path, [f"FMI {version} is not supported (FMI 2.0 and 3.0 are)"])
+    if version not in SUPPORTED_VERSIONS:
+        raise PlantInterfaceError(path, [f"FMI {version} is not supported (FMI 1.0, 2.0 and 3.0 are)"])
     try:
         md = read_model_description(path, validate=False)
     except Exception as exc:  # fmpy raises several types for broken archives / XML
         raise PlantInterfaceError(path, [f"cannot read modelDescription.xml: {exc}"]) from exc
-    problems: list[str] = []
-    if md.fmiVersion not in ("2.0", "3.0"):
-        problems.append(f"FMI version {md.fmiVersion} is not supported (need 2.0 or 3.0)")
     if md.coSimulation is None:
-        problems.append("no Co-Simulation interface (a plant FMU must support Co-Simulation)")
-    by_name = {v.name: v for v in md.modelVariables}
-    refs: dict[str, int] = {}
-    for want in PLANT_INTERFACE:
-        have = by_name.get(want.name)
-        if have is None:
-            problems.append(f"missing variable {want.name!r} (causality={want.causality}, type={want.type})")
-            continue
-        wrong = []
-        if have.causality != want.causality:
-            wrong.append(f"causality={have.causality}, expected {want.causality}")
-        if have.type not in REAL_TYPES:
-            wrong.append(f"type={have.type}, expected {want.type}/Float64")
-        if wrong:
-            problems.append(f"variable {want.name!r}: " + "; ".join(wrong))
-        refs[want.name] = have.valueReference
-    if problems:
-        raise PlantInterfaceError(path, problems)
-    optional = tuple(
-        n for n in OPTIONAL_OUTPUTS
-        if n in by_name and by_name[n].causality == "output" and by_name[n].type in REAL_TYPES
-    )
-    for n in optional:
-        refs[n] = by_name[n].valueReference
-    return PlantFmuInfo(
-        path=path,
-        fmi_version=md.fmiVersion,
-        model_identifier=md.coSimulation.modelIdentifier,
-        value_references=refs,
-        optional_outputs=optional,
-        model_name=md.modelName,
-    )
+        raise PlantInterfaceError(path, ["no Co-Simulation interface (a plant FMU must support Co-Simulation)"])
+    units = _units(md)
+    variables = {}
+    for v in md.modelVariables:
+        unit_name = v.unit or (getattr(v.declaredType, "unit", None) if v.declaredType is not None else None)
+        variables[v.name] = VariableInfo(
+            name=v.name, value_reference=int(v.valueReference), causality=v.causality, variability=v.variability,
+            type=v.type, start=_number(v.start), initial=v.initial, unit_name=unit_name,
+            unit=(units.get(unit_name) or NAMED.get(unit_name)) if unit_name is not None else None)
+    return FmuDescription(path=path, fmi_version=md.fmiVersion, model_name=md.modelName,
+                          model_identifier=md.coSimulation.modelIdentifier, guid=md.guid, variables=variables,
+                          model_description=md)

@@ -10,7 +10,9 @@ from pathlib import Path
 import pytest
 from hypothesis import settings
 
+from usvcosim.contracts.plant import ACTUATOR_INPUTS, OUTPUTS
 from usvcosim.fmus.build import ensure_built
+from usvcosim.fmus.instance import FmuInstance, UnzippedFmu, open_instance
 from usvcosim.fmus.models import MODELS
 
 # CI must not depend on luck: property tests draw the same examples every run, and no example fails for being
@@ -51,8 +53,34 @@ def some_slow(values: list, fast: list) -> list:
 
 @pytest.fixture(scope="session")
 def fmu_paths() -> dict[tuple[str, int], str]:
-    """{(built-in name, FMI version): path} for every built-in plant FMU."""
+    """{(built-in name, FMI version): path} for every built-in FMU (the whole vessels and the hull and jets
+    of the two-FMU plant), FMI 2.0 and 3.0."""
     return {(name, v): str(ensure_built(name, v)) for name in MODELS for v in (2, 3)}
+
+
+class InterfacePlant:
+    """A built-in plant FMU by the interface's own names, for the physics tests: `step(throttle, nozzle, h)`."""
+
+    def __init__(self, instance: FmuInstance):
+        self.instance = instance
+
+    def step(self, throttle: float, nozzle: float, h: float) -> None:
+        self.instance.inputs[0], self.instance.inputs[1] = throttle, nozzle
+        self.instance.step(h)
+
+    def output_dict(self) -> dict[str, float]:
+        return self.instance.output_dict()
+
+    def close(self) -> None:
+        self.instance.close()
+
+
+def open_plant(fmu: UnzippedFmu, name: str, start_values: dict[str, float]) -> InterfacePlant:
+    """An instance of a whole-vessel plant FMU with its interface inputs and every output it offers."""
+    extra = [v.name for v in fmu.description.variables.values()
+             if v.causality == "output" and v.type in ("Real", "Float64") and v.name not in OUTPUTS]
+    outputs = [*OUTPUTS, *extra]
+    return InterfacePlant(open_instance(fmu, name, start_values, ACTUATOR_INPUTS, outputs))
 
 
 @pytest.fixture(scope="session")

@@ -2,7 +2,8 @@
 
     usvcosim run SCENARIO.toml --out DIR [--mode lockstep|realtime] [--in-process] [--set key=value ...]
     usvcosim validate SCENARIO.toml [--set ...]      check a scenario without running it
-    usvcosim validate-fmu PATH                      check an FMU against the plant interface
+    usvcosim validate-fmu PATH [--interface L]      check an FMU or an SSP against the plant interface
+    usvcosim ssp run FILE.ssp --step H --duration T --out DIR   an SSP open-loop, every output recorded
     usvcosim build-fmus [--force]                   build the built-in plant FMUs (FMI 2.0 and 3.0)
     usvcosim export-schemas [--check]               write / check contracts/schemas/*.json
     usvcosim campaign FILE|imazu|thesis [--out DIR] [--workers N | --scheduler ADDR] [--resume]
@@ -143,18 +144,96 @@ def cmd_validate(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_validate_fmu(args: argparse.Namespace) -> int:
-    """Against the plant interface and fmpy's validation, and by loading and instantiating its binary."""
-    from usvcosim.contracts.errors import UserError
-    from usvcosim.services.plant.fmu import check_loadable
+def _plant_file(given: str, fmi_version: int) -> str:
+    """A plant file as the command line names it: a built-in's name (built here if needed) or a path."""
+    from usvcosim.contracts.plant import builtin_fmu
+    from usvcosim.fmus.build import resolve
 
+    return str(resolve(given, fmi_version, Path.cwd())) if builtin_fmu(given) else given
+
+
+def cmd_validate_fmu(args: argparse.Namespace) -> int:
+    """An FMU or an SSP against the plant interface (at the level asked, else at the one it meets with its own
+    variable names), fmpy's validation of each FMU, and by loading, initialising and stepping it."""
+    from usvcosim.contracts.errors import UserError
+    from usvcosim.contracts.plant import PlantInterfaceError
+    from usvcosim.contracts.scenario import PlantModelSettings
+    from usvcosim.fmus.plant import check_plant
+
+    levels = [args.interface] if args.interface else ["actuator", "reference"]
+    failures: list[tuple[str, UserError]] = []
     try:
-        info = check_loadable(args.path)
+        path = _plant_file(args.path, args.fmi_version)
+        for level in levels:
+            try:
+                info = check_plant(path, PlantModelSettings(interface=level))
+                break
+            except PlantInterfaceError as exc:
+                failures.append((level, exc))
+        else:
+            if len(failures) == 1:
+                raise failures[0][1]
+            print(f"usvcosim: error: {args.path} does not meet the plant interface at either level (map its "
+                  "variables with plant.variables in a scenario, docs/plant.md):", file=sys.stderr)
+            for level, failure in failures:
+                problems = getattr(failure, "problems", [str(failure)])
+                print(f"  as an {level}-level plant:\n    " + "\n    ".join(problems), file=sys.stderr)
+            return 2
     except UserError as exc:
         print(f"usvcosim: error: {exc}", file=sys.stderr)
         return 2
-    print(f"{args.path}: meets the plant interface (FMI {info.fmi_version}, model {info.model_name}, "
-          f"optional outputs: {', '.join(info.optional_outputs) or 'none'}; its binary loads and initialises)")
+    what = f"an SSP of {', '.join(info.components)}" if info.kind == "ssp" else "an FMU"
+    print(f"{args.path}: meets the plant interface at the {info.level} level ({what}, FMI {info.fmi_version}, "
+          f"model {info.model_name}; optional outputs: {', '.join(info.optional_outputs) or 'none'}; it loads, "
+          "initialises and steps)")
+    return 0
+
+
+def cmd_ssp(args: argparse.Namespace) -> int:
+    """`usvcosim ssp run`: an SSP stepped open-loop by the master, every component output recorded."""
+    from usvcosim.contracts.errors import UserError
+    from usvcosim.fmus.instance import FmuError
+    from usvcosim.fmus.ssp import read_ssp
+    from usvcosim.fmus.ssp_run import run_ssp
+    from usvcosim.services.runtime.preflight import folder_problem
+
+    out = Path(args.out)
+    try:
+        path = _plant_file(args.file, args.fmi_version)
+        if not path.endswith(".ssp"):
+            raise UserError(f"{args.file}: not an SSP (an .ssp file or a built-in system)")
+        flat = read_ssp(path)
+        step = args.step if args.step is not None else flat.step_size
+        duration = args.duration if args.duration is not None else flat.stop_time
+        if step is None or not step > 0:
+            raise UserError(f"{args.file}: give --step (a positive step; the SSP names none)")
+        if duration is None or not duration > 0:
+            raise UserError(f"{args.file}: give --duration (a positive duration; the SSP names none)")
+        if args.substeps < 1:
+            raise UserError(f"--substeps {args.substeps}: give 1 or more")
+        if args.order and args.algorithm != "gauss-seidel":
+            raise UserError("--order orders a gauss-seidel master (--algorithm gauss-seidel)")
+        unknown = sorted(set(args.order or []) - set(flat.components))
+        if unknown:
+            raise UserError(f"--order: no component {', '.join(unknown)} (they are {', '.join(flat.components)})")
+        if (problem := folder_problem(out)) is not None:
+            raise UserError(f"output folder {out}: {problem}")
+        if out.exists() and any(out.iterdir()) and not args.overwrite:
+            raise UserError(f"output folder {out} is not empty (use --overwrite)")
+        summary = run_ssp(path, args.file, step, duration, out, args.substeps, args.algorithm,
+                          tuple(args.order or ()))
+    except UserError as exc:
+        print(f"usvcosim: error: {exc}", file=sys.stderr)
+        return 2
+    except FmuError as exc:
+        print(f"usvcosim: error: {exc}", file=sys.stderr)
+        return 1
+    if not summary.completed:
+        print(f"usvcosim: failed after {summary.steps} steps: {summary.failure}; {out}/summary.json",
+              file=sys.stderr)
+        return 1
+    print(f"usvcosim: {summary.system}: {summary.steps} steps of {summary.step_s} s ({len(summary.components)} "
+          f"components, {summary.columns - 1} outputs) in {summary.wall_time_s} s; {out}/timeseries.csv")
     return 0
 
 
@@ -357,9 +436,26 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--set", action="append", metavar="KEY=VALUE")
     v.set_defaults(func=cmd_validate)
 
-    f = sub.add_parser("validate-fmu", help="check an FMU against the plant interface")
-    f.add_argument("path")
+    f = sub.add_parser("validate-fmu", help="check an FMU or an SSP against the plant interface")
+    f.add_argument("path", help="an .fmu, an .ssp, or a built-in plant's name")
+    f.add_argument("--interface", choices=["actuator", "reference"], help="the level to check (default: the one it "
+                   "meets)")
+    f.add_argument("--fmi-version", type=int, choices=[1, 2, 3], default=2, help="a built-in's build")
     f.set_defaults(func=cmd_validate_fmu)
+
+    sp = sub.add_parser("ssp", help="SSP systems")
+    sp_sub = sp.add_subparsers(dest="ssp", required=True)
+    spr = sp_sub.add_parser("run", help="step an SSP open-loop, every component output recorded")
+    spr.add_argument("file", help="an .ssp, or a built-in system's name")
+    spr.add_argument("--step", type=float, help="communication step in s (default: the SSP's, if it names one)")
+    spr.add_argument("--duration", type=float, help="in s (default: the SSP's stop time)")
+    spr.add_argument("--out", required=True, help="output folder")
+    spr.add_argument("--substeps", type=int, default=1, help="component steps per communication step")
+    spr.add_argument("--algorithm", choices=["jacobi", "gauss-seidel"], default="jacobi")
+    spr.add_argument("--order", nargs="+", metavar="COMPONENT", help="gauss-seidel: the components' order")
+    spr.add_argument("--fmi-version", type=int, choices=[1, 2, 3], default=2, help="a built-in's build")
+    spr.add_argument("--overwrite", action="store_true", help="write into a non-empty folder")
+    spr.set_defaults(func=cmd_ssp)
 
     b = sub.add_parser("build-fmus", help="build the built-in plant FMUs")
     b.add_argument("--force", action="store_true")

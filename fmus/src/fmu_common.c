@@ -62,6 +62,11 @@ static const VarInfo *lookup(unsigned int vr) {
 
 static double *slot(Instance *inst, const VarInfo *v) { return (double *)((char *)&inst->data + v->offset); }
 
+/* The FMU's value of a variable from the model's, and back (the identity unless the variable is declared in
+ * other units than the model computes in). */
+static double to_fmu(const VarInfo *v, double x) { return v->converted ? v->scale * x + v->offset_value : x; }
+static double from_fmu(const VarInfo *v, double x) { return v->converted ? (x - v->offset_value) / v->scale : x; }
+
 CommonStatus common_enter_init(Instance *inst, double start_time) {
     if (inst->phase != PHASE_INSTANTIATED) return fail(inst, "%s", "enterInitializationMode called twice or after initialization");
     inst->data.time = start_time;
@@ -92,7 +97,7 @@ CommonStatus common_get(Instance *inst, const unsigned int vr[], size_t n, doubl
                     common_log(inst, ST_ERROR, "logStatusError", "unknown value reference %u", vr[i]);
                     return ST_ERROR;
                 }
-                value[i] = *(double *)((char *)&scratch + v->offset);
+                value[i] = to_fmu(v, *(double *)((char *)&scratch + v->offset));
             }
             return ST_OK;
         }
@@ -103,7 +108,7 @@ CommonStatus common_get(Instance *inst, const unsigned int vr[], size_t n, doubl
             common_log(inst, ST_ERROR, "logStatusError", "unknown value reference %u", vr[i]);
             return ST_ERROR;
         }
-        value[i] = *slot(inst, v);
+        value[i] = to_fmu(v, *slot(inst, v));
     }
     return ST_OK;
 }
@@ -130,7 +135,13 @@ CommonStatus common_set(Instance *inst, const unsigned int vr[], size_t n, const
             return ST_ERROR;
         }
     }
-    for (size_t i = 0; i < n; i++) *slot(inst, lookup(vr[i])) = value[i];
+    int inputs = 0;
+    for (size_t i = 0; i < n; i++) {
+        const VarInfo *v = lookup(vr[i]);
+        *slot(inst, v) = from_fmu(v, value[i]);
+        inputs |= v->causality == CAUS_INPUT;
+    }
+    if (inputs && inst->phase == PHASE_STEP) model_inputs_set(&inst->data);
     return ST_OK;
 }
 

@@ -14,6 +14,8 @@ typedef struct {
     size_t offset;
     Causality causality;
     const char *name;
+    int converted;        /* the FMU's value is scale * the model's + offset (a variable in other units) */
+    double scale, offset_value;
 } VarInfo;
 
 typedef enum { PHASE_INSTANTIATED, PHASE_INITIALIZATION, PHASE_STEP, PHASE_TERMINATED, PHASE_ERROR } Phase;

@@ -13,6 +13,12 @@
  * Integration: the actuators move once per internal step (discrete 3.12/3.16, the rate scaled by the
  * step), then the hull state takes one classical Runge-Kutta 4 step with the actuators held. A
  * communication step h is n whole internal steps plus one partial step of the remainder.
+ *
+ * The same model splits in two for a plant of two FMUs (m->part, fmus/models.py): the hull (PART_HULL)
+ * integrates (3.8)-(3.9) under forces it is given, held over each of its steps; the jets (PART_JETS) move
+ * their actuators (3.11)-(3.16) and give the forces (3.13)-(3.18) for the surge speed they are given. The
+ * forces depend on the surge speed and the motion on the forces: a loop the co-simulation master breaks,
+ * with a lag of one of its steps (Jacobi), which the whole vessel, integrating both together, does not have.
  */
 #include "model.h"
 
@@ -54,15 +60,26 @@ static double rate_limit(double x, double target, double rate, double dt) {
 }
 
 typedef struct { double n, e, psi, u, v, r; } HullState;
+typedef struct { double u, v, r; } Forces;
 
-/* Time derivative of the hull state for fixed actuator state (rpm, delta), eqs. 3.8-3.9, 3.17-3.18. */
-static HullState hull_derivative(const ModelData *m, const HullState *s, double rpm, double delta) {
+/* Both jets' forces on the hull for the actuator state (rpm, delta) at the surge speed u_r, eqs. 3.17-3.18. */
+static Forces jet_forces(const ModelData *m, double rpm, double delta, double u_r) {
+    const double T = jet_thrust(m, rpm, u_r);
+    Forces f;
+    f.u = 2.0 * T * cos(delta);                                /* (3.17a) */
+    f.v = 2.0 * T * sin(delta);                                /* (3.17b) */
+    f.r = m->l_x * f.v;                                        /* (3.18)  */
+    return f;
+}
+
+/* Time derivative of the hull state, eqs. 3.8-3.9, under `held` forces (the hull alone) or, when NULL, the
+ * jets' forces at this state's surge speed for the fixed actuator state (rpm, delta) (the whole vessel). */
+static HullState hull_derivative(const ModelData *m, const HullState *s, double rpm, double delta,
+                                 const Forces *held) {
     HullState d;
     const double u = s->u, v = s->v, r = s->r;
-    const double T = jet_thrust(m, rpm, u);
-    const double tau_u = 2.0 * T * cos(delta);                 /* (3.17a) */
-    const double tau_v = 2.0 * T * sin(delta);                 /* (3.17b) */
-    const double tau_r = m->l_x * tau_v;                       /* (3.18)  */
+    const Forces f = held ? *held : jet_forces(m, rpm, delta, u);
+    const double tau_u = f.u, tau_v = f.v, tau_r = f.r;
     /* -D(nu) nu, the damping terms of (3.9) */
     const double damp_u = m->X_u * u + m->X_uu * fabs(u) * u + m->X_uuu * u * u * u;
     const double damp_v = m->Y_v * v + m->Y_r * r + m->Y_vv * fabs(v) * v + m->Y_vvv * v * v * v;
@@ -85,19 +102,24 @@ static HullState axpy(const HullState *x, double a, const HullState *y) {
 }
 
 static void internal_step(ModelData *m, double dt) {
-    const double rpm_d = m->rpm_min + clamp(m->throttle, 0.0, 1.0) * (m->rpm_max - m->rpm_min);  /* (3.11) */
-    const double delta_d = -m->nozzle_max + clamp(m->nozzle, 0.0, 1.0) * 2.0 * m->nozzle_max;    /* (3.15) */
-    m->rpm = rate_limit(m->rpm, rpm_d, m->rpm_rate, dt);          /* (3.12) */
-    m->delta = rate_limit(m->delta, delta_d, m->nozzle_rate, dt); /* (3.16) */
+    if (m->part != PART_HULL) {
+        const double rpm_d = m->rpm_min + clamp(m->throttle, 0.0, 1.0) * (m->rpm_max - m->rpm_min);  /* (3.11) */
+        const double delta_d = -m->nozzle_max + clamp(m->nozzle, 0.0, 1.0) * 2.0 * m->nozzle_max;    /* (3.15) */
+        m->rpm = rate_limit(m->rpm, rpm_d, m->rpm_rate, dt);          /* (3.12) */
+        m->delta = rate_limit(m->delta, delta_d, m->nozzle_rate, dt); /* (3.16) */
+    }
+    if (m->part == PART_JETS) return;
 
+    const Forces given = {m->tau_u_in, m->tau_v_in, m->tau_r_in};
+    const Forces *held = m->part == PART_HULL ? &given : NULL;
     HullState s = {m->north, m->east, m->psi, m->u_r, m->v_r, m->r};
-    HullState k1 = hull_derivative(m, &s, m->rpm, m->delta);
+    HullState k1 = hull_derivative(m, &s, m->rpm, m->delta, held);
     HullState s2 = axpy(&s, 0.5 * dt, &k1);
-    HullState k2 = hull_derivative(m, &s2, m->rpm, m->delta);
+    HullState k2 = hull_derivative(m, &s2, m->rpm, m->delta, held);
     HullState s3 = axpy(&s, 0.5 * dt, &k2);
-    HullState k3 = hull_derivative(m, &s3, m->rpm, m->delta);
+    HullState k3 = hull_derivative(m, &s3, m->rpm, m->delta, held);
     HullState s4 = axpy(&s, dt, &k3);
-    HullState k4 = hull_derivative(m, &s4, m->rpm, m->delta);
+    HullState k4 = hull_derivative(m, &s4, m->rpm, m->delta, held);
     m->north += dt / 6.0 * (k1.n + 2.0 * k2.n + 2.0 * k3.n + k4.n);
     m->east += dt / 6.0 * (k1.e + 2.0 * k2.e + 2.0 * k3.e + k4.e);
     m->psi += dt / 6.0 * (k1.psi + 2.0 * k2.psi + 2.0 * k3.psi + k4.psi);
@@ -106,7 +128,19 @@ static void internal_step(ModelData *m, double dt) {
     m->r += dt / 6.0 * (k1.r + 2.0 * k2.r + 2.0 * k3.r + k4.r);
 }
 
+/* The jets' outputs for their actuator state at the surge speed u_r. */
+static void jet_outputs(ModelData *m, double u_r) {
+    m->thrust = jet_thrust(m, m->rpm, u_r);
+    m->tau_u = 2.0 * m->thrust * cos(m->delta);
+    m->tau_v = 2.0 * m->thrust * sin(m->delta);
+    m->tau_r = m->l_x * m->tau_v;
+}
+
 void model_outputs(ModelData *m) {
+    if (m->part == PART_JETS) {
+        jet_outputs(m, m->surge_in);
+        return;
+    }
     const double c = cos(m->psi), s = sin(m->psi);
     const double vc_n = m->current_speed * cos(m->current_direction);
     const double vc_e = m->current_speed * sin(m->current_direction);
@@ -115,27 +149,32 @@ void model_outputs(ModelData *m) {
     m->surge = m->u_r + c * vc_n + s * vc_e;
     m->sway = m->v_r - s * vc_n + c * vc_e;
     m->yaw_rate = m->r;
-    m->thrust = jet_thrust(m, m->rpm, m->u_r);
-    m->tau_u = 2.0 * m->thrust * cos(m->delta);
-    m->tau_v = 2.0 * m->thrust * sin(m->delta);
-    m->tau_r = m->l_x * m->tau_v;
+    if (m->part == PART_WHOLE) jet_outputs(m, m->u_r);
+}
+
+void model_inputs_set(ModelData *m) {
+    if (m->part == PART_JETS) jet_outputs(m, m->surge_in);
 }
 
 #define CHECK(cond, ...) do { if (!(cond)) { snprintf(msg, msg_len, __VA_ARGS__); return -1; } } while (0)
 
 int model_start(ModelData *m, char *msg, size_t msg_len) {
-    CHECK(m->mass > 0.0, "parameter m must be > 0 (got %g)", m->mass);
-    CHECK(m->inertia_z > 0.0, "parameter I_z must be > 0 (got %g)", m->inertia_z);
-    CHECK(m->mass - m->X_udot > 0.0 && m->mass - m->Y_vdot > 0.0 && m->inertia_z - m->N_rdot > 0.0,
-          "added mass makes the inertia matrix singular (X_udot=%g Y_vdot=%g N_rdot=%g)",
-          m->X_udot, m->Y_vdot, m->N_rdot);
     CHECK(m->internal_step > 0.0 && m->internal_step <= 0.01,
           "parameter internal_step must be in (0, 0.01] s (got %g)", m->internal_step);
-    CHECK(m->rpm_max > m->rpm_min && m->rpm_min >= 0.0, "need 0 <= rpm_min < rpm_max (got %g, %g)",
-          m->rpm_min, m->rpm_max);
-    CHECK(m->rpm_rate > 0.0 && m->nozzle_rate > 0.0, "rate limits rpm_rate and nozzle_rate must be > 0");
-    CHECK(m->nozzle_max > 0.0 && m->nozzle_max < M_PI_2, "nozzle_max must be in (0, pi/2) rad");
-    CHECK(m->current_speed >= 0.0, "current_speed must be >= 0 (got %g)", m->current_speed);
+    if (m->part != PART_JETS) {
+        CHECK(m->mass > 0.0, "parameter m must be > 0 (got %g)", m->mass);
+        CHECK(m->inertia_z > 0.0, "parameter I_z must be > 0 (got %g)", m->inertia_z);
+        CHECK(m->mass - m->X_udot > 0.0 && m->mass - m->Y_vdot > 0.0 && m->inertia_z - m->N_rdot > 0.0,
+              "added mass makes the inertia matrix singular (X_udot=%g Y_vdot=%g N_rdot=%g)",
+              m->X_udot, m->Y_vdot, m->N_rdot);
+        CHECK(m->current_speed >= 0.0, "current_speed must be >= 0 (got %g)", m->current_speed);
+    }
+    if (m->part != PART_HULL) {
+        CHECK(m->rpm_max > m->rpm_min && m->rpm_min >= 0.0, "need 0 <= rpm_min < rpm_max (got %g, %g)",
+              m->rpm_min, m->rpm_max);
+        CHECK(m->rpm_rate > 0.0 && m->nozzle_rate > 0.0, "rate limits rpm_rate and nozzle_rate must be > 0");
+        CHECK(m->nozzle_max > 0.0 && m->nozzle_max < M_PI_2, "nozzle_max must be in (0, pi/2) rad");
+    }
     const double c = cos(m->heading_0), s = sin(m->heading_0);
     const double vc_n = m->current_speed * cos(m->current_direction);
     const double vc_e = m->current_speed * sin(m->current_direction);
@@ -162,6 +201,6 @@ int model_advance(ModelData *m, double h, char *msg, size_t msg_len) {
     m->time += h;
     model_outputs(m);
     CHECK(isfinite(m->north) && isfinite(m->east) && isfinite(m->psi) && isfinite(m->u_r) &&
-          isfinite(m->v_r) && isfinite(m->r), "state became non-finite at t=%g", m->time);
+          isfinite(m->v_r) && isfinite(m->r) && isfinite(m->tau_u), "state became non-finite at t=%g", m->time);
     return 0;
 }

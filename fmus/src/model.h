@@ -8,7 +8,13 @@
 
 #include <stddef.h>
 
+/* Which part of the plant an FMU is (set by the generated config.h, fmus/models.py): the whole vessel, or
+ * one of the two FMUs it splits into for a co-simulation of its own (the built-in SSP) - the hull (forces
+ * in, motion out) or the water jets (demands and the surge speed in, forces out). */
+enum { PART_WHOLE = 0, PART_HULL = 1, PART_JETS = 2 };
+
 typedef struct {
+    int part;
     /* hull, eqs. 3.3-3.9, Fossen sign convention (damping derivatives <= 0) */
     double mass, inertia_z;
     double X_u, Y_v, Y_r, N_v, N_r;
@@ -28,6 +34,8 @@ typedef struct {
     double north_0, east_0, heading_0, surge_0, sway_0, yaw_rate_0, rpm_0, nozzle_angle_0;
     /* inputs */
     double throttle, nozzle;
+    double tau_u_in, tau_v_in, tau_r_in; /* the hull's: the jets' forces, held over a step */
+    double surge_in;                     /* the jets': the surge speed through the water, held over a step */
     /* continuous state: eta = [north, east, psi], water-relative nu_r = [u_r, v_r, r] */
     double north, east, psi, u_r, v_r, r;
     /* discrete actuator state after the rate limits (3.12), (3.16) */
@@ -45,5 +53,9 @@ int model_advance(ModelData *m, double h, char *msg, size_t msg_len);
 
 /* Recompute all outputs from the state (called after start and after every step). */
 void model_outputs(ModelData *m);
+
+/* The inputs were set: recompute the outputs that depend on them directly (the jets' forces on the surge
+ * speed; no output of the whole vessel or of the hull does). */
+void model_inputs_set(ModelData *m);
 
 #endif

@@ -26,6 +26,11 @@ def saturate(x: float, limit: float) -> float:
     return max(-limit, min(limit, x))
 
 
+def yaw_rate_command(heading: float, psi_d: float, psi_d_dot: float, gains: Gains) -> float:
+    """r_d of the heading controller (4.6)-(4.7), the error taken as actual - desired (module docstring)."""
+    return psi_d_dot - saturate(gains.k_heading * wrap_pi(heading - psi_d), gains.yaw_rate_limit_rps)
+
+
 def course_to_heading(course_rad: float, surge_mps: float, sway_mps: float) -> float:
     """psi_d = chi_d - beta_c, beta_c = atan(v / u), eq. 4.5 (atan2 keeps it defined at u = 0)."""
     return course_rad - math.atan2(sway_mps, surge_mps)
@@ -97,8 +102,7 @@ class Autopilot:
         # reference models (4.9-4.15)
         u_d, u_d_dot, _ = self.surge_ref.step(surge_setpoint, h)
         psi_d, psi_d_dot, _ = self.heading_ref.step(heading_setpoint, h)
-        # heading controller (4.6)-(4.7), error as actual - desired (see module docstring)
-        r_cmd = psi_d_dot - saturate(g.k_heading * wrap_pi(heading - psi_d), g.yaw_rate_limit_rps)
+        r_cmd = yaw_rate_command(heading, psi_d, psi_d_dot, g)  # the heading controller (4.6)-(4.7)
         r_d, r_d_dot, _ = self.yaw_rate_ref.step(r_cmd, h)
         # surge and yaw-rate controllers with optional integral action (4.1), (4.4)
         e_u, e_r = u - u_d, r - r_d

@@ -22,12 +22,13 @@ from usvcosim.contracts.messages import (
     FormationStatus,
     Header,
     Message,
+    ReferenceCommand,
     VesselState,
 )
 from usvcosim.contracts.scenario import Scenario, SetPoint
-from usvcosim.contracts.topology import colav_enabled, colav_for
+from usvcosim.contracts.topology import colav_enabled, colav_for, command_key
 from usvcosim.contracts.vessel import ODIN_FRIGG
-from usvcosim.services.algorithms.autopilot import Autopilot
+from usvcosim.services.algorithms.autopilot import Autopilot, yaw_rate_command
 from usvcosim.services.algorithms.formation import FormationGuidance, FormationTelemetry, Kinematics, default_offsets
 from usvcosim.services.core import Core, Need, Outputs
 
@@ -82,7 +83,7 @@ def state_kinematics(s: VesselState) -> Kinematics:
 
 class ControllerCore(Core):
     kind = "controller"
-    messages = (ActuatorCommand, FormationStatus)
+    messages = (ActuatorCommand, ReferenceCommand, FormationStatus)
 
     def __init__(self, scenario: Scenario, run_id: str, vessel: str | None = None):
         """vessel=None: the central controller for every vessel."""
@@ -92,11 +93,14 @@ class ControllerCore(Core):
         specs = {v.name: v for v in scenario.vessels}
         self.guidance = make_formation_guidance(scenario) if scenario.mission else None
         self.plans = {v: Plan(specs[v].plan, specs[v].heading_deg, specs[v].surge_mps) for v in self.controlled}
+        # the thesis's autopilot for the vessels whose plant takes both jets' demands; a plant with its own
+        # low-level control (plant.interface = reference) takes the guidance's references instead
         self.autopilots = {v: Autopilot(scenario.controller, ODIN_FRIGG, self.step_s, specs[v].surge_mps,
-                                        math.radians(specs[v].heading_deg)) for v in self.controlled}
+                                        math.radians(specs[v].heading_deg)) for v in self.controlled
+                           if scenario.plant_of(v).interface == "actuator"}
         read = self.all_vessels if self.guidance else self.controlled
         self._state_keys = {v: topics.state(run_id, v) for v in read}
-        self._command_keys = {v: topics.command(run_id, v) for v in self.controlled}
+        self._command_keys = {v: command_key(scenario, run_id, v) for v in self.controlled}
         self._formation_key = topics.formation(run_id, vessel)
         self._colav_key = None
         if self.guidance is not None and colav_enabled(scenario):
@@ -107,7 +111,7 @@ class ControllerCore(Core):
         """The commands of the vessels it controls and, with a mission, its FormationStatus."""
         controlled = [vessel] if vessel else [v.name for v in scenario.vessels]
         formation = [topics.formation(run_id, vessel)] if scenario.mission is not None else []
-        return [topics.command(run_id, v) for v in controlled] + formation
+        return [command_key(scenario, run_id, v) for v in controlled] + formation
 
     def subscriptions(self) -> list[str]:
         return list(self._state_keys.values()) + ([self._colav_key] if self._colav_key else [])
@@ -141,8 +145,14 @@ class ControllerCore(Core):
         for v in self.controlled:
             s = states[v]
             speed, heading = setpoints[v]
-            ap = self.autopilots[v].step(speed, heading, s.heading_rad, s.surge_mps, s.sway_mps, s.yaw_rate_rps)
             key = self._command_keys[v]
+            autopilot = self.autopilots.get(v)
+            if autopilot is None:
+                r_d = yaw_rate_command(s.heading_rad, heading, 0.0, self.scenario.controller)
+                out.append((key, ReferenceCommand(header=self.header(key, self.stamp(k)), vessel=v, surge_mps=speed,
+                                                  heading_rad=heading, yaw_rate_rps=r_d)))
+                continue
+            ap = autopilot.step(speed, heading, s.heading_rad, s.surge_mps, s.sway_mps, s.yaw_rate_rps)
             telemetry = AutopilotTelemetry(
                 surge_setpoint_mps=speed, surge_ref_mps=ap.surge_ref_mps, heading_setpoint_rad=heading,
                 heading_ref_rad=ap.heading_ref_rad, yaw_rate_ref_rps=ap.yaw_rate_ref_rps, tau_u_n=ap.tau_u_n,

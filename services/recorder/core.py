@@ -29,6 +29,7 @@ from usvcosim.contracts.messages import (
     FormationStatus,
     Message,
     ObstacleTracks,
+    ReferenceCommand,
     VesselState,
 )
 from usvcosim.contracts.scenario import Scenario
@@ -41,7 +42,7 @@ from usvcosim.contracts.timeseries import (
     STATE_FIELDS,
     row_text,
 )
-from usvcosim.contracts.topology import colav_enabled, colav_for, primary_controller
+from usvcosim.contracts.topology import colav_enabled, colav_for, command_key, primary_controller
 from usvcosim.services.core import Core, Need, Outputs, all_of
 from usvcosim.services.scene import SceneBuilder
 
@@ -65,6 +66,9 @@ def formation_values(states: list[VesselState], f: FormationStatus) -> list[floa
 # `assert` would vanish under python -O)
 if min(map(len, (STATE_FIELDS, COMMAND_FIELDS, AUTOPILOT_FIELDS, OBSTACLE_FIELDS))) < 2:
     raise RuntimeError("recorder: a field group of contracts.timeseries has fewer than two fields")
+#: the autopilot columns a ReferenceCommand fills (a plant with its own low-level control), by its fields
+REFERENCE_COLUMNS = {"surge_setpoint_mps": "surge_mps", "heading_setpoint_rad": "heading_rad",
+                     "yaw_rate_ref_rps": "yaw_rate_rps"}
 _state_values = attrgetter(*STATE_FIELDS)
 _command_values = attrgetter(*COMMAND_FIELDS)
 _autopilot_values = attrgetter(*AUTOPILOT_FIELDS)
@@ -93,7 +97,7 @@ class RecorderCore(Core):
         self.sink = sink
         self.vessels = [v.name for v in scenario.vessels]
         self._state_keys = [topics.state(run_id, v) for v in self.vessels]
-        self._command_keys = [topics.command(run_id, v) for v in self.vessels]
+        self._command_keys = [command_key(scenario, run_id, v) for v in self.vessels]
         self._formation_key = (topics.formation(run_id, primary_controller(scenario))
                                if scenario.mission is not None else None)
         self.obstacles = [o.name for o in scenario.obstacles]
@@ -133,6 +137,10 @@ class RecorderCore(Core):
                            else _command_values(cmd))
                 ap = cmd.autopilot
                 values += _autopilot_values(ap) if ap else [None] * len(AUTOPILOT_FIELDS)
+            elif isinstance(cmd, ReferenceCommand):  # a plant with its own low-level control: its references
+                values += [None] * len(COMMAND_FIELDS)
+                values += [getattr(cmd, REFERENCE_COLUMNS[f]) if f in REFERENCE_COLUMNS else None
+                           for f in AUTOPILOT_FIELDS]
             else:
                 values += [None] * (len(COMMAND_FIELDS) + len(AUTOPILOT_FIELDS))
         if self._formation_key:

@@ -46,8 +46,14 @@ def timing(m: Measured, mode: str) -> Timing:
                   clock_offset_max_ms=m.clock_offset_max_ms, clock_probes=m.clock_probes)
 
 
-def build_summary(scenario: Scenario, run_id: str, out_dir: Path, plant: PlantFmuInfo, measured: Measured,
-                  services: Mapping[str, ServiceSummary], reports: Mapping[str, CoreReport],
+def plant_infos(scenario: Scenario, plants: Mapping[str, PlantFmuInfo]) -> dict[str, PlantInfo]:
+    return {v: PlantInfo(fmu=scenario.plant_of(v).fmu, path=p.path, fmi_version=p.fmi_version,
+                         model_name=p.model_name, kind=p.kind, interface=p.level, components=list(p.components))
+            for v, p in plants.items()}
+
+
+def build_summary(scenario: Scenario, run_id: str, out_dir: Path, plants: Mapping[str, PlantFmuInfo],
+                  measured: Measured, services: Mapping[str, ServiceSummary], reports: Mapping[str, CoreReport],
                   failure: Failure | None, in_process: bool) -> RunSummary:
     """The run's summary: `reports` are the services' own (CoreReport), `services` how each ended; its
     `plots` are the runner's to fill in (the plots are drawn from it)."""
@@ -60,8 +66,7 @@ def build_summary(scenario: Scenario, run_id: str, out_dir: Path, plant: PlantFm
         wall_time_s=round(measured.wall_s, 4),
         real_time_factor=round(sim_time / measured.wall_s, 3) if measured.wall_s > 0 else None,
         requested_real_time_factor=sim.real_time_factor if mode == "realtime" else None,
-        plant=PlantInfo(fmu=scenario.plant.fmu, path=plant.path, fmi_version=plant.fmi_version,
-                        model_name=plant.model_name),
+        plant=next(iter(plant_infos(scenario, plants).values())), plants=plant_infos(scenario, plants),
         services=dict(services), timing=timing(measured, mode), failure=failure,
         links=metrics.links(list(reports.values())))
     csv = out_dir / "timeseries.csv"

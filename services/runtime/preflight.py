@@ -17,7 +17,7 @@ from usvcosim.contracts import topics
 from usvcosim.contracts.errors import InputError
 from usvcosim.contracts.plant import PlantFmuInfo
 from usvcosim.contracts.scenario import Scenario
-from usvcosim.fmus.inspect import check_plant_fmu
+from usvcosim.fmus.plant import describe_plant
 from usvcosim.services import kinds
 from usvcosim.services.runtime import priority
 from usvcosim.services.runtime.session import (
@@ -40,11 +40,17 @@ OBSERVER_PROCESS_MIN_MESSAGES = 40_000
 
 @dataclass(frozen=True)
 class Prepared:
-    """A scenario checked by every kind: `resolved` is what the services load (the FMU's path)."""
+    """A scenario checked by every kind: `resolved` is what the services load (the plant files' paths);
+    `plants`, each vessel's plant as checked."""
 
     scenario: Scenario
     resolved: Scenario
-    plant: PlantFmuInfo
+    plants: dict[str, PlantFmuInfo]
+
+    @property
+    def plant(self) -> PlantFmuInfo:
+        """The first vessel's plant."""
+        return next(iter(self.plants.values()))
 
 
 @dataclass(frozen=True)
@@ -68,7 +74,9 @@ def make_run_id(name: str) -> str:
 def prepare(scenario: Scenario) -> Prepared:
     """Every kind's check before anything starts (the plant's FMU built if needed, checked and loaded)."""
     resolved = kinds.prepare(scenario)
-    return Prepared(scenario, resolved, check_plant_fmu(resolved.plant.fmu))
+    plants = {v: describe_plant(p.fmu, p, f"vessels[{i}].plant" if resolved.vessels[i].plant else "plant")
+              for i, (v, p) in enumerate(resolved.plants().items())}
+    return Prepared(scenario, resolved, plants)
 
 
 def folder_problem(out: Path) -> str | None:

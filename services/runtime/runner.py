@@ -339,7 +339,7 @@ def execute(p: Plan, progress: Progress | None = None, plots: bool | None = None
     with sigterm_as_interrupt():
         outcome = run_in_process(p, progress) if p.in_process else run_distributed(p, progress)
     scenario = p.prep.scenario
-    summary = build_summary(scenario, outcome.run_id, p.out, p.prep.plant, outcome.measured, outcome.services,
+    summary = build_summary(scenario, outcome.run_id, p.out, p.prep.plants, outcome.measured, outcome.services,
                             outcome.reports, outcome.failure, p.in_process)
     if (scenario.output.plots if plots is None else plots) and (p.out / "timeseries.csv").exists():
         from usvcosim.services.results.plots import make_plots

@@ -38,7 +38,7 @@ from usvcosim.contracts.campaign import Campaign
 from usvcosim.services.studies.expand import CampaignInputError, fingerprint
 from usvcosim.services.studies.folder import check_out_dir, clear_out_dir, save_track, write_meta
 from usvcosim.services.studies.store import RunSpec, read_rows, write_specs, write_tables
-from usvcosim.services.studies.worker import RunRecord, custom_fmu, execute_run
+from usvcosim.services.studies.worker import RunRecord, custom_plants, execute_run
 
 
 @dataclass
@@ -120,12 +120,14 @@ def run_campaign(c: Campaign, runs: list[RunSpec], out: Path, *, workers: int | 
             n_workers = len(client.scheduler_info(n_workers=-1).get("workers", {}))
             say(f"usvcosim: campaign {c.name}: {len(todo)} runs on {n_workers} Dask workers"
                 f"{f' ({len(done)} already done)' if done else ''}; dashboard {dashboard}")
-            # a plant FMU of the user's goes with the runs, once to every worker: no shared file system
-            fmus = [custom_fmu(r) for r in todo]
-            shipped = {p: client.scatter(p.read_bytes(), broadcast=True) for p in set(fmus) if p is not None}
-            futures = [client.submit(execute_run, r, c.scores, c.timeout_s, c.mode, shipped.get(p) if p else None,
+            # the user's plant files go with the runs, once to every worker: no shared file system
+            plants = [custom_plants(r) for r in todo]
+            unique = {p for ps in plants for p in ps.values()}
+            shipped = {p: client.scatter(p.read_bytes(), broadcast=True) for p in unique}
+            futures = [client.submit(execute_run, r, c.scores, c.timeout_s, c.mode,
+                                     {k: shipped[p] for k, p in ps.items()} or None,
                                      key=f"run-{r.index}-{r.name}", pure=False)
-                       for r, p in zip(todo, fmus, strict=True)]
+                       for r, ps in zip(todo, plants, strict=True)]
             by_key = {f.key: r for f, r in zip(futures, todo, strict=True)}
             with open(out / "rows.jsonl", "a") as rows_file, _Progress(len(todo), progress, client) as bar:
                 for future in as_completed(futures):

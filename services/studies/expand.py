@@ -176,7 +176,8 @@ def check_plants(runs: list[RunSpec]) -> None:
     seen: set[str] = set()
     for r in runs:
         scenario = r.scenario()
-        key = json.dumps([scenario.plant.model_dump(mode="json"), r.source_dir], sort_keys=True)
+        key = json.dumps([{v: p.model_dump(mode="json") for v, p in scenario.plants().items()}, r.source_dir],
+                         sort_keys=True)
         if key in seen:
             continue
         seen.add(key)

@@ -1,6 +1,6 @@
 """One campaign run on a worker (a Dask worker, or anywhere): `execute_run` runs its scenario in a private
-temporary folder and returns its row and track (services.studies.rows); a plant FMU of the user's
-travels with the run to hosts that do not have its file."""
+temporary folder and returns its row and track (services.studies.rows); the user's plant files (FMUs,
+SSPs) travel with the run to hosts that do not have them."""
 
 from __future__ import annotations
 
@@ -15,7 +15,8 @@ from typing import Any
 import numpy as np
 
 from usvcosim.contracts.campaign import Scores
-from usvcosim.contracts.scenario import Plant, Scenario
+from usvcosim.contracts.plant import builtin_fmu
+from usvcosim.contracts.scenario import Scenario
 from usvcosim.services.studies.rows import obstacle_columns, route_columns, summary_row, track_of
 from usvcosim.services.studies.store import RunSpec
 
@@ -26,34 +27,52 @@ class RunRecord:
     track: dict[str, np.ndarray]
 
 
-def custom_fmu(spec: RunSpec) -> Path | None:
-    """The path of a run's plant FMU on this machine when it is not a built-in model (None: built in)."""
+def custom_plants(spec: RunSpec) -> dict[str, Path]:
+    """The paths on this machine of a run's plant files that are not built in (FMUs, SSPs), by the key path
+    of the table that names each (`plant`, `vessels[i].plant`)."""
+    from usvcosim.contracts.scenario_file import plant_tables
     from usvcosim.fmus.build import resolve
 
-    plant = Plant.model_validate(spec.document.get("plant", {}))  # the run's document is valid (expand)
-    return None if plant.builtin else resolve(plant.fmu, plant.fmi_version, spec.source_dir)
+    out = {}
+    for key, table in plant_tables(spec.document).items():  # the run's document is valid (expand)
+        fmu = table.get("fmu")
+        if isinstance(fmu, str) and not builtin_fmu(fmu):
+            out[key] = resolve(fmu, int(table.get("fmi_version", 2)), spec.source_dir)
+    return out
 
 
-def _with_fmu(scenario: Scenario, path: Path, contents: bytes) -> Scenario:
-    """The scenario on a host where its plant FMU is not at `path` (a cluster node without the campaign
+def _with_plants(scenario: Scenario, paths: dict[str, Path], contents: dict[str, bytes]) -> Scenario:
+    """The scenario on a host where its plant files are not at `paths` (a cluster node without the campaign
     machine's files): the shipped contents, written once per host into a cache named by their digest."""
-    digest = hashlib.sha256(contents).hexdigest()
-    if path.is_file() and hashlib.sha256(path.read_bytes()).hexdigest() == digest:
+    local: dict[str, str] = {}
+    for key, path in paths.items():
+        data = contents.get(key)
+        if data is None:
+            continue
+        digest = hashlib.sha256(data).hexdigest()
+        if path.is_file() and hashlib.sha256(path.read_bytes()).hexdigest() == digest:
+            continue
+        cached = Path(tempfile.gettempdir()) / "usvcosim-fmus" / f"{digest[:16]}-{path.name}"
+        if not cached.is_file():
+            cached.parent.mkdir(parents=True, exist_ok=True)
+            part = cached.with_name(f"{cached.name}.{os.getpid()}.part")
+            part.write_bytes(data)
+            part.replace(cached)  # atomic: workers of one host may write it at once
+        local[key] = str(cached)
+    if not local:
         return scenario
-    cached = Path(tempfile.gettempdir()) / "usvcosim-fmus" / f"{digest[:16]}-{path.name}"
-    if not cached.is_file():
-        cached.parent.mkdir(parents=True, exist_ok=True)
-        part = cached.with_name(f"{cached.name}.{os.getpid()}.part")
-        part.write_bytes(contents)
-        part.replace(cached)  # atomic: workers of one host may write it at once
-    return scenario.model_copy(update={"plant": scenario.plant.model_copy(update={"fmu": str(cached)})})
+    plant = scenario.plant.model_copy(update={"fmu": local["plant"]}) if "plant" in local else scenario.plant
+    vessels = [v.model_copy(update={"plant": v.plant.model_copy(update={"fmu": local[f"vessels[{i}].plant"]})})
+               if f"vessels[{i}].plant" in local and v.plant is not None else v for i, v in enumerate(scenario.vessels)]
+    return scenario.model_copy(update={"plant": plant, "vessels": vessels})
 
 
-def execute_run(spec: RunSpec, params: Scores, timeout_s: float, mode: str, fmu: bytes | None = None) -> RunRecord:
+def execute_run(spec: RunSpec, params: Scores, timeout_s: float, mode: str,
+                plants: dict[str, bytes] | None = None) -> RunRecord:
     """Run one scenario in a private temporary folder and return its row and track (on a Dask worker,
-    or anywhere). `fmu`: the contents of a plant FMU that is not built in (`custom_fmu`), shipped with
-    the run, used where the file is not on this host. Never raises for a failing run: the row says
-    what failed."""
+    or anywhere). `plants`: the contents of its plant files that are not built in (`custom_plants`, by key
+    path), shipped with the run, used where a file is not on this host. Never raises for a failing run: the
+    row says what failed."""
     import platform
 
     from usvcosim.services.results.timeseries import read_timeseries
@@ -65,8 +84,8 @@ def execute_run(spec: RunSpec, params: Scores, timeout_s: float, mode: str, fmu:
     t0 = time.perf_counter()
     try:
         scenario = spec.scenario()
-        if fmu is not None and (path := custom_fmu(spec)) is not None:
-            scenario = _with_fmu(scenario, path, fmu)
+        if plants:
+            scenario = _with_plants(scenario, custom_plants(spec), plants)
         with tempfile.TemporaryDirectory(prefix="usvcosim-campaign-") as tmp:
             # the recorder inline: the campaign's workers already keep every core busy with runs
             result = run_scenario(scenario, Path(tmp) / "run", in_process=mode == "in-process", plots=False,

@@ -38,8 +38,8 @@ def broken_fmus(base_fmu, tmp_path_factory) -> dict[str, Path]:
         "garbage binary": _edit_zip(base_fmu, d / "garbage.fmu", garbage_binary=True),
         "identifier": rewrite_model_description(base_fmu, d / "ident.fmu", lambda x: x.replace(
             'modelIdentifier="odin_frigg_3dof"', 'modelIdentifier="other_model"')),
-        "fmi1": rewrite_model_description(base_fmu, d / "fmi1.fmu", lambda x: x.replace(
-            'fmiVersion="2.0"', 'fmiVersion="1.0"')),
+        "fmi4": rewrite_model_description(base_fmu, d / "fmi4.fmu", lambda x: x.replace(
+            'fmiVersion="2.0"', 'fmiVersion="4.0"')),
     }
 
 
@@ -47,7 +47,7 @@ def broken_fmus(base_fmu, tmp_path_factory) -> dict[str, Path]:
     ("no binary", "no binary for this platform"),
     ("garbage binary", "does not load"),
     ("identifier", "binaries/linux64/other_model.so is missing"),
-    ("fmi1", "FMI 1.0 is not supported"),
+    ("fmi4", "FMI 4.0 is not supported (FMI 1.0, 2.0 and 3.0 are)"),
 ])
 def test_a_broken_fmu_is_refused_by_validate_fmu_and_by_run(broken_fmus, tmp_path, which, named):
     fmu = str(broken_fmus[which])

@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 #: script, its smallest arguments, what its output says when it ran through
 CASES = [
-    ("bench_fmu_step.py", ["--steps", "200"], "target <= 10 µs per vessel per step"),
+    ("bench_fmu_step.py", ["--steps", "200", "--repeat", "1"], "target <= 2.5x at substeps = 1"),
     ("bench_nsb.py", ["--steps", "200"], "full formation guidance step"),
     ("bench_colav.py", ["--steps", "20"], "100 obstacles"),
     ("bench_sbmpc.py", ["--decisions", "3"], "20 targets"),

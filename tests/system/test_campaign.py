@@ -259,5 +259,33 @@ def test_a_plant_fmu_of_the_users_goes_with_the_runs_to_hosts_that_lack_it(tmp_p
     mine.rename(tmp_path / "elsewhere.fmu")  # a worker's host: the path is not there
     without = execute_run(spec, campaign.scores, campaign.timeout_s, campaign.mode).row
     assert not without["completed"] and "no such file" in without["failure"], without
-    shipped = execute_run(spec, campaign.scores, campaign.timeout_s, campaign.mode, fmu=contents).row
+    shipped = execute_run(spec, campaign.scores, campaign.timeout_s, campaign.mode, plants={"plant": contents}).row
+    assert numbers(shipped) == expected
+
+
+def test_a_vessels_own_ssp_plant_goes_with_the_runs_too(tmp_path):
+    """A plant of several FMUs named by one vessel (vessels[0].plant.fmu) travels as a single FMU does.
+    Oracle: the user's SSP is a copy of the built-in one, so every number equals the built-in's."""
+    from usvcosim.fmus.build import ensure_built
+    from usvcosim.services.studies.expand import expand, load_campaign
+    from usvcosim.services.studies.worker import custom_plants, execute_run
+
+    mine = tmp_path / "plants" / "my-plant.ssp"
+    mine.parent.mkdir()
+    shutil.copy(ensure_built("odin-frigg-hull-jets", 2), mine)
+    text = 'name = "{}"\nbase = "thesis/give-way"\nset = ["simulation.duration_s = 40.0", {}]\n'
+    (tmp_path / "mine.toml").write_text(text.format("mine", "'vessels[0].plant.fmu = \"plants/my-plant.ssp\"'"))
+    (tmp_path / "builtin.toml").write_text(text.format("builtin", "'vessels[0].plant.fmu = \"odin-frigg-hull-jets\"'"))
+    campaign, where = load_campaign(tmp_path / "mine.toml")
+    builtin, bwhere = load_campaign(tmp_path / "builtin.toml")
+    spec, reference = expand(campaign, where)[0], expand(builtin, bwhere)[0]
+    assert custom_plants(spec) == {"vessels[0].plant": mine} and custom_plants(reference) == {}
+    expected = numbers(execute_run(reference, builtin.scores, builtin.timeout_s, builtin.mode).row)
+    assert expected["completed"]
+    contents = mine.read_bytes()
+    mine.rename(tmp_path / "elsewhere.ssp")  # a worker's host: the path is not there
+    without = execute_run(spec, campaign.scores, campaign.timeout_s, campaign.mode).row
+    assert not without["completed"] and "no such file" in without["failure"], without
+    shipped = execute_run(spec, campaign.scores, campaign.timeout_s, campaign.mode,
+                          plants={"vessels[0].plant": contents}).row
     assert numbers(shipped) == expected

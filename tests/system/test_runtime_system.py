@@ -178,7 +178,7 @@ def test_invalid_fmu_fails_before_any_process_starts(base_fmu, tmp_path):
     out = tmp_path / "out"
     proc = run(out, "--set", f'plant.fmu="{broken}"')
     assert proc.returncode == 2
-    assert "missing variable 'heading' (causality=output, type=Real)" in proc.stderr
+    assert "plant.variables.heading: no variable 'heading' (output, Real, rad" in proc.stderr
     assert not (out / "logs").exists()
 
 

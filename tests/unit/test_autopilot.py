@@ -6,11 +6,13 @@ import math
 
 import numpy as np
 import pytest
+from conftest import open_plant
 
 from usvcosim.contracts import stability
 from usvcosim.contracts.scenario import Autopilot as Gains
 from usvcosim.contracts.scenario import ReferenceModel
 from usvcosim.contracts.vessel import ODIN_FRIGG as P
+from usvcosim.fmus.instance import UnzippedFmu
 from usvcosim.services.algorithms.autopilot import (
     Autopilot,
     SecondOrderFilter,
@@ -18,7 +20,6 @@ from usvcosim.services.algorithms.autopilot import (
     saturate,
     wrap_pi,
 )
-from usvcosim.services.plant.fmu import UnzippedFmu, open_plant
 
 
 def test_wrap_pi_range():

@@ -40,8 +40,8 @@ def test_message_round_trip_is_exact():
 def test_every_topic_has_a_message_type_and_schema_file():
     """The registry's table: the runtime's protocol messages and the built-in kinds' own, each with its
     exported JSON Schema."""
-    assert set(message_types()) == {"state", "command", "formation", "tracks", "colav", "tick", "done", "status",
-                                    "control", "telemetry", "clock_offset", "deadline_miss"}
+    assert set(message_types()) == {"state", "command", "reference", "formation", "tracks", "colav", "tick", "done",
+                                    "status", "control", "telemetry", "clock_offset", "deadline_miss"}
     assert set(message_types().values()) == set(CONTRACT_MESSAGES)
     for cls in CONTRACT_MESSAGES:
         assert (ROOT / "contracts" / "schemas" / f"{cls.__name__}.json").exists()

@@ -13,9 +13,14 @@ from conftest import rewrite_model_description
 from fmpy.validation import validate_fmu
 
 from usvcosim.contracts.plant import PLANT_INTERFACE, PlantInterfaceError
+from usvcosim.contracts.scenario import PlantModelSettings
 from usvcosim.fmus.build import build_fmu, config_header
-from usvcosim.fmus.inspect import check_plant_fmu
 from usvcosim.fmus.models import BASE, MODELS
+from usvcosim.fmus.plant import check_plant
+
+
+def check_plant_fmu(path):
+    return check_plant(str(path), PlantModelSettings())
 
 
 def test_fmpy_validate_passes_for_every_built_fmu(fmu_paths):
@@ -34,8 +39,10 @@ def test_every_fmu_carries_its_sources_and_binary(fmu_paths):
             assert "sources/buildDescription.xml" in names
 
 
-def test_every_fmu_meets_the_plant_interface(fmu_paths):
-    for (_, version), path in fmu_paths.items():
+def test_every_whole_vessel_fmu_meets_the_plant_interface(fmu_paths):
+    for (name, version), path in fmu_paths.items():
+        if MODELS[name].part != "whole":
+            continue
         info = check_plant_fmu(path)
         assert info.fmi_version == f"{version}.0"
         assert set(info.optional_outputs) == {"rpm", "nozzle_angle", "thrust", "tau_u", "tau_v", "tau_r"}
@@ -43,7 +50,7 @@ def test_every_fmu_meets_the_plant_interface(fmu_paths):
 
 def test_generated_table_matches_model_description():
     header = config_header(BASE)
-    rows = re.findall(r'\{(\d+), offsetof\(ModelData, (\w+)\), \w+, "(\w+)"\}', header)
+    rows = re.findall(r'\{(\d+), offsetof\(ModelData, (\w+)\), \w+, "(\w+)", 0, 1.0, 0.0\}', header)
     assert [(int(vr), name) for vr, _, name in rows] == [
         (i + 1, v.name) for i, v in enumerate(BASE.variables)]
 
@@ -58,9 +65,9 @@ def test_broken_fmu_names_every_missing_or_wrong_variable(base_fmu, tmp_path):
     with pytest.raises(PlantInterfaceError) as err:
         check_plant_fmu(broken)
     text = str(err.value)
-    assert "missing variable 'yaw_rate' (causality=output, type=Real)" in text
-    assert "variable 'throttle': causality=output, expected input" in text
-    assert len(err.value.problems) == 2
+    assert "plant.variables.yaw_rate: no variable 'yaw_rate' (output, Real, rad/s: Yaw rate r)" in text
+    assert "plant.variables.throttle: 'throttle' is output, the interface needs input" in text
+    assert len(err.value.problems) == 3 and "the plant's inputs are nozzle; its outputs" in err.value.problems[-1]
 
 
 def test_missing_fmu_file_is_a_clear_error(tmp_path):

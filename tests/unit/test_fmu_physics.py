@@ -6,9 +6,10 @@ import math
 
 import numpy as np
 import pytest
+from conftest import open_plant
 
 from usvcosim.contracts.vessel import ODIN_FRIGG as P
-from usvcosim.services.plant.fmu import FmuError, UnzippedFmu, open_plant
+from usvcosim.fmus.instance import FmuError, UnzippedFmu
 
 THROTTLE_1096 = (1096.0 - P.rpm_min) / (P.rpm_max - P.rpm_min)
 
