@@ -101,7 +101,7 @@ def test_ssp_run_equals_libcosim_at_every_step(open_loop, tmp_path):
     functions - its linear transformations - included) and initialises by iterating the transfers as many
     times as there are simulators: the same master, so every output of every step equals ours to 1e-9.
     Step 0 is not compared: libcosim's last-value observer holds no sample before the first step."""
-    libcosim = pytest.importorskip("libcosimpy.CosimExecution")
+    from libcosimpy import CosimExecution as libcosim  # the test extra has it: an oracle must not skip
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
 
