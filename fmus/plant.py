@@ -170,11 +170,12 @@ def check_plant(path: str, settings: PlantModelSettings, key: str = "plant",
     except SspError as exc:
         raise PlantInterfaceError(path, exc.problems) from None
     bindings, problems = bind(settings, available, key)
+    name_of = described.name if isinstance(described, FlatSystem) else described.model_name
     params = dict(settings.parameters) if parameters is None else dict(parameters)
     for name in params:
         offer = available.get(name)
         if offer is None:
-            problems.append(f"{key}.parameters.{name}: the plant has no variable {name!r}")
+            problems.append(f"{key}.parameters.{name}: {name_of} has no variable {name!r}")
         elif not offer.settable:
             problems.append(f"{key}.parameters.{name}: {name!r} ({offer.causality}) cannot be given a value")
     if problems:

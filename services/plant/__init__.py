@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from usvcosim.contracts.overrides import ScenarioError
-from usvcosim.contracts.plant import PlantFmuInfo
+from usvcosim.contracts.plant import PlantFmuInfo, PlantInterfaceError
 from usvcosim.contracts.scenario import Plant, Scenario
 from usvcosim.contracts.topics import Key
 from usvcosim.contracts.topology import per_vessel
@@ -54,7 +54,10 @@ def check(scenario: Scenario) -> dict[str, PlantFmuInfo]:
             raise ScenarioError("scenario", [f"{key}.fmu: no such file {path}"])
         settings = plant.model_dump_json(exclude={"placement"})
         if (path, settings) not in checked:
-            checked[(path, settings)] = check_plant(path, plant, key)
+            try:
+                checked[(path, settings)] = check_plant(path, plant, key)
+            except PlantInterfaceError as exc:  # the scenario's settings against this file: said of the scenario
+                raise ScenarioError("scenario", [*exc.problems, f"{key}.fmu: the plant checked is {path}"]) from None
         infos[vessel] = checked[(path, settings)]
     return infos
 
