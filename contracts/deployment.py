@@ -51,6 +51,23 @@ class Deployment(Section):
         "auto (the default): where the host allows it (root), else nothing; on: refused before the run starts "
         "where it does not; off: the host's power management as it is. Lockstep runs never ask")
 
+    hosts: Literal["one", "netns"] = Field(
+        "one", description="Where the processes run: on this host (one), or on hosts of their own, one Linux "
+        "network namespace each (netns, as `usvcosim run --netns`): the shore (the runner, its router, the "
+        "recorder, traffic, a central COLAV) and one per vessel (its router, plant, controller, COLAV), joined "
+        "by a LAN; needs root")
+    uplink_kbps: dict[str, float] = Field(
+        default_factory=dict, description="hosts = netns: a host's link (shore, or a vessel's name) limited to "
+        "this many kbit/s both ways (a tc tbf on its veth)")
+
+    @field_validator("uplink_kbps")
+    @classmethod
+    def _rates(cls, v: dict[str, float]) -> dict[str, float]:
+        bad = sorted(k for k, x in v.items() if not (x > 0 and x < 1e7))
+        if bad:
+            raise ValueError(f"{', '.join(bad)}: a rate in kbit/s, above 0")
+        return v
+
     @field_validator("realtime_priority", mode="before")
     @classmethod
     def _priority(cls, v: Any) -> Any:

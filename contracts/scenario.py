@@ -457,6 +457,10 @@ class Scenario(Section):
             first[o.name] = i
         if self.colav.placement == "per-vessel" and self.formation.placement == "central":
             raise ValueError("colav.placement: 'per-vessel' needs formation.placement 'per-vessel'")
+        hosts = {"shore", *vessels}
+        if bad := sorted(set(self.deployment.uplink_kbps) - hosts):
+            raise ValueError(f"deployment.uplink_kbps: {', '.join(bad)}: not a host of the run (the hosts are shore "
+                             f"and the vessels: {', '.join(sorted(vessels))})")
         return self
 
     @model_validator(mode="after")

@@ -11,6 +11,7 @@
     usvcosim report --compare DIR1 DIR2 [--out F]   campaigns side by side on their common encounters
     usvcosim study latency SCENARIO --link L --delays ... [--set K=V] --out DIR   a latency campaign
     usvcosim service NAME... --connect EP --run ID --scenario FILE --out DIR   services, by hand
+    usvcosim router --config FILE | --listen EP [--connect EP]   a router with the run's security
 """
 
 from __future__ import annotations
@@ -84,14 +85,23 @@ def cmd_run(args: argparse.Namespace) -> int:
         overrides.append("output.live=true")
     if args.live_port is not None:
         overrides.append(f"output.live_port={args.live_port}")
+    if args.netns:
+        overrides.append('deployment.hosts="netns"')
     try:
+        from usvcosim.services.runtime.netns import Topology
+
         scenario = load_scenario(args.scenario, overrides)
         out = Path(args.out) if args.out else Path("runs") / safe_name(scenario.name)
         external = [x for item in (args.external or []) for x in item.split(",") if x]
+        topology = Topology.load(Path(args.netns_inside)) if args.netns_inside else None
         p = plan(scenario, out, in_process=args.in_process, external=external, connect=args.connect,
-                 run_id=args.run_id, overwrite=args.overwrite)
+                 run_id=args.run_id, overwrite=args.overwrite, topology=topology)
     except UserError as exc:
         return _refused(exc, args.scenario)
+    if p.netns and p.topology is None:  # the hosts made here, the run inside the shore's (it says how it went)
+        from usvcosim.services.runtime.hosts import run_on_hosts
+
+        return run_on_hosts(p, [*(["--quiet"] if args.quiet else []), *(["--no-plots"] if args.no_plots else [])])
     _advise(scenario)
     mode = "in-process lockstep" if args.in_process else scenario.simulation.mode
     print(f"usvcosim: {scenario.name}: {scenario.simulation.steps} steps of {scenario.simulation.step_s} s, "
@@ -235,6 +245,17 @@ def cmd_ssp(args: argparse.Namespace) -> int:
     print(f"usvcosim: {summary.system}: {summary.steps} steps of {summary.step_s} s ({len(summary.components)} "
           f"components, {summary.columns - 1} outputs) in {summary.wall_time_s} s; {out}/timeseries.csv")
     return 0
+
+
+def cmd_router(args: argparse.Namespace) -> int:
+    from usvcosim.contracts.errors import UserError
+    from usvcosim.services.runtime.router import main as router_main
+
+    try:
+        return router_main(args)
+    except UserError as exc:
+        print(f"usvcosim: error: {exc}", file=sys.stderr)
+        return 2
 
 
 def cmd_build_fmus(args: argparse.Namespace) -> int:
@@ -429,6 +450,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--run-id", help="run id (default: <scenario>-<random>); external services need it")
     r.add_argument("--quiet", action="store_true", help="no progress line")
     r.add_argument("--overwrite", action="store_true", help="replace the run in a non-empty output folder")
+    r.add_argument("--netns", action="store_true", help="on hosts of their own: a network namespace each for the "
+                   "shore and every vessel, a router each (deployment.hosts = \"netns\"; root)")
+    r.add_argument("--netns-inside", help=argparse.SUPPRESS)  # the runner inside the shore's namespace
     r.set_defaults(func=cmd_run)
 
     v = sub.add_parser("validate", help="check a scenario file")
@@ -501,6 +525,16 @@ def build_parser() -> argparse.ArgumentParser:
                      "on the encounters they all ran")
     rep.add_argument("--out", default="compare.html", help="where --compare writes its page (compare.html)")
     rep.set_defaults(func=cmd_report)
+
+    ro = sub.add_parser("router", help="a Zenoh router with the run's authentication and access control")
+    ro.add_argument("--config", help="the router's JSON file (a --netns run writes one per host)")
+    ro.add_argument("--listen", action="append", metavar="ENDPOINT", help="listen here (repeatable)")
+    ro.add_argument("--connect", action="append", metavar="ENDPOINT", help="link to this router (repeatable)")
+    ro.add_argument("--dictionary", help="usrpwd dictionary file: the users it accepts")
+    ro.add_argument("--user", help="the user it presents to the routers it links to")
+    ro.add_argument("--password")
+    ro.add_argument("--acl", help="a JSON file with Zenoh's access_control block")
+    ro.set_defaults(func=cmd_router)
 
     s = sub.add_parser("service", help="run one service, or several in one process (as the runner does, or by hand)")
     s.add_argument("name", nargs="+", help="plant@VESSEL | controller@VESSEL | colav | traffic | recorder ...; "

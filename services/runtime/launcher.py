@@ -70,14 +70,16 @@ def service_command(instances: tuple[str, ...], run_id: str, scenario_json: Path
 
 
 def start(instances: tuple[str, ...], run_id: str, scenario_json: Path, out_dir: Path, buses: list[Bus],
-          env: dict[str, str] | None = None) -> ServiceProcess:
-    """One process serving `instances`, each on its bus; its log is <out>/logs/<a>+<b>....log."""
+          env: dict[str, str] | None = None, prefix: list[str] | None = None) -> ServiceProcess:
+    """One process serving `instances`, each on its bus; its log is <out>/logs/<a>+<b>....log. `prefix`: what
+    runs the command elsewhere (`ip netns exec NS`: on a host of its own; it execs, so the pid is the
+    service's)."""
     logs = out_dir / "logs"
     logs.mkdir(parents=True, exist_ok=True)
     log_path = logs / f"{'+'.join(i.replace('@', '.') for i in instances)}.log"
     fh = open(log_path, "wb")
     child_env = dict(os.environ, **(env or {}), PYTHONUNBUFFERED="1", USVCOSIM_PARENT_PID=str(os.getpid()))
-    proc = subprocess.Popen(service_command(instances, run_id, scenario_json, out_dir, buses),
+    proc = subprocess.Popen([*(prefix or []), *service_command(instances, run_id, scenario_json, out_dir, buses)],
                             stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=child_env,
                             start_new_session=True)
     fh.close()

@@ -19,7 +19,8 @@ from usvcosim.contracts.plant import PlantFmuInfo
 from usvcosim.contracts.scenario import Scenario
 from usvcosim.fmus.plant import describe_plant
 from usvcosim.services import kinds
-from usvcosim.services.runtime import priority
+from usvcosim.services.runtime import netns, priority
+from usvcosim.services.runtime.netns import Topology
 from usvcosim.services.runtime.session import (
     ROUTER_WAIT_S,
     check_endpoint,
@@ -64,6 +65,8 @@ class Plan:
     overwrite: bool = False
     groups: tuple[tuple[str, ...], ...] = ()  # the processes a distributed run starts (kinds.process_groups)
     observer_processes: bool = False  # in-process: the observers in processes of their own
+    netns: bool = False  # on hosts of their own (deployment.hosts = netns)
+    topology: Topology | None = None  # ... and these are they (the runner inside the shore's namespace)
 
 
 
@@ -118,12 +121,37 @@ def observers_apart(scenario: Scenario) -> bool:
             and not multiprocessing.current_process().daemon)
 
 
+def host_of(instance: str) -> str:
+    """The host a service runs on when the run has hosts of their own: its vessel's for an instance of one
+    vessel (`kind@vessel`: its plant, controller, COLAV, a plug-in's sensor), else the shore."""
+    return instance.partition("@")[2] or netns.SHORE
+
+
+def by_host(groups: tuple[tuple[str, ...], ...]) -> tuple[tuple[str, ...], ...]:
+    """The process groups split so that each serves one host's services."""
+    out: list[tuple[str, ...]] = []
+    for g in groups:
+        hosts: dict[str, list[str]] = {}
+        for i in g:
+            hosts.setdefault(host_of(i), []).append(i)
+        out += [tuple(members) for members in hosts.values()]
+    return tuple(out)
+
+
 def plan(scenario: Scenario, out_dir: str | Path, *, in_process: bool = False, external: list[str] | None = None,
          connect: str | None = None, run_id: str | None = None, overwrite: bool = False,
-         observer_processes: bool | None = None) -> Plan:
+         observer_processes: bool | None = None, topology: Topology | None = None) -> Plan:
     """Every check a user's input needs, before anything starts. `observer_processes` (in-process): the
-    observers in processes of their own; None: when that is faster (`observers_apart`)."""
+    observers in processes of their own; None: when that is faster (`observers_apart`). `topology`: the hosts
+    of a netns run, given to its runner inside the shore's namespace."""
     out = Path(out_dir)
+    on_hosts = scenario.deployment.hosts == "netns"
+    if on_hosts and (in_process or connect):
+        other = "--in-process" if in_process else "--connect"
+        raise InputError(f"--netns (deployment.hosts = \"netns\") cannot go with {other}: a netns run hosts its own "
+                         "routers, one per host")
+    if on_hosts and topology is None:
+        netns.check()
     if in_process and scenario.simulation.mode != "lockstep":
         raise InputError("--in-process runs lockstep only (realtime needs real transport)")
     if in_process and (external or connect):
@@ -151,8 +179,11 @@ def plan(scenario: Scenario, out_dir: str | Path, *, in_process: bool = False, e
                 raise InputError(f"--run-id {rid}: a run of that id is going on at {connect} already (its "
                                  "participants would take each other's messages): choose another")
     groups = tuple(kinds.process_groups(scenario, ext))
+    if on_hosts:
+        groups = by_host(groups)
     if not in_process:
         priority.check(scenario, [i for i in instances if i not in ext])
     check_output(out, overwrite)
     apart = in_process and (observers_apart(scenario) if observer_processes is None else observer_processes)
-    return Plan(prepare(scenario), out, rid, in_process, tuple(ext), connect, overwrite, groups, apart)
+    return Plan(prepare(scenario), out, rid, in_process, tuple(ext), connect, overwrite, groups, apart, on_hosts,
+                topology)

@@ -31,6 +31,7 @@ from usvcosim.services import kinds
 from usvcosim.services.results.summary import Measured, build_summary, write_summary
 from usvcosim.services.runtime import launcher
 from usvcosim.services.runtime.clocks import LockstepClock, Progress, RealtimeClock, TickSender, frozen_heap
+from usvcosim.services.runtime.hosts import hosts_bus
 from usvcosim.services.runtime.preflight import Plan, plan
 from usvcosim.services.runtime.probe import ClockProbe
 from usvcosim.services.runtime.security import BusSecurity, access_control
@@ -160,6 +161,12 @@ class HostedBus:
         return [launcher.Bus(self.endpoint, self.security.service_file(i) if self.security else None,
                              self.listen.get(i), peers) for i in group]
 
+    def prefix(self, group: tuple[str, ...]) -> list[str]:
+        return []  # every process on this host
+
+    def info(self) -> dict[str, Any]:
+        return {}
+
 
 @contextmanager
 def hosted_bus(p: Plan, instances: list[str]) -> Iterator[HostedBus]:
@@ -207,6 +214,7 @@ def run_distributed(p: Plan, progress: Progress | None = None) -> Outcome:
     (p.out / "logs").mkdir(exist_ok=True)
     instances = kinds.service_instances(scenario)
     endpoint = ""
+    hosts: dict[str, Any] = {}
 
     def run_info(**state: Any) -> None:
         """run.json, for tools that join the bus; replaced atomically, best effort (a full disk)."""
@@ -216,7 +224,7 @@ def run_distributed(p: Plan, progress: Progress | None = None) -> Outcome:
                 {"run_id": p.run_id, "endpoint": endpoint, "services": instances, "external": list(p.external),
                  "mode": sim.mode, "scenario": str(scenario_json),
                  "credentials": {i: str(p.out / "credentials" / f"{topics.instance_segment(i)}.json")
-                                 for i in p.external} if not p.connect else {}, **state}, indent=2))
+                                 for i in p.external} if not p.connect else {}, **hosts, **state}, indent=2))
             tmp.replace(p.out / "run.json")
         except OSError as exc:
             tmp.unlink(missing_ok=True)
@@ -227,9 +235,12 @@ def run_distributed(p: Plan, progress: Progress | None = None) -> Outcome:
     services: dict[str, ServiceSummary] = {}
     reports: dict[str, CoreReport] = {}
     try:
-        with hosted_bus(p, instances) as bus:
+        bus_of = hosts_bus if p.topology is not None else hosted_bus
+        with bus_of(p, instances) as bus:
             endpoint = bus.endpoint
-            supervisor = Supervisor(bus.session, p.run_id, instances, sim.step_s, router=p.connect,
+            hosts = bus.info()
+            router = bus.endpoint if p.topology is not None else p.connect  # one not in this process: watched
+            supervisor = Supervisor(bus.session, p.run_id, instances, sim.step_s, router=router,
                                     scenario_digest=scenario_digest(p.prep.resolved))
             supervisor.final_steps = sim.steps
             tick = TickSender(bus.session, p.run_id, sim)
@@ -242,7 +253,7 @@ def run_distributed(p: Plan, progress: Progress | None = None) -> Outcome:
             try:
                 for n, group in enumerate(p.groups):
                     proc = launcher.start(group, p.run_id, scenario_json, p.out, bus.buses(group, p.groups[:n]),
-                                          env={"TMPDIR": str(bus.private)})
+                                          env={"TMPDIR": str(bus.private)}, prefix=bus.prefix(group))
                     bus.procs.append(proc)
                     supervisor.started(proc)
                 run_info(ready=False)

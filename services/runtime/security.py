@@ -97,6 +97,11 @@ class BusSecurity:
     def router_dictionary(self) -> Path:
         return self.directory / "router.dict"
 
+    def dictionary(self, name: str, instances: Iterable[str]) -> Path:
+        """A dictionary of these participants only (a host's router accepts those who join it there)."""
+        return _private_file(self.directory / name, "".join(
+            f"{self.credentials[i].user}:{self.credentials[i].password}\n" for i in instances))
+
     def service_file(self, instance: str) -> Path:
         """An internal service's credential file: its user and password, and the dictionary its own
         listener checks incoming links against."""
@@ -119,10 +124,26 @@ class BusSecurity:
         return {"user": c.user, "password": c.password, "dictionary_file": str(self.router_dictionary)}
 
 
-def access_control(run_id: str, owned: Mapping[str, list[str]]) -> dict[str, Any]:
-    """The router's `access_control`: every participant may subscribe to the run and receive what the
-    router forwards; each may put only on its own keys (`owned`: instance -> keys it publishes, to
-    which its done, status, telemetry and liveliness keys are added)."""
+def grants(run_id: str, owned: Mapping[str, list[str]]) -> dict[str, tuple[list[str], list[str]]]:
+    """Per instance's user: the keys it may put on (what its kind publishes, its own done / status /
+    telemetry / liveliness) and the ping key it answers on."""
+    out = {}
+    for instance, keys in owned.items():
+        own = [*keys, topics.done(run_id, instance), topics.status(run_id, instance), topics.alive(run_id, instance),
+               topics.telemetry(run_id, instance)]
+        out[user_of(instance)] = (sorted(set(own)), [topics.ping(run_id, instance)])
+    return out
+
+
+def access_control(run_id: str, owned: Mapping[str, list[str]],
+                   routers: Mapping[str, Mapping[str, list[str]]] | None = None,
+                   trusted_users: Iterable[str] = (), trusted_interfaces: Iterable[str] = ()) -> dict[str, Any]:
+    """A router's `access_control`: every participant may subscribe to the run and receive what the router
+    forwards; each may put only on its own keys (`owned`: instance -> keys it publishes, to which its done,
+    status, telemetry and liveliness keys are added). A run of several hosts (--netns) adds `routers` (a
+    host router's user -> the instances behind it and their keys: it may put what they may),
+    `trusted_users` (the runner, when it is a client of the router: everything on the run) and
+    `trusted_interfaces` (a vessel's router: what reaches it over its link to the shore, checked there)."""
     run = f"{topics.PREFIX}/{run_id}/**"
     rules: list[dict[str, Any]] = [
         {"id": "forward", "permission": "allow", "flows": ["egress"], "messages": list(ALL_MESSAGES),
@@ -130,16 +151,28 @@ def access_control(run_id: str, owned: Mapping[str, list[str]]) -> dict[str, Any
         {"id": "listen", "permission": "allow", "flows": ["ingress"],
          "messages": ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"], "key_exprs": [run]},
     ]
-    subjects, policies = [], []
-    for instance, keys in owned.items():
-        user = user_of(instance)
-        own = [*keys, topics.done(run_id, instance), topics.status(run_id, instance), topics.alive(run_id, instance),
-               topics.telemetry(run_id, instance)]
+    subjects: list[dict[str, Any]] = []
+    policies: list[dict[str, Any]] = []
+    per_user = grants(run_id, owned)
+    for router, behind in (routers or {}).items():
+        g = grants(run_id, behind)
+        per_user[router] = (sorted({k for own, _ in g.values() for k in own}),
+                            sorted({k for _, ping in g.values() for k in ping}))
+    for user, (own, pings) in per_user.items():
         rules.append({"id": f"own:{user}", "permission": "allow", "flows": ["ingress"],
-                      "messages": ["put", "delete", "liveliness_token"], "key_exprs": sorted(set(own))})
-        ping = topics.ping(run_id, instance)
+                      "messages": ["put", "delete", "liveliness_token"], "key_exprs": own})
         rules.append({"id": f"ping:{user}", "permission": "allow", "flows": ["ingress"],
-                      "messages": ["declare_queryable", "reply"], "key_exprs": [ping]})
+                      "messages": ["declare_queryable", "reply"], "key_exprs": pings})
         subjects.append({"id": user, "usernames": [user]})
         policies.append({"rules": ["forward", "listen", f"own:{user}", f"ping:{user}"], "subjects": [user]})
+    trusted_users, trusted_interfaces = list(trusted_users), list(trusted_interfaces)
+    if trusted_users or trusted_interfaces:
+        rules.append({"id": "trusted", "permission": "allow", "flows": ["ingress", "egress"],
+                      "messages": list(ALL_MESSAGES), "key_exprs": [run]})
+        for i, user in enumerate(trusted_users):
+            subjects.append({"id": f"trusted-user-{i}", "usernames": [user]})
+            policies.append({"rules": ["trusted"], "subjects": [f"trusted-user-{i}"]})
+        for i, interface in enumerate(trusted_interfaces):
+            subjects.append({"id": f"trusted-link-{i}", "interfaces": [interface]})
+            policies.append({"rules": ["trusted"], "subjects": [f"trusted-link-{i}"]})
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects, "policies": policies}

@@ -148,12 +148,25 @@ def _base(mode: str) -> zenoh.Config:
     return conf
 
 
-def router_config(listen: str, auth: dict[str, str] | None = None, acl: dict[str, Any] | None = None
-                  ) -> zenoh.Config:
-    """The runner's in-process router listening on `listen` (e.g. tcp/127.0.0.1:7447), with the run's
-    authentication (usrpwd: its user, password, dictionary) and access control."""
+def router_config(listen: str | Sequence[str], auth: dict[str, str] | None = None, acl: dict[str, Any] | None = None,
+                  connect: Sequence[str] = (), patience_s: float | None = None) -> zenoh.Config:
+    """A router listening on `listen` (e.g. tcp/127.0.0.1:7447; the runner's in-process one, or `usvcosim
+    router`), with the run's authentication (usrpwd: its user, password, dictionary) and access control,
+    linked to the routers of `connect` (a vessel's router to the shore's: tried again until they answer).
+
+    `patience_s`: how long a link may carry nothing before Zenoh gives it up - its lease, and how long a
+    blocking message may wait to be sent (Zenoh's defaults: 10 s and 5 s). A radio that drops out for a few
+    seconds stalls TCP for about twice as long (its retransmissions back off): a run across hosts waits
+    that out, and its barrier timeout, not Zenoh, says when a host is gone."""
     conf = _base("router")
-    conf.insert_json5("listen/endpoints", json.dumps([listen]))
+    if patience_s is not None:
+        conf.insert_json5("transport/link/tx/lease", str(int(patience_s * 1000)))
+        conf.insert_json5("transport/link/tx/queue/congestion_control/block/wait_before_close",
+                          str(int(patience_s * 1_000_000)))
+    conf.insert_json5("listen/endpoints", json.dumps([listen] if isinstance(listen, str) else list(listen)))
+    if connect:
+        conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
+        conf.insert_json5("connect/retry", '{"period_init_ms": 50, "period_max_ms": 1000, "period_increase_factor": 2}')
     if auth:
         conf.insert_json5("transport/auth/usrpwd", json.dumps(auth))
     if acl:
