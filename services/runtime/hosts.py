@@ -36,6 +36,7 @@ from usvcosim.services.runtime.netns import SHORE, Topology
 from usvcosim.services.runtime.preflight import Plan, host_of
 from usvcosim.services.runtime.security import RUNNER_USER, BusSecurity, access_control, user_of
 from usvcosim.services.runtime.session import configure_runtime, open_linked, peer_config, reachable
+from usvcosim.services.runtime.supervisor import RunFailed
 
 ROUTER_PORT = 7447
 ROUTER_START_S = 10.0
@@ -86,6 +87,30 @@ class HostsBus:
                                             "router": lan_endpoint(t, n),
                                             "router_pid": self.routers[n].proc.pid if n in self.routers else None}
                                         for n, h in t.hosts.items()}}
+
+
+    def explain(self, failure: RunFailed) -> RunFailed:
+        """A failure said of the host behind it, when there is one: a host's router that exited (its computer
+        lost power), or a vessel's host that cannot be reached (its link is down: the radio out of range). Its
+        services go silent with it - and so, as they wait for its messages, do those on the shore, whichever
+        of them the barrier names first. The hosts are asked over the LAN (a TCP connection to each router),
+        from the shore."""
+        t = self.topology
+        for host, r in self.routers.items():
+            if (code := r.proc.poll()) is not None:
+                return RunFailed(f"router@{host}", f"the router of host {host} exited with code {code} "
+                                 f"({r.log_path}); {failure.service}: {failure.reason}")
+        down = [h for h in t.hosts if h != SHORE and reachable(lan_endpoint(t, h), UNREACHABLE_S) is not None]
+        if not down:
+            return failure
+        behind = [i for p in self.procs for i in p.instances if host_of(i) in down]
+        return RunFailed(f"host {', '.join(down)}", f"unreachable over the LAN (its router at "
+                         f"{', '.join(lan_endpoint(t, h) for h in down)} does not answer): its services "
+                         f"{', '.join(behind)} are cut off; {failure.service}: {failure.reason}")
+
+
+#: How long a host's router is given to answer a TCP connection before the host is said unreachable.
+UNREACHABLE_S = 1.0
 
 
 def router_files(p: Plan, instances: list[str], security: BusSecurity, private: Path) -> dict[str, Path]:

@@ -39,7 +39,7 @@ def serve(doc: dict[str, Any], ready: threading.Event | None = None, stop: threa
     """Run the router of `doc` until SIGTERM / SIGINT (or `stop`, from a test's thread)."""
     listen = [check_endpoint(e) for e in doc["listen"]]
     connect = [check_endpoint(e) for e in doc.get("connect", [])]
-    configure_runtime()
+    configure_runtime(trimmed=False)
     stop = stop or threading.Event()
     if threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGTERM, signal.SIGINT):

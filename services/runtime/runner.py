@@ -167,6 +167,9 @@ class HostedBus:
     def info(self) -> dict[str, Any]:
         return {}
 
+    def explain(self, failure: RunFailed) -> RunFailed:
+        return failure  # one host: the service named is the one that failed
+
 
 @contextmanager
 def hosted_bus(p: Plan, instances: list[str]) -> Iterator[HostedBus]:
@@ -268,6 +271,7 @@ def run_distributed(p: Plan, progress: Progress | None = None) -> Outcome:
                 with frozen_heap():  # the clock's ticks: no collector pause of tens of ms
                     clock.run(progress)
             except RunFailed as exc:
+                exc = bus.explain(exc)
                 failure = Failure(service=exc.service, reason=exc.reason, detected_at_ns=time.time_ns())
             except KeyboardInterrupt as exc:
                 failure = _interrupted(exc)

@@ -61,6 +61,7 @@ def serve(instances: Sequence[str], buses: Sequence[Bus], run_id: str, build: Ca
     every container at once) would otherwise write into the folder first and the runner refuse it."""
     from usvcosim.services.runtime.session import (
         ROUTER_WAIT_S,
+        configure_runtime,
         open_linked,
         peer_config,
         runner_on_bus,
@@ -81,6 +82,7 @@ def serve(instances: Sequence[str], buses: Sequence[Bus], run_id: str, build: Ca
     _die_with_parent()
     logging.basicConfig(level=logging.INFO, format=f"%(asctime)s {name} %(levelname)s %(message)s")
     fault_of = {i: faults(i) if faults else Faults() for i in instances}  # read once per service
+    configure_runtime()
     with ExitStack() as stack:
         for endpoint in sorted({b.connect for b in buses}):  # compose: the router's container may not listen yet
             def waiting(why: str, at: str = endpoint) -> None:

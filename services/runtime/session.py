@@ -35,8 +35,17 @@ RUNTIME_ENV = "(rx: (handover: app), net: (handover: app), acc: (handover: app),
     "tx: (worker_threads: 1))"
 
 
-def configure_runtime() -> None:
-    os.environ.setdefault("ZENOH_RUNTIME", RUNTIME_ENV)
+def configure_runtime(trimmed: bool = True) -> None:
+    """Zenoh's runtime sized for the run (`trimmed`: RUNTIME_ENV; a standalone router keeps Zenoh's own
+    pools: one thread that receives and forwards every link's messages would stall them all while it waits
+    for a congested link to take a blocking message); with RUST_LOG set (e.g. RUST_LOG=zenoh=debug), Zenoh's
+    own log to the process's stderr (a service's log file)."""
+    if trimmed:
+        os.environ.setdefault("ZENOH_RUNTIME", RUNTIME_ENV)
+    elif os.environ.get("ZENOH_RUNTIME") == RUNTIME_ENV:  # inherited from the runner that started it
+        del os.environ["ZENOH_RUNTIME"]
+    if os.environ.get("RUST_LOG"):
+        zenoh.init_log_from_env_or("error")
 
 
 #: Where free_port looks when the kernel's ephemeral range cannot be read (Linux's default range).

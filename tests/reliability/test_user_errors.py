@@ -431,3 +431,12 @@ def test_a_non_empty_output_folder_is_kept_unless_overwrite_which_clears_it(tmp_
     (other / "thesis.tex").write_text("precious")
     refused(usvcosim("run", str(SCENARIO), "--out", str(other), "--overwrite", *SHORT), "holds no usvcosim run")
     assert (other / "thesis.tex").read_text() == "precious"
+
+
+@pytest.mark.parametrize("other", [("--in-process",), ("--connect", "tcp/127.0.0.1:7447")])
+def test_netns_with_a_way_of_running_it_cannot_take_is_refused(tmp_path, other):
+    """A run on hosts of their own hosts its own routers: it runs neither in one process nor on a router given."""
+    out = tmp_path / "o"
+    refused(usvcosim("run", "--netns", "--out", str(out), *other), f"--netns (deployment.hosts = \"netns\") cannot "
+            f"go with {other[0]}")
+    nothing_started(out)

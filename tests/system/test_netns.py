@@ -1,0 +1,175 @@
+"""A run on hosts of their own (`usvcosim run --netns`): the shore and each vessel a Linux network namespace
+with its own Zenoh router, joined by a bridge. What it must do is what one host does - byte for byte in
+lockstep - and what a radio does to it must be ridden out or said: a link cut for a few seconds recovers
+with the same numbers; a link cut for good, or a router gone, stops the run naming the host within its
+barrier timeout, the files whole; and however it ends, no namespace and no process is left behind.
+
+Needs root (network namespaces): skipped, saying so, where the machine does not allow them."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from netns_faults import cut, cut_for, during, kill_router, start, topology_of
+
+from usvcosim.contracts.errors import InputError
+from usvcosim.services.results.timeseries import read_timeseries
+from usvcosim.services.runtime import netns
+
+ROOT = Path(__file__).resolve().parents[2]
+#: The built-in default scenario (two vessels in formation, traffic, COLAV on each vessel), 200 s of it.
+SHORT = ("--set", "simulation.duration_s=200")
+BARRIER_S = 10.0  # the default scenario's simulation.barrier_timeout_s
+
+
+def _can_make_namespaces() -> str | None:
+    try:
+        netns.check()
+    except InputError as exc:
+        return str(exc)
+    return None
+
+
+pytestmark = pytest.mark.skipif((why := _can_make_namespaces()) is not None, reason=f"no network namespaces: {why}")
+
+
+def ours() -> list[str]:
+    """The run's namespaces still on the machine (every run's stem is usv + 6 hex digits)."""
+    return [ns for ns in netns.existing() if ns.startswith("usv") and not ns.startswith("usvprobe")]
+
+
+def processes_of(out: Path) -> list[int]:
+    """Processes whose command line names the run's output folder (its runner, services, routers)."""
+    pids = []
+    for proc in Path("/proc").iterdir():
+        if proc.name.isdigit() and int(proc.name) != os.getpid():
+            try:
+                if str(out).encode() in (proc / "cmdline").read_bytes():
+                    pids.append(int(proc.name))
+            except OSError:
+                pass
+    return pids
+
+
+def left_behind(out: Path, before: list[str]) -> list[str]:
+    return [ns for ns in ours() if ns not in before] + [f"pid {p}" for p in processes_of(out)]
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> bytes:
+    out = tmp_path_factory.mktemp("inprocess")
+    proc = subprocess.run([sys.executable, "-m", "usvcosim", "run", "--in-process", "--no-plots", "--quiet",
+                           "--out", str(out), *SHORT], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr
+    return (out / "timeseries.csv").read_bytes()
+
+
+def test_a_run_on_hosts_equals_the_run_on_one_host_byte_for_byte(tmp_path, reference):
+    """Each vessel's services in its own namespace, behind its router, its uplink limited by a tc token
+    bucket: the lockstep run's numbers are those of the in-process run."""
+    before = ours()
+    out = tmp_path / "run"
+    seen: dict[str, object] = {}
+
+    def look(t: netns.Topology) -> None:
+        # the vessel's plant runs inside its host's namespace, and its link carries the limit
+        doc = json.loads((out / "run.json").read_text())
+        pid = doc["hosts"]["odin"]["router_pid"]
+        seen["router_ns"] = subprocess.run(["ip", "netns", "identify", str(pid)], capture_output=True,
+                                           text=True).stdout.strip()
+        seen["qdisc"] = subprocess.run(["ip", "netns", "exec", t.hosts["odin"].namespace, "tc", "qdisc", "show",
+                                        "dev", t.hosts["odin"].veth], capture_output=True, text=True).stdout
+        seen["odin_ns"] = t.hosts["odin"].namespace
+
+    proc, _ = during(out, look, *SHORT, "--set", "deployment.uplink_kbps={odin=8000}")
+    assert proc.returncode == 0, proc.stderr
+    assert seen["router_ns"] == seen["odin_ns"], seen
+    assert "tbf" in str(seen["qdisc"]) and "8Mbit" in str(seen["qdisc"]), seen["qdisc"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["completed"] is True, summary["failure"]
+    assert (out / "timeseries.csv").read_bytes() == reference
+    assert {"shore", "odin", "frigg"} <= set(json.loads((out / "run.json").read_text())["hosts"])
+    assert not left_behind(out, before)
+
+
+def test_a_link_cut_for_a_few_seconds_is_ridden_out_with_the_same_numbers(tmp_path, reference):
+    """The radio of odin out of range for 5 s (half the barrier timeout), then back: TCP retransmits what
+    was lost and lockstep goes on; nothing is lost or changed."""
+    before = ours()
+    out = tmp_path / "run"
+    proc, _ = during(out, cut_for("odin", BARRIER_S / 2), *SHORT)
+    assert proc.returncode == 0, proc.stderr
+    assert (out / "timeseries.csv").read_bytes() == reference
+    assert not left_behind(out, before)
+
+
+def test_a_link_cut_for_good_stops_the_run_naming_the_host_within_the_barrier(tmp_path):
+    before = ours()
+    out = tmp_path / "run"
+    cut_at: list[int] = []
+
+    def act(t: netns.Topology) -> None:
+        cut_at.append(time.time_ns())
+        cut("odin")(t)
+
+    proc, _ = during(out, act, *SHORT)
+    assert proc.returncode == 1, proc.stderr
+    assert "host odin failed: unreachable over the LAN" in proc.stderr, proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    failure = summary["failure"]
+    assert summary["completed"] is False and failure["service"] == "host odin", failure
+    assert "plant@odin" in failure["reason"] and "controller@odin" in failure["reason"], failure
+    # said once the barrier timeout is over, and not much later (a second to ask the hosts, a step's time)
+    named_s = (failure["detected_at_ns"] - cut_at[0]) / 1e9
+    assert named_s < BARRIER_S + 3.0, named_s
+    # the files are whole: the timeseries parses, row after row, up to where the run stopped
+    rows = read_timeseries(out / "timeseries.csv")
+    assert 0 < len(rows["t_s"]) < 2000 and rows["t_s"][-1] == pytest.approx((len(rows["t_s"]) - 1) * 0.1)
+    assert not left_behind(out, before)
+
+
+@pytest.mark.parametrize("host", ["shore", "odin"])
+def test_a_router_gone_stops_the_run_naming_it(tmp_path, host):
+    before = ours()
+    out = tmp_path / "run"
+    proc, after_s = during(out, kill_router(out, host), *SHORT)
+    assert proc.returncode == 1, proc.stderr
+    assert f"router@{host} failed: the router of host {host} exited" in proc.stderr, proc.stderr
+    assert after_s < BARRIER_S + 10.0, after_s  # noticed by its links closing, long before a barrier would
+    assert not left_behind(out, before)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_stopping_the_command_removes_every_host_and_process(tmp_path, sig):
+    before = ours()
+    out = tmp_path / "run"
+    proc = start(out, *SHORT)
+    try:
+        topology_of(out)
+        assert len(ours()) == len(before) + 4  # the LAN, the shore, odin and frigg
+        proc.send_signal(sig)
+        _, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode not in (0, None), stderr
+    assert "Traceback" not in stderr, stderr
+    assert json.loads((out / "summary.json").read_text())["completed"] is False
+    assert not left_behind(out, before)
+
+
+def test_a_mistake_in_the_scenario_is_refused_before_any_host_is_made(tmp_path):
+    before = ours()
+    proc = subprocess.run([sys.executable, "-m", "usvcosim", "run", "--netns", "--out", str(tmp_path / "o"),
+                           "--set", "deployment.uplink_kbps={sonar=100}"], capture_output=True, text=True,
+                          timeout=60, cwd=ROOT)
+    assert proc.returncode == 2 and "deployment.uplink_kbps: sonar: not a host of the run" in proc.stderr, proc.stderr
+    assert ours() == before and not (tmp_path / "o").exists()
