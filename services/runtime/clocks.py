@@ -110,11 +110,16 @@ class _Clock:
         sim = self.sim
         final = sim.steps - 1
         deadline = time.monotonic() + sim.barrier_timeout_s
+        stall = stall_s
         while waiting:
-            done = self.supervisor.next_done(stall_s)
+            done = self.supervisor.next_done(stall)
             if done is None:
                 self.tick(tick_step, "lockstep", horizon, every, resend=True)
                 self.stats.resends += 1
+                # each silence waits twice the last before asking again: over a slow link a resend (every
+                # output of the window again) takes long to go through, and resends at a fixed interval
+                # would crowd out what they resend until nothing else gets through
+                stall = min(2 * stall, sim.barrier_timeout_s / 4)
                 if time.monotonic() > deadline:
                     # name who does not answer at all (frozen), else a core that has not returned from
                     # its step (the others wait for its outputs), else the first of those waited for. A
@@ -154,12 +159,16 @@ class LockstepClock(_Clock):
         early: dict[int, set[str]] = {}  # dones for a later report step than the one awaited
         confirmed, horizon, target = -1, 0, 0  # step 0 alone first, with the observers too
         t_start = t_prev = time.perf_counter_ns()
+        last_window_s = 0.0
         while confirmed < final:
             self.tick(max(confirmed, 0), "lockstep", horizon, every)
             members = self.everyone if target == 0 else self.barrier
-            self._await(set(members) - early.pop(target, set()), target, max(confirmed, 0), horizon, every,
-                        self.FIRST_STALL_S if target == 0 else self.STALL_S, early)
+            # a silence is a stall once it is longer than twice what the last window took (a slow link)
+            stall = self.FIRST_STALL_S if target == 0 else max(self.STALL_S, 2 * last_window_s)
+            self._await(set(members) - early.pop(target, set()), target, max(confirmed, 0), horizon, every, stall,
+                        early)
             now = time.perf_counter_ns()
+            last_window_s = (now - t_prev) / 1e9
             window = target - confirmed
             self.stats.step_wall_ns.extend([(now - t_prev) // window] * window)  # mean step wall per window
             self.stats.wall_s = (now - t_start) / 1e9

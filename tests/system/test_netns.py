@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -71,27 +72,35 @@ def reference(tmp_path_factory) -> bytes:
     return (out / "timeseries.csv").read_bytes()
 
 
+#: odin's link limited well below what it carries unlimited (~2.3 KB a step from odin at ~150 steps/s,
+#: ~3 Mbit/s): lockstep slows to what the link takes
+UPLINK_KBPS = 1200
+
+
 def test_a_run_on_hosts_equals_the_run_on_one_host_byte_for_byte(tmp_path, reference):
-    """Each vessel's services in its own namespace, behind its router, its uplink limited by a tc token
-    bucket: the lockstep run's numbers are those of the in-process run."""
+    """Each vessel's services in its own namespace, behind its router, odin's link limited below what the
+    run would send over it: the lockstep run's numbers are those of the in-process run."""
     before = ours()
     out = tmp_path / "run"
-    seen: dict[str, object] = {}
+    seen: dict[str, str] = {}
 
     def look(t: netns.Topology) -> None:
-        # the vessel's plant runs inside its host's namespace, and its link carries the limit
         doc = json.loads((out / "run.json").read_text())
         pid = doc["hosts"]["odin"]["router_pid"]
         seen["router_ns"] = subprocess.run(["ip", "netns", "identify", str(pid)], capture_output=True,
                                            text=True).stdout.strip()
-        seen["qdisc"] = subprocess.run(["ip", "netns", "exec", t.hosts["odin"].namespace, "tc", "qdisc", "show",
-                                        "dev", t.hosts["odin"].veth], capture_output=True, text=True).stdout
         seen["odin_ns"] = t.hosts["odin"].namespace
+        time.sleep(2.0)
+        seen["qdisc"] = subprocess.run(["ip", "netns", "exec", t.hosts["odin"].namespace, "tc", "-s", "qdisc",
+                                        "show", "dev", t.hosts["odin"].veth], capture_output=True, text=True).stdout
 
-    proc, _ = during(out, look, *SHORT, "--set", "deployment.uplink_kbps={odin=8000}")
+    proc, _ = during(out, look, *SHORT, "--set", f"deployment.uplink_kbps={{odin={UPLINK_KBPS}}}")
     assert proc.returncode == 0, proc.stderr
-    assert seen["router_ns"] == seen["odin_ns"], seen
-    assert "tbf" in str(seen["qdisc"]) and "8Mbit" in str(seen["qdisc"]), seen["qdisc"]
+    assert seen["router_ns"] == seen["odin_ns"], seen  # odin's router runs on odin's host
+    # the token bucket is on odin's link, and it held packets back: the limit was binding
+    assert "tbf" in seen["qdisc"] and f"{UPLINK_KBPS}Kbit" in seen["qdisc"], seen["qdisc"]
+    overlimits = re.search(r"overlimits (\d+)", seen["qdisc"])
+    assert overlimits is not None and int(overlimits.group(1)) > 0, seen["qdisc"]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["completed"] is True, summary["failure"]
     assert (out / "timeseries.csv").read_bytes() == reference
