@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import some_slow
 from procs import pid_of
 
 from usvcosim.services.results.recording import is_complete, read_messages
@@ -197,7 +198,7 @@ def test_the_runs_temporary_folder_is_gone_even_after_a_plant_was_killed(tmp_pat
     shutil.rmtree(out, ignore_errors=True)
 
 
-@pytest.mark.parametrize("duration_s", [60.0, 120.0])
+@pytest.mark.parametrize("duration_s", some_slow([60.0, 120.0], fast=[60.0]))
 def test_a_recorder_frozen_across_the_end_of_the_run_still_gets_every_row(tmp_path, duration_s):
     """The members finish the run while the recorder is frozen (less than Zenoh's 5 s block-before-close):
     what they have not yet delivered to it waits in their sessions. The observers are stopped first and

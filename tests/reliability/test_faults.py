@@ -74,7 +74,7 @@ KINDS = ["plant@odin", "controller@frigg", "colav", "traffic", "recorder"]
 PER_SERVICE = ("--set", 'deployment.processes="per-service"')
 
 
-@pytest.mark.parametrize("who", KINDS)
+@pytest.mark.parametrize("who", some_slow(KINDS, fast=["plant@odin", "colav", "recorder"]))
 def test_a_killed_service_is_named_and_the_run_stops(tmp_path, who):
     out = tmp_path / "run"
     proc = start(out, *PER_SERVICE)
@@ -199,7 +199,8 @@ def normal_timeseries(tmp_path_factory) -> bytes:
     return _short_default_run(tmp_path_factory.mktemp("normal"))
 
 
-@pytest.mark.parametrize("who", ["plant@odin", "controller@odin", "colav", "traffic", "recorder"])
+@pytest.mark.parametrize("who", some_slow(["plant@odin", "controller@odin", "colav", "traffic", "recorder"],
+                                           fast=["plant@odin", "recorder"]))
 def test_a_slow_service_changes_the_wall_time_not_the_numbers(tmp_path, who, normal_timeseries):
     slow = _short_default_run(tmp_path / "slow", dict(os.environ, USVCOSIM_FAULTS=f"{who}:slow_ms=5"))
     assert slow == normal_timeseries

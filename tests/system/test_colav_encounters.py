@@ -5,6 +5,9 @@ was reported, and a batch of seeded random encounters."""
 from __future__ import annotations
 
 import math
+import multiprocessing as mp
+import os
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -112,15 +115,20 @@ def test_the_logged_avoidance_course_is_the_course_followed(tmp_path):
 SPEC = Encounters(count=24, seed=2026, targets=(1, 1), give_way_share=0.5)
 
 
+def _summary_of(args: tuple[int, Path]):
+    """One encounter of the batch run (in a worker process of its own), its summary."""
+    index, out = args
+    return run(draw(SPEC, index).document(), out)[0]
+
+
 @pytest.fixture(scope="module")
 def batch(tmp_path_factory) -> list[tuple]:
-    """Every role, own and target speeds, DCPA near zero; half the targets give way, half do not."""
-    out = []
-    for index in range(SPEC.count):
-        enc = draw(SPEC, index)
-        s, _ = run(enc.document(), tmp_path_factory.mktemp(f"enc{index}"))
-        out.append((enc, s))
-    return out
+    """Every role, own and target speeds, DCPA near zero; half the targets give way, half do not. The
+    encounters are independent runs: one worker process per core."""
+    folders = [(index, tmp_path_factory.mktemp(f"enc{index}")) for index in range(SPEC.count)]
+    with ProcessPoolExecutor(max_workers=min(4, os.cpu_count() or 1), mp_context=mp.get_context("spawn")) as pool:
+        summaries = list(pool.map(_summary_of, folders))
+    return [(draw(SPEC, index), s) for (index, _), s in zip(folders, summaries, strict=True)]
 
 
 def test_random_single_target_encounters_touch_no_hull_or_sweep(batch):

@@ -45,7 +45,8 @@ def run(name: str, out: Path, *extra: str) -> dict:
 @pytest.mark.parametrize("name", list(SUITE))
 def test_thesis_scenario(name, tmp_path):
     colregs, turn, critical, min_distance = SUITE[name]
-    s = run(name, tmp_path, *([] if name == "give-way" else ["--no-plots"]))
+    # give-way distributed, with its plots; the others in one process (the same numbers: test_golden)
+    s = run(name, tmp_path, *([] if name == "give-way" else ["--no-plots", "--in-process"]))
     assert s["completed"] and s.get("collision") is False, json.dumps(s)[:3000]
     assert s["services"]["recorder"]["steps"] == s["steps"]  # the recording is complete
     [(obstacle, o)] = s["obstacles"].items()

@@ -9,8 +9,10 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 import shutil
 import tomllib
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -73,15 +75,13 @@ def test_the_two_fmu_plant_converges_to_the_one_fmu_plant_at_first_order(tmp_pat
     move a vessel by more than 0.5 m in the scenario's 300 s (a twentieth of a hull; the formation's tolerances
     are metres), and the first-order model bounds it by twice the two-substep difference plus the step lag."""
     fine = ("--set", "plant.parameters.internal_step=0.001")
-    run(tmp_path / "one", *SHORT, *fine)
-    errors = []
-    for n in (1, 2, 4, 8):
-        run(tmp_path / f"two{n}", *SHORT, *SSP, *fine, "--set", f"plant.substeps={n}")
-        errors.append(final_error(tmp_path / "one", tmp_path / f"two{n}"))
+    runs = {"one": (*SHORT, *fine), "one-default": SHORT, "two-default": (*SHORT, *SSP),
+            **{f"two{n}": (*SHORT, *SSP, *fine, "--set", f"plant.substeps={n}") for n in (1, 2, 4, 8)}}
+    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:  # independent runs, a process each
+        list(pool.map(lambda item: run(tmp_path / item[0], *item[1]), runs.items()))
+    errors = [final_error(tmp_path / "one", tmp_path / f"two{n}") for n in (1, 2, 4, 8)]
     ratios = [a / b for a, b in zip(errors, errors[1:], strict=False)]
     assert all(1.6 <= r <= 2.4 for r in ratios), (errors, ratios)
-    run(tmp_path / "one-default", *SHORT)
-    run(tmp_path / "two-default", *SHORT, *SSP)
     assert final_error(tmp_path / "one-default", tmp_path / "two-default") <= 0.5
 
 
