@@ -112,7 +112,7 @@ class _Clock:
         deadline = time.monotonic() + sim.barrier_timeout_s
         stall = stall_s
         while waiting:
-            done = self.supervisor.next_done(stall)
+            done = self.supervisor.next_done(max(0.01, min(stall, deadline - time.monotonic())))  # not past it
             if done is None:
                 self.tick(tick_step, "lockstep", horizon, every, resend=True)
                 self.stats.resends += 1

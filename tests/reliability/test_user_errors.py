@@ -13,6 +13,7 @@ import subprocess
 import sys
 import time
 import tomllib
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -239,7 +240,7 @@ def test_any_scenario_name_runs_into_runs_under_a_safe_folder_name(tmp_path, nam
     scenario.write_text(doc)
     work = tmp_path / "work"
     work.mkdir()
-    proc = usvcosim("run", str(scenario), "--quiet", "--no-plots", *SHORT, cwd=work)
+    proc = usvcosim("run", str(scenario), "--quiet", "--no-plots", "--in-process", *SHORT, cwd=work)
     assert proc.returncode == 0, proc.stderr
     [made] = list((work / "runs").iterdir())
     assert re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_-]*", made.name) and (made / "summary.json").exists()
@@ -330,12 +331,15 @@ def test_no_router_at_the_endpoint_is_waited_for_then_a_message(tmp_path):
     the router's container with theirs, not ready), then say so: the runner exit 2 before anything
     starts, the service exit 1 in its log (it was a ZError traceback)."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    proc = usvcosim("run", str(SCENARIO), "--out", str(tmp_path / "o"), "--connect", endpoint)
-    refused(proc, f"--connect: no Zenoh router answers at {endpoint} within 5 s (Connection refused)")
-    assert f"usvcosim: waiting for the Zenoh router at {endpoint}" in proc.stderr
+    with ThreadPoolExecutor(2) as pool:  # at once: each waits out its 5 s
+        runner, service = pool.map(lambda args: usvcosim(*args), [
+            ("run", str(SCENARIO), "--out", str(tmp_path / "o"), "--connect", endpoint),
+            ("service", "plant@odin", "--connect", endpoint, "--run", "r1", "--scenario", str(SCENARIO), "--out",
+             str(tmp_path / "s"))])
+    refused(runner, f"--connect: no Zenoh router answers at {endpoint} within 5 s (Connection refused)")
+    assert f"usvcosim: waiting for the Zenoh router at {endpoint}" in runner.stderr
     nothing_started(tmp_path / "o")
-    proc = usvcosim("service", "plant@odin", "--connect", endpoint, "--run", "r1", "--scenario", str(SCENARIO),
-                    "--out", str(tmp_path / "s"))
+    proc = service
     assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stderr
     assert f"no Zenoh router answers at {endpoint} within 5 s (Connection refused): nothing was started" in proc.stderr
 
@@ -419,11 +423,12 @@ def test_an_output_path_under_a_file_is_refused(tmp_path):
 
 def test_a_non_empty_output_folder_is_kept_unless_overwrite_which_clears_it(tmp_path):
     out = tmp_path / "run"
-    assert usvcosim("run", str(SCENARIO), "--out", str(out), "--quiet", *SHORT).returncode == 0
+    assert usvcosim("run", str(SCENARIO), "--out", str(out), "--quiet", "--in-process", *SHORT).returncode == 0
     (out / "plots" / "stale.png").write_bytes(b"old")
     refused(usvcosim("run", str(SCENARIO), "--out", str(out), "--quiet", *SHORT), "not empty", "--overwrite")
     assert (out / "plots" / "stale.png").exists()  # nothing lost
-    proc = usvcosim("run", str(SCENARIO), "--out", str(out), "--quiet", "--no-plots", "--overwrite", *SHORT)
+    proc = usvcosim("run", str(SCENARIO), "--out", str(out), "--quiet", "--no-plots", "--overwrite", "--in-process",
+                    *SHORT)
     assert proc.returncode == 0, proc.stderr
     assert not (out / "plots").exists() and (out / "summary.json").exists()  # old plots gone with the old run
     other = tmp_path / "notes"

@@ -25,8 +25,8 @@ from usvcosim.services.results.timeseries import read_timeseries
 from usvcosim.services.runtime import netns
 
 ROOT = Path(__file__).resolve().parents[2]
-#: The built-in default scenario (two vessels in formation, traffic, COLAV on each vessel), 200 s of it.
-SHORT = ("--set", "simulation.duration_s=200")
+#: The built-in default scenario (two vessels in formation, traffic, COLAV on each vessel), 120 s of it.
+SHORT = ("--set", "simulation.duration_s=120")
 BARRIER_S = 10.0  # the default scenario's simulation.barrier_timeout_s
 
 
@@ -140,7 +140,7 @@ def test_a_link_cut_for_good_stops_the_run_naming_the_host_within_the_barrier(tm
     assert named_s < BARRIER_S + 3.0, named_s
     # the files are whole: the timeseries parses, row after row, up to where the run stopped
     rows = read_timeseries(out / "timeseries.csv")
-    assert 0 < len(rows["t_s"]) < 2000 and rows["t_s"][-1] == pytest.approx((len(rows["t_s"]) - 1) * 0.1)
+    assert 0 < len(rows["t_s"]) < 1200 and rows["t_s"][-1] == pytest.approx((len(rows["t_s"]) - 1) * 0.1)
     assert not left_behind(out, before)
 
 
