@@ -26,7 +26,8 @@ def test_the_example_imports_only_zenoh_and_the_standard_library():
 def test_an_outside_colav_participant_completes_a_run(tmp_path):
     out = tmp_path / "run"
     runner = subprocess.Popen([sys.executable, "-m", "usvcosim", "run", str(ROOT / "scenarios" / "default.toml"),
-                               "--out", str(out), "--quiet", "--no-plots", "--external", "colav"], cwd=ROOT,
+                               "--out", str(out), "--quiet", "--no-plots", "--external", "colav",
+                               "--set", "simulation.duration_s=250"], cwd=ROOT,  # the ferry met (74-132 s) and past
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         participant = subprocess.run([sys.executable, str(EXAMPLE), str(out / "run.json")], cwd=tmp_path,

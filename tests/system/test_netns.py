@@ -128,7 +128,8 @@ def test_a_link_cut_for_good_stops_the_run_naming_the_host_within_the_barrier(tm
         cut_at.append(time.time_ns())
         cut("odin")(t)
 
-    proc, _ = during(out, act, *SHORT)
+    barrier_s = 5.0  # shorter than the default's 10 s: the test waits it out
+    proc, _ = during(out, act, *SHORT, "--set", f"simulation.barrier_timeout_s={barrier_s}")
     assert proc.returncode == 1, proc.stderr
     assert "host odin failed: unreachable over the LAN" in proc.stderr, proc.stderr
     summary = json.loads((out / "summary.json").read_text())
@@ -137,7 +138,7 @@ def test_a_link_cut_for_good_stops_the_run_naming_the_host_within_the_barrier(tm
     assert "plant@odin" in failure["reason"] and "controller@odin" in failure["reason"], failure
     # said once the barrier timeout is over, and not much later (a second to ask the hosts, a step's time)
     named_s = (failure["detected_at_ns"] - cut_at[0]) / 1e9
-    assert named_s < BARRIER_S + 3.0, named_s
+    assert named_s < barrier_s + 3.0, named_s
     # the files are whole: the timeseries parses, row after row, up to where the run stopped
     rows = read_timeseries(out / "timeseries.csv")
     assert 0 < len(rows["t_s"]) < 1200 and rows["t_s"][-1] == pytest.approx((len(rows["t_s"]) - 1) * 0.1)

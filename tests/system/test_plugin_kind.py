@@ -41,8 +41,12 @@ def usvcosim(env: dict[str, str], *args: str) -> subprocess.CompletedProcess:
                           text=True, timeout=300)
 
 
+#: The default scenario through its encounter with the ferry (CA mode from 74 s to 132 s) and well past it.
+THROUGH_THE_FERRY = ("--set", "simulation.duration_s=250")
+
+
 def run(env: dict[str, str], out: Path, *args: str) -> dict:
-    proc = usvcosim(env, "run", str(DEFAULT), "--out", str(out), "--quiet", "--no-plots", *args)
+    proc = usvcosim(env, "run", str(DEFAULT), "--out", str(out), "--quiet", "--no-plots", *THROUGH_THE_FERRY, *args)
     assert proc.returncode == 0, proc.stderr
     return json.loads((out / "summary.json").read_text())
 
