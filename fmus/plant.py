@@ -29,7 +29,8 @@ from usvcosim.contracts.plant import (
 )
 from usvcosim.fmus.inspect import FmuDescription, describe_fmu
 from usvcosim.fmus.instance import FmuError, FmuInstance, UnzippedFmu, binary_path, open_instance
-from usvcosim.fmus.ssp import FlatSystem, SspError, read_ssp
+from usvcosim.fmus.ssd import SspError
+from usvcosim.fmus.ssp import FlatSystem, read_ssp
 from usvcosim.fmus.system import System, UnzippedSsp
 from usvcosim.fmus.units import NAMED, ConversionError, Unit, agrees, conversion
 

@@ -27,7 +27,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from usvcosim.contracts import topics
 from usvcosim.contracts.errors import InputError
 from usvcosim.contracts.scenario_file import standalone_document
 from usvcosim.services import kinds
@@ -35,7 +34,7 @@ from usvcosim.services.runtime import launcher, netns
 from usvcosim.services.runtime.netns import SHORE, Topology
 from usvcosim.services.runtime.preflight import Plan, host_of
 from usvcosim.services.runtime.security import RUNNER_USER, BusSecurity, access_control, user_of
-from usvcosim.services.runtime.session import configure_runtime, open_linked, peer_config, reachable
+from usvcosim.services.runtime.session import configure_runtime, peer_config, reachable, runner_session
 from usvcosim.services.runtime.supervisor import RunFailed
 
 ROUTER_PORT = 7447
@@ -193,13 +192,9 @@ def hosts_bus(p: Plan, instances: list[str]) -> Iterator[HostsBus]:
                     if r.proc.poll() is not None or time.monotonic() > deadline:
                         raise InputError(f"the router of host {host} did not start ({why}): {r.log_path}")
                     time.sleep(0.05)
-            with open_linked(peer_config(endpoint, security.service_file(RUNNER_USER))) as session:
+            with runner_session(peer_config(endpoint, security.service_file(RUNNER_USER)), p.run_id) as session:
                 bus.session = session
-                token = session.liveliness().declare_token(topics.alive(p.run_id, "runner"))
-                try:
-                    yield bus
-                finally:
-                    token.undeclare()
+                yield bus
         finally:
             launcher.stop_all(bus.procs, grace_s=0.0, term_s=3.0)
             stop_routers(list(bus.routers.values()))

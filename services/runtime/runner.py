@@ -35,7 +35,13 @@ from usvcosim.services.runtime.hosts import hosts_bus
 from usvcosim.services.runtime.preflight import Plan, plan
 from usvcosim.services.runtime.probe import ClockProbe
 from usvcosim.services.runtime.security import BusSecurity, access_control
-from usvcosim.services.runtime.session import configure_runtime, free_ports, open_linked, peer_config, router_config
+from usvcosim.services.runtime.session import (
+    configure_runtime,
+    free_ports,
+    peer_config,
+    router_config,
+    runner_session,
+)
 from usvcosim.services.runtime.supervisor import RunFailed, Supervisor
 
 #: Once a failure is known, how long the services get to answer the stop, then to exit, then to close
@@ -194,13 +200,9 @@ def hosted_bus(p: Plan, instances: list[str]) -> Iterator[HostedBus]:
         else:
             config = peer_config(endpoint, fail_fast=True)
         try:
-            with open_linked(config) as session:
+            with runner_session(config, p.run_id) as session:
                 bus.session = session
-                token = session.liveliness().declare_token(topics.alive(p.run_id, "runner"))
-                try:
-                    yield bus
-                finally:
-                    token.undeclare()
+                yield bus
         finally:
             launcher.stop_all(bus.procs, grace_s=0.0, term_s=STOP_ON_FAILURE_S)  # none outlives the session
     finally:

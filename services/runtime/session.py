@@ -16,8 +16,8 @@ import random
 import re
 import socket
 import time
-from collections.abc import Callable, Sequence
-from contextlib import ExitStack
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -250,6 +250,18 @@ def open_linked(conf: zenoh.Config, peers: int = 0, wait_s: float = LINK_WAIT_S)
             break
         time.sleep(0.001)
     return session
+
+
+@contextmanager
+def runner_session(conf: zenoh.Config, run_id: str) -> Iterator[zenoh.Session]:
+    """The runner's session on the run's bus (open_linked), its liveliness token declared for as long as it
+    is used: the services wait for it before they build anything (runner_on_bus)."""
+    with open_linked(conf) as session:
+        token = session.liveliness().declare_token(topics.alive(run_id, "runner"))
+        try:
+            yield session
+        finally:
+            token.undeclare()
 
 
 def publisher(session: zenoh.Session, key: str) -> zenoh.Publisher:

@@ -19,7 +19,8 @@ from usvcosim.contracts.plant import ACTUATOR_INPUTS, OUTPUTS
 from usvcosim.fmus.build import build_fmu, build_system, ensure_built
 from usvcosim.fmus.instance import FmuError, UnzippedFmu, open_instance
 from usvcosim.fmus.models import HULL_JETS, JETS, MODELS
-from usvcosim.fmus.ssp import SspError, read_ssp
+from usvcosim.fmus.ssd import SspError
+from usvcosim.fmus.ssp import read_ssp
 from usvcosim.fmus.system import System, UnzippedSsp
 
 SSD = "SystemStructure.ssd"
