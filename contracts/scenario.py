@@ -315,6 +315,13 @@ class Colav(Section):
     stand_on_tcpa_s: float = Field(60.0, ge=0.0, description="Stand-on / overtaken: act (critical mode) once the "
                                    "CPA is less than this away and the other has not given way (rule 17(a)(ii)); "
                                    "0: only at d_critical, as the thesis")
+    stand_on_watch_s: float = Field(15.0, ge=0.0, description="Stand-on / overtaken: that action only after the "
+                                    "other has held its course and speed this long (rule 17(a)(ii): once it is "
+                                    "apparent it does not give way)")
+    give_way_change_deg: float = Field(5.0, gt=0.0, description="A change of the other's course larger than this "
+                                       "is taken as action and restarts the watch")
+    give_way_change_mps: float = Field(0.5, gt=0.0, description="A change of the other's speed larger than this "
+                                       "is taken as action and restarts the watch")
     exit_margin_deg: float = Field(2.0, ge=0.0, description="Leave CA mode only when the desired course is this far "
                                    "outside the cone (hysteresis)")
     reentry_delay_s: float = Field(15.0, ge=0.0, description="Do not enter CA mode again for an obstacle this soon "

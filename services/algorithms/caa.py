@@ -195,6 +195,38 @@ def classify(system: Body, obstacle: Body, static_speed_mps: float, own_speed: f
 ABAFT_THE_BEAM = math.pi / 2 + math.pi / 8
 
 
+def _abaft(system: Body, obstacle: Body) -> tuple[float, bool, bool]:
+    """The obstacle's bearing from the formation's course, and rule 13(b) both ways: (bearing, the
+    formation comes up from more than 22.5 deg abaft the obstacle's beam, the obstacle from abaft the
+    formation's)."""
+    dn, de = obstacle.north_m - system.north_m, obstacle.east_m - system.east_m
+    bearing = wrap_pi(math.atan2(de, dn) - system.course)  # of the obstacle, from the formation's course
+    back = wrap_pi(math.atan2(-de, -dn) - obstacle.course)  # of the formation, from the obstacle's course
+    return bearing, abs(back) > ABAFT_THE_BEAM, abs(bearing) > ABAFT_THE_BEAM
+
+
+def encounter_role(system: Body, obstacle: Body, static_speed_mps: float, own_speed: float | None = None
+                   ) -> ColregsRole:
+    """The role COLAV acts by: the thesis's course-difference sectors (5.17)-(5.22), and in (5.24)'s sector
+    (a course difference below 67.5 deg) rule 13(b)'s definition before (5.24)'s speed comparison: the
+    formation overtakes only when it comes up from more than 22.5 deg abaft the other's beam, and is
+    overtaken only when the other comes up from abaft its own (the faster of the two when both). A vessel
+    in that sector that does neither is crossing at a fine angle, rule 15: from starboard the formation
+    gives way, from port it stands on. (5.24) alone called a vessel on the starboard bow crossing at a fine
+    angle "overtaking", and (5.25) then turned the formation to port across its bow."""
+    role = classify(system, obstacle, static_speed_mps, own_speed)
+    if role not in ("overtaking", "overtaken"):
+        return role
+    bearing, we_overtake, it_overtakes = _abaft(system, obstacle)
+    if we_overtake and it_overtakes:
+        return role  # (5.24): the faster one overtakes
+    if we_overtake:
+        return "overtaking"
+    if it_overtakes:
+        return "overtaken"
+    return "give-way" if bearing > 0.0 else "stand-on"
+
+
 def rule_situation(system: Body, obstacle: Body, static_speed_mps: float, own_speed: float | None = None
                    ) -> ColregsRole:
     """The COLREGS situation by the rules' own definitions rather than the thesis's course-difference sectors:
@@ -206,10 +238,7 @@ def rule_situation(system: Body, obstacle: Body, static_speed_mps: float, own_sp
     if obstacle.speed < static_speed_mps:
         return "static"
     own = system.speed if own_speed is None else own_speed
-    dn, de = obstacle.north_m - system.north_m, obstacle.east_m - system.east_m
-    bearing = wrap_pi(math.atan2(de, dn) - system.course)  # of the obstacle, from the formation's course
-    back = wrap_pi(math.atan2(-de, -dn) - obstacle.course)  # of the formation, from the obstacle's course
-    we_overtake, it_overtakes = abs(back) > ABAFT_THE_BEAM, abs(bearing) > ABAFT_THE_BEAM
+    bearing, we_overtake, it_overtakes = _abaft(system, obstacle)
     if we_overtake and it_overtakes:
         return "overtaking" if own > obstacle.speed else "overtaken"
     if we_overtake:

@@ -16,11 +16,16 @@ decides"):
   circle turns (6.60), then held (constant avoidance angle). Held, not forgotten: when the held
   course leads into the cone again by more than `retarget_margin_rad` (the target manoeuvred, the
   formation was still accelerating) a new turn to the edge begins.
-* Critical mode (5.26-5.27): the obstacle is within d_critical (or, standing on or being overtaken,
-  its CPA is less than `stand_on_tcpa_s` away: COLREG rule 17(a)(ii), act once it is apparent the
-  give-way vessel does not) and what the formation does now - the held course, the stand-on course,
-  the route - still leads into the cone; or the obstacle is already within d_critical when CA mode
-  is entered (found late). Then the nearest edge with the critical safety angle.
+* The role (5.17)-(5.24), with rule 13(b)'s bearing deciding overtaking in (5.24)'s sector
+  (caa.encounter_role): a vessel crossing at a fine angle is a crossing vessel, not one overtaken.
+* Critical mode (5.26-5.27): the obstacle is within d_critical and what the formation is told to do
+  - the held course, the stand-on course, the route - or what it does (its velocity: still turning
+  into the cone while the command is already the edge) leads into the cone; or, standing on or being
+  overtaken, the give-way vessel has held its course and speed for `stand_on_watch_s`, its CPA is
+  less than `stand_on_tcpa_s` away and the formation still leads into its cone (COLREG rule
+  17(a)(ii): act once it is apparent the give-way vessel does not); or the obstacle is already within
+  d_critical when CA mode is entered (found late). Then the nearest edge with the critical safety
+  angle; a crossing or head-on vessel that joins a critical turn to port chooses it again (starboard).
 * Leaving (5.13-5.15, 5.29): the desired course lies outside the cone on the side the manoeuvre went
   round, by `exit_margin_rad`, and the CPA time measured at entry has passed. Hysteresis the other
   way too: CA mode is not entered again for the same obstacle within `reentry_delay_s` of leaving
@@ -50,7 +55,15 @@ from dataclasses import dataclass, field
 
 from usvcosim.contracts.base import ColregsRole, Turn
 from usvcosim.services.algorithms.angles import wrap_pi
-from usvcosim.services.algorithms.caa import ROLE_PRIORITY, Body, classify, cpa, turning_edge, vision_cone
+from usvcosim.services.algorithms.caa import (
+    ROLE_PRIORITY,
+    Body,
+    cpa,
+    encounter_role,
+    sightline,
+    turning_edge,
+    vision_cone,
+)
 from usvcosim.services.algorithms.colav_geometry import ColavParameters, Sight, distance, edges
 from usvcosim.services.algorithms.colav_method import Encounter
 
@@ -81,6 +94,8 @@ class _Active:
     critical: bool
     primary: str
     encounters: dict[str, Encounter] = field(default_factory=dict)  # one per obstacle taking part
+    #: per obstacle, since when its course and speed are what they are now (rule 17(a)(ii)): (t, course, speed)
+    watch: dict[str, tuple[float, float, float]] = field(default_factory=dict)
 
     @property
     def turn(self) -> Turn:
@@ -117,7 +132,8 @@ class Colav:
     def _role(self, system: Body, obstacles: dict[str, Body], members: list[str]
               ) -> tuple[ColregsRole, dict[str, ColregsRole]]:
         """The one role applied to all members (ROLE_PRIORITY), and each member's own."""
-        roles = {n: classify(system, obstacles[n], self.p.static_speed_mps, self.sight.speed(system)) for n in members}
+        speed = self.sight.speed(system)
+        roles = {n: encounter_role(system, obstacles[n], self.p.static_speed_mps, speed) for n in members}
         dynamic: list[ColregsRole] = [r for r in roles.values() if r != "static"]
         return min(dynamic or ["static"], key=ROLE_PRIORITY.index), roles
 
@@ -210,9 +226,13 @@ class Colav:
                     a.j, a.course = 2, None
                     for enc in a.encounters.values():
                         enc.turn = a.turn
+            elif a.j == 1 and a.critical and _starboard_for_crossing(1, [roles[n] for n in joining]) == 2:
+                # in critical mode too (rules 14, 15, 17(c)): the nearest way out again, now with a crossing or
+                # head-on vessel taking part - to starboard unless the predicted motion says it touches (5.27)
+                self._enter_critical(t, system, obstacles, a.members)
             a.hold_until = max(a.hold_until, t + max(cpa(system, obstacles[n])[0] for n in joining))
         members = a.members
-        if not a.critical and self._critical_now(system, obstacles, members, course):
+        if not a.critical and self._critical_now(t, system, obstacles, members, course):
             self._enter_critical(t, system, obstacles, members)
         intervals = self.sight.intervals(system, obstacles, members, a.critical, course)
         if a.j is not None:
@@ -249,22 +269,50 @@ class Colav:
         return Decision(True, a.critical, a.course, a.primary, a.role, a.turn, primary.safety_angle,
                         primary.distance_m, t_cpa)
 
-    def _critical_now(self, system: Body, obstacles: dict[str, Body], members: list[str], route: float) -> bool:
-        """(5.26): close - within d_critical, or standing on / overtaken with the CPA less than
-        stand_on_tcpa_s away (rule 17(a)(ii)) - and what the formation does now still leads into the cone."""
+    def _critical_now(self, t: float, system: Body, obstacles: dict[str, Body], members: list[str],
+                      route: float) -> bool:
+        """(5.26): an obstacle within d_critical that the formation leads into the cone of - by what it is
+        commanded to do now (the held course, the stand-on course, the route) or by what it does (its
+        velocity: during the entry turn the command is already the cone's edge while the formation still
+        heads into the cone, and a target that closes meanwhile was met with the nominal safety angle); or,
+        standing on or being overtaken, the other vessel's course and speed unchanged for stand_on_watch_s
+        while the formation still leads into its cone and the CPA is less than stand_on_tcpa_s away
+        (rule 17(a)(ii): act once it is apparent that the give-way vessel is not taking action)."""
         a = self.active
         assert a is not None
         doing = a.course if a.course is not None else route
-        for n in self.sight.leads_in(system, obstacles, members, doing, False, self.p.retarget_margin_rad):
+        margin = self.p.retarget_margin_rad
+        commanded = self.sight.leads_in(system, obstacles, members, doing, False, margin)
+        # what it does, against the cone of alpha_o (or of delta's angle where that is smaller, 5.31): a cone
+        # widened for a wanted passing distance has its edge far out, and the formation sails along it
+        vn, ve = system.velocity_north, system.velocity_east
+        moving = [n for n in members if sightline(system, obstacles[n], min(
+            self.p.alpha_o_rad, self.sight.alpha(system, obstacles[n], False))).leads_in(vn, ve, margin)]
+        for n in members:
             o = obstacles[n]
+            unchanged = self._unchanged_for(t, n, o)
+            if n not in commanded and n not in moving:
+                continue
             if distance(system, o) <= self.p.d_critical_m:
                 return True
-            if a.role in ("stand-on", "overtaken"):
+            if a.role in ("stand-on", "overtaken") and n in commanded and unchanged >= self.p.stand_on_watch_s:
                 t_cpa, d_cpa = cpa(system, o)
                 on_course = d_cpa <= system.radius_m + o.radius_m + self.p.cpa_margin_m
                 if 0.0 < t_cpa <= self.p.stand_on_tcpa_s and on_course:
                     return True
         return False
+
+    def _unchanged_for(self, t: float, name: str, o: Body) -> float:
+        """How long obstacle `name` has held its course and speed, within give_way_change_deg and
+        give_way_change_mps of what they were when the watch began (rule 17(a)(ii)'s observation)."""
+        a = self.active
+        assert a is not None
+        since = a.watch.get(name)
+        if since is None or abs(wrap_pi(o.course - since[1])) > self.p.give_way_change_rad or abs(
+                o.speed - since[2]) > self.p.give_way_change_mps:
+            a.watch[name] = (t, o.course, o.speed)
+            return 0.0
+        return t - since[0]
 
     def _enter_critical(self, t: float, system: Body, obstacles: dict[str, Body], members: list[str]) -> None:
         """(5.27): the nearest way out of the critical cones from the current course (starboard within

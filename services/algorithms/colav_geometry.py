@@ -51,6 +51,9 @@ class ColavParameters:
     t_ca_s: float
     cpa_margin_m: float  # d_CPA below R_system + R_obstacle + this: on collision course by the CPA
     stand_on_tcpa_s: float
+    stand_on_watch_s: float
+    give_way_change_rad: float
+    give_way_change_mps: float
     exit_margin_rad: float
     reentry_delay_s: float
     retarget_margin_rad: float
@@ -69,6 +72,8 @@ class ColavParameters:
             tie_band_rad=math.radians(c.tie_band_deg), static_speed_mps=c.static_speed_mps,
             critical_extra_hysteresis_s=c.critical_extra_hysteresis_s, speed_mps=speed_mps, t_ca_s=c.t_ca_s,
             cpa_margin_m=c.cpa_margin_m, stand_on_tcpa_s=c.stand_on_tcpa_s,
+            stand_on_watch_s=c.stand_on_watch_s, give_way_change_rad=math.radians(c.give_way_change_deg),
+            give_way_change_mps=c.give_way_change_mps,
             exit_margin_rad=math.radians(c.exit_margin_deg), reentry_delay_s=c.reentry_delay_s,
             retarget_margin_rad=math.radians(c.retarget_margin_deg), turn_radius_m=turn_radius_m,
             predict_turn_rad=math.radians(c.predict_turn_deg), predict_horizon_s=c.predict_horizon_s)

@@ -129,20 +129,6 @@ def test_ca_mode_does_not_chatter_when_the_desired_course_dithers_at_the_edge():
     assert switches <= 2
 
 
-def test_stand_on_acts_once_the_give_way_vessel_does_not_before_d_critical():
-    """Rule 17(a)(ii): standing on, with the other still on collision course and its CPA less than
-    stand_on_tcpa_s away, the formation acts - here at 300 m, beyond d_critical."""
-    colav = logic()
-    system = body(0.0, 0.0, 5.0, 0.0, 25.0)
-    from_port = body(200.0, -230.0, 0.0, 4.0)  # crossing from port, eastward, CPA ~ 45 s, not giving way
-    t_cpa, d_cpa = cpa(system, from_port)
-    assert 30.0 < t_cpa < 60.0 and d_cpa < 60.0
-    d = colav.step(0.0, system, 0.0, {"x": from_port})
-    assert d.colregs == "stand-on" and d.critical_mode and math.hypot(200.0, 230.0) > 195.0
-    patient = logic(stand_on_tcpa_s=0.0)  # the thesis: only at d_critical
-    assert not patient.step(0.0, system, 0.0, {"x": from_port}).critical_mode
-
-
 def test_a_fast_target_is_met_by_its_cpa_time_not_only_its_distance():
     """Late detection: a target closing at 10 m/s enters CA mode t_ca_s before its CPA, beyond d_ca."""
     system = body(0.0, 0.0, 5.0, 0.0, 25.0)

@@ -1,0 +1,187 @@
+"""COLAV where the thesis's geometry does not reach (issue 34): the COLREGs role of a vessel crossing at a
+fine angle (rule 13(b) before (5.24)), critical mode judged by what the formation does as well as by what
+it is told (5.26), a crossing vessel that joins in critical mode (rules 14, 15, 17(c)), and the stand-on
+vessel's action after watching the give-way vessel not act (rule 17(a)(ii)). Each case is the pure mode
+logic (algorithms.colav) over a point formation that turns on the circle R_c at its commanded speed."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from usvcosim.services.algorithms.angles import wrap_pi
+from usvcosim.services.algorithms.caa import Body, classify, cpa, encounter_role
+from usvcosim.services.algorithms.colav import Colav
+from usvcosim.services.algorithms.colav_geometry import ColavParameters, distance
+
+DEG = math.pi / 180.0
+U = 5.0  # the formation's speed
+
+
+def moving(north: float, east: float, speed: float, course_deg: float, radius: float = 5.0) -> Body:
+    c = course_deg * DEG
+    return Body(north, east, speed * math.cos(c), speed * math.sin(c), radius)
+
+
+def aimed_at(point: tuple[float, float], speed: float, course_deg: float, seconds: float) -> Body:
+    """A vessel on `course_deg` at `speed` that reaches `point` in `seconds`."""
+    c = course_deg * DEG
+    return moving(point[0] - seconds * speed * math.cos(c), point[1] - seconds * speed * math.sin(c), speed,
+                  course_deg)
+
+
+def logic(**kw) -> Colav:
+    return Colav(ColavParameters.defaults(**kw))
+
+
+def sail(colav: Colav, obstacles: dict[str, Body], seconds: float, h: float = 0.5, route_deg: float = 0.0,
+         turns: dict[str, tuple[float, float]] | None = None):
+    """The formation (radius 25 m, from the origin on the route's course) turns towards the commanded
+    course at U / R_c and sails at U; obstacles keep their velocity, except those in `turns` (name: (from t,
+    new course deg)). Yields (t, formation, obstacles, decision) per step."""
+    rate = U / colav.p.turn_radius_m
+    n = e = 0.0
+    course = route = route_deg * DEG
+    obs = dict(obstacles)
+    for k in range(int(seconds / h)):
+        t = k * h
+        for name, (at, to) in (turns or {}).items():
+            o = obs[name]
+            if t >= at:
+                obs[name] = moving(o.north_m, o.east_m, o.speed, to)
+        system = Body(n, e, U * math.cos(course), U * math.sin(course), 25.0)
+        turning = colav.active is not None and colav.active.course is not None and abs(
+            wrap_pi(colav.active.course - course)) > 1e-3
+        d = colav.step(t, system, route, obs, turning=turning)
+        yield t, system, obs, d
+        wanted = d.avoidance_course if d.avoidance_course is not None else route
+        course = wrap_pi(course + max(-rate * h, min(rate * h, wrap_pi(wanted - course))))
+        n, e = n + h * U * math.cos(course), e + h * U * math.sin(course)
+        obs = {name: Body(o.north_m + h * o.velocity_north, o.east_m + h * o.velocity_east, o.velocity_north,
+                          o.velocity_east, o.radius_m) for name, o in obs.items()}
+
+
+# --- rule 13(b) before (5.24) ---------------------------------------------------------------------------
+
+FORMATION = Body(0.0, 0.0, U, 0.0, 25.0)
+
+
+def test_a_vessel_crossing_from_the_starboard_bow_at_a_fine_angle_is_given_way_to():
+    """Course difference 55 deg, slower: (5.24)'s sector calls it overtaking, and (5.25) turned the formation
+    to port across its bow. The formation is not more than 22.5 deg abaft its beam (rule 13(b)), so it is a
+    crossing vessel on the starboard side (rule 15): give way, to starboard."""
+    x = aimed_at((300.0, 0.0), 3.0, -55.0, 60.0)  # meets the formation 300 m ahead in 60 s
+    t_cpa, d_cpa = cpa(FORMATION, x)
+    assert t_cpa == pytest.approx(60.0) and d_cpa < 1.0 and 195.0 < distance(FORMATION, x) < 345.0
+    assert classify(FORMATION, x, 0.2) == "overtaking"  # the thesis's sectors
+    d = logic().step(0.0, FORMATION, 0.0, {"x": x}, turning=True)
+    assert d.ca_mode and d.colregs == "give-way" and d.turn == "starboard"
+    assert wrap_pi(d.avoidance_course - 0.0) > 0.0
+
+
+@pytest.mark.parametrize("target, role", [
+    (moving(300.0, 0.0, 2.0, 0.0), "overtaking"),  # dead ahead, same course, slower: the thesis's 8.2.2.2
+    (moving(250.0, 40.0, 2.0, -20.0), "overtaking"),  # the formation comes up from its quarter
+    (moving(-200.0, 60.0, 8.0, -10.0), "overtaken"),  # comes up from the formation's starboard quarter
+    (aimed_at((300.0, 0.0), 3.0, 55.0, 60.0), "stand-on"),  # fine crossing from port
+    (aimed_at((300.0, 0.0), 3.0, -55.0, 60.0), "give-way"),  # fine crossing from starboard
+    (moving(400.0, 0.0, 3.0, 180.0), "head-on"),  # (5.18) unchanged
+    (moving(250.0, 250.0, 3.0, -90.0), "give-way"),  # (5.20) unchanged
+])
+def test_overtaking_is_rule_13b_and_the_other_sectors_are_the_thesiss(target, role):
+    assert encounter_role(FORMATION, target, 0.2, U) == role
+
+
+# --- critical mode by the formation's own motion ------------------------------------------------------
+
+def test_critical_mode_sees_the_formation_still_heading_into_the_cone_during_the_entry_turn():
+    """Found at d_ca, a fast target crossing at a fine angle: the command is at once the cone's edge, but the
+    formation turns on R_c and its own velocity still leads into the cone when the target is within
+    d_critical. (5.26) with the command alone never saw it: the target passed at the nominal safety angle
+    with the turn only half made. Judged by the formation's motion too, critical mode takes over there."""
+    colav = logic(t_ca_s=0.0)
+    x = aimed_at((400.0, 0.0), 9.0, -150.0, 80.0)
+    crit = None
+    for t, system, obs, d in sail(colav, {"x": x}, 120.0):
+        if d.critical_mode:
+            crit = (t, distance(system, obs["x"]))
+            break
+        assert not d.ca_mode or d.colregs == "give-way"
+    assert crit is not None, "the formation headed into the cone within d_critical without critical mode"
+    assert crit[1] <= colav.p.d_critical_m
+
+
+def test_a_formation_already_clear_of_the_cone_does_not_go_critical_by_its_motion():
+    """The same rule does not fire for a formation whose turn is done: a slow give-way target met at d_ca
+    (the thesis's 8.2.2.3) is passed without critical mode."""
+    colav = logic(t_ca_s=0.0)
+    x = moving(700.0, 350.0, 3.0, -90.0)
+    decisions = [d for *_, d in sail(colav, {"x": x}, 250.0)]
+    assert any(d.ca_mode for d in decisions) and not any(d.critical_mode for d in decisions)
+
+
+# --- a crossing vessel that joins in critical mode -----------------------------------------------------
+
+def test_a_crossing_vessel_that_joins_in_critical_mode_turns_the_formation_to_starboard():
+    """Critical mode for a buoy found late just to starboard: the nearest way out is to port. A vessel
+    crossing from the starboard bow that this port course leads into joins: the formation must not cross
+    ahead of it (rule 15) - it turns to starboard, and the two are not passed starboard to starboard."""
+    colav = logic()
+    buoy = moving(150.0, 20.0, 0.0, 0.0)
+    first = colav.step(0.0, FORMATION, 0.0, {"buoy": buoy}, turning=True)
+    assert first.critical_mode and first.turn == "port"
+    port = first.avoidance_course
+    x = aimed_at((300.0 * math.cos(port), 300.0 * math.sin(port)), 4.0, -100.0, 55.0)  # onto the port course
+    assert encounter_role(FORMATION, x, 0.2, U) == "give-way" and colav.sight.leads_in(
+        FORMATION, {"x": x}, ["x"], port, True)
+    d = colav.step(0.5, FORMATION, 0.0, {"buoy": buoy, "x": x}, turning=True)
+    assert d.critical_mode and d.turn == "starboard" and wrap_pi(d.avoidance_course) > 0.0
+    assert {e.obstacle: e.turn for e in colav.log} == {"buoy": "starboard", "x": "starboard"}
+
+
+# --- rule 17(a)(ii): the stand-on vessel acts once it is apparent the other does not ------------------
+
+FROM_PORT = aimed_at((375.0, 0.0), 4.0, 90.0, 75.0)  # crossing from port, eastward, on collision course
+
+
+def test_the_stand_on_formation_watches_before_it_acts_and_acts_before_d_critical():
+    """CA mode starts at d_ca with the CPA already less than stand_on_tcpa_s away: that alone is not
+    rule 17(a)(ii) - nothing shows yet that the give-way vessel does not act. The formation keeps course and
+    speed for stand_on_watch_s, then acts (critical mode) while still beyond d_critical."""
+    colav = logic()
+    entered = acted = None
+    for t, system, obs, d in sail(colav, {"x": FROM_PORT}, 120.0):
+        if d.ca_mode and entered is None:
+            entered = t
+            assert d.colregs == "stand-on" and not d.critical_mode
+            assert cpa(system, obs["x"])[0] < colav.p.stand_on_tcpa_s
+        if d.critical_mode:
+            acted = (t, distance(system, obs["x"]))
+            break
+        if d.ca_mode:
+            assert d.avoidance_course == pytest.approx(0.0)  # kept course (5.23)
+    assert entered is not None and acted is not None
+    assert acted[0] - entered >= colav.p.stand_on_watch_s
+    assert acted[1] > colav.p.d_critical_m
+
+
+def test_a_give_way_vessel_that_acts_is_not_met_by_the_stand_on_action():
+    """The give-way vessel turns to starboard (rule 16) 8.5 s after the formation started watching (at d_ca):
+    the watch restarts with its new course, and as it now passes astern the formation keeps course and
+    speed to the end (rule 17(a)(i))."""
+    colav = logic()
+    decisions = [d for *_, d in sail(colav, {"x": FROM_PORT}, 120.0, turns={"x": (30.0, 150.0)})]
+    assert any(d.ca_mode for d in decisions)
+    assert not any(d.critical_mode for d in decisions)
+    assert all(d.avoidance_course == pytest.approx(0.0) for d in decisions if d.ca_mode)
+
+
+def test_with_the_thesiss_setting_the_stand_on_formation_acts_only_at_d_critical():
+    colav = logic(stand_on_tcpa_s=0.0)
+    for _, system, obs, d in sail(colav, {"x": FROM_PORT}, 120.0):
+        if d.critical_mode:
+            assert distance(system, obs["x"]) <= colav.p.d_critical_m
+            break
+    else:
+        pytest.fail("never acted")
