@@ -79,6 +79,7 @@ def method_table(groups: dict[str, list[Row]]) -> list[list[Any]]:
         out.append([label, len(rows), len(rows) - len(done), sum(bool(r.get("collision")) for r in rows),
                     " / ".join(f"{pct(least, q):.1f}" for q in (1, 5, 50)), pct(per_target, 5),
                     finite_mean([num(t.get("rule")) for t in targets_of(done)]),
+                    sum(bool(r.get("rule_breaches")) for r in done),
                     sum(bool(r.get("critical_mode")) for r in done), finite_mean([_ca_time(r) for r in done]),
                     finite_mean([num(r.get("max_cross_track_error_m")) for r in done]),
                     finite_mean([num(r.get("time_lost_s")) for r in done])])
@@ -86,7 +87,8 @@ def method_table(groups: dict[str, list[Row]]) -> list[list[Any]]:
 
 
 METHOD_HEAD = ["method", "runs", "failed", "runs with a hit", "least clearance per encounter p01 / p05 / median [m]",
-               "per target p05 [m]", "mean rule score", "runs in critical mode", "mean time in CA mode [s]",
+               "per target p05 [m]", "mean rule score", "runs that crossed ahead or turned to port",
+               "runs in critical mode", "mean time in CA mode [s]",
                "mean max cross-track error [m]", "mean time lost [s]"]
 
 

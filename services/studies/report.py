@@ -192,18 +192,35 @@ def _fixed(x: float) -> str:
     return f"{x:.3f}" if math.isfinite(x) else ""
 
 
+def by_run(targets: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per run, whether any of its targets was crossed ahead of / turned to port for (the breach columns)."""
+    runs: dict[Any, dict[str, Any]] = {}
+    for t in targets:
+        r = runs.setdefault(t["run"], {"crossed_ahead": False, "port_turn": False})
+        r["crossed_ahead"] |= bool(t.get("crossed_ahead"))
+        r["port_turn"] |= bool(t.get("port_turn"))
+    return list(runs.values())
+
+
 def summary_figures(rows: list[Row], meta: dict[str, Any]) -> list[list[Any]]:
     targets = targets_of(rows)
     clear = [num(t.get("min_clearance_m")) for t in targets]
     done = [r for r in rows if r.get("completed")]
+    least = [num(r.get("min_clearance_m")) for r in done if r.get("min_clearance_m") is not None]
     last = meta.get("last", {})
     figures: list[list[Any]] = [
         ["runs", len(rows)], ["completed", len(done)], ["failed", len(rows) - len(done)],
         ["timed out", sum(bool(r.get("timed_out")) for r in rows)],
         ["runs with a hit (clearance <= 0)", sum(bool(r.get("collision")) for r in rows)],
         ["targets", len(targets)],
-        ["least clearance p01 / p05 / median [m]",
+        ["least clearance per target p01 / p05 / median [m]",
          " / ".join(f"{pct(clear, q):.1f}" for q in (1, 5, 50)) if targets else ""],
+        ["least clearance per encounter p01 / p05 / median [m]",
+         " / ".join(f"{pct(least, q):.1f}" for q in (1, 5, 50)) if least else ""],
+        ["runs that crossed ahead of a vessel to give way to", sum(bool(t.get("crossed_ahead")) for t in by_run(
+            targets))],
+        ["runs that turned to port for a head-on or starboard-crossing vessel",
+         sum(bool(t.get("port_turn")) for t in by_run(targets))],
         ["runs that needed critical mode", sum(bool(r.get("critical_mode")) for r in rows)],
         ["mean COLREGs score (rule of the role)",
          _fixed(finite_mean([num(t.get('rule')) for t in targets]))],

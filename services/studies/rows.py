@@ -63,6 +63,7 @@ def obstacle_columns(s: RunSummary, scenario: Scenario, d: dict[str, np.ndarray]
     scores = run_scores(d, scenario, params) if d is not None else {}
     row: dict[str, Any] = {}
     rule_scores = []
+    breached = 0
     for i, o in enumerate(scenario.obstacles):
         p = f"o{i}."
         row[p + "name"] = o.name
@@ -80,11 +81,33 @@ def obstacle_columns(s: RunSummary, scenario: Scenario, d: dict[str, np.ndarray]
                 row[p + key] = _r(value) if isinstance(value, float) else value
             if score.rule is not None:
                 rule_scores.append(score.rule)
+            ahead, port = breaches(score.role, score.p_ahead, score.course_change_deg,
+                                   summary.turn if summary is not None else None, params)
+            row[p + "crossed_ahead"], row[p + "port_turn"] = ahead, port
+            breached += ahead + port
         row[p + "speed_mps"] = o.speed_mps
     if rule_scores:
         row["score_min"] = _r(min(rule_scores))
         row["score_mean"] = _r(sum(rule_scores) / len(rule_scores))
+    if scores:
+        row["rule_breaches"] = breached
     return row
+
+
+def breaches(role: str, p_ahead: float | None, course_change_deg: float | None, colav_turn: str | None,
+             params: Scores) -> tuple[bool, bool]:
+    """The two breaches a campaign counts, by the evaluator's role (the geometry at detection, not what the
+    COLAV under test believed): crossed ahead of a vessel the formation gives way to (rule 15; the evaluator's
+    passing-ahead test), and turned to port for a head-on vessel or one crossing from starboard (rules 14,
+    15). The turn is the one COLAV's encounter log made for this target where it logs one, else the
+    largest course change between detection and the closest point (a method that logs none), counted from
+    `course_apparent_deg` to port."""
+    ahead = role == "give-way" and bool(p_ahead)
+    if role not in ("head-on", "give-way"):
+        return ahead, False
+    if colav_turn in ("port", "starboard"):
+        return ahead, colav_turn == "port"
+    return ahead, course_change_deg is not None and course_change_deg <= -params.course_apparent_deg
 
 
 def route_progress_m(north: float, east: float, waypoints: list[tuple[float, float]]) -> float:

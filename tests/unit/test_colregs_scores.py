@@ -152,3 +152,21 @@ def test_a_target_never_within_the_detection_range_is_not_scored():
     far = track(5000.0, 5000.0, [(0.0, 0.0, 5.0)], 50.0)
     s = score_encounter(own, far, clearance(own, far), P)
     assert s.role == "none" and s.rule is None and s.safety is None
+
+
+def test_the_breaches_a_campaign_counts_are_crossing_ahead_and_turning_to_port_for_a_vessel_to_give_way_to():
+    """rows.breaches, on the trajectories above: passing astern of a give-way target breaks nothing; cutting
+    ahead of it to port is both breaches; a head-on vessel passed after a port turn of COLAV's is a port
+    turn; a stand-on vessel's port turn is rule 17(c)'s penalty, not one of these two."""
+    from usvcosim.services.studies.rows import breaches
+
+    tgt = track(500.0, 500.0, [(0.0, 270.0, 5.0)], 250.0)
+    astern = track(0.0, 0.0, [(0.0, 0.0, 5.0), (30.0, 90.0, 5.0), (130.0, 0.0, 5.0)], 250.0)
+    ahead = track(0.0, 0.0, [(0.0, 0.0, 5.0), (30.0, -60.0, 5.0), (90.0, 0.0, 5.0)], 250.0)
+    s, a = (score_encounter(own, tgt, clearance(own, tgt), P) for own in (astern, ahead))
+    assert breaches(s.role, s.p_ahead, s.course_change_deg, None, P) == (False, False)
+    assert breaches(a.role, a.p_ahead, a.course_change_deg, None, P) == (True, True)  # by the trajectory
+    assert breaches(a.role, a.p_ahead, a.course_change_deg, "starboard", P) == (True, False)  # by COLAV's log
+    assert breaches("head-on", None, 40.0, "port", P) == (False, True)
+    assert breaches("stand-on", 1.0, -40.0, "port", P) == (False, False)
+    assert breaches("give-way", 0.0, -(P.course_apparent_deg - 1.0), None, P) == (False, False)  # not apparent
