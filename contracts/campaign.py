@@ -74,16 +74,29 @@ class Encounters(Section):
 
     count: int = Field(100, ge=1, le=1_000_000)
     seed: int = Field(0, ge=0)
+    generator: Literal["wide", "sectors"] = Field(
+        "wide", description="wide: every course difference, static obstacles, late turners, waypoint turns, starts "
+        "from rest; sectors: the generator of before (each role's sector, a straight route; with dcpa_m = [0, 20] "
+        "the same encounters as before)")
     roles: list[EncounterRole] = Field(
-        default_factory=lambda: list(ENCOUNTER_ROLES), min_length=1)
+        default_factory=lambda: list(ENCOUNTER_ROLES), min_length=1, description="the roles drawn (wide: the "
+        "dynamic targets' roles 60 s before their CPA; static obstacles come from static_share)")
     own_speed_mps: tuple[float, float] = (4.0, 6.0)
     target_speed_mps: tuple[float, float] = (1.5, 6.0)
     targets: tuple[int, int] = (1, 3)
     give_way_share: float = Field(0.5, ge=0.0, le=1.0, description="share of targets that give way by the rules")
     tcpa_s: tuple[float, float] = (100.0, 200.0)
-    dcpa_m: tuple[float, float] = (0.0, 20.0)
+    dcpa_m: tuple[float, float] = Field((0.0, 100.0), description="|DCPA| uniform in this, either side")
     stagger_s: float = Field(40.0, ge=0.0)
     after_cpa_s: float = Field(150.0, ge=0.0)
+    static_share: float = Field(0.1, ge=0.0, le=1.0, description="wide: share of the targets that are static "
+                                "obstacles on the route")
+    manoeuvre_share: float = Field(0.25, ge=0.0, le=1.0, description="wide: share of the `keep` targets that turn "
+                                   "onto their collision course late (20-90 deg, at 20-70 % of the TCPA)")
+    turn_share: float = Field(0.15, ge=0.0, le=1.0, description="wide: share of the encounters whose route turns "
+                              "(30-100 deg either way) at 60-110 % of the first CPA's distance")
+    from_rest_share: float = Field(0.1, ge=0.0, le=1.0, description="wide: share of the encounters that start "
+                                   "from rest")
 
     _ranges = field_validator("own_speed_mps", "target_speed_mps", "targets", "tcpa_s", "dcpa_m",
                               mode="before")(_range)

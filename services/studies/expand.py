@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import tomllib
 from importlib.resources import files
 from itertools import product
@@ -107,16 +108,22 @@ def _sources(c: Campaign, where: Path) -> list[tuple[str, str, dict[str, Any], s
         out.append((case.name, "case", doc, source_dir, {}))
 
     def generated(enc: Encounter, kind: str) -> tuple[str, str, dict[str, Any], str, dict[str, Any]]:
-        info: dict[str, Any] = {"own_speed_mps": round(enc.own_speed_mps, 4)}
+        info: dict[str, Any] = {"own_speed_mps": round(enc.own_speed_mps, 4), "route_turn_deg": enc.route_turn_deg,
+                                "from_rest": enc.from_rest}
         for j, t in enumerate(enc.targets):
             info.update({f"t{j}.drawn_role": t.role, f"t{j}.behaviour": t.behaviour,
                          f"t{j}.speed_mps": round(t.speed_mps, 4), f"t{j}.tcpa_s": round(t.tcpa_s, 3),
                          f"t{j}.dcpa_m": round(t.dcpa_m, 3),
+                         f"t{j}.course_difference_deg": round(math.degrees(t.course_difference_rad), 3),
+                         f"t{j}.manoeuvre_at_s": None if t.manoeuvre_at_s is None else round(t.manoeuvre_at_s, 3),
                          f"t{j}.start_bearing_deg": round(t.relative_bearing_deg, 3)})
         return enc.name, kind, enc.document(), str(PACKAGE_SCENARIOS), info
 
     if c.encounters is not None:
-        out += [generated(draw(c.encounters, i), "encounter") for i in range(c.encounters.count)]
+        try:
+            out += [generated(draw(c.encounters, i), "encounter") for i in range(c.encounters.count)]
+        except ValueError as exc:
+            raise CampaignInputError(f"encounters: {exc}") from None
     if c.imazu is not None:
         out += [generated(e, "imazu") for e in situations(c.imazu)]
     if not out:

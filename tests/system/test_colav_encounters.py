@@ -112,7 +112,8 @@ def test_the_logged_avoidance_course_is_the_course_followed(tmp_path):
     assert np.allclose(d["avoidance_course_rad"][steady], d["path_angle_rad"][steady], atol=1e-12)
 
 
-SPEC = Encounters(count=24, seed=2026, targets=(1, 1), give_way_share=0.5)
+SPEC = Encounters(count=24, seed=2026, targets=(1, 1), give_way_share=0.5, generator="sectors",
+                  dcpa_m=(0.0, 20.0))
 
 
 def _summary_of(args: tuple[int, Path]):
@@ -173,7 +174,7 @@ CAMPAIGN_HITS = (174, 240, 311, 316, 575, 617, 820, 954, 999)
 
 @pytest.mark.parametrize("index", CAMPAIGN_HITS)
 def test_the_campaign_encounters_that_hit_now_touch_no_hull_or_sweep(tmp_path, index):
-    enc = draw(Encounters(count=1000, seed=42), index)
+    enc = draw(Encounters(count=1000, seed=42, generator="sectors", dcpa_m=(0.0, 20.0)), index)  # as then
     s, _ = run(enc.document(), tmp_path)
     assert s.collision is False, {n: o.min_clearance_m for n, o in s.obstacles.items()}
     assert all(o.min_clearance_m > 0.0 for o in s.obstacles.values())

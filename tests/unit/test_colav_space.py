@@ -212,10 +212,10 @@ def test_a_colregs_target_overtaking_from_astern_keeps_clear_until_past_and_clea
 
 # --- the generator ----------------------------------------------------------------------------------
 
-def test_the_generator_puts_every_target_on_its_requested_cpa_and_role():
+def test_the_sectors_generator_puts_every_target_on_its_requested_cpa_and_role():
     """An independent oracle: the CPA (5.29)-(5.30) of the drawn start positions and velocities, and the
     COLREGs class (5.17)-(5.24) of the drawn geometry, are what was asked for."""
-    spec = Encounters(count=60, seed=7)
+    spec = Encounters(count=60, seed=7, generator="sectors", dcpa_m=(0.0, 20.0))
     seen = set()
     for i in range(spec.count):
         enc = draw(spec, i)
