@@ -172,9 +172,24 @@ def test_random_single_target_encounters_are_met_by_the_rules(batch):
 CAMPAIGN_HITS = (174, 240, 311, 316, 575, 617, 820, 954, 999)
 
 
+HIT_SPEC = Encounters(count=1000, seed=42, generator="sectors", dcpa_m=(0.0, 20.0))  # the generator then
+
+
+def _hit_summary(args: tuple[int, Path]):
+    index, out = args
+    return run(draw(HIT_SPEC, index).document(), out)[0]
+
+
+@pytest.fixture(scope="module")
+def hits(tmp_path_factory) -> dict[int, object]:
+    """The encounters that hit, run side by side (independent runs: one worker process per core)."""
+    folders = [(index, tmp_path_factory.mktemp(f"hit{index}")) for index in CAMPAIGN_HITS]
+    with ProcessPoolExecutor(max_workers=min(4, os.cpu_count() or 1), mp_context=mp.get_context("spawn")) as pool:
+        return dict(zip(CAMPAIGN_HITS, pool.map(_hit_summary, folders), strict=True))
+
+
 @pytest.mark.parametrize("index", CAMPAIGN_HITS)
-def test_the_campaign_encounters_that_hit_now_touch_no_hull_or_sweep(tmp_path, index):
-    enc = draw(Encounters(count=1000, seed=42, generator="sectors", dcpa_m=(0.0, 20.0)), index)  # as then
-    s, _ = run(enc.document(), tmp_path)
+def test_the_campaign_encounters_that_hit_now_touch_no_hull_or_sweep(hits, index):
+    s = hits[index]
     assert s.collision is False, {n: o.min_clearance_m for n, o in s.obstacles.items()}
     assert all(o.min_clearance_m > 0.0 for o in s.obstacles.values())
