@@ -222,7 +222,12 @@ class Colav:
                 # obstacle the formation is already going round)
                 intervals = self.sight.intervals(system, obstacles, a.members, False, course)
                 way = self.sight.free(system, obstacles, a.members, course, 2, False, intervals)
-                if abs(wrap_pi(way - system.course)) <= math.pi / 2:
+                held = a.course if a.course is not None else system.course
+                stay, turn = self.sight.predicted_clearance(system, [obstacles[n] for n in a.members], [held, way])
+                # ... and where the predicted motion says that way keeps the cpa margin, or keeps more than going
+                # on (rule 2: not between a vessel crossing from starboard and the one being overtaken)
+                if abs(wrap_pi(way - system.course)) <= math.pi / 2 and float(turn) >= min(
+                        self.p.cpa_margin_m, float(stay)):
                     a.j, a.course = 2, None
                     for enc in a.encounters.values():
                         enc.turn = a.turn
@@ -335,8 +340,11 @@ class Colav:
         good = [not self.sight.leads_in(system, obstacles, members, c, True, 1e-6) and float(m) >= self.p.cpa_margin_m
                 for c, m in zip((port, starboard), predicted, strict=True)]
         if _starboard_for_crossing(1, self._role(system, obstacles, members)[1].values()) == 2 and float(
-                predicted[1]) > 0.0:
-            a.j = 2  # rules 14, 17(c): not to port for a head-on or crossing vessel - it may turn to starboard
+                predicted[1]) > 0.0 and to_starboard <= math.pi / 2:
+            # rules 14, 17(c): not to port for a head-on or crossing vessel - it may turn to starboard; where
+            # that is a turn of 90 deg at most (rule 2, as at a join: a starboard turn round to the reverse
+            # course went between two crossing vessels and touched both)
+            a.j = 2
         elif good[0] != good[1]:
             a.j = 2 if good[1] else 1
         elif good[0]:

@@ -172,6 +172,15 @@ def test_random_single_target_encounters_are_met_by_the_rules(batch):
 CAMPAIGN_HITS = (174, 240, 311, 316, 575, 617, 820, 954, 999)
 
 
+#: Encounters of the same 1,000 that the rule 13(b) role (a vessel crossing from the starboard bow at a fine
+#: angle is given way to, issue 34) first made worse, one per way: 1 - overtaking a slow target round to port,
+#: a vessel crossing from starboard joined and the turn went to starboard between the two, then critical mode
+#: took a starboard turn round to the reverse course through both (a hit, -9.1 m; the sectors role passed
+#: 129 m); 170 - the same join with two crossing vessels, the starboard way predicted to pass 18.6 m off.
+#: Now a join turns to starboard only where the predicted motion keeps the cpa margin (or more than going on),
+#: and critical mode takes starboard for a crossing vessel only within 90 deg (rule 2).
+RULE_13B_CASES = {1: 0.0, 170: 50.0}  # index: least clearance it must keep (no hit; the score's safe range)
+
 HIT_SPEC = Encounters(count=1000, seed=42, generator="sectors", dcpa_m=(0.0, 20.0))  # the generator then
 
 
@@ -183,9 +192,10 @@ def _hit_summary(args: tuple[int, Path]):
 @pytest.fixture(scope="module")
 def hits(tmp_path_factory) -> dict[int, object]:
     """The encounters that hit, run side by side (independent runs: one worker process per core)."""
-    folders = [(index, tmp_path_factory.mktemp(f"hit{index}")) for index in CAMPAIGN_HITS]
+    indices = [*CAMPAIGN_HITS, *RULE_13B_CASES]
+    folders = [(index, tmp_path_factory.mktemp(f"hit{index}")) for index in indices]
     with ProcessPoolExecutor(max_workers=min(4, os.cpu_count() or 1), mp_context=mp.get_context("spawn")) as pool:
-        return dict(zip(CAMPAIGN_HITS, pool.map(_hit_summary, folders), strict=True))
+        return dict(zip(indices, pool.map(_hit_summary, folders), strict=True))
 
 
 @pytest.mark.parametrize("index", CAMPAIGN_HITS)
@@ -193,3 +203,10 @@ def test_the_campaign_encounters_that_hit_now_touch_no_hull_or_sweep(hits, index
     s = hits[index]
     assert s.collision is False, {n: o.min_clearance_m for n, o in s.obstacles.items()}
     assert all(o.min_clearance_m > 0.0 for o in s.obstacles.values())
+
+
+@pytest.mark.parametrize("index", RULE_13B_CASES)
+def test_a_crossing_vessel_that_joins_a_port_turn_round_an_overtaken_one_is_not_met_by_a_turn_between_them(hits, index):
+    s = hits[index]
+    assert s.collision is False
+    assert min(o.min_clearance_m for o in s.obstacles.values()) > RULE_13B_CASES[index]
