@@ -43,10 +43,13 @@ def run(name: str, out: Path, *extra: str) -> dict:
 
 
 @pytest.mark.parametrize("name", list(SUITE))
-def test_thesis_scenario(name, tmp_path):
+def test_thesis_scenario(name, tmp_path, in_process_run):
     colregs, turn, critical, min_distance = SUITE[name]
-    # give-way distributed, with its plots; the others in one process (the same numbers: test_golden)
-    s = run(name, tmp_path, *([] if name == "give-way" else ["--no-plots", "--in-process"]))
+    # give-way distributed, with its plots; the others in one process (the runs test_golden hashes)
+    if name == "give-way":
+        s = run(name, tmp_path)
+    else:
+        s = json.loads((in_process_run(f"thesis/{name}.toml") / "summary.json").read_text())
     assert s["completed"] and s.get("collision") is False, json.dumps(s)[:3000]
     assert s["services"]["recorder"]["steps"] == s["steps"]  # the recording is complete
     [(obstacle, o)] = s["obstacles"].items()

@@ -1,4 +1,5 @@
-"""No number changes unnoticed: every shipped scenario, run in-process in lockstep, gives the
+"""No number changes unnoticed: every shipped scenario, run in-process in lockstep (as `usvcosim run
+--in-process` runs it; the thesis suite's checks read the same runs), gives the
 timeseries.csv whose sha256 is recorded in tests/golden_timeseries.json (distributed == in-process
 is proven by the runtime tests). A hash changes only with a fix that changes what is computed, and
 the commit that changes it says why."""
@@ -11,9 +12,6 @@ from pathlib import Path
 
 import pytest
 
-from usvcosim.contracts.scenario_file import load_scenario
-from usvcosim.services.runtime.runner import run_scenario
-
 ROOT = Path(__file__).resolve().parents[2]
 GOLDEN = json.loads((ROOT / "tests" / "golden_timeseries.json").read_text())
 
@@ -25,7 +23,7 @@ def test_every_shipped_scenario_has_a_golden_hash():
 
 
 @pytest.mark.parametrize("name", sorted(GOLDEN))
-def test_timeseries_is_unchanged(name, tmp_path):
-    result = run_scenario(load_scenario(ROOT / "scenarios" / name), tmp_path, in_process=True, plots=False)
-    assert result.summary.completed
-    assert hashlib.sha256((tmp_path / "timeseries.csv").read_bytes()).hexdigest() == GOLDEN[name]
+def test_timeseries_is_unchanged(name, in_process_run):
+    out = in_process_run(name)
+    assert json.loads((out / "summary.json").read_text())["completed"]
+    assert hashlib.sha256((out / "timeseries.csv").read_bytes()).hexdigest() == GOLDEN[name]
