@@ -36,7 +36,18 @@ def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line("markers", "slow: another repeat of a fault suite or a benchmark's run, run with --all")
 
 
+#: Test files that share something a parallel worker must not see half of (`pytest -n`, pytest-xdist's
+#: loadgroup): the network namespaces of one machine (the netns tests check that every one of theirs is gone)
+#: and the in-process runs that the golden hashes and the thesis suite both read.
+XDIST_GROUPS = {"test_netns.py": "netns", "test_router.py": "netns", "test_golden.py": "thesis-runs",
+                "test_colav_suite.py": "thesis-runs"}
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        group = XDIST_GROUPS.get(item.path.name)
+        if group is not None:
+            item.add_marker(pytest.mark.xdist_group(group))
     if config.getoption("--all"):
         return
     skip = pytest.mark.skip(reason="slow: a fault suite's repeat or a benchmark's run (python -m pytest --all runs it)")
