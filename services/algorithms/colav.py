@@ -281,8 +281,9 @@ class Colav:
         velocity: during the entry turn the command is already the cone's edge while the formation still
         heads into the cone, and a target that closes meanwhile was met with the nominal safety angle); or,
         standing on or being overtaken, the other vessel's course and speed unchanged for stand_on_watch_s
-        while the formation still leads into its cone and the CPA is less than stand_on_tcpa_s away
-        (rule 17(a)(ii): act once it is apparent that the give-way vessel is not taking action)."""
+        (or the CPA nearer than a 90 deg turn takes) while the formation still leads into its cone and the
+        CPA is less than stand_on_tcpa_s away (rule 17(a)(ii): act once it is apparent that the give-way
+        vessel is not taking action)."""
         a = self.active
         assert a is not None
         doing = a.course if a.course is not None else route
@@ -300,12 +301,20 @@ class Colav:
                 continue
             if distance(system, o) <= self.p.d_critical_m:
                 return True
-            if a.role in ("stand-on", "overtaken") and n in commanded and unchanged >= self.p.stand_on_watch_s:
+            if a.role in ("stand-on", "overtaken") and n in commanded:
                 t_cpa, d_cpa = cpa(system, o)
                 on_course = d_cpa <= system.radius_m + o.radius_m + self.p.cpa_margin_m
-                if 0.0 < t_cpa <= self.p.stand_on_tcpa_s and on_course:
+                # watched long enough - or no longer: the CPA is nearer than a 90 deg turn on R_c takes (6.58),
+                # the last moment the action can still be made in full (a fast vessel found late)
+                apparent = unchanged >= self.p.stand_on_watch_s or t_cpa <= self.turn_90_s
+                if 0.0 < t_cpa <= self.p.stand_on_tcpa_s and on_course and apparent:
                     return True
         return False
+
+    @property
+    def turn_90_s(self) -> float:
+        """How long the formation takes to turn 90 deg on its path's circle R_c at U_d (6.58)."""
+        return 0.5 * math.pi * self.p.turn_radius_m / max(self.p.speed_mps, 0.5)
 
     def _unchanged_for(self, t: float, name: str, o: Body) -> float:
         """How long obstacle `name` has held its course and speed, within give_way_change_deg and
@@ -339,11 +348,14 @@ class Colav:
         predicted = self.sight.predicted_clearance(system, others, [port, starboard])
         good = [not self.sight.leads_in(system, obstacles, members, c, True, 1e-6) and float(m) >= self.p.cpa_margin_m
                 for c, m in zip((port, starboard), predicted, strict=True)]
+        margin = self.p.cpa_margin_m
+        port_only = float(predicted[0]) >= margin > float(predicted[1])  # port keeps the margin, starboard not
         if _starboard_for_crossing(1, self._role(system, obstacles, members)[1].values()) == 2 and float(
-                predicted[1]) > 0.0 and to_starboard <= math.pi / 2:
-            # rules 14, 17(c): not to port for a head-on or crossing vessel - it may turn to starboard; where
-            # that is a turn of 90 deg at most (rule 2, as at a join: a starboard turn round to the reverse
-            # course went between two crossing vessels and touched both)
+                predicted[1]) > 0.0 and not port_only and to_starboard <= math.pi / 2:
+            # rules 14, 17(c): not to port for a head-on or crossing vessel - it may turn to starboard - unless the
+            # prediction says starboard touches, or port keeps the cpa margin and starboard does not (a crossing
+            # vessel found late was met with 5.6 m predicted and hit), and within 90 deg (rule 2, as at a join:
+            # a starboard turn round to the reverse course went between two crossing vessels and touched both)
             a.j = 2
         elif good[0] != good[1]:
             a.j = 2 if good[1] else 1

@@ -178,8 +178,13 @@ CAMPAIGN_HITS = (174, 240, 311, 316, 575, 617, 820, 954, 999)
 #: took a starboard turn round to the reverse course through both (a hit, -9.1 m; the sectors role passed
 #: 129 m); 170 - the same join with two crossing vessels, the starboard way predicted to pass 18.6 m off.
 #: Now a join turns to starboard only where the predicted motion keeps the cpa margin (or more than going on),
-#: and critical mode takes starboard for a crossing vessel only within 90 deg (rule 2).
-RULE_13B_CASES = {1: 0.0, 170: 50.0}  # index: least clearance it must keep (no hit; the score's safe range)
+#: and critical mode takes starboard for a crossing vessel only within 90 deg (rule 2) and where its predicted
+#: motion keeps the cpa margin or as much as port. And the stand-on watch (rule 17(a)(ii)) first made these
+#: worse: 161 - critical mode found late took starboard for a crossing vessel with 5.6 m predicted (a hit,
+#: -7.6 m); 198 - a vessel from the port bow closing at 8.8 m/s, watched 15 s after it was found by its CPA
+#: time, passed 18 m off (acting at once: 68.7 m); now the watch ends when the CPA is nearer than a 90 deg turn.
+RULE_13B_CASES = {1: 0.0, 161: 0.0, 170: 50.0, 198: 50.0}  # index: the clearance it must keep (no hit; the
+# score's safe range where the rules and the room allow it)
 
 HIT_SPEC = Encounters(count=1000, seed=42, generator="sectors", dcpa_m=(0.0, 20.0))  # the generator then
 

@@ -126,9 +126,10 @@ def test_a_formation_already_clear_of_the_cone_does_not_go_critical_by_its_motio
 def test_a_crossing_vessel_that_joins_in_critical_mode_turns_the_formation_to_starboard():
     """Critical mode for a buoy found late just to starboard: the nearest way out is to port. A vessel
     crossing from the starboard bow that this port course leads into joins: the formation must not cross
-    ahead of it (rule 15) - it turns to starboard, and the two are not passed starboard to starboard."""
+    ahead of it (rule 15) - it turns to starboard (a turn of 67 deg whose predicted motion passes both more
+    than cpa_margin_m off), and the two are not passed starboard to starboard."""
     colav = logic()
-    buoy = moving(150.0, 20.0, 0.0, 0.0)
+    buoy = moving(180.0, 15.0, 0.0, 0.0)  # within d_critical, just to starboard
     first = colav.step(0.0, FORMATION, 0.0, {"buoy": buoy}, turning=True)
     assert first.critical_mode and first.turn == "port"
     port = first.avoidance_course
@@ -142,7 +143,7 @@ def test_a_crossing_vessel_that_joins_in_critical_mode_turns_the_formation_to_st
 
 # --- rule 17(a)(ii): the stand-on vessel acts once it is apparent the other does not ------------------
 
-FROM_PORT = aimed_at((375.0, 0.0), 4.0, 90.0, 75.0)  # crossing from port, eastward, on collision course
+FROM_PORT = aimed_at((375.0, 0.0), 3.0, 90.0, 75.0)  # crossing from port, eastward, on collision course
 
 
 def test_the_stand_on_formation_watches_before_it_acts_and_acts_before_d_critical():
@@ -166,12 +167,31 @@ def test_the_stand_on_formation_watches_before_it_acts_and_acts_before_d_critica
     assert acted[1] > colav.p.d_critical_m
 
 
+def test_a_vessel_found_late_is_not_watched_past_the_last_moment_a_full_action_takes():
+    """Closing at 8.8 m/s and found by its CPA time beyond d_ca, a vessel crossing from the port bow: a watch
+    of stand_on_watch_s would leave less time than a 90 deg turn on R_c takes (6.58); the formation acts once
+    the CPA is that near, before the watch is over."""
+    colav = logic()
+    fast = aimed_at((225.0, 0.0), 6.0, 60.0, 45.0)
+    entered = acted = None
+    for t, system, obs, d in sail(colav, {"x": fast}, 90.0):
+        if d.ca_mode and entered is None:
+            entered = t
+            assert d.colregs == "stand-on" and not d.critical_mode
+            assert colav.turn_90_s < cpa(system, obs["x"])[0] < colav.turn_90_s + colav.p.stand_on_watch_s
+        if d.critical_mode:
+            acted = t
+            assert cpa(system, obs["x"])[0] <= colav.turn_90_s + 0.5
+            break
+    assert entered is not None and acted is not None and acted - entered < colav.p.stand_on_watch_s
+
+
 def test_a_give_way_vessel_that_acts_is_not_met_by_the_stand_on_action():
     """The give-way vessel turns to starboard (rule 16) 8.5 s after the formation started watching (at d_ca):
     the watch restarts with its new course, and as it now passes astern the formation keeps course and
     speed to the end (rule 17(a)(i))."""
     colav = logic()
-    decisions = [d for *_, d in sail(colav, {"x": FROM_PORT}, 120.0, turns={"x": (30.0, 150.0)})]
+    decisions = [d for *_, d in sail(colav, {"x": FROM_PORT}, 120.0, turns={"x": (24.5, 150.0)})]
     assert any(d.ca_mode for d in decisions)
     assert not any(d.critical_mode for d in decisions)
     assert all(d.avoidance_course == pytest.approx(0.0) for d in decisions if d.ca_mode)
