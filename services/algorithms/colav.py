@@ -339,8 +339,7 @@ class Colav:
         port = self.sight.free(system, obstacles, members, chi, 1, True, intervals)
         starboard = self.sight.free(system, obstacles, members, chi, 2, True, intervals)
         to_port, to_starboard = abs(wrap_pi(port - chi)), abs(wrap_pi(starboard - chi))
-        # with a head-on or crossing vessel taking part, starboard, unless the predicted motion says it
-        # touches; else a side whose course clears the critical cones and keeps the cpa margin in the
+        # with a head-on or crossing vessel taking part, starboard (below); else a side whose course clears the critical cones and keeps the cpa margin in the
         # predicted motion (the turn on R_c) beats one that does not; of two that do, the nearer (5.27); of two that do
         # not (an obstacle faster than the formation, a turn too long for the time left), the one with
         # the more predicted clearance
