@@ -36,18 +36,19 @@ def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line("markers", "slow: another repeat of a fault suite or a benchmark's run, run with --all")
 
 
-#: Test files that share something a parallel worker must not see half of (`pytest -n`, pytest-xdist's
-#: loadgroup): the network namespaces of one machine (the netns tests check that every one of theirs is gone)
-#: and the in-process runs that the golden hashes and the thesis suite both read.
+#: How the tests go to parallel workers (`pytest -n`, pytest-xdist's loadgroup): a system or reliability test
+#: file on one worker (its module fixtures - the encounter batches, the campaigns - run once), and files that
+#: share a machine-wide thing together: the network namespaces of one machine (the netns tests check that
+#: every one of theirs is gone) and the in-process runs that the golden hashes and the thesis suite both read.
+#: Unit tests go wherever a worker is free.
 XDIST_GROUPS = {"test_netns.py": "netns", "test_router.py": "netns", "test_golden.py": "thesis-runs",
                 "test_colav_suite.py": "thesis-runs"}
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     for item in items:
-        group = XDIST_GROUPS.get(item.path.name)
-        if group is not None:
-            item.add_marker(pytest.mark.xdist_group(group))
+        if item.path.parent.name in ("system", "reliability"):
+            item.add_marker(pytest.mark.xdist_group(XDIST_GROUPS.get(item.path.name, item.path.name)))
     if config.getoption("--all"):
         return
     skip = pytest.mark.skip(reason="slow: a fault suite's repeat or a benchmark's run (python -m pytest --all runs it)")
@@ -113,3 +114,26 @@ def rewrite_model_description(src: str, dst: Path, edit: Callable[[str], str]) -
                 data = edit(data.decode()).encode()
             zout.writestr(item, data)
     return dst
+
+
+@pytest.fixture(scope="session")
+def in_process_run(tmp_path_factory) -> Callable[[str], Path]:
+    """`usvcosim run scenarios/NAME --in-process --no-plots`, once per scenario a session, its folder: the
+    golden hashes (test_golden) and the thesis suite's checks (test_colav_suite) read the same run."""
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    done: dict[str, Path] = {}
+
+    def run(name: str) -> Path:
+        if name not in done:
+            out = tmp_path_factory.mktemp(name.replace("/", "-").removesuffix(".toml"))
+            proc = subprocess.run([sys.executable, "-m", "usvcosim", "run", str(root / "scenarios" / name), "--out",
+                                   str(out), "--quiet", "--no-plots", "--in-process"], capture_output=True, text=True,
+                                  timeout=300, cwd=root)
+            assert proc.returncode == 0, proc.stderr
+            done[name] = out
+        return done[name]
+
+    return run

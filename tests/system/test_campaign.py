@@ -77,7 +77,8 @@ def test_every_run_has_a_row_and_the_failing_one_its_reason(done):
             continue
         assert r["completed"] is True and r["failure"] is None and r["steps"] == r["sim_time_s"] * 10
         assert r["o0.name"] == "t0" and r["o0.min_clearance_m"] == r["min_clearance_m"]
-        assert r["o0.role"] in ("head-on", "give-way", "stand-on", "overtaking", "overtaken")
+        assert r["o0.role"] in ("head-on", "give-way", "stand-on", "overtaking", "overtaken", "static")
+        assert r["rule_breaches"] == int(bool(r["o0.crossed_ahead"])) + int(bool(r["o0.port_turn"]))
         assert 0.0 <= r["o0.rule"] <= 1.0 and 0.0 <= r["o0.safety"] <= 1.0
         assert r["o0.clearance_p05_m"] >= r["o0.min_clearance_m"]
         assert r["vessels_touched_t_s"] is None and r["min_inter_vessel_distance_m"] > 10.0  # hulls never met
