@@ -339,10 +339,10 @@ class Colav:
         port = self.sight.free(system, obstacles, members, chi, 1, True, intervals)
         starboard = self.sight.free(system, obstacles, members, chi, 2, True, intervals)
         to_port, to_starboard = abs(wrap_pi(port - chi)), abs(wrap_pi(starboard - chi))
-        # with a head-on or crossing vessel taking part, starboard (below); else a side whose course clears the critical cones and keeps the cpa margin in the
-        # predicted motion (the turn on R_c) beats one that does not; of two that do, the nearer (5.27); of two that do
-        # not (an obstacle faster than the formation, a turn too long for the time left), the one with
-        # the more predicted clearance
+        # with a head-on or crossing vessel taking part, starboard (below); else a side whose course clears the
+        # critical cones and keeps the cpa margin in the predicted motion (the turn on R_c) beats one that does
+        # not; of two that do, the nearer (5.27); of two that do not (an obstacle faster than the formation, a
+        # turn too long for the time left), the one with the more predicted clearance
         others = [obstacles[n] for n in members]
         predicted = self.sight.predicted_clearance(system, others, [port, starboard])
         good = [not self.sight.leads_in(system, obstacles, members, c, True, 1e-6) and float(m) >= self.p.cpa_margin_m
