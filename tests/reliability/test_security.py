@@ -143,6 +143,16 @@ def test_forged_replayed_and_garbage_messages_are_refused_counted_and_harmless(t
     s = json.loads((out / "summary.json").read_text())
     assert s["completed"] and s["steps"] == 2000  # the forged stop and the forged failure never arrived
     assert s["services"]["plant@frigg"]["refused"] == {}  # the forged command for Frigg was dropped by the router
+    resends = s["timing"]["barrier_resends"]
     for receiver in ("plant@odin", "recorder"):  # both subscribe to Odin's commands
-        assert s["services"][receiver]["refused"] == {"wrong_source": 1, "malformed": 1, "replayed": 1}, receiver
+        refused = s["services"][receiver]["refused"]
+        assert {k: refused.get(k) for k in ("wrong_source", "malformed")} == {"wrong_source": 1, "malformed": 1}
+        # the old message again, once; a barrier resend's duplicate heard late (a loaded machine: the run's
+        # first step resent, heard after the resend window) is counted as a replay too - never more of them
+        # than the run had resends (a known limit of services.runtime.admission)
+        assert 1 <= refused.get("replayed", 0) <= 1 + resends and set(refused) <= {"wrong_source", "malformed",
+                                                                                   "replayed"}, (receiver, refused)
+    log = "\n".join(p.read_text() for p in (out / "logs").glob("*.log"))
+    assert all(f"{r}: refused a message on {base}/controller/odin/command (replayed)" in log
+               for r in ("plant@odin", "recorder"))  # the injected replay, refused by both
     assert csv(out) == csv(clean)  # not one number changed
