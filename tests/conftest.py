@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
@@ -120,9 +122,6 @@ def rewrite_model_description(src: str, dst: Path, edit: Callable[[str], str]) -
 def in_process_run(tmp_path_factory) -> Callable[[str], Path]:
     """`usvcosim run scenarios/NAME --in-process --no-plots`, once per scenario a session, its folder: the
     golden hashes (test_golden) and the thesis suite's checks (test_colav_suite) read the same run."""
-    import subprocess
-    import sys
-
     root = Path(__file__).resolve().parents[1]
     done: dict[str, Path] = {}
 

@@ -33,13 +33,13 @@ from typing import Any
 import numpy as np
 
 from usvcosim.contracts.campaign import ENCOUNTER_ROLES, Encounters
-from usvcosim.contracts.scenario import Scenario
+from usvcosim.contracts.scenario import Scenario, Trajectory
 from usvcosim.contracts.scenario_file import validate_scenario
 from usvcosim.services.algorithms.angles import wrap_pi
 from usvcosim.services.algorithms.caa import ABAFT, HEAD_ON, Body, encounter_role
 
 #: The barycenter's route radius (Trajectory.inscribed_radius_m's default): the wide generator's route turns.
-ROUTE_RADIUS_M = 125.0
+ROUTE_RADIUS_M = Trajectory().inscribed_radius_m
 #: The role of a wide draw is the geometry this long before its CPA (or at the start, or at its manoeuvre).
 ROLE_LEAD_S = 60.0
 LEAST_RELATIVE_SPEED_MPS = 1.0
@@ -178,8 +178,8 @@ class Route:
 
 
 def _speeds(role: str, u: float, bounds: tuple[float, float]) -> tuple[float, float]:
-    """A target's speed range: `target_speed_mps`, but at most 70 % of U for one the formation overtakes and
-    at least 1 m/s faster for one that overtakes it (as the sectors generator draws them)."""
+    """A target's speed range: `target_speed_mps`, but at most 70 % of U for one the formation overtakes (it
+    must be faster) and at least 1 m/s faster than U for one that overtakes it."""
     if role == "overtaking":
         return min(bounds[0], 0.3 * u), 0.7 * u
     if role == "overtaken":
@@ -266,13 +266,7 @@ def _draw_sectors(spec: Encounters, index: int) -> Encounter:
         dchi = _uniform(rng, (lo, hi))
         if role == "head-on" and rng.random() < 0.5:
             dchi = -dchi
-        lo_u, hi_u = spec.target_speed_mps
-        if role == "overtaking":  # the formation must be faster: the target at most 70 % of U
-            speed = _uniform(rng, (min(lo_u, 0.3 * u), 0.7 * u))
-        elif role == "overtaken":  # the target overtakes: at least 1 m/s faster
-            speed = _uniform(rng, (u + 1.0, max(hi_u, u + 2.5)))
-        else:
-            speed = _uniform(rng, (lo_u, hi_u))
+        speed = _uniform(rng, _speeds(role, u, spec.target_speed_mps))
         tcpa = first_tcpa if j == 0 else first_tcpa + _uniform(rng, (-spec.stagger_s, spec.stagger_s))
         tcpa = max(tcpa, 30.0)
         dcpa = _uniform(rng, spec.dcpa_m) * (1.0 if rng.random() < 0.5 else -1.0)

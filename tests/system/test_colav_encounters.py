@@ -116,20 +116,25 @@ SPEC = Encounters(count=24, seed=2026, targets=(1, 1), give_way_share=0.5, gener
                   dcpa_m=(0.0, 20.0))
 
 
-def _summary_of(args: tuple[int, Path]):
-    """One encounter of the batch run (in a worker process of its own), its summary."""
-    index, out = args
-    return run(draw(SPEC, index).document(), out)[0]
+def _summary_of(args: tuple[Encounters, int, Path]):
+    """One encounter run (in a worker process of its own), its summary."""
+    spec, index, out = args
+    return run(draw(spec, index).document(), out)[0]
+
+
+def side_by_side(spec: Encounters, indices: list[int], tmp_path_factory, prefix: str) -> list:
+    """The summaries of encounters `indices` of `spec`: independent runs, one worker process per core."""
+    jobs = [(spec, index, tmp_path_factory.mktemp(f"{prefix}{index}")) for index in indices]
+    with ProcessPoolExecutor(max_workers=min(4, os.cpu_count() or 1), mp_context=mp.get_context("spawn")) as pool:
+        return list(pool.map(_summary_of, jobs))
 
 
 @pytest.fixture(scope="module")
 def batch(tmp_path_factory) -> list[tuple]:
-    """Every role, own and target speeds, DCPA near zero; half the targets give way, half do not. The
-    encounters are independent runs: one worker process per core."""
-    folders = [(index, tmp_path_factory.mktemp(f"enc{index}")) for index in range(SPEC.count)]
-    with ProcessPoolExecutor(max_workers=min(4, os.cpu_count() or 1), mp_context=mp.get_context("spawn")) as pool:
-        summaries = list(pool.map(_summary_of, folders))
-    return [(draw(SPEC, index), s) for (index, _), s in zip(folders, summaries, strict=True)]
+    """Every role, own and target speeds, DCPA near zero; half the targets give way, half do not."""
+    indices = list(range(SPEC.count))
+    summaries = side_by_side(SPEC, indices, tmp_path_factory, "enc")
+    return [(draw(SPEC, index), s) for index, s in zip(indices, summaries, strict=True)]
 
 
 def test_random_single_target_encounters_touch_no_hull_or_sweep(batch):
@@ -189,18 +194,11 @@ RULE_13B_CASES = {1: 0.0, 161: 0.0, 170: 50.0, 198: 50.0}  # index: the clearanc
 HIT_SPEC = Encounters(count=1000, seed=42, generator="sectors", dcpa_m=(0.0, 20.0))  # the generator then
 
 
-def _hit_summary(args: tuple[int, Path]):
-    index, out = args
-    return run(draw(HIT_SPEC, index).document(), out)[0]
-
-
 @pytest.fixture(scope="module")
 def hits(tmp_path_factory) -> dict[int, object]:
     """The encounters that hit, run side by side (independent runs: one worker process per core)."""
     indices = [*CAMPAIGN_HITS, *RULE_13B_CASES]
-    folders = [(index, tmp_path_factory.mktemp(f"hit{index}")) for index in indices]
-    with ProcessPoolExecutor(max_workers=min(4, os.cpu_count() or 1), mp_context=mp.get_context("spawn")) as pool:
-        return dict(zip(indices, pool.map(_hit_summary, folders), strict=True))
+    return dict(zip(indices, side_by_side(HIT_SPEC, indices, tmp_path_factory, "hit"), strict=True))
 
 
 @pytest.mark.parametrize("index", CAMPAIGN_HITS)
