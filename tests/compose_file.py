@@ -18,3 +18,12 @@ def interpolate(value: str, env: dict[str, str] | None = None) -> str:
 
 def load_compose() -> dict:
     return yaml.safe_load((ROOT / "compose" / "docker-compose.yml").read_text())
+
+
+def container_command(svc: dict, env: dict[str, str], out: str) -> list[str]:
+    """A container's `usvcosim` arguments as they run: interpolated with `env`, the output volume at `out`."""
+    return [interpolate(a, env).replace("--out=/out", f"--out={out}") for a in svc["command"]]
+
+
+def container_environment(svc: dict, env: dict[str, str]) -> dict[str, str]:
+    return {k: interpolate(str(v), env) for k, v in svc["environment"].items()}

@@ -6,6 +6,7 @@
     usvcosim ssp run FILE.ssp --step H --duration T --out DIR   an SSP open-loop, every output recorded
     usvcosim build-fmus [--force]                   build the built-in plant FMUs (FMI 2.0 and 3.0)
     usvcosim export-schemas [--check]               write / check contracts/schemas/*.json
+    usvcosim compose [SCENARIO] [--host H] [--output F [--check]]   the compose file of a deployment over hosts
     usvcosim campaign FILE|imazu|thesis [--out DIR] [--workers N | --scheduler ADDR] [--resume]
     usvcosim report DIR                             rebuild a campaign's report.html
     usvcosim report --compare DIR1 DIR2 [--out F]   campaigns side by side on their common encounters
@@ -258,6 +259,24 @@ def cmd_router(args: argparse.Namespace) -> int:
         return 2
 
 
+def cmd_compose(args: argparse.Namespace) -> int:
+    """The compose file of a scenario's deployment, from the definition a netns run starts by."""
+    from usvcosim.contracts.errors import UserError
+    from usvcosim.contracts.scenario_file import load_scenario
+    from usvcosim.services.runtime.containers import main as compose_main
+
+    given = args.scenario != str(DEFAULT_SCENARIO)
+    command = " ".join(["usvcosim compose", *([args.scenario] if given else []),
+                        *([f"--host {args.host}"] if args.host else []),
+                        *([f"--scenario-path {args.scenario_path}"] if args.scenario_path else [])])
+    try:
+        sc = load_scenario(args.scenario, [])
+        return compose_main(sc, Path(args.output) if args.output else None, args.check, args.host,
+                            args.scenario_path, command)
+    except UserError as exc:
+        return _refused(exc, args.scenario)
+
+
 def cmd_build_fmus(args: argparse.Namespace) -> int:
     from usvcosim.fmus.build import main as build_main
 
@@ -484,6 +503,15 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("build-fmus", help="build the built-in plant FMUs")
     b.add_argument("--force", action="store_true")
     b.set_defaults(func=cmd_build_fmus)
+
+    co = sub.add_parser("compose", help="the compose file of a scenario's deployment over hosts (stdout, or --output)")
+    co.add_argument("scenario", nargs="?", default=str(DEFAULT_SCENARIO), help="scenario TOML (default: built-in)")
+    co.add_argument("--host", help="only this host's part (shore, or a vessel's name): a file per computer")
+    co.add_argument("--output", metavar="FILE", help="write it here (default: stdout)")
+    co.add_argument("--check", action="store_true", help="compare with --output instead: exit 1 where it differs")
+    co.add_argument("--scenario-path", metavar="PATH", help="the scenario inside the containers (default: the "
+                    "image's built-in default, /opt/usvcosim/scenarios/default.toml)")
+    co.set_defaults(func=cmd_compose)
 
     e = sub.add_parser("export-schemas", help="write the JSON Schemas of every contract")
     e.add_argument("--check", action="store_true", help="fail if the checked-in schemas are stale")

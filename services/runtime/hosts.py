@@ -31,8 +31,9 @@ from usvcosim.contracts.errors import InputError
 from usvcosim.contracts.scenario_file import standalone_document
 from usvcosim.services import kinds
 from usvcosim.services.runtime import launcher, netns
+from usvcosim.services.runtime.containers import ENVIRONMENT, host_of
 from usvcosim.services.runtime.netns import SHORE, Topology
-from usvcosim.services.runtime.preflight import Plan, host_of
+from usvcosim.services.runtime.preflight import Plan
 from usvcosim.services.runtime.security import RUNNER_USER, BusSecurity, access_control, user_of
 from usvcosim.services.runtime.session import configure_runtime, peer_config, reachable, runner_session
 from usvcosim.services.runtime.supervisor import RunFailed
@@ -78,6 +79,10 @@ class HostsBus:
 
     def prefix(self, group: tuple[str, ...]) -> list[str]:
         return self.topology.prefix(host_of(group[0]))
+
+    def environment(self, group: tuple[str, ...]) -> dict[str, str]:
+        """What a compose container of these services has (services.runtime.containers: one definition)."""
+        return dict(ENVIRONMENT)
 
     def info(self) -> dict[str, Any]:
         """For run.json: the hosts, their namespaces and addresses, the routers' endpoints and pids."""

@@ -13,6 +13,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -52,14 +53,20 @@ class Bus:
     peers: tuple[str, ...] = ()  # the services it links to directly
 
 
+def service_args(instances: Sequence[str], connect: str, run_id: str, scenario: str | Path,
+                 out: str | Path) -> list[str]:
+    """The `usvcosim` arguments that run `instances` in one process, as a compose container runs them
+    (services.runtime.containers; every value as --option=value, so a value can never be read as an option)."""
+    return ["service", *instances, f"--connect={connect}", f"--run={run_id}", f"--scenario={scenario}",
+            f"--out={out}"]
+
+
 def service_command(instances: tuple[str, ...], run_id: str, scenario_json: Path, out_dir: Path,
                     buses: list[Bus]) -> list[str]:
-    """The command a user types to run these services (one process) by hand (every value as
-    --option=value, so a value can never be read as an option). The buses differ only in each
-    service's credentials and listener."""
+    """The command a user types to run these services (one process) by hand: `service_args`, and what the
+    run's bus adds. The buses differ only in each service's credentials and listener."""
     bus = buses[0]
-    cmd = [sys.executable, "-m", "usvcosim", "service", *instances, f"--connect={bus.connect}", f"--run={run_id}",
-           f"--scenario={scenario_json}", f"--out={out_dir}"]
+    cmd = [sys.executable, "-m", "usvcosim", *service_args(instances, bus.connect, run_id, scenario_json, out_dir)]
     if bus.credentials is not None:
         cmd.append(f"--credentials={','.join(str(b.credentials) for b in buses)}")
     if bus.listen:

@@ -20,6 +20,7 @@ from usvcosim.contracts.scenario import Scenario
 from usvcosim.fmus.plant import describe_plant
 from usvcosim.services import kinds
 from usvcosim.services.runtime import netns, priority
+from usvcosim.services.runtime.containers import containers
 from usvcosim.services.runtime.netns import Topology
 from usvcosim.services.runtime.session import (
     ROUTER_WAIT_S,
@@ -121,23 +122,6 @@ def observers_apart(scenario: Scenario) -> bool:
             and not multiprocessing.current_process().daemon)
 
 
-def host_of(instance: str) -> str:
-    """The host a service runs on when the run has hosts of their own: its vessel's for an instance of one
-    vessel (`kind@vessel`: its plant, controller, COLAV, a plug-in's sensor), else the shore."""
-    return instance.partition("@")[2] or netns.SHORE
-
-
-def by_host(groups: tuple[tuple[str, ...], ...]) -> tuple[tuple[str, ...], ...]:
-    """The process groups split so that each serves one host's services."""
-    out: list[tuple[str, ...]] = []
-    for g in groups:
-        hosts: dict[str, list[str]] = {}
-        for i in g:
-            hosts.setdefault(host_of(i), []).append(i)
-        out += [tuple(members) for members in hosts.values()]
-    return tuple(out)
-
-
 def plan(scenario: Scenario, out_dir: str | Path, *, in_process: bool = False, external: list[str] | None = None,
          connect: str | None = None, run_id: str | None = None, overwrite: bool = False,
          observer_processes: bool | None = None, topology: Topology | None = None) -> Plan:
@@ -178,9 +162,9 @@ def plan(scenario: Scenario, out_dir: str | Path, *, in_process: bool = False, e
             if runner_on_bus(session, rid, 0.0):
                 raise InputError(f"--run-id {rid}: a run of that id is going on at {connect} already (its "
                                  "participants would take each other's messages): choose another")
-    groups = tuple(kinds.process_groups(scenario, ext))
-    if on_hosts:
-        groups = by_host(groups)
+    # over hosts: the processes the compose file has (one definition), each on one host
+    groups = tuple(c.instances for c in containers(scenario, ext)) if on_hosts else tuple(
+        kinds.process_groups(scenario, ext))
     if not in_process:
         priority.check(scenario, [i for i in instances if i not in ext])
     check_output(out, overwrite)

@@ -170,6 +170,9 @@ class HostedBus:
     def prefix(self, group: tuple[str, ...]) -> list[str]:
         return []  # every process on this host
 
+    def environment(self, group: tuple[str, ...]) -> dict[str, str]:
+        return {}
+
     def info(self) -> dict[str, Any]:
         return {}
 
@@ -258,7 +261,8 @@ def run_distributed(p: Plan, progress: Progress | None = None) -> Outcome:
             try:
                 for n, group in enumerate(p.groups):
                     proc = launcher.start(group, p.run_id, scenario_json, p.out, bus.buses(group, p.groups[:n]),
-                                          env={"TMPDIR": str(bus.private)}, prefix=bus.prefix(group))
+                                          env={**bus.environment(group), "TMPDIR": str(bus.private)},
+                                          prefix=bus.prefix(group))
                     bus.procs.append(proc)
                     supervisor.started(proc)
                 run_info(ready=False)

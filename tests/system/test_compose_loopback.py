@@ -42,7 +42,7 @@ def test_the_compose_deployment_runs_on_loopback_and_equals_in_process(tmp_path,
 
     def command(name: str) -> list[str]:
         args = [interpolate(a, compose_env) for a in doc["services"][name]["command"]]
-        return [sys.executable, "-m", "usvcosim", *(str(out) if a == "/out" else a for a in args)]
+        return [sys.executable, "-m", "usvcosim", *(a.replace("--out=/out", f"--out={out}") for a in args)]
 
     def environment(name: str) -> dict[str, str]:
         env = {k: interpolate(str(v), compose_env) for k, v in doc["services"][name]["environment"].items()}

@@ -18,11 +18,13 @@ import time
 from pathlib import Path
 
 import pytest
+from compose_file import container_command, container_environment, load_compose
 from netns_faults import cut, cut_for, during, kill_router, start, topology_of
 
 from usvcosim.contracts.errors import InputError
 from usvcosim.services.results.timeseries import read_timeseries
 from usvcosim.services.runtime import netns
+from usvcosim.services.runtime.hosts import local_endpoint
 
 ROOT = Path(__file__).resolve().parents[2]
 #: The built-in default scenario (two vessels in formation, traffic, COLAV on each vessel), 120 s of it.
@@ -59,6 +61,28 @@ def processes_of(out: Path) -> list[int]:
     return pids
 
 
+def started_as(t: netns.Topology) -> dict[str, tuple[str, list[str], dict[str, str]]]:
+    """Every service process of the run, by its compose container's name (the kinds it serves, its vessel):
+    its host, its `usvcosim` arguments and its environment, read from /proc in each host's namespace."""
+    found = {}
+    for host, h in t.hosts.items():
+        for pid in netns.pids(h.namespace):
+            try:
+                argv = Path(f"/proc/{pid}/cmdline").read_bytes().decode().split("\0")[:-1]
+                environ = dict(e.split("=", 1) for e in Path(f"/proc/{pid}/environ").read_bytes().decode()
+                               .split("\0") if "=" in e)
+            except OSError:
+                continue
+            if argv[1:4] != ["-m", "usvcosim", "service"]:
+                continue
+            instances = [a for a in argv[4:] if not a.startswith("--")]
+            kinds = "-".join(dict.fromkeys(i.partition("@")[0] for i in instances))
+            name = host if host != netns.SHORE and all(i.endswith(f"@{host}") for i in instances) else (
+                kinds if host == netns.SHORE else f"{kinds}-{host}")
+            found[name] = (host, argv[3:], environ)
+    return found
+
+
 def left_behind(out: Path, before: list[str]) -> list[str]:
     return [ns for ns in ours() if ns not in before] + [f"pid {p}" for p in processes_of(out)]
 
@@ -90,6 +114,9 @@ def test_a_run_on_hosts_equals_the_run_on_one_host_byte_for_byte(tmp_path, refer
         seen["router_ns"] = subprocess.run(["ip", "netns", "identify", str(pid)], capture_output=True,
                                            text=True).stdout.strip()
         seen["odin_ns"] = t.hosts["odin"].namespace
+        seen["started"] = started_as(t)
+        seen["endpoints"] = {h: local_endpoint(t, h) for h in t.hosts}
+        seen["run_id"], seen["scenario"] = doc["run_id"], doc["scenario"]
         time.sleep(2.0)
         seen["qdisc"] = subprocess.run(["ip", "netns", "exec", t.hosts["odin"].namespace, "tc", "-s", "qdisc",
                                         "show", "dev", t.hosts["odin"].veth], capture_output=True, text=True).stdout
@@ -97,6 +124,16 @@ def test_a_run_on_hosts_equals_the_run_on_one_host_byte_for_byte(tmp_path, refer
     proc, _ = during(out, look, *SHORT, "--set", f"deployment.uplink_kbps={{odin={UPLINK_KBPS}}}")
     assert proc.returncode == 0, proc.stderr
     assert seen["router_ns"] == seen["odin_ns"], seen  # odin's router runs on odin's host
+    # each host's processes started as the compose file's containers are (one definition both use): the
+    # same command, with the run's values for what the compose site chooses, and the same environment
+    containers = {n: c for n, c in load_compose()["services"].items() if n not in ("zenoh", "runner")}
+    assert sorted(seen["started"]) == sorted(containers)
+    for name, svc in containers.items():
+        host, argv, environ = seen["started"][name]
+        env = {"ZENOH_ENDPOINT": seen["endpoints"][host], "RUN_ID": seen["run_id"], "SCENARIO": seen["scenario"]}
+        expected = container_command(svc, env, str(out))
+        assert argv[:len(expected)] == expected, (name, argv)
+        assert container_environment(svc, env).items() <= environ.items(), (name, environ)
     # the token bucket is on odin's link, and it held packets back: the limit was binding
     assert "tbf" in seen["qdisc"] and f"{UPLINK_KBPS}Kbit" in seen["qdisc"], seen["qdisc"]
     overlimits = re.search(r"overlimits (\d+)", seen["qdisc"])

@@ -8,7 +8,7 @@ import pytest
 
 from usvcosim.contracts.errors import InputError
 from usvcosim.services.runtime import netns
-from usvcosim.services.runtime.preflight import by_host, host_of
+from usvcosim.services.runtime.containers import by_host, host_of
 
 IFNAMSIZ = 15  # the longest interface name Linux takes
 
