@@ -154,7 +154,8 @@ def compose_file(scenario: Scenario, host: str | None = None, scenario_path: str
         lines += ["", "  runner:", "    <<: *service", "    build:", "      context: ..",
                   "      dockerfile: Dockerfile", *_command(runner_args(scen, endpoint, run_id, out))]
     for c in mine:
-        lines += ["", f"  {c.name}:", "    <<: *service", *_command(service_args(c.instances, endpoint, run_id, scen, out))]
+        lines += ["", f"  {c.name}:", "    <<: *service",
+                  *_command(service_args(c.instances, endpoint, run_id, scen, out))]
     return "\n".join(lines) + "\n"
 
 
