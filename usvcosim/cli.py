@@ -110,7 +110,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     if scenario.output.live:
         print(f"usvcosim: live view on ws://{scenario.output.live_host}:{scenario.output.live_port} (open it in "
               "Foxglove or Lichtblick: Open connection, Foxglove WebSocket)", file=sys.stderr)
-    result = execute(p, progress=None if args.quiet else _progress_printer(), plots=False if args.no_plots else None)
+    try:
+        result = execute(p, progress=None if args.quiet else _progress_printer(),
+                         plots=False if args.no_plots else None)
+    except UserError as exc:  # what could only be found out by starting (a host's router that did not start)
+        return _refused(exc, args.scenario)
     s = result.summary
     if s.completed:
         print(f"usvcosim: completed {s.steps} steps ({s.sim_time_s} s simulated) in {s.wall_time_s} s "

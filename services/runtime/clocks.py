@@ -235,7 +235,26 @@ class RealtimeClock(_Clock):
         self._drain(start + n * period)
         self.stats.wall_s = time.perf_counter() - start
         self._drain(time.perf_counter() + 0.5)
+        last = set(self._outstanding.get(n - 1, ()))
         for s, late in sorted(self._outstanding.items()):
             self.stats.deadline_misses += len(late)
             self.tick.missed(s, sorted(late))
+        self._await_last(n - 1, last)
         return self.stats
+
+    #: After the last tick: how long the last step's late `done`s are waited for once none comes at all.
+    LAST_PATIENCE_S = 2.0
+
+    def _await_last(self, k: int, waiting: set[str]) -> None:
+        """The members late for the last step (counted as misses already), waited for while their `done`s
+        keep coming - of any step: a backlog over a slow link drains, seconds behind - up to the barrier
+        timeout. What each sent before its last done is then on its way ahead of the observers' stop."""
+        deadline = time.perf_counter() + self.sim.barrier_timeout_s
+        heard = time.perf_counter()
+        while waiting and (now := time.perf_counter()) < deadline and now - heard < self.LAST_PATIENCE_S:
+            done = self.supervisor.next_done(min(0.5, deadline - now))
+            if done is None:
+                continue
+            heard = time.perf_counter()
+            if done.header.step >= k:
+                waiting.difference_update(self.supervisor.done_by(done))

@@ -65,6 +65,7 @@ class ServiceProtocol:
         self.stopped = False
         self.resends = 0
         self.held = HeldMessages()
+        self.links_closed = False  # realtime, after the last step: nothing more goes through the links
         self.in_step: tuple[int, float] | None = None  # (k, monotonic start) while core.step(k) runs: pings say it
         self.telemetry = StepTelemetry(core.instance, HOST, core.step_s, gate.links)
         self._published = frozenset(core.publications())
@@ -154,7 +155,7 @@ class ServiceProtocol:
                 self.stop_steps = msg.completed_steps
                 self.stop_reason = msg.reason
         elif (self.gate.links is not None and self.last_tick is not None and self.last_tick.mode == "realtime"
-              and (ch := self.gate.links.channel(key)) is not None):
+              and not self.links_closed and (ch := self.gate.links.channel(key)) is not None):
             self.held.hold(key, msg, ch, arrived_ns)
         else:
             self.gate.put(key, msg)
@@ -228,8 +229,16 @@ class ServiceProtocol:
             self._publish(outputs, k)
             self.telemetry.stepped(k, compute_ns, wait_ns)
             report = tick.is_report_step(k, tick.report_every, tick.final_step)
+            telemetry = report and self.telemetry.due(tick.mode == "realtime", k, tick.final_step)
+            last = tick.mode == "realtime" and k == tick.final_step
+            if telemetry and last:
+                # realtime's last telemetry goes ahead of its done (a runner that has every last done has
+                # every telemetry on its way before it: over a congested link, seconds behind), and the links
+                # close: what arrives after the last step is delivered to no step, so it is not logged
+                self._telemetry(k)
+                self.links_closed, self.held = True, HeldMessages()
             if k == 0 or (not self.core.observer and report):
                 self._done(k, compute_ns)  # observers too at 0: proves every route to them
-            if report and self.telemetry.due(tick.mode == "realtime", k, tick.final_step):
+            if telemetry and not last:
                 self._telemetry(k)
             gate.stepped(k)

@@ -199,11 +199,13 @@ class Supervisor:
         start = time.monotonic()
         last_heard = start
         expecting = {i for i in (self.instances if observers is None else observers)
-                     if (i not in self.procs or self.procs[i].exited() is None) and i in self.alive}
+                     if (i not in self.procs or self.procs[i].exited() in (None, 0)) and i in self.alive}
 
         def settled() -> bool:
+            # a process that ended well has sent its final status: it may still be on its way (over a
+            # congested link, seconds behind), so it is waited for; one that died has nothing more to say
             return all(i in self.statuses and self.statuses[i].state in ("stopped", "failed")
-                       or (i in self.procs and self.procs[i].exited() is not None) for i in expecting)
+                       or (i in self.procs and self.procs[i].exited() not in (None, 0)) for i in expecting)
 
         while not settled():
             now = time.monotonic()
@@ -261,7 +263,8 @@ class Supervisor:
     def incomplete(self, observers: list[str]) -> Failure | None:
         """After a completed run: an observer (the recorder) that did not write every completed step and
         close its files fails the run, naming it and what it has (barrier members: the clock saw them
-        finish; in realtime they may skip a tick they were too slow for)."""
+        finish; in realtime they may skip a tick they were too slow for); so does a member the run started
+        that did not stop cleanly (its final report never came: a host cut off as the run ended)."""
         for name in observers:
             st = self.statuses.get(name)
             if st is None or st.state != "stopped":
@@ -273,6 +276,14 @@ class Supervisor:
                 return Failure(service=name, reason=f"{what}{steps} (its files may be incomplete)")
             if st.report.steps < self.completed_steps:
                 return Failure(service=name, reason=f"has {st.report.steps} of {self.completed_steps} steps")
+        for name in self.instances:  # a member this run started: its last status is its part of summary.json
+            st = self.statuses.get(name)
+            if name in observers or name not in self.procs or (st is not None and st.state == "stopped"):
+                continue
+            what = ("never reported how it ended" if st is None or st.state not in ("failed", "stopped")
+                    else st.detail or "failed")
+            return Failure(service=name, reason=f"{what} after the last step (its report - steps, links, "
+                           "encounters - is not in summary.json)")
         return None
 
     def service_summaries(self, external: list[str]) -> dict[str, ServiceSummary]:

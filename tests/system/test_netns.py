@@ -220,3 +220,97 @@ def test_a_mistake_in_the_scenario_is_refused_before_any_host_is_made(tmp_path):
                           timeout=60, cwd=ROOT)
     assert proc.returncode == 2 and "deployment.uplink_kbps: sonar: not a host of the run" in proc.stderr, proc.stderr
     assert ours() == before and not (tmp_path / "o").exists()
+
+
+#: The thesis's give-way crossing in realtime at 50 Hz, a vessel's controller and COLAV each on its own host:
+#: the radio link (the other vessel's state) crosses the LAN and three routers, with 50 ms emulated delay.
+GIVE_WAY = str(ROOT / "scenarios" / "thesis" / "give-way.toml")
+STEP_S, DELAY_S = 0.02, 0.05
+REALTIME = ("--mode", "realtime", "--set", f"simulation.step_s={STEP_S}", "--set", "simulation.duration_s=8",
+            "--set", 'formation.placement="per-vessel"', "--set", 'colav.placement="per-vessel"',
+            "--set", f"links.radio.delay_s={DELAY_S}")
+#: What odin sends over its link in that run, measured (veth counters): ~1.3 Mbit/s. Half of it binds.
+BINDING_KBPS = 600
+
+
+def recorded(out: Path, prefix: str) -> dict[str, list[dict]]:
+    from usvcosim.services.results.recording import read_messages
+
+    found: dict[str, list[dict]] = {}
+    for channel, message in read_messages(out / "recording.mcap"):
+        if channel.topic.startswith(prefix):
+            found.setdefault(channel.topic, []).append(json.loads(message.data))
+    return found
+
+
+def said_as_received(out: Path, summary: dict) -> None:
+    """What summary.json says of the links, the deadline misses and the clocks is what the receivers logged,
+    delivery by delivery, in the recording (`/latency`, `/deadline_miss`, `/clock`: each receiver's telemetry,
+    a path of its own beside its final report)."""
+    from usvcosim.services.algorithms.stats import percentile
+    from usvcosim.services.results.recording import read_timing
+
+    rows = [r for topic, rs in recorded(out, "/latency/").items() if topic.endswith("/radio") for r in rs]
+    radio = summary["links"]["radio"]
+    # every message over the link was delivered, or lost, or still inside its emulated delay when the run's
+    # last step ran (at most delay / step + 1 per receiver and key)
+    channels = {(r["key"], topic) for topic, rs in recorded(out, "/latency/").items() for r in rs}
+    in_flight = radio["messages"] - radio["dropped"] - len(rows)
+    assert 0 <= in_flight <= len(channels) * (round(DELAY_S / STEP_S) + 1), (in_flight, radio)
+    for field, q in (("latency_p50_ms", 50), ("latency_p99_ms", 99)):  # what was delivered: the same samples
+        assert percentile([r["latency_ms"] for r in rows], q) == pytest.approx(radio[field], abs=1e-3), field
+    assert max(r["latency_ms"] for r in rows) == pytest.approx(radio["latency_max_ms"], abs=1e-3)
+    # the transport was measured on arrival, of those in flight too: within a percent of rank
+    transport = [r["transport_ms"] for r in rows if r["transport_ms"] is not None]
+    for field, q in (("transport_p50_ms", 50), ("transport_p99_ms", 99)):
+        assert percentile(transport, q - 1) - 1e-3 <= radio[field] <= percentile(transport, min(100, q + 1)) + 1e-3
+    misses = read_timing(out / "recording.mcap").misses
+    assert sum(len(late) for _, late in misses) == summary["timing"]["deadline_misses"]
+    # one kernel under every namespace: the true offset is 0, so each estimate lies within +- rtt / 2
+    clocks = [r for rs in recorded(out, "/clock/").values() for r in rs]
+    assert clocks and all(abs(r["offset_ms"]) <= r["rtt_ms"] / 2 + 1e-3 for r in clocks)
+    assert {r["service"] for r in clocks} == set(summary["services"])  # every host's services were probed
+
+
+def test_realtime_across_hosts_says_what_its_receivers_saw(tmp_path):
+    """50 Hz in realtime across the namespaces, no limit: it keeps pace, the radio's latency is the delay on top
+    of the transport across the LAN, and the summary's figures are the receivers' own."""
+    before = ours()
+    out = tmp_path / "run"
+    proc = start(out, GIVE_WAY, *REALTIME)
+    _, stderr = proc.communicate(timeout=180)
+    assert proc.returncode == 0, stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["completed"] and summary["steps"] == 400
+    assert all(s["state"] == "stopped" for s in summary["services"].values()), summary["services"]
+    radio = summary["links"]["radio"]
+    assert abs(radio["latency_p50_ms"] - 50.0 - radio["transport_p50_ms"]) < 1.0, radio
+    said_as_received(out, summary)
+    assert not left_behind(out, before)
+
+
+def test_realtime_over_a_link_slower_than_its_traffic_never_says_more_than_it_knows(tmp_path):
+    """odin's link limited to half of what it sends: realtime cannot keep up, and its messages queue behind
+    the limit. The run says so - the deadline misses and the latencies its receivers saw - or, where odin's
+    services could not report how they ended (their router wedges under the backlog: zenoh#1876), fails
+    naming them. It never says `completed` with a member's report missing."""
+    before = ours()
+    out = tmp_path / "run"
+    proc = start(out, GIVE_WAY, *REALTIME, "--set", f"deployment.uplink_kbps={{odin={BINDING_KBPS}}}")
+    _, stderr = proc.communicate(timeout=240)
+    summary = json.loads((out / "summary.json").read_text())
+    assert "Traceback" not in stderr, stderr
+    if proc.returncode == 0:
+        assert summary["completed"] and all(s["state"] == "stopped" for s in summary["services"].values())
+        assert summary["timing"]["deadline_misses"] > 0  # it could not keep up, and says so
+        # what crossed odin's link waited in the queue: far above the LAN's own few ms
+        assert summary["links"]["radio"]["transport_p99_ms"] > 100.0, summary["links"]
+        said_as_received(out, summary)
+    else:
+        assert proc.returncode == 1 and summary["completed"] is False, stderr
+        failure = summary["failure"]
+        assert failure["service"].endswith("@odin") or failure["service"] == "host odin", failure
+        assert f"{failure['service']} failed" in stderr, stderr
+        rows = read_timeseries(out / "timeseries.csv")  # the recorder's files are whole
+        assert len(rows["t_s"]) == summary["steps"]
+    assert not left_behind(out, before)
