@@ -13,6 +13,7 @@
     usvcosim study latency SCENARIO --link L --delays ... [--set K=V] --out DIR   a latency campaign
     usvcosim service NAME... --connect EP --run ID --scenario FILE --out DIR   services, by hand
     usvcosim router --config FILE | --listen EP [--connect EP]   a router with the run's security
+    usvcosim netns-host OUT -- COMMAND ...          COMMAND on a host of its own on a --netns run's LAN
 """
 
 from __future__ import annotations
@@ -279,6 +280,18 @@ def cmd_compose(args: argparse.Namespace) -> int:
                             args.scenario_path, command)
     except UserError as exc:
         return _refused(exc, args.scenario)
+
+
+def cmd_netns_host(args: argparse.Namespace) -> int:
+    from usvcosim.contracts.errors import UserError
+    from usvcosim.services.runtime.hosts import run_guest
+
+    command = args.command_line[1:] if args.command_line[:1] == ["--"] else args.command_line
+    try:
+        return run_guest(Path(args.run), command)
+    except UserError as exc:
+        print(f"usvcosim: error: {exc}", file=sys.stderr)
+        return 2
 
 
 def cmd_build_fmus(args: argparse.Namespace) -> int:
@@ -567,6 +580,12 @@ def build_parser() -> argparse.ArgumentParser:
     ro.add_argument("--password")
     ro.add_argument("--acl", help="a JSON file with Zenoh's access_control block")
     ro.set_defaults(func=cmd_router)
+
+    nh = sub.add_parser("netns-host", help="run a command on a host of its own on a running --netns run's LAN "
+                        "(a HIL participant; root)")
+    nh.add_argument("run", metavar="OUT", help="the output folder of the running --netns run")
+    nh.add_argument("command_line", nargs=argparse.REMAINDER, metavar="-- COMMAND ...")
+    nh.set_defaults(func=cmd_netns_host)
 
     s = sub.add_parser("service", help="run one service, or several in one process (as the runner does, or by hand)")
     s.add_argument("name", nargs="+", help="plant@VESSEL | controller@VESSEL | colav | traffic | recorder ...; "

@@ -245,3 +245,33 @@ def run_on_hosts(p: Plan, args: Sequence[str]) -> int:
             proc.wait()
         netns.destroy(t)
         shutil.rmtree(private, ignore_errors=True)
+
+
+def run_guest(out: Path, command: Sequence[str]) -> int:
+    """`usvcosim netns-host OUT -- COMMAND`: COMMAND on a host of its own joined to the LAN of the `--netns`
+    run writing to OUT (a HIL participant, an outside COLAV, a tool), as a computer of its own plugged into
+    the shore's network; the host removed when COMMAND ends (or with the run's hosts). Its exit code."""
+    netns.check()
+    try:
+        doc = json.loads((out / "run.json").read_text())
+    except (OSError, json.JSONDecodeError):
+        raise InputError(f"{out}: no run.json (give the output folder of a running --netns run)") from None
+    if "hosts" not in doc or doc.get("finished"):
+        raise InputError(f"{out}: not a running --netns run ({'it has ended' if doc.get('finished') else 'no hosts'})")
+    t = Topology.plan(doc["run_id"], [h for h in doc["hosts"] if h != SHORE])
+    if t.lan not in netns.existing():
+        raise InputError(f"{out}: run {doc['run_id']}'s LAN ({t.lan}) is gone")
+    if not command:
+        raise InputError("netns-host: give the command to run, after --")
+    guest = netns.add_guest(t)
+    print(f"usvcosim: host {guest.namespace} at {guest.address} on run {doc['run_id']}'s LAN (the shore's router: "
+          f"{doc['hosts'][SHORE]['router']})", file=sys.stderr)
+    try:
+        proc = subprocess.Popen([*netns.Topology.prefix_of(guest.namespace), *command])
+        while True:
+            try:
+                return proc.wait()
+            except KeyboardInterrupt:  # the command has it too (one terminal): wait for it to end
+                continue
+    finally:
+        netns.remove_guest(guest)

@@ -55,12 +55,21 @@ class Topology:
                  for i, n in enumerate(names)}
         return cls(run_id, f"{tag}-lan", hosts, dict(uplink_kbps or {}))
 
+    @property
+    def tag(self) -> str:
+        """The stem every name of the run's hosts starts with."""
+        return self.lan.removesuffix("-lan")
+
     def namespaces(self) -> list[str]:
         return [self.lan, *(h.namespace for h in self.hosts.values())]
 
     def prefix(self, host: str) -> list[str]:
         """The command prefix that runs a command on `host`."""
-        return ["ip", "netns", "exec", self.hosts[host].namespace]
+        return self.prefix_of(self.hosts[host].namespace)
+
+    @staticmethod
+    def prefix_of(namespace: str) -> list[str]:
+        return ["ip", "netns", "exec", namespace]
 
     def save(self, path: Path) -> Path:
         path.write_text(json.dumps({"run_id": self.run_id, "lan": self.lan, "uplink_kbps": self.uplink_kbps,
@@ -102,22 +111,63 @@ def create(t: Topology) -> None:
         _ip("-n", t.lan, "link", "add", "br0", "type", "bridge")
         _ip("-n", t.lan, "link", "set", "br0", "up")
         for h in t.hosts.values():
-            _ip("netns", "add", h.namespace)
-            _ip("-n", h.namespace, "link", "set", "lo", "up")
-            _ip("link", "add", h.veth, "type", "veth", "peer", "name", h.port)
-            _ip("link", "set", h.veth, "netns", h.namespace)
-            _ip("link", "set", h.port, "netns", t.lan)
-            _ip("-n", t.lan, "link", "set", h.port, "master", "br0")
-            _ip("-n", t.lan, "link", "set", h.port, "up")
-            _ip("-n", h.namespace, "addr", "add", f"{h.address}/24", "dev", h.veth)
-            _ip("-n", h.namespace, "link", "set", h.veth, "up")
-            bound_backoff(h.namespace)
+            _attach(t, h)
             kbps = t.uplink_kbps.get(h.name)
             if kbps:
                 limit(t, h.name, kbps)
     except Exception:
         destroy(t)
         raise
+
+
+def _attach(t: Topology, h: Host) -> None:
+    """A host's namespace, joined to the LAN's bridge by a veth pair, at its address."""
+    _ip("netns", "add", h.namespace)
+    _ip("-n", h.namespace, "link", "set", "lo", "up")
+    _ip("link", "add", h.veth, "type", "veth", "peer", "name", h.port)
+    _ip("link", "set", h.veth, "netns", h.namespace)
+    _ip("link", "set", h.port, "netns", t.lan)
+    _ip("-n", t.lan, "link", "set", h.port, "master", "br0")
+    _ip("-n", t.lan, "link", "set", h.port, "up")
+    _ip("-n", h.namespace, "addr", "add", f"{h.address}/24", "dev", h.veth)
+    _ip("-n", h.namespace, "link", "set", h.veth, "up")
+    bound_backoff(h.namespace)
+
+
+#: Guests (`usvcosim netns-host`: a participant on a host of its own) get addresses from here up.
+GUEST_BASE = 100
+GUEST_MAX = 50
+
+
+def guest_host(t: Topology, n: int) -> Host:
+    """The n-th guest host's names and address."""
+    return Host(f"guest{n}", f"{t.tag}-g{n}", f"{SUBNET}.{GUEST_BASE + n}", f"{t.tag}g{n}", f"{t.tag}q{n}")
+
+
+def add_guest(t: Topology) -> Host:
+    """A host of its own for a participant that joins the run (a HIL rig, a COLAV computer), on the run's
+    LAN at the first free guest address; removed with the run's hosts (`destroy`) or by `remove_guest`."""
+    present = set(existing())
+    for n in range(GUEST_MAX):
+        h = guest_host(t, n)
+        if h.namespace not in present:
+            try:
+                _attach(t, h)
+            except Exception:
+                remove_guest(h)
+                raise
+            return h
+    raise InputError(f"run {t.run_id} has {GUEST_MAX} guest hosts already")
+
+
+def remove_guest(h: Host) -> None:
+    """A guest's processes stopped and its namespace removed (its veth, and the bridge's end, with it)."""
+    for p in pids(h.namespace):
+        try:
+            os.kill(p, signal.SIGTERM)
+        except ProcessLookupError:
+            pass
+    subprocess.run(["ip", "netns", "del", h.namespace], capture_output=True)
 
 
 #: The longest a host's TCP waits between retransmissions (Linux's default: 120 s). A link cut for c seconds
@@ -159,6 +209,7 @@ def destroy(t: Topology, grace_s: float = 3.0) -> None:
     namespaces removed (their veths with them). Safe to call twice, and on a half-made topology."""
     present = set(existing())
     spaces = [ns for ns in t.namespaces() if ns in present]
+    spaces += [ns for ns in present if ns.startswith(f"{t.tag}-g")]  # its guests' hosts (add_guest)
     for sig, wait in ((signal.SIGTERM, grace_s), (signal.SIGKILL, 1.0)):
         alive = [p for ns in spaces for p in pids(ns)]
         for p in alive:

@@ -83,6 +83,13 @@ def started_as(t: netns.Topology) -> dict[str, tuple[str, list[str], dict[str, s
     return found
 
 
+def argv_of(pid: int) -> list[bytes]:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+    except OSError:  # it ended meanwhile
+        return []
+
+
 def left_behind(out: Path, before: list[str]) -> list[str]:
     return [ns for ns in ours() if ns not in before] + [f"pid {p}" for p in processes_of(out)]
 
@@ -314,3 +321,62 @@ def test_realtime_over_a_link_slower_than_its_traffic_never_says_more_than_it_kn
         rows = read_timeseries(out / "timeseries.csv")  # the recorder's files are whole
         assert len(rows["t_s"]) == summary["steps"]
     assert not left_behind(out, before)
+
+
+def test_a_participant_on_a_host_of_its_own_joins_the_shore_s_router_with_its_credentials(tmp_path, reference):
+    """HIL across hosts: odin's controller left to an outside participant (`--external`), started on a host of
+    its own on the run's LAN (`usvcosim netns-host`) with the credentials the run wrote for it. It joins the
+    shore's router across the LAN, and the lockstep run's numbers are those of the in-process run."""
+    before = ours()
+    out = tmp_path / "run"
+    proc = start(out, *SHORT, "--external", "controller@odin")
+    guest: subprocess.Popen | None = None
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            try:
+                doc = json.loads((out / "run.json").read_text())
+                cred = Path(doc["credentials"]["controller@odin"])
+                if "hosts" in doc and cred.exists():
+                    break
+            except (OSError, json.JSONDecodeError, KeyError):
+                pass
+            time.sleep(0.1)
+        else:
+            raise AssertionError("the run did not write its run.json and credentials")
+        endpoint = json.loads(cred.read_text())["endpoint"]
+        assert endpoint == doc["hosts"]["shore"]["router"]  # the shore's router, on its LAN address
+        guest = subprocess.Popen([sys.executable, "-m", "usvcosim", "netns-host", str(out), "--", sys.executable, "-m",
+                                  "usvcosim", "service", "controller@odin", f"--connect={endpoint}",
+                                  f"--run={doc['run_id']}", f"--scenario={doc['scenario']}", f"--out={out}",
+                                  f"--credentials={cred}"], stderr=subprocess.PIPE, text=True, cwd=ROOT)
+        assert guest.stderr is not None
+        said = guest.stderr.readline()
+        assert re.match(r"usvcosim: host usv[0-9a-f]{6}-g0 at 10\.77\.0\.100 on run ", said), said
+        where = ""
+        for _ in range(100):  # the participant runs inside the guest's namespace: neither the shore's nor odin's
+            pids = [p for p in processes_of(out) if argv_of(p)[3:5] == [b"service", b"controller@odin"]]
+            if pids:
+                where = subprocess.run(["ip", "netns", "identify", str(pids[0])], capture_output=True,
+                                       text=True).stdout.strip()
+                break
+            time.sleep(0.1)
+        assert where.endswith("-g0"), where
+        _, stderr = proc.communicate(timeout=180)
+        assert guest.wait(timeout=60) == 0, guest.stderr.read()
+    finally:
+        for p in (proc, guest):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.communicate()
+    assert proc.returncode == 0, stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["completed"] and summary["services"]["controller@odin"]["external"] is True
+    assert (out / "timeseries.csv").read_bytes() == reference
+    assert not left_behind(out, before)
+
+
+def test_netns_host_refuses_a_folder_that_is_not_a_running_netns_run(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "usvcosim", "netns-host", str(tmp_path), "--", "true"],
+                          capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert proc.returncode == 2 and "no run.json" in proc.stderr and "Traceback" not in proc.stderr, proc.stderr

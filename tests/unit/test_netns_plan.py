@@ -47,3 +47,17 @@ def test_without_iproute2_the_run_is_refused_saying_so(monkeypatch):
     monkeypatch.setattr(netns.shutil, "which", lambda name: None)
     with pytest.raises(InputError, match="--netns needs iproute2"):
         netns.check()
+
+
+def test_a_guest_host_s_names_fit_linux_and_belong_to_the_run():
+    """`usvcosim netns-host`: interface names of at most 15 characters, a namespace with the run's stem (so the
+    run's `destroy` removes it with its own hosts), an address on the run's LAN above the vessels'."""
+    t = netns.Topology.plan("a-run", ["odin", "frigg"])
+    names = set()
+    for n in range(netns.GUEST_MAX):
+        h = netns.guest_host(t, n)
+        assert len(h.veth) <= 15 and len(h.port) <= 15 and h.namespace.startswith(f"{t.tag}-g")
+        assert h.address.startswith(f"{netns.SUBNET}.") and len(t.hosts) < int(h.address.rsplit(".")[1]) <= 254
+        names |= {h.namespace, h.veth, h.port}
+    assert len(names) == 3 * netns.GUEST_MAX and not names & {x for v in t.hosts.values() for x in (v.veth, v.port)}
+    assert t.lan == f"{t.tag}-lan"
