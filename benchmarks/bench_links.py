@@ -28,8 +28,14 @@ For each rate (20, 50, 100 Hz):
   kept out of idle states while the loop's processes run. It is system-wide, so where the run gets it
   the benchmark holds it too, for its whole length: the floors are measured under the same idle policy.
 
+- `--netns` (root): the run on hosts of their own (`usvcosim run --netns`: the shore and each vessel a network
+  namespace with its router, joined by a bridge), so the radio link crosses frigg's router, the LAN, the
+  shore's router, the LAN again and odin's router; its floor is raw zenoh-python across the same path, in the
+  same run: three plain routers in namespaces of the same shape (`usvcosim router`, no authentication), a
+  sender a client of frigg's, a receiver a client of odin's, one 400-byte message per period.
+
     python benchmarks/bench_links.py [--duration 10] [--rates 20,50,100] [--processes auto|per-service|per-vessel]
-        [--priority auto|0|N] [--idle-poll auto|on|off]
+        [--priority auto|0|N] [--idle-poll auto|on|off] [--netns]
 """
 
 from __future__ import annotations
@@ -37,8 +43,11 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing as mp
+import subprocess
+import sys
 import tempfile
 import time
+import uuid
 from pathlib import Path
 from typing import Any
 
@@ -206,6 +215,137 @@ def measure(rate_hz: float, duration: float, tmp: Path, delay_s: float = 0.0, pr
             "scheduling": ", ".join(sorted({f"{v.scheduling}" for v in s.services.values()}))}
 
 
+# --- across hosts of their own (--netns) ----------------------------------------------------------------
+
+def _netns_receiver(endpoint: str, n: int) -> None:
+    """The netns floor's receiver (inside odin's namespace): a client of odin's router; prints `ready`, then
+    the n one-way latencies (ms) as JSON."""
+    import zenoh
+
+    from usvcosim.services.runtime.session import configure_runtime, peer_config
+
+    configure_runtime()
+    got: list[float] = []
+    with zenoh.open(peer_config(endpoint)) as s:
+        sub = s.declare_subscriber("floor/data", lambda sample: got.append(
+            (time.time_ns() - int.from_bytes(sample.payload.to_bytes()[:8], "little")) / 1e6))
+        print("ready", flush=True)
+        deadline = time.monotonic() + 120
+        while len(got) < n and time.monotonic() < deadline:
+            time.sleep(0.05)
+        sub.undeclare()
+    print(json.dumps(got[:n]), flush=True)
+
+
+def _netns_sender(endpoint: str, n: int, rate_hz: float) -> None:
+    """The netns floor's sender (inside frigg's namespace): a client of frigg's router, n + 20 messages."""
+    import zenoh
+
+    from usvcosim.services.runtime.session import configure_runtime, peer_config, publisher
+
+    configure_runtime()
+    with zenoh.open(peer_config(endpoint)) as s:
+        pub = publisher(s, "floor/data")
+        time.sleep(1.0)  # routes through three routers
+        start, pad = time.time() + 0.05, bytes(PAYLOAD - 8)
+        for k in range(n + 20):
+            _until(start + k / rate_hz)
+            pub.put(time.time_ns().to_bytes(8, "little") + pad)
+
+
+def netns_floor(rate_hz: float, n: int) -> tuple[float, float]:
+    """One-way latency p50, p99 [ms] from a client of frigg's router to a client of odin's, through the shore's:
+    the path the run's radio link takes, on hosts of the same shape, with plain routers."""
+    from usvcosim.services.runtime import netns
+    from usvcosim.services.runtime.netns import SHORE, Topology
+
+    t = Topology.plan(f"bench-floor-{uuid.uuid4().hex[:8]}", ["odin", "frigg"])
+    py = [sys.executable, "-m", "usvcosim"]
+    routers: list[subprocess.Popen] = []
+    netns.create(t)
+    try:
+        shore = f"tcp/{t.hosts[SHORE].address}:7447"
+        for host, h in t.hosts.items():
+            where = ["--listen", shore] if host == SHORE else [
+                "--listen", "tcp/127.0.0.1:7447", "--listen", f"tcp/{h.address}:7447", "--connect", shore]
+            routers.append(subprocess.Popen([*t.prefix(host), *py, "router", *where], stdout=subprocess.PIPE,
+                                            text=True))
+        for r in routers:
+            assert r.stdout is not None and "listening" in r.stdout.readline()
+        me = [sys.executable, str(Path(__file__).resolve())]
+        recv = subprocess.Popen([*t.prefix("odin"), *me, "--netns-floor-receiver", "tcp/127.0.0.1:7447", str(n)],
+                                stdout=subprocess.PIPE, text=True)
+        assert recv.stdout is not None and recv.stdout.readline().strip() == "ready"
+        subprocess.run([*t.prefix("frigg"), *me, "--netns-floor-sender", "tcp/127.0.0.1:7447", str(n), str(rate_hz)],
+                       check=True, timeout=120)
+        got = json.loads(recv.stdout.readline())
+        recv.wait(30)
+        return _pct(got, 50), _pct(got, 99)
+    finally:
+        for r in routers:
+            r.terminate()
+        netns.destroy(t)
+
+
+def measure_netns(rate_hz: float, duration: float, tmp: Path, processes: str) -> dict:
+    """The give-way scenario across hosts of their own (`usvcosim run --netns`), zero radio delay."""
+    out = tmp / f"netns-{rate_hz:g}"
+    overrides = ['simulation.mode="realtime"', f"simulation.step_s={1.0 / rate_hz}",
+                 f"simulation.duration_s={duration}", 'formation.placement="per-vessel"',
+                 'colav.placement="per-vessel"', "links.radio.delay_s=0.0", f'deployment.processes="{processes}"']
+    sets = [a for o in overrides for a in ("--set", o)]
+    subprocess.run([sys.executable, "-m", "usvcosim", "run", str(ROOT / "scenarios" / "thesis" / "give-way.toml"),
+                    "--netns", "--quiet", "--no-plots", "--out", str(out), *sets], check=True, timeout=duration + 180)
+    s = json.loads((out / "summary.json").read_text())
+    radio = s["links"]["radio"]
+    return {"transport_p50": radio["transport_p50_ms"], "transport_p99": radio["transport_p99_ms"],
+            "misses": s["timing"]["deadline_misses"], "jitter_p99": s["timing"]["tick_jitter_p99_ms"],
+            "completed": s["completed"]}
+
+
+def netns_loaded(rate_hz: float, duration: float, tmp: Path, processes: str) -> tuple[dict, tuple[float, float]]:
+    """`measure_netns` with the netns floor measured while the run goes (its hosts apart, the machine shared):
+    what Zenoh across that path gives under the run's load."""
+    import threading
+
+    start_after = 4.0  # the run's namespaces, routers and interpreters before its first tick
+    n = max(50, int(rate_hz * max(1.0, duration - start_after - 2.0)))
+    got: dict[str, tuple[float, float]] = {}
+
+    def loaded() -> None:
+        time.sleep(start_after)
+        got["floor"] = netns_floor(rate_hz, n)
+
+    t = threading.Thread(target=loaded)
+    t.start()
+    try:
+        r = measure_netns(rate_hz, duration, tmp, processes)
+    finally:
+        t.join(180)
+    return r, got["floor"]
+
+
+def netns_main(rates: list[float], duration: float, processes: str) -> None:
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for hz in rates:
+            n = int(min(2000, max(200, hz * duration)))
+            f50, f99 = netns_floor(hz, n)
+            r, (l50, l99) = netns_loaded(hz, duration, Path(tmp), processes)
+            rows.append((hz, f50, f99, r, l50, l99))
+    print(f"realtime across hosts of their own (--netns), give-way scenario, {processes}; floor: raw zenoh-python, "
+          "a client of frigg's router to a client of odin's through the shore's, 400 B, the same rate, alone and "
+          "while the run goes (loaded)")
+    print(f"{'rate':>6s} {'floor p50':>10s} {'floor p99':>10s} {'transp p50':>11s} {'transp p99':>11s} "
+          f"{'x p50':>6s} {'x p99':>6s} {'loaded p50':>11s} {'loaded p99':>11s} {'jitter p99':>11s} {'misses':>7s}")
+    for hz, f50, f99, r, l50, l99 in rows:
+        print(f"{hz:6.0f} {f50:10.3f} {f99:10.3f} {r['transport_p50']:11.3f} {r['transport_p99']:11.3f} "
+              f"{r['transport_p50'] / f50:6.2f} {r['transport_p99'] / f99:6.2f} {l50:11.3f} {l99:11.3f} "
+              f"{r['jitter_p99']:11.3f} {r['misses']:7d}{'' if r['completed'] else '  (did not complete)'}")
+    print("(ms; x = usvcosim transport / idle floor across the same path; goal p50 <= 1.5x, p99 <= 2x; loaded: the "
+          "floor while the run goes)")
+
+
 def floor_repeatability(rates: list[float], duration: float, repeat: int) -> None:
     """The idle floor `repeat` times per rate, back to back, and the ratio of each p99 to the one before."""
     print(f"the idle floor, {repeat} times at each rate, back to back ({duration:g} s each; ms)")
@@ -232,8 +372,22 @@ def main() -> None:
     parser.add_argument("--floor-repeat", type=int, default=0, metavar="N",
                         help="only the idle floor, N times at each rate, back to back: how far the oracle itself "
                         "moves between two measurements a few seconds apart")
+    parser.add_argument("--netns", action="store_true", help="across hosts of their own (root): the run with "
+                        "--netns against raw Zenoh across the same routers and LAN")
+    parser.add_argument("--netns-floor-receiver", nargs=2, help=argparse.SUPPRESS)
+    parser.add_argument("--netns-floor-sender", nargs=3, help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.netns_floor_receiver:
+        _netns_receiver(args.netns_floor_receiver[0], int(args.netns_floor_receiver[1]))
+        return
+    if args.netns_floor_sender:
+        endpoint, n, hz = args.netns_floor_sender
+        _netns_sender(endpoint, int(n), float(hz))
+        return
     rates = [float(r) for r in args.rates.split(",")]
+    if args.netns:
+        netns_main(rates, args.duration, args.processes)
+        return
     sc = scenario(rates[0], args.duration, processes=args.processes, priority=args.priority, idle_poll=args.idle_poll)
     loop = [i for i in kinds.service_instances(sc) if not kinds.kind_of(i).observer]
     polling = scheduling.will_poll(sc, loop)

@@ -30,7 +30,7 @@ from typing import Any
 from usvcosim.contracts.errors import InputError
 from usvcosim.contracts.scenario_file import standalone_document
 from usvcosim.services import kinds
-from usvcosim.services.runtime import launcher, netns
+from usvcosim.services.runtime import launcher, netns, priority
 from usvcosim.services.runtime.containers import ENVIRONMENT, host_of
 from usvcosim.services.runtime.netns import SHORE, Topology
 from usvcosim.services.runtime.preflight import Plan
@@ -130,6 +130,11 @@ def router_files(p: Plan, instances: list[str], security: BusSecurity, private: 
     folder.mkdir()
     # a link between hosts may be silent for longer than a lockstep step may: the barrier names a host gone
     patience = p.prep.scenario.simulation.barrier_timeout_s + 5.0
+    # realtime: every message between hosts passes the routers, which run a step above the loop's processes
+    # (as the services' own Zenoh threads do: priority.favour_receivers), or they wait for the steps to end
+    loop = [i for i in instances if not kinds.kind_of(i).observer]
+    prio = priority.wanted(p.prep.scenario, loop)
+    router_prio = min(99, prio + 1) if prio else 0
     files = {}
     for host in t.hosts:
         me = f"router@{host}"
@@ -147,6 +152,7 @@ def router_files(p: Plan, instances: list[str], security: BusSecurity, private: 
         files[host] = folder / f"{host}.json"
         files[host].write_text(json.dumps({
             "listen": listen, "connect": connect, "access_control": acl, "patience_s": patience,
+            "priority": router_prio,
             "auth": {"user": c.user, "password": c.password,
                      "dictionary_file": str(security.dictionary(f"{host}.dict", joiners))}}, indent=2))
     return files

@@ -8,8 +8,9 @@ shore station or a vessel computer.
 The config file (JSON): `listen` and `connect` (lists of endpoints), `auth` (usrpwd: `user`, `password` - what
 it presents to the routers it connects to - and `dictionary_file`, whom it accepts) and `access_control` (Zenoh's
 block: contracts of services.runtime.security), `patience_s` (how long a silent link is waited for:
-session.router_config). It prints the endpoints it listens on once it does, and stops cleanly on SIGTERM or
-Ctrl-C (exit 0).
+session.router_config), `priority` (SCHED_FIFO for the router on a realtime run's path: a step above the
+loop's processes, as their Zenoh threads are; 0 or none: normal scheduling). It prints the endpoints it
+listens on once it does, and stops cleanly on SIGTERM or Ctrl-C (exit 0).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from usvcosim.contracts.errors import InputError
+from usvcosim.services.runtime import priority
 from usvcosim.services.runtime.session import check_endpoint, configure_runtime, open_linked, router_config
 
 
@@ -40,6 +42,11 @@ def serve(doc: dict[str, Any], ready: threading.Event | None = None, stop: threa
     listen = [check_endpoint(e) for e in doc["listen"]]
     connect = [check_endpoint(e) for e in doc.get("connect", [])]
     configure_runtime(trimmed=False)
+    if (prio := int(doc.get("priority", 0))) and threading.current_thread() is threading.main_thread():
+        try:  # a router on a realtime run's path: the loop's messages are not held behind its steps
+            priority.apply(prio)
+        except OSError as exc:
+            print(f"usvcosim: router: SCHED_FIFO {prio} refused ({exc}); normal scheduling", flush=True)
     stop = stop or threading.Event()
     if threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGTERM, signal.SIGINT):

@@ -35,11 +35,23 @@ CASES = [
     ("bench_memory.py", [], "default scenario"),
     ("bench_links.py", ["--rates", "50", "--duration", "3"], "10ms link p50"),
     ("bench_links.py", ["--rates", "100", "--duration", "2", "--floor-repeat", "2"], "consecutive ratio"),
+    ("bench_links.py", ["--netns", "--rates", "50", "--duration", "3"], "across the same path"),  # root
 ]
 FAST = [c for c in CASES if c[0] in ("bench_fmu_step.py", "bench_nsb.py", "bench_colav.py", "bench_cores.py",
                                       "bench_inprocess.py", "bench_peers.py", "bench_sbmpc.py")]
 #: what a benchmark prints when its own oracle disagrees
 DISAGREES = re.compile(r"DIFFERS|identical to in-process: False|same rows: False")
+
+
+def _no_namespaces() -> str | None:
+    from usvcosim.contracts.errors import InputError
+    from usvcosim.services.runtime import netns
+
+    try:
+        netns.check()
+    except InputError as exc:
+        return str(exc)
+    return None
 
 
 def test_the_benchmarks_page_lists_every_benchmark_and_the_readme_points_to_it():
@@ -54,6 +66,8 @@ def test_the_benchmarks_page_lists_every_benchmark_and_the_readme_points_to_it()
 @pytest.mark.parametrize(("script", "args", "ran"), some_slow(CASES, FAST), ids=lambda v: v if isinstance(v, str)
                          and v.endswith(".py") else None)
 def test_benchmark_runs_through(script, args, ran, tmp_path):
+    if "--netns" in args and (why := _no_namespaces()):
+        pytest.skip(f"no network namespaces: {why}")
     r = subprocess.run([sys.executable, str(ROOT / "benchmarks" / script), *args], cwd=tmp_path,
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, f"{script} exited {r.returncode}:\n{r.stderr[-3000:]}"

@@ -285,8 +285,21 @@ def test_realtime_across_hosts_says_what_its_receivers_saw(tmp_path):
     before = ours()
     out = tmp_path / "run"
     proc = start(out, GIVE_WAY, *REALTIME)
-    _, stderr = proc.communicate(timeout=180)
+    try:
+        topology_of(out, rows=50)
+        doc = json.loads((out / "run.json").read_text())
+        routers = {h: os.sched_getparam(v["router_pid"]).sched_priority for h, v in doc["hosts"].items()}
+        services = {os.sched_getparam(p).sched_priority for p in processes_of(out) if argv_of(p)[3:4] == [b"service"]}
+        _, stderr = proc.communicate(timeout=180)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
     assert proc.returncode == 0, stderr
+    # every message between hosts passes the routers: they run a step above the loop's processes (as their
+    # own Zenoh threads do), or a message waits for the steps that hold both cores (its p50 was 2x)
+    loop = max(services)
+    assert loop > 0 and set(routers.values()) == {loop + 1}, (routers, services)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["completed"] and summary["steps"] == 400
     assert all(s["state"] == "stopped" for s in summary["services"].values()), summary["services"]
