@@ -243,13 +243,15 @@ class RealtimeClock(_Clock):
         return self.stats
 
     #: After the last tick: how long the last step's late `done`s are waited for once none comes at all.
-    LAST_PATIENCE_S = 2.0
+    LAST_PATIENCE_S = 5.0
+    #: ... and at most (what the stop protocol gives a service that shows it works on).
+    LAST_WAIT_S = 120.0
 
     def _await_last(self, k: int, waiting: set[str]) -> None:
         """The members late for the last step (counted as misses already), waited for while their `done`s
-        keep coming - of any step: a backlog over a slow link drains, seconds behind - up to the barrier
-        timeout. What each sent before its last done is then on its way ahead of the observers' stop."""
-        deadline = time.perf_counter() + self.sim.barrier_timeout_s
+        keep coming - of any step: a backlog over a slow link drains, seconds behind. What each sent before
+        its last done (its last telemetry) is then on its way ahead of the observers' stop."""
+        deadline = time.perf_counter() + self.LAST_WAIT_S
         heard = time.perf_counter()
         while waiting and (now := time.perf_counter()) < deadline and now - heard < self.LAST_PATIENCE_S:
             done = self.supervisor.next_done(min(0.5, deadline - now))

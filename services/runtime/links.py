@@ -62,6 +62,15 @@ class LinkStats:
     latencies_ms: list[float] = field(default_factory=list)
     transport_ms: list[float] = field(default_factory=list)
 
+    def in_flight_at_end(self, transport_ms: float) -> None:
+        """A message still inside its emulated delay when the receiver's last step ran: delivered to no
+        step, so not one of the link's messages (and its transport sample goes with it)."""
+        self.messages -= 1
+        for i in range(len(self.transport_ms) - 1, -1, -1):
+            if self.transport_ms[i] == transport_ms:
+                del self.transport_ms[i]
+                break
+
     def samples(self) -> LinkSamples:
         return LinkSamples(messages=self.messages, dropped=self.dropped, latencies_ms=self.latencies_ms[-SAMPLES_KEPT:],
                            transport_ms=self.transport_ms[-SAMPLES_KEPT:])
@@ -258,6 +267,10 @@ class HeldMessages:
             self._last_release[key] = release
         self._n += 1
         heapq.heappush(self._heap, (release, self._n, key, msg, transport_ms))
+
+    def held(self) -> list[tuple[str, float]]:
+        """(key, transport ms) of every message still held."""
+        return [(key, transport) for _, _, key, _, transport in self._heap]
 
     def next_release_ns(self) -> int | None:
         return self._heap[0][0] if self._heap else None

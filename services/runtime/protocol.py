@@ -171,6 +171,14 @@ class ServiceProtocol:
             self.admission.resend_seen()
             self._resend(msg.header.step)
 
+    def _close_links(self) -> None:
+        """Realtime, after the last step: what is still inside its emulated delay is delivered to no step."""
+        links = self.gate.links
+        for key, transport_ms in self.held.held():
+            if links is not None and (ch := links.channel(key)) is not None:
+                ch.stats.in_flight_at_end(transport_ms)
+        self.links_closed, self.held = True, HeldMessages()
+
     def release_held(self) -> None:
         """Realtime: the link-delayed messages whose release time has come go to the gate."""
         if not self.held:
@@ -236,7 +244,7 @@ class ServiceProtocol:
                 # every telemetry on its way before it: over a congested link, seconds behind), and the links
                 # close: what arrives after the last step is delivered to no step, so it is not logged
                 self._telemetry(k)
-                self.links_closed, self.held = True, HeldMessages()
+                self._close_links()
             if k == 0 or (not self.core.observer and report):
                 self._done(k, compute_ns)  # observers too at 0: proves every route to them
             if telemetry and not last:

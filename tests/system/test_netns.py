@@ -232,10 +232,9 @@ def test_a_mistake_in_the_scenario_is_refused_before_any_host_is_made(tmp_path):
 #: The thesis's give-way crossing in realtime at 50 Hz, a vessel's controller and COLAV each on its own host:
 #: the radio link (the other vessel's state) crosses the LAN and three routers, with 50 ms emulated delay.
 GIVE_WAY = str(ROOT / "scenarios" / "thesis" / "give-way.toml")
-STEP_S, DELAY_S = 0.02, 0.05
-REALTIME = ("--mode", "realtime", "--set", f"simulation.step_s={STEP_S}", "--set", "simulation.duration_s=8",
+REALTIME = ("--mode", "realtime", "--set", "simulation.step_s=0.02", "--set", "simulation.duration_s=8",
             "--set", 'formation.placement="per-vessel"', "--set", 'colav.placement="per-vessel"',
-            "--set", f"links.radio.delay_s={DELAY_S}")
+            "--set", "links.radio.delay_s=0.05")
 #: What odin sends over its link in that run, measured (veth counters): ~1.3 Mbit/s. Half of it binds.
 BINDING_KBPS = 600
 
@@ -259,18 +258,17 @@ def said_as_received(out: Path, summary: dict) -> None:
 
     rows = [r for topic, rs in recorded(out, "/latency/").items() if topic.endswith("/radio") for r in rs]
     radio = summary["links"]["radio"]
-    # every message over the link was delivered, or lost, or still inside its emulated delay when the run's
-    # last step ran (at most delay / step + 1 per receiver and key)
-    channels = {(r["key"], topic) for topic, rs in recorded(out, "/latency/").items() for r in rs}
-    in_flight = radio["messages"] - radio["dropped"] - len(rows)
-    assert 0 <= in_flight <= len(channels) * (round(DELAY_S / STEP_S) + 1), (in_flight, radio)
-    for field, q in (("latency_p50_ms", 50), ("latency_p99_ms", 99)):  # what was delivered: the same samples
-        assert percentile([r["latency_ms"] for r in rows], q) == pytest.approx(radio[field], abs=1e-3), field
-    assert max(r["latency_ms"] for r in rows) == pytest.approx(radio["latency_max_ms"], abs=1e-3)
-    # the transport was measured on arrival, of those in flight too: within a percent of rank
+    # every message over the link was delivered to a step or lost (none is lost here: no emulated loss);
+    # one still inside its emulated delay when its receiver's last step ran is no message of the run's, and
+    # the initial states (stamp 0, known to all at t = 0) were delivered at step 0 without crossing it
+    sent = [r for r in rows if r["stamp"] > 0]
+    assert radio["dropped"] == 0 and len(sent) == radio["messages"], (len(sent), radio)
     transport = [r["transport_ms"] for r in rows if r["transport_ms"] is not None]
-    for field, q in (("transport_p50_ms", 50), ("transport_p99_ms", 99)):
-        assert percentile(transport, q - 1) - 1e-3 <= radio[field] <= percentile(transport, min(100, q + 1)) + 1e-3
+    for field, values, q in (("latency_p50_ms", [r["latency_ms"] for r in rows], 50),
+                             ("latency_p99_ms", [r["latency_ms"] for r in rows], 99),
+                             ("transport_p50_ms", transport, 50), ("transport_p99_ms", transport, 99)):
+        assert percentile(values, q) == pytest.approx(radio[field], abs=1e-3), field  # the same samples
+    assert max(r["latency_ms"] for r in rows) == pytest.approx(radio["latency_max_ms"], abs=1e-3)
     misses = read_timing(out / "recording.mcap").misses
     assert sum(len(late) for _, late in misses) == summary["timing"]["deadline_misses"]
     # one kernel under every namespace: the true offset is 0, so each estimate lies within +- rtt / 2
