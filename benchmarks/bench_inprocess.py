@@ -1,11 +1,12 @@
 """In-process runs with the observers inline against the observers in processes of their own
-(services.runtime.observer_process), interleaved in one run, with the files checked byte for byte.
+(services.runtime.observer_process), and inline without the recording (`output.mcap = false`, what a
+campaign's runs have), interleaved in one run, with the files checked byte for byte.
 
     python benchmarks/bench_inprocess.py [--scenario default|autopilot|formation] [--duration S] [--repeat 3]
 
 Prints the median steps/s (summary.json's timing.steps_per_s: the stepping, up to every file
 closed) and the wall time of the whole call (the observer's interpreter starting included), with
-the ratio apart / inline of each.
+the ratio of each to the observers inline with the recording.
 """
 
 from __future__ import annotations
@@ -43,24 +44,27 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args()
     extra = [f"simulation.duration_s={args.duration}"] if args.duration else []
-    rates: dict[bool, list[float]] = {False: [], True: []}
-    totals: dict[bool, list[float]] = {False: [], True: []}
+    variants = {"observers inline": (extra, False), "observers apart ": (extra, True),
+                "inline, no MCAP ": ([*extra, "output.mcap=false"], False)}
+    rates: dict[str, list[float]] = {v: [] for v in variants}
+    totals: dict[str, list[float]] = {v: [] for v in variants}
     digests: set[str] = set()
     for _ in range(args.repeat):
-        for apart in (False, True):
-            rate, total, digest = once(args.scenario, extra, apart)
-            rates[apart].append(rate)
-            totals[apart].append(total)
+        for name, (sets, apart) in variants.items():
+            rate, total, digest = once(args.scenario, sets, apart)
+            rates[name].append(rate)
+            totals[name].append(total)
             digests.add(digest)
     steps = load_scenario(ROOT / "scenarios" / SCENARIOS[args.scenario], extra).simulation.steps
     print(f"{args.scenario}: {steps} steps, median of {args.repeat} (interleaved); timeseries.csv "
           f"{'identical' if len(digests) == 1 else 'DIFFERS'} in every run")
-    for apart in (False, True):
-        r, t = statistics.median(rates[apart]), statistics.median(totals[apart])
-        note = "" if not apart else (f"  ({r / statistics.median(rates[False]):.2f}x steps/s, "
-                                     f"{t / statistics.median(totals[False]):.2f}x wall)")
-        print(f"  observers {'apart ' if apart else 'inline'}: {r:8,.0f} steps/s (range {min(rates[apart]):,.0f}-"
-              f"{max(rates[apart]):,.0f}), {t:6.2f} s the whole call{note}")
+    base = next(iter(variants))
+    for name in variants:
+        r, t = statistics.median(rates[name]), statistics.median(totals[name])
+        note = "" if name == base else (f"  ({r / statistics.median(rates[base]):.2f}x steps/s, "
+                                        f"{t / statistics.median(totals[base]):.2f}x wall)")
+        print(f"  {name}: {r:8,.0f} steps/s (range {min(rates[name]):,.0f}-{max(rates[name]):,.0f}), "
+              f"{t:6.2f} s the whole call{note}")
 
 
 if __name__ == "__main__":
