@@ -465,10 +465,32 @@ def cmd_service(args: argparse.Namespace) -> int:
                  runner_wait_s=scenario.simulation.startup_timeout_s, scenario_digest=scenario_digest(scenario))
 
 
+class _Version(argparse.Action):
+    """`usvcosim --version`: this package's version and those of what a bug report needs, read when asked."""
+
+    def __init__(self, option_strings: list[str], dest: str = argparse.SUPPRESS, **kwargs: object) -> None:
+        super().__init__(option_strings, dest, nargs=0, help="print the versions and exit")
+
+    def __call__(self, parser: argparse.ArgumentParser, *args: object) -> None:
+        import platform
+        from importlib.metadata import PackageNotFoundError, version
+
+        def of(dist: str) -> str:
+            try:
+                return version(dist)
+            except PackageNotFoundError:
+                return "not installed"
+
+        deps = ", ".join(f"{d} {of(d)}" for d in ("eclipse-zenoh", "fmpy", "pydantic", "dask", "foxglove-sdk"))
+        print(f"usvcosim {of('usvcosim')} (Python {platform.python_version()}; {deps}); algorithms: pure Python")
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     from usvcosim.contracts.scenario import LINK_NAMES
 
     p = argparse.ArgumentParser(prog="usvcosim", description="Co-simulation of formation-driving USVs with COLAV")
+    p.add_argument("--version", action=_Version)
     sub = p.add_subparsers(dest="command", required=True)
 
     r = sub.add_parser("run", help="run a scenario")
