@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from usvcosim.contracts.errors import InputError
@@ -25,7 +25,8 @@ from usvcosim.services import kinds
 from usvcosim.services.runtime.launcher import service_args
 from usvcosim.services.runtime.netns import SHORE
 
-#: The environment of every service process of a deployment over hosts (its values the defaults; the
+#: The environment of every service process of a deployment over hosts, each container's and each netns
+#: process's (its values the defaults; the
 #: compose file lets `ZENOH_MODE` choose): each service a client of its host's router (hosts that do not
 #: reach each other's services directly); where a site makes them peers, they listen on every interface.
 ENVIRONMENT = {"USVCOSIM_ZENOH_MODE": "client", "USVCOSIM_LISTEN_HOST": "0.0.0.0"}
@@ -62,7 +63,6 @@ class Container:
     name: str
     host: str
     instances: tuple[str, ...]
-    environment: dict[str, str] = field(default_factory=lambda: dict(ENVIRONMENT))
 
 
 def containers(scenario: Scenario, external: Sequence[str] = ()) -> list[Container]:

@@ -61,9 +61,9 @@ def processes_of(out: Path) -> list[int]:
     return pids
 
 
-def started_as(t: netns.Topology) -> dict[str, tuple[str, list[str], dict[str, str]]]:
-    """Every service process of the run, by its compose container's name (the kinds it serves, its vessel):
-    its host, its `usvcosim` arguments and its environment, read from /proc in each host's namespace."""
+def started_as(t: netns.Topology) -> dict[tuple[str, ...], tuple[str, list[str], dict[str, str]]]:
+    """Every service process of the run, by the services it serves: its host, its `usvcosim` arguments and
+    its environment, read from /proc in each host's namespace."""
     found = {}
     for host, h in t.hosts.items():
         for pid in netns.pids(h.namespace):
@@ -73,14 +73,14 @@ def started_as(t: netns.Topology) -> dict[str, tuple[str, list[str], dict[str, s
                                .split("\0") if "=" in e)
             except OSError:
                 continue
-            if argv[1:4] != ["-m", "usvcosim", "service"]:
-                continue
-            instances = [a for a in argv[4:] if not a.startswith("--")]
-            kinds = "-".join(dict.fromkeys(i.partition("@")[0] for i in instances))
-            name = host if host != netns.SHORE and all(i.endswith(f"@{host}") for i in instances) else (
-                kinds if host == netns.SHORE else f"{kinds}-{host}")
-            found[name] = (host, argv[3:], environ)
+            if argv[1:4] == ["-m", "usvcosim", "service"]:
+                found[served(argv[3:])] = (host, argv[3:], environ)
     return found
+
+
+def served(args: list[str]) -> tuple[str, ...]:
+    """The services a `usvcosim service ...` command line serves."""
+    return tuple(a for a in args[1:] if not a.startswith("--"))
 
 
 def argv_of(pid: int) -> list[bytes]:
@@ -133,7 +133,8 @@ def test_a_run_on_hosts_equals_the_run_on_one_host_byte_for_byte(tmp_path, refer
     assert seen["router_ns"] == seen["odin_ns"], seen  # odin's router runs on odin's host
     # each host's processes started as the compose file's containers are (one definition both use): the
     # same command, with the run's values for what the compose site chooses, and the same environment
-    containers = {n: c for n, c in load_compose()["services"].items() if n not in ("zenoh", "runner")}
+    services = load_compose()["services"]
+    containers = {served(c["command"]): c for n, c in services.items() if n not in ("zenoh", "runner")}
     assert sorted(seen["started"]) == sorted(containers)
     for name, svc in containers.items():
         host, argv, environ = seen["started"][name]
