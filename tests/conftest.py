@@ -43,8 +43,11 @@ def pytest_configure(config: pytest.Config) -> None:
 #: share a machine-wide thing together: the network namespaces of one machine (the netns tests check that
 #: every one of theirs is gone) and the in-process runs that the golden hashes and the thesis suite both read.
 #: Unit tests go wherever a worker is free.
-XDIST_GROUPS = {"test_netns.py": "netns", "test_router.py": "netns", "test_golden.py": "thesis-runs",
-                "test_colav_suite.py": "thesis-runs"}
+#: Files whose tests run one after the other on one worker. The realtime runs across namespaces (their
+#: loops and routers under SCHED_FIFO, the CPUs polling) beside the live view's realtime run made its
+#: observer lag a tick: they share a group, so they never overlap.
+XDIST_GROUPS = {"test_netns.py": "netns", "test_router.py": "netns", "test_live.py": "netns",
+                "test_golden.py": "thesis-runs", "test_colav_suite.py": "thesis-runs"}
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:

@@ -100,10 +100,16 @@ class HostsBus:
         of them the barrier names first. The hosts are asked over the LAN (a TCP connection to each router),
         from the shore."""
         t = self.topology
-        for host, r in self.routers.items():
-            if (code := r.proc.poll()) is not None:
-                return RunFailed(f"router@{host}", f"the router of host {host} exited with code {code} "
-                                 f"({r.log_path}); {failure.service}: {failure.reason}")
+        # a router that is killed closes its links before it can be reaped: the run may hear of the loss first
+        deadline = time.monotonic() + (ROUTER_EXIT_S if failure.service == "router" else 0.0)
+        while True:
+            for host, r in self.routers.items():
+                if (code := r.proc.poll()) is not None:
+                    return RunFailed(f"router@{host}", f"the router of host {host} exited with code {code} "
+                                     f"({r.log_path}); {failure.service}: {failure.reason}")
+            if time.monotonic() >= deadline:
+                break
+            time.sleep(0.05)
         down = [h for h in t.hosts if h != SHORE and reachable(lan_endpoint(t, h), UNREACHABLE_S) is not None]
         if not down:
             return failure
@@ -115,6 +121,8 @@ class HostsBus:
 
 #: How long a host's router is given to answer a TCP connection before the host is said unreachable.
 UNREACHABLE_S = 1.0
+#: How long a router the run lost is given to be seen exited (a killed process closes its sockets first).
+ROUTER_EXIT_S = 2.0
 
 
 def router_files(p: Plan, instances: list[str], security: BusSecurity, private: Path) -> dict[str, Path]:
