@@ -19,6 +19,17 @@ from usvcosim.services.runtime.netns import Topology
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def no_namespaces() -> str | None:
+    """Why this machine cannot make network namespaces (not root, no iproute2), None where it can."""
+    from usvcosim.contracts.errors import InputError
+
+    try:
+        netns.check()
+    except InputError as exc:
+        return str(exc)
+    return None
+
+
 def start(out: Path, *args: str) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "usvcosim", "run", "--netns", "--out", str(out), "--quiet",
                              "--no-plots", *args], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,

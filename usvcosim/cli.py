@@ -25,6 +25,9 @@ from importlib.resources import files
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from usvcosim.cli_hosts import cmd_netns_host, cmd_router, cmd_service
+from usvcosim.cli_studies import cmd_campaign, cmd_report, cmd_study
+
 if TYPE_CHECKING:
     from usvcosim.contracts.scenario import Scenario
 
@@ -253,17 +256,6 @@ def cmd_ssp(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_router(args: argparse.Namespace) -> int:
-    from usvcosim.contracts.errors import UserError
-    from usvcosim.services.runtime.router import main as router_main
-
-    try:
-        return router_main(args)
-    except UserError as exc:
-        print(f"usvcosim: error: {exc}", file=sys.stderr)
-        return 2
-
-
 def cmd_compose(args: argparse.Namespace) -> int:
     """The compose file of a scenario's deployment, from the definition a netns run starts by."""
     from usvcosim.contracts.errors import UserError
@@ -280,18 +272,6 @@ def cmd_compose(args: argparse.Namespace) -> int:
                             args.scenario_path, command)
     except UserError as exc:
         return _refused(exc, args.scenario)
-
-
-def cmd_netns_host(args: argparse.Namespace) -> int:
-    from usvcosim.contracts.errors import UserError
-    from usvcosim.services.runtime.hosts import run_guest
-
-    command = args.command_line[1:] if args.command_line[:1] == ["--"] else args.command_line
-    try:
-        return run_guest(Path(args.run), command)
-    except UserError as exc:
-        print(f"usvcosim: error: {exc}", file=sys.stderr)
-        return 2
 
 
 def cmd_build_fmus(args: argparse.Namespace) -> int:
@@ -313,156 +293,6 @@ def cmd_export_schemas(args: argparse.Namespace) -> int:
     for p in export_schemas():
         print(p)
     return 0
-
-
-def _campaign_error(exc: Exception) -> int:
-    print(f"usvcosim: error: {exc}", file=sys.stderr)
-    return 2
-
-
-def _campaign_done(result, name: str) -> int:
-    failed = result.failed
-    print(f"usvcosim: campaign {name}: {len(result.rows)} runs ({result.ran} ran now, {result.skipped} already "
-          f"done) in {result.wall_s:.1f} s, {len(failed)} failed; {result.out / 'report.html'}", file=sys.stderr)
-    for r in failed[:10]:
-        print(f"  failed: {r['name']}: {r.get('failed_service')}: {r.get('failure')}", file=sys.stderr)
-    return 0 if not failed else 1
-
-
-def cmd_campaign(args: argparse.Namespace) -> int:
-    from usvcosim.contracts.errors import InputError, UserError
-    from usvcosim.services.studies.campaign import run_campaign
-    from usvcosim.services.studies.expand import expand, load_campaign
-    from usvcosim.services.studies.folder import check_out_dir
-
-    if args.workers is not None and args.workers < 1:  # a campaign's or a study's
-        return _campaign_error(InputError("--workers: need at least 1"))
-    try:
-        campaign, where = load_campaign(args.campaign)
-        runs = expand(campaign, where)
-        out = Path(args.out) if args.out else Path("campaigns") / campaign.name
-        check_out_dir(out, campaign, args.resume, args.overwrite)
-    except UserError as exc:
-        return _campaign_error(exc)
-    try:
-        result = run_campaign(campaign, runs, out, workers=args.workers, scheduler=args.scheduler,
-                              resume=args.resume, overwrite=args.overwrite, progress=not args.quiet,
-                              retry_failed=args.retry_failed)
-    except UserError as exc:  # the scheduler cannot be reached
-        return _campaign_error(exc)
-    return _campaign_done(result, campaign.name)
-
-
-def cmd_report(args: argparse.Namespace) -> int:
-    """A campaign's report.html again, or (--compare) campaigns side by side on their common encounters."""
-    from usvcosim.contracts.errors import InputError
-
-    folders = [Path(d) for d in ([args.dir] if args.dir else []) + (args.compare or [])]
-    if not folders or (args.compare and len(folders) < 2):
-        return _campaign_error(InputError("report: a campaign folder, or --compare DIR1 DIR2 [...]"))
-    for out in folders:
-        if not (out / "campaign.json").is_file() or not (out / "runs.parquet").is_file():
-            return _campaign_error(InputError(f"{out}: not a campaign folder (no campaign.json / runs.parquet)"))
-    if args.compare:
-        from usvcosim.services.studies.compare import write_comparison
-
-        print(write_comparison(folders, Path(args.out)))
-        return 0
-    from usvcosim.services.studies.report import write_report
-
-    print(write_report(folders[0]))
-    return 0
-
-
-def cmd_study(args: argparse.Namespace) -> int:
-    from usvcosim.contracts.errors import InputError, UserError
-    from usvcosim.contracts.scenario_file import load_scenario
-    from usvcosim.services.studies.expand import expand
-    from usvcosim.services.studies.folder import check_out_dir
-    from usvcosim.services.studies.latency import latency_campaign, latency_study
-
-    overrides = list(args.set or [])
-    if args.workers is not None and args.workers < 1:  # a campaign's or a study's
-        return _campaign_error(InputError("--workers: need at least 1"))
-    try:
-        load_scenario(args.scenario, overrides)
-        try:
-            delays = [float(x) for x in args.delays.split(",") if x.strip()]
-        except ValueError:
-            raise InputError(f"--delays {args.delays!r}: a comma list of delays in seconds, e.g. 0,0.25,0.5") from None
-        if not delays or args.repeat < 1:
-            raise InputError("--delays needs at least one delay and --repeat at least 1")
-        c = latency_campaign(args.scenario, args.link, delays, args.jitter, args.loss, args.repeat, args.distributed,
-                             args.seed, overrides)
-        runs = expand(c, Path.cwd())  # every run's scenario: a delay, jitter or loss out of range is named here
-        check_out_dir(Path(args.out), c, False, args.overwrite)
-    except UserError as exc:
-        return _campaign_error(exc)
-    result = latency_study(c, runs, args.link, Path(args.out), workers=args.workers, overwrite=args.overwrite,
-                           progress=not args.quiet)
-    key = f"param.links.{args.link}.delay_s"
-    for r in result.rows:
-        print(f"delay {r.get(key)!s:>6} s  seed {r.get('seed')}  clearance {r.get('min_clearance_m')} m  "
-              f"formation {r.get('max_formation_error_m')} m  cross-track {r.get('max_cross_track_error_m')} m  "
-              f"same turn {r.get('same_turn')}")
-    print(f"{Path(args.out) / 'runs.csv'}, {Path(args.out) / 'study.png'}, {Path(args.out) / 'report.html'}")
-    return _campaign_done(result, c.name)
-
-
-def _per_name(option: str, value: str | None, names: list[str]) -> list[str | None]:
-    """A comma list with one entry per service name (--credentials, --listen), or nothing."""
-    from usvcosim.contracts.errors import InputError
-    if not value:
-        return [None] * len(names)
-    items = value.split(",")
-    if len(items) != len(names):
-        raise InputError(f"{option}: {len(items)} value(s) for {len(names)} service(s) ({', '.join(names)}): "
-                         "give one per service, in the same order")
-    return list(items)
-
-
-def cmd_service(args: argparse.Namespace) -> int:
-    from usvcosim.contracts.errors import InputError, UserError
-    from usvcosim.contracts.scenario_file import load_scenario, scenario_digest
-    from usvcosim.contracts.topics import check_run_id
-    from usvcosim.services.kinds import build_core, check_group, owners
-    from usvcosim.services.runtime import faults, priority
-    from usvcosim.services.runtime.gate import gate_for
-    from usvcosim.services.runtime.launcher import Bus
-    from usvcosim.services.runtime.security import read_credentials
-    from usvcosim.services.runtime.service import serve
-    from usvcosim.services.runtime.session import check_endpoint
-
-    names: list[str] = args.name
-    try:
-        scenario = load_scenario(args.scenario)  # TOML, or a run's scenario.json
-        check_run_id(args.run)
-        check_group(names, scenario)
-        credentials = _per_name("--credentials", args.credentials, names)
-        listen = _per_name("--listen", args.listen, names)
-        for ep in (args.connect, *filter(None, listen), *(args.peers or "").split(",")):
-            if ep:
-                check_endpoint(ep)
-        for c in filter(None, credentials):
-            if not Path(c).is_file():
-                raise InputError(f"--credentials {c}: no such file")
-            read_credentials(c, peer=False)
-    except UserError as exc:
-        print(f"usvcosim: error: {exc}", file=sys.stderr)
-        return 2
-    try:
-        warning = priority.take(scenario, names)  # before any session: Zenoh's threads inherit it
-    except UserError as exc:
-        print(f"usvcosim: error: {exc}", file=sys.stderr)
-        return 2
-    if warning:
-        print(f"usvcosim: warning: {warning}", file=sys.stderr)
-    out = Path(args.out)
-    peers = tuple(p for p in (args.peers or "").split(",") if p)
-    buses = [Bus(args.connect, Path(c) if c else None, lst, peers) for c, lst in zip(credentials, listen, strict=True)]
-    return serve(names, buses, args.run, lambda name: build_core(name, scenario, args.run, out),
-                 lambda core: gate_for(core, scenario), faults.from_environment, owners(scenario, args.run),
-                 runner_wait_s=scenario.simulation.startup_timeout_s, scenario_digest=scenario_digest(scenario))
 
 
 class _Version(argparse.Action):

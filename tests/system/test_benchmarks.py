@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 from conftest import some_slow
+from netns_faults import no_namespaces
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -43,17 +44,6 @@ FAST = [c for c in CASES if c[0] in ("bench_fmu_step.py", "bench_nsb.py", "bench
 DISAGREES = re.compile(r"DIFFERS|identical to in-process: False|same rows: False")
 
 
-def _no_namespaces() -> str | None:
-    from usvcosim.contracts.errors import InputError
-    from usvcosim.services.runtime import netns
-
-    try:
-        netns.check()
-    except InputError as exc:
-        return str(exc)
-    return None
-
-
 def test_the_benchmarks_page_lists_every_benchmark_and_the_readme_points_to_it():
     page = (ROOT / "docs" / "BENCHMARKS.md").read_text()
     scripts = sorted(p.name for p in (ROOT / "benchmarks").glob("bench_*.py"))
@@ -66,7 +56,7 @@ def test_the_benchmarks_page_lists_every_benchmark_and_the_readme_points_to_it()
 @pytest.mark.parametrize(("script", "args", "ran"), some_slow(CASES, FAST), ids=lambda v: v if isinstance(v, str)
                          and v.endswith(".py") else None)
 def test_benchmark_runs_through(script, args, ran, tmp_path):
-    if "--netns" in args and (why := _no_namespaces()):
+    if "--netns" in args and (why := no_namespaces()):
         pytest.skip(f"no network namespaces: {why}")
     r = subprocess.run([sys.executable, str(ROOT / "benchmarks" / script), *args], cwd=tmp_path,
                        capture_output=True, text=True, timeout=600)

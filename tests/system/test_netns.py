@@ -19,9 +19,8 @@ from pathlib import Path
 
 import pytest
 from compose_file import container_command, container_environment, load_compose
-from netns_faults import cut, cut_for, during, kill_router, start, topology_of
+from netns_faults import cut, cut_for, during, kill_router, no_namespaces, start, topology_of
 
-from usvcosim.contracts.errors import InputError
 from usvcosim.services.results.timeseries import read_timeseries
 from usvcosim.services.runtime import netns
 from usvcosim.services.runtime.hosts import local_endpoint
@@ -32,15 +31,7 @@ SHORT = ("--set", "simulation.duration_s=120")
 BARRIER_S = 10.0  # the default scenario's simulation.barrier_timeout_s
 
 
-def _can_make_namespaces() -> str | None:
-    try:
-        netns.check()
-    except InputError as exc:
-        return str(exc)
-    return None
-
-
-pytestmark = pytest.mark.skipif((why := _can_make_namespaces()) is not None, reason=f"no network namespaces: {why}")
+pytestmark = pytest.mark.skipif((why := no_namespaces()) is not None, reason=f"no network namespaces: {why}")
 
 
 def ours() -> list[str]:

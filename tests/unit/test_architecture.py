@@ -23,7 +23,7 @@ KIND_PACKAGES: tuple[str, ...] = tuple(sorted(k.package for k in builtin_kinds()
 #: Top to bottom; a module may import its own layer and the layers below it. Each entry is a package
 #: (the module itself and everything below it) or, for the last layer, exactly one module.
 LAYERS: list[tuple[str, tuple[str, ...]]] = [
-    ("cli", ("usvcosim.cli", "usvcosim.__main__")),
+    ("cli", ("usvcosim.cli", "usvcosim.cli_hosts", "usvcosim.cli_studies", "usvcosim.__main__")),
     ("gym", ("usvcosim.gym",)),  # the Gymnasium environment: episodes of in-process runs, the agent as COLAV
     ("studies", ("usvcosim.services.studies",)),
     ("runtime", ("usvcosim.services.runtime",)),
@@ -259,11 +259,12 @@ def test_the_command_loads_only_the_standard_library_before_it_can_catch_a_ctrl_
     import sys
 
     outside = []
-    for name in ("__init__.py", "__main__.py", "cli.py"):
+    ours = ("usvcosim.cli", "usvcosim.cli_hosts", "usvcosim.cli_studies")
+    for name in ("__init__.py", "__main__.py", "cli.py", "cli_hosts.py", "cli_studies.py"):
         tree = ast.parse((PACKAGE / name).read_text())
         for node in tree.body:
             names = ([a.name for a in node.names] if isinstance(node, ast.Import)
                      else [node.module or ""] if isinstance(node, ast.ImportFrom) and node.level == 0 else [])
             outside += [f"{name}: {n}" for n in names
-                        if n.split(".")[0] not in sys.stdlib_module_names and n not in ("__future__", "usvcosim.cli")]
+                        if n.split(".")[0] not in sys.stdlib_module_names and n != "__future__" and n not in ours]
     assert outside == []
