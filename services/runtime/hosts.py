@@ -221,6 +221,15 @@ def hosts_bus(p: Plan, instances: list[str]) -> Iterator[HostsBus]:
         shutil.rmtree(private, ignore_errors=True)
 
 
+def wait_through_ctrl_c(proc: subprocess.Popen) -> int:
+    """Its exit code. A Ctrl-C meanwhile reached it too (or was forwarded to it): it is stopping, so wait on."""
+    while True:
+        try:
+            return proc.wait()
+        except KeyboardInterrupt:
+            continue
+
+
 def run_on_hosts(p: Plan, args: Sequence[str]) -> int:
     """The command outside: the hosts made, the runner started in the shore's namespace (with `args`: the
     command line's options it needs again), its Ctrl-C and SIGTERM forwarded, its exit code returned; the
@@ -246,11 +255,7 @@ def run_on_hosts(p: Plan, args: Sequence[str]) -> int:
                f"--run-id={p.run_id}", f"--netns-inside={topology}", *args,
                *(f"--external={i}" for i in p.external), *(["--overwrite"] if p.overwrite else [])]
         proc = subprocess.Popen(cmd, start_new_session=True)  # only what we forward reaches it
-        while True:
-            try:
-                return proc.wait()
-            except KeyboardInterrupt:  # a second one while it stops: keep waiting, it is stopping
-                continue
+        return wait_through_ctrl_c(proc)
     finally:
         for s, h in previous.items():
             signal.signal(s, h)
@@ -282,10 +287,6 @@ def run_guest(out: Path, command: Sequence[str]) -> int:
           f"{doc['hosts'][SHORE]['router']})", file=sys.stderr)
     try:
         proc = subprocess.Popen([*netns.Topology.prefix_of(guest.namespace), *command])
-        while True:
-            try:
-                return proc.wait()
-            except KeyboardInterrupt:  # the command has it too (one terminal): wait for it to end
-                continue
+        return wait_through_ctrl_c(proc)
     finally:
         netns.remove_guest(guest)

@@ -162,12 +162,7 @@ def add_guest(t: Topology) -> Host:
 
 def remove_guest(h: Host) -> None:
     """A guest's processes stopped and its namespace removed (its veth, and the bridge's end, with it)."""
-    for p in pids(h.namespace):
-        try:
-            os.kill(p, signal.SIGTERM)
-        except ProcessLookupError:
-            pass
-    subprocess.run(["ip", "netns", "del", h.namespace], capture_output=True)
+    _remove([h.namespace] if h.namespace in existing() else [])
 
 
 #: The longest a host's TCP waits between retransmissions (Linux's default: 120 s). A link cut for c seconds
@@ -209,7 +204,11 @@ def destroy(t: Topology, grace_s: float = 3.0) -> None:
     namespaces removed (their veths with them). Safe to call twice, and on a half-made topology."""
     present = set(existing())
     spaces = [ns for ns in t.namespaces() if ns in present]
-    spaces += [ns for ns in present if ns.startswith(f"{t.tag}-g")]  # its guests' hosts (add_guest)
+    _remove(spaces + [ns for ns in present if ns.startswith(f"{t.tag}-g")], grace_s)  # its guests' too
+
+
+def _remove(spaces: list[str], grace_s: float = 3.0) -> None:
+    """Every process in `spaces` stopped (SIGTERM, then SIGKILL after `grace_s`), then the namespaces removed."""
     for sig, wait in ((signal.SIGTERM, grace_s), (signal.SIGKILL, 1.0)):
         alive = [p for ns in spaces for p in pids(ns)]
         for p in alive:
