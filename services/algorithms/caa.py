@@ -205,16 +205,36 @@ def _abaft(system: Body, obstacle: Body) -> tuple[float, bool, bool]:
     return bearing, abs(back) > ABAFT_THE_BEAM, abs(bearing) > ABAFT_THE_BEAM
 
 
-def encounter_role(system: Body, obstacle: Body, static_speed_mps: float, own_speed: float | None = None
-                   ) -> ColregsRole:
+#: Rule 14(c): "when a vessel is in any doubt as to whether such a situation exists she shall assume that it
+#: does". In doubt: each vessel sees the other within this of its bow (the head-on sector of Woerner's
+#: evaluator, colregs_scores.classify) though the courses differ by less than (5.18)'s 174 deg.
+HEAD_ON_BOW = math.radians(30.0)
+
+
+def bow_to_bow(system: Body, obstacle: Body) -> bool:
+    """Each within HEAD_ON_BOW of the other's bow: the vessels meet nearly end on (rule 14(a))."""
+    dn, de = obstacle.north_m - system.north_m, obstacle.east_m - system.east_m
+    beta = wrap_pi(math.atan2(de, dn) - system.course)  # the obstacle from the formation's course
+    alpha = wrap_pi(math.atan2(-de, -dn) - obstacle.course)  # the formation from the obstacle's course
+    return abs(beta) < HEAD_ON_BOW and abs(alpha) < HEAD_ON_BOW
+
+
+def encounter_role(system: Body, obstacle: Body, static_speed_mps: float, own_speed: float | None = None,
+                   in_doubt: bool = True) -> ColregsRole:
     """The role COLAV acts by: the thesis's course-difference sectors (5.17)-(5.22), and in (5.24)'s sector
     (a course difference below 67.5 deg) rule 13(b)'s definition before (5.24)'s speed comparison: the
     formation overtakes only when it comes up from more than 22.5 deg abaft the other's beam, and is
     overtaken only when the other comes up from abaft its own (the faster of the two when both). A vessel
     in that sector that does neither is crossing at a fine angle, rule 15: from starboard the formation
     gives way, from port it stands on. (5.24) alone called a vessel on the starboard bow crossing at a fine
-    angle "overtaking", and (5.25) then turned the formation to port across its bow."""
+    angle "overtaking", and (5.25) then turned the formation to port across its bow.
+
+    `in_doubt`: a crossing vessel met nearly end on (`bow_to_bow`) is head-on (rule 14(c)). (5.18)'s
+    sector alone made a vessel on the port bow 153 deg off reciprocal one to stand on for; the formation
+    held course until rule 17(a)(ii)'s action, found it critical and turned to port round it."""
     role = classify(system, obstacle, static_speed_mps, own_speed)
+    if role in ("give-way", "stand-on") and in_doubt and bow_to_bow(system, obstacle):
+        return "head-on"
     if role not in ("overtaking", "overtaken"):
         return role
     bearing, we_overtake, it_overtakes = _abaft(system, obstacle)

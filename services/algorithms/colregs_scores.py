@@ -66,11 +66,10 @@ import numpy as np
 
 from usvcosim.contracts.campaign import Scores
 from usvcosim.services.algorithms.angles import wrap_pi, wrap_pi_array
-from usvcosim.services.algorithms.caa import Body, cpa
+from usvcosim.services.algorithms.caa import HEAD_ON_BOW, Body, cpa
 
 OVERTAKING_MIN = math.radians(112.5)  # abaft the beam: 22.5 deg behind it (rule 13(b))
 OVERTAKING_AHEAD = math.radians(45.0)  # the overtaking vessel is within this of the other's bow
-HEAD_ON = math.radians(30.0)  # both see the other within this of their bow (rule 14)
 
 
 @dataclass(frozen=True)
@@ -162,7 +161,7 @@ def classify(own: Track, target: Track, i: int, p: Scores) -> str:
         return "overtaken"
     if abs(alpha) > OVERTAKING_MIN and abs(beta) < OVERTAKING_AHEAD and uo > ut:
         return "overtaking"
-    if abs(beta) < HEAD_ON and abs(alpha) < HEAD_ON:
+    if abs(beta) < HEAD_ON_BOW and abs(alpha) < HEAD_ON_BOW:
         return "head-on"
     if 0.0 < beta < OVERTAKING_MIN and -OVERTAKING_MIN < alpha < 0.0:
         return "give-way"

@@ -11,7 +11,8 @@ each leg's velocity times the leg's time, for a target that manoeuvres). Two gen
 * "wide" (the default) covers the encounter space: each dynamic target's role uniform over `roles`,
   then its course difference (5.17) uniform over the whole circle and its speed uniform over
   `target_speed_mps` (for overtaking and overtaken the sectors generator's ranges), drawn again until
-  the geometry 60 s before the CPA is of that role (caa.encounter_role, the role COLAV acts by), the
+  the geometry 60 s before the CPA is of that role (caa.encounter_role, the role COLAV acts by, but
+  without rule 14(c)'s doubt: a stand-on or give-way draw may be a vessel COLAV takes for head-on), the
   relative speed is at least 1 m/s and the start at least 100 m from the barycenter - so within a
   role every course difference it can have is drawn, the fine crossing angles included; a share of
   static obstacles on the route, of targets that turn onto their collision course late (a `keep`
@@ -243,7 +244,7 @@ def _draw_wide(spec: Encounters, index: int) -> Encounter:
             b_n, b_e, b_c = route.at(u * t_r)
             own = Body(b_n, b_e, u * math.cos(b_c), u * math.sin(b_c), 25.0)
             here = Body(cn - vn * (tcpa - t_r), ce - ve * (tcpa - t_r), vn, ve, 5.0)
-            role = encounter_role(own, here, 0.2, u)
+            role = encounter_role(own, here, 0.2, u, in_doubt=False)
             if role == wanted:
                 break
         else:

@@ -189,17 +189,20 @@ def test_random_single_target_encounters_touch_no_hull_or_sweep(batch):
 
 
 def test_random_single_target_encounters_are_met_by_the_rules(batch):
-    """The role is the drawn one and the formation turns the way the rules say (critical mode aside)."""
+    """The role is the drawn one, or head-on for a crossing vessel met nearly end on (rule 14(c): in doubt,
+    head-on; each within 30 deg of the other's bow needs a course difference above 120 deg), and the
+    formation turns the way the rules say (critical mode aside)."""
     for enc, s in batch:
         [target] = enc.targets
         o = s.obstacles["t0"]
         if o.colregs is None:  # never on collision course once within reach: it had given way early
             assert target.behaviour == "colregs", target
             continue
-        assert o.colregs == target.role, (target, o)
-        if target.role in ("head-on", "give-way") and not o.critical_mode:
+        in_doubt = target.role in ("give-way", "stand-on") and abs(target.course_difference_rad) > math.radians(120.0)
+        assert o.colregs == target.role or (in_doubt and o.colregs == "head-on"), (target, o)
+        if o.colregs in ("head-on", "give-way") and not o.critical_mode:
             assert o.turn == "starboard", (target, o)
-        if target.role in ("stand-on", "overtaken") and not o.critical_mode:
+        if o.colregs in ("stand-on", "overtaken") and not o.critical_mode:
             assert o.turn == "none", (target, o)
     assert {enc.targets[0].role for enc, _ in batch} == {"head-on", "give-way", "stand-on", "overtaking", "overtaken"}
 

@@ -11,7 +11,7 @@ import math
 import pytest
 
 from usvcosim.services.algorithms.angles import wrap_pi
-from usvcosim.services.algorithms.caa import Body, classify, cpa, encounter_role
+from usvcosim.services.algorithms.caa import Body, bow_to_bow, classify, cpa, encounter_role
 from usvcosim.services.algorithms.colav import Colav
 from usvcosim.services.algorithms.colav_geometry import ColavParameters, distance
 
@@ -93,6 +93,38 @@ def test_overtaking_is_rule_13b_and_the_other_sectors_are_the_thesiss(target, ro
     assert encounter_role(FORMATION, target, 0.2, U) == role
 
 
+def test_a_vessel_met_nearly_end_on_from_the_port_bow_is_head_on_in_doubt():
+    """153 deg off reciprocal, on the port bow, each within 30 deg of the other's bow: (5.22)'s sector makes
+    the formation stand on. It held course until rule 17(a)(ii)'s action, found the critical cones ~110 deg
+    wide either way and took the nearer, to port, round a vessel on its port side (rule 17(c); wide
+    encounter 949, and 474 passed 26 m off). Rule 14(c): in doubt, head-on - a starboard turn at d_ca,
+    never to port, no critical mode, the cpa margin kept."""
+    x = aimed_at((500.0, 0.0), 4.8, 153.0, 100.0)  # meets the formation 500 m ahead in 100 s
+    assert classify(FORMATION, x, 0.2) == "stand-on"
+    assert encounter_role(FORMATION, x, 0.2, U, in_doubt=False) == "stand-on"
+    assert encounter_role(FORMATION, x, 0.2, U) == "head-on"
+    colav = logic()
+    least, turns = math.inf, set()
+    for _, system, obs, d in sail(colav, {"x": x}, 200.0):
+        least = min(least, distance(system, obs["x"]))
+        if d.ca_mode:
+            turns.add(d.turn)
+            assert not d.critical_mode and d.colregs == "head-on"
+    assert turns == {"starboard"}
+    assert least >= 25.0 + 5.0 + colav.p.cpa_margin_m
+
+
+@pytest.mark.parametrize("course_deg, role, doubt", [(115.0, "stand-on", False), (-115.0, "give-way", False),
+                                                     (125.0, "head-on", True), (-125.0, "head-on", True)])
+def test_rule_14c_doubt_ends_at_the_bow_sectors(course_deg, role, doubt):
+    """Two vessels at the same speed on collision course each see the other (180 - course difference) / 2
+    off the bow: 32.5 deg at a difference of 115 deg, beyond the 30 deg sectors (a crossing vessel), 27.5 deg
+    at 125 deg, within them (head-on in doubt)."""
+    x = aimed_at((400.0, 0.0), U, course_deg, 80.0)
+    assert bow_to_bow(FORMATION, x) is doubt
+    assert encounter_role(FORMATION, x, 0.2, U) == role
+
+
 # --- critical mode by the formation's own motion ------------------------------------------------------
 
 def test_critical_mode_sees_the_formation_still_heading_into_the_cone_during_the_entry_turn():
@@ -107,7 +139,7 @@ def test_critical_mode_sees_the_formation_still_heading_into_the_cone_during_the
         if d.critical_mode:
             crit = (t, distance(system, obs["x"]))
             break
-        assert not d.ca_mode or d.colregs == "give-way"
+        assert not d.ca_mode or d.colregs in ("give-way", "head-on")  # 150 deg off: in doubt head-on, 14(c)
     assert crit is not None, "the formation headed into the cone within d_critical without critical mode"
     assert crit[1] <= colav.p.d_critical_m
 

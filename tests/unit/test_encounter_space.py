@@ -101,7 +101,7 @@ def test_every_wide_target_is_on_the_cpa_it_drew():
 
 def test_a_wide_targets_role_is_the_geometry_colav_sees_before_its_cpa():
     """The drawn role is what caa.encounter_role says 60 s before the CPA (a straight route; the sectors'
-    roles were the course difference alone)."""
+    roles were the course difference alone), without rule 14(c)'s doubt: the draws stay those of before."""
     for enc in DRAWS:
         if enc.route_turn_deg:
             continue
@@ -111,7 +111,8 @@ def test_a_wide_targets_role_is_the_geometry_colav_sees_before_its_cpa():
                 continue
             t_r = max(t.tcpa_s - ROLE_LEAD_S, 0.0, t.manoeuvre_at_s or 0.0)
             n, e, vn, ve = where(t, t_r + 1e-9)
-            assert encounter_role(Body(u * t_r, 0.0, u, 0.0, 25.0), Body(n, e, vn, ve, 5.0), 0.2, u) == t.role
+            own, target = Body(u * t_r, 0.0, u, 0.0, 25.0), Body(n, e, vn, ve, 5.0)
+            assert encounter_role(own, target, 0.2, u, in_doubt=False) == t.role
 
 
 def test_no_wide_target_starts_alongside_the_formation():
