@@ -43,6 +43,10 @@ class Colav(Section):
         "plug-in kind's that publishes its own (a sonar, a radar tracker) under [kinds]")
     t_ca_s: float = Field(45.0, ge=0.0, description="Also enter CA mode when the CPA of an obstacle on collision "
                           "course is less than this away (fast targets); 0: d_ca only, as the thesis")
+    give_way_early: bool = Field(True, description="Rule 16 (early action): a vessel the formation gives way to "
+                                 "(give-way, head-on) is avoided beyond d_ca once its CPA is nearer than the passing "
+                                 "distance the cone guards at d_ca (d_ca sin alpha_o) and less than t_ca_s plus a "
+                                 "90 deg turn on R_c away; false: d_ca only, as the thesis")
     cpa_margin_m: float = Field(30.0, ge=0.0, description="On collision course by the CPA: d_CPA below the system "
                                 "radius + obstacle radius + this")
     stand_on_tcpa_s: float = Field(60.0, ge=0.0, description="Stand-on / overtaken: act (critical mode) once the "

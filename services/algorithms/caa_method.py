@@ -12,7 +12,7 @@ from usvcosim.contracts.colav import Colav as ColavSection
 from usvcosim.contracts.scenario import Mission, Scenario
 from usvcosim.services.algorithms.caa import Body, cpa, encounter_role
 from usvcosim.services.algorithms.colav import Colav
-from usvcosim.services.algorithms.colav_geometry import ColavParameters
+from usvcosim.services.algorithms.colav_geometry import ColavParameters, Sight
 from usvcosim.services.algorithms.colav_method import ColavDecision, ColavInput, ColavMethod, Encounter
 from usvcosim.services.algorithms.prediction import best_passing_m
 
@@ -73,10 +73,11 @@ def unkept_delta(scenario: Scenario, c: ColavSection, index: int) -> str | None:
     """Whether obstacle `index` can be passed at delta (`min_distance_m`) from its edge, centre distance
     delta + R_o: the formation sailing its route at U_d (the barycenter of the vessels' starts, the legs
     without their circles), the obstacle its course and speed (one with manoeuvres is not judged), at the
-    first moment it comes within reach (d_ca, or its CPA within t_ca_s) on a course that passes closer than
-    that, the largest least distance a turn on R_c to the side of its COLREGs role can keep
-    (prediction.best_passing_m). None when it can; else the refusal, naming the largest delta it can keep.
-    Against a vessel it stands on, or is overtaken by, the formation keeps its course: not judged."""
+    first moment it comes within reach (d_ca, its CPA within t_ca_s, or early for a vessel it gives way to:
+    colav_geometry.Sight.early) on a course that passes closer than that, the largest least distance a turn
+    on R_c to the side of its COLREGs role can keep (prediction.best_passing_m). None when it can; else the
+    refusal, naming the largest delta it can keep. Against a vessel it stands on, or is overtaken by, the
+    formation keeps its course: not judged."""
     o = scenario.obstacles[index]
     m = scenario.mission
     if m is None or o.manoeuvres:
@@ -88,6 +89,7 @@ def unkept_delta(scenario: Scenario, c: ColavSection, index: int) -> str | None:
     vn, ve = o.speed_mps * math.cos(chi_o), o.speed_mps * math.sin(chi_o)
     wanted = c.min_distance_m + o.radius_m
     end, h = scenario.simulation.end_s, scenario.simulation.step_s
+    sight = Sight(ColavParameters.of(c, u, r_c))
     for k in range(scenario.simulation.steps + 1):
         t = k * h
         n, e, course = _on_route(m, start, u * t)
@@ -95,7 +97,7 @@ def unkept_delta(scenario: Scenario, c: ColavSection, index: int) -> str | None:
         obstacle = Body(o.north_m + vn * t, o.east_m + ve * t, vn, ve, 0.0)
         t_cpa, d_cpa = cpa(system, obstacle)
         d = math.hypot(obstacle.north_m - n, obstacle.east_m - e)
-        if d_cpa >= wanted or (d > c.d_ca_m and not 0.0 < t_cpa <= c.t_ca_s):
+        if d_cpa >= wanted or (d > c.d_ca_m and not 0.0 < t_cpa <= c.t_ca_s and not sight.early(system, obstacle)):
             continue
         role = encounter_role(system, obstacle, c.static_speed_mps, u)
         sides = SIDES.get(role)
@@ -106,9 +108,11 @@ def unkept_delta(scenario: Scenario, c: ColavSection, index: int) -> str | None:
             return None
         side = "to starboard" if sides == (2,) else "to either side"
         largest = math.floor(best - o.radius_m)
+        met, remedy = (f"colav.d_ca_m = {c.d_ca_m:g}", "colav.d_ca_m") if d <= c.d_ca_m else (
+            f"its CPA {t_cpa:.0f} s ahead", "colav.d_ca_m or colav.t_ca_s")
         return (f"colav.min_distance_m: {c.min_distance_m:g} m cannot be kept from obstacles[{index}] ({o.name!r}, "
-                f"{role}): met {d:.0f} m off (colav.d_ca_m = {c.d_ca_m:g}), a turn on R_c = {r_c:g} m "
+                f"{role}): met {d:.0f} m off ({met}), a turn on R_c = {r_c:g} m "
                 f"(trajectory.inscribed_radius_m) {side} passes it at most {best:.1f} m centre to centre, "
-                + (f"delta {largest} m from its edge (radius {o.radius_m:g} m): ask at most that, or raise colav.d_ca_m"
-                   if largest > 0 else "less than its radius: raise colav.d_ca_m"))
+                + (f"delta {largest} m from its edge (radius {o.radius_m:g} m): ask at most that, or raise {remedy}"
+                   if largest > 0 else f"less than its radius: raise {remedy}"))
     return None

@@ -356,7 +356,7 @@ class Colav:
     @property
     def turn_90_s(self) -> float:
         """How long the formation takes to turn 90 deg on its path's circle R_c at U_d (6.58)."""
-        return 0.5 * math.pi * self.p.turn_radius_m / max(self.p.speed_mps, 0.5)
+        return self.sight.turn_90_s
 
     def _unchanged_for(self, t: float, name: str, o: Body) -> float:
         """How long obstacle `name` has held its course and speed, within give_way_change_deg and

@@ -22,6 +22,7 @@ from usvcosim.services.algorithms.caa import (
     MergedCone,
     Sightline,
     cpa,
+    encounter_role,
     leading_in,
     merge_cones,
     min_distance_safety_angle,
@@ -49,6 +50,7 @@ class ColavParameters:
     critical_extra_hysteresis_s: float
     speed_mps: float  # U_d, the formation's commanded speed (compensation 5.7, collision-course tests)
     t_ca_s: float
+    give_way_early: bool  # rule 16: a vessel to give way to, avoided beyond d_ca (Sight.reachable)
     cpa_margin_m: float  # d_CPA below R_system + R_obstacle + this: on collision course by the CPA
     stand_on_tcpa_s: float
     stand_on_watch_s: float
@@ -71,7 +73,7 @@ class ColavParameters:
             min_distance_method=c.min_distance_method, epsilon_overtake_rad=math.radians(c.epsilon_overtake_deg),
             tie_band_rad=math.radians(c.tie_band_deg), static_speed_mps=c.static_speed_mps,
             critical_extra_hysteresis_s=c.critical_extra_hysteresis_s, speed_mps=speed_mps, t_ca_s=c.t_ca_s,
-            cpa_margin_m=c.cpa_margin_m, stand_on_tcpa_s=c.stand_on_tcpa_s,
+            give_way_early=c.give_way_early, cpa_margin_m=c.cpa_margin_m, stand_on_tcpa_s=c.stand_on_tcpa_s,
             stand_on_watch_s=c.stand_on_watch_s, give_way_change_rad=math.radians(c.give_way_change_deg),
             give_way_change_mps=c.give_way_change_mps,
             exit_margin_rad=math.radians(c.exit_margin_deg), reentry_delay_s=c.reentry_delay_s,
@@ -147,12 +149,42 @@ class Sight:
         return [n for n, line in zip(names, self.sightlines(system, obstacles, names, critical), strict=True)
                 if line.leads_in(vn, ve, margin)]
 
+    @property
+    def turn_90_s(self) -> float:
+        """How long the formation takes to turn 90 deg on its path's circle R_c at U_d (6.58)."""
+        return 0.5 * math.pi * self.p.turn_radius_m / max(self.p.speed_mps, 0.5)
+
     def reachable(self, system: Body, o: Body) -> bool:
-        """Within d_ca, or (beyond the thesis) its CPA closer than t_ca_s on collision course."""
+        """Within d_ca, or (beyond the thesis) its CPA closer than t_ca_s on collision course, or `early`."""
         if distance(system, o) <= self.p.d_ca_m:
             return True
         t_cpa, d_cpa = cpa(system, o)
-        return 0.0 < t_cpa <= self.p.t_ca_s and d_cpa <= system.radius_m + o.radius_m + self.p.cpa_margin_m
+        if 0.0 < t_cpa <= self.p.t_ca_s and d_cpa <= system.radius_m + o.radius_m + self.p.cpa_margin_m:
+            return True
+        return self.early(system, o)
+
+    def early(self, system: Body, o: Body) -> bool:
+        """Rule 16 (early and substantial action): a vessel to give way to (give-way, head-on) whose CPA is
+        nearer than the passing distance the cone of alpha_o guards at d_ca (d_ca sin alpha_o) and less than
+        t_ca_s plus the turn to that cone's starboard edge away (on R_c at U_d, 6.58; 90 deg at most): the
+        time left a target on collision course (t_ca_s), once the turn is made. Both with alpha_o, whatever
+        delta: where an obstacle is met does not depend on the passing distance wanted from it.
+
+        Found at d_ca, a vessel crossing from starboard at a combined 7 m/s left 46 s, the ~84 deg turn to
+        its edge ~37 s: the turn to pass astern was predicted unsafe, and the course held crossed ahead of it
+        (rule 15) 43 m off."""
+        if not self.p.give_way_early:
+            return False
+        t_cpa, d_cpa = cpa(system, o)
+        if not 0.0 < t_cpa <= self.p.t_ca_s + self.turn_90_s:
+            return False
+        if d_cpa > self.p.d_ca_m * math.sin(self.p.alpha_o_rad):
+            return False
+        if encounter_role(system, o, self.p.static_speed_mps, self.speed(system)) not in ("give-way", "head-on"):
+            return False
+        edge = vision_cone(system, o, self.p.alpha_o_rad, self.speed(system)).starboard
+        turn = min(max(wrap_pi(edge - system.course), 0.0), 0.5 * math.pi)
+        return t_cpa <= self.p.t_ca_s + turn * self.p.turn_radius_m / max(self.p.speed_mps, 0.5)
 
     def intervals(self, system: Body, obstacles: dict[str, Body], names: list[str], critical: bool,
                    reference: float) -> list[MergedCone]:

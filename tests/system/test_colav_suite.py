@@ -88,16 +88,15 @@ def test_path_update_suggestion_1_restarts_at_the_barycenter(tmp_path):
 
 #: The wanted passing distance delta reached (issue 34, item 8): the barycenter passes the obstacle's centre
 #: at delta + R_o (delta is kept from its edge, `min_distance_method = "tangent"`), within +-5 m, for every delta
-#: the refusal lets through (tests/unit/test_colav_delta.py) in [50, 200] m.
+#: the refusal lets through (tests/unit/test_colav_delta.py) in [50, 200] m (the give-way case refuses 200 m). Met
+#: at d_ca, the give-way turn took nearly all the time to the closest point and delta = 150 m passed 6.2 m wide;
+#: met early (rule 16, `colav.give_way_early`: its CPA t_ca_s plus the turn to its cone's edge away), it is kept.
 DELTA_TOLERANCE_M = 5.0
 
 
 @pytest.mark.parametrize(("name", "delta"), [
     *[("static", d) for d in (50.0, 100.0, 150.0, 200.0)],
-    *[("give-way-delta", d) for d in (50.0, 100.0)],
-    pytest.param("give-way-delta", 150.0, marks=pytest.mark.xfail(strict=True, reason=(
-        "+6.2 m: the turn met at d_ca takes nearly all the time to the closest point, the vessels' heading "
-        "lagging the path's by ~4 s (the heading reference model, 2 zeta / omega), and swings out past it"))),
+    *[("give-way-delta", d) for d in (50.0, 100.0, 150.0)],
 ])
 def test_the_wanted_passing_distance_is_kept_within_5_m(name, delta, tmp_path):
     from usvcosim.contracts.scenario_file import load_scenario

@@ -125,14 +125,37 @@ def test_rule_14c_doubt_ends_at_the_bow_sectors(course_deg, role, doubt):
     assert encounter_role(FORMATION, x, 0.2, U) == role
 
 
+@pytest.mark.parametrize("dcpa", [0.0, 90.0])
+def test_a_vessel_to_give_way_to_is_acted_for_early(dcpa):
+    """Rule 16 (early and substantial action). A vessel crossing from the starboard bow at 98 deg, 4.6 m/s,
+    keeping a course that passes `dcpa` off. Found at d_ca it left ~46 s, while a 90 deg turn on R_c takes
+    ~40 s: the turn to pass astern came too late, critical mode took over (wide encounter 17: it crossed
+    ahead of the vessel 43 m off). Acted for once its CPA is t_ca_s plus a 90 deg turn away (and nearer than
+    the passing distance the cone guards at d_ca), the formation turns to starboard beyond d_ca, never
+    goes critical, and passes at least that guarded distance off."""
+    colav = logic()
+    guarded = colav.p.d_ca_m * math.sin(colav.p.alpha_o_rad)
+    x = aimed_at((700.0, dcpa), 4.6, -98.0, 140.0)
+    least, first, turns = math.inf, None, set()
+    for t, system, obs, d in sail(colav, {"x": x}, 300.0):
+        least = min(least, distance(system, obs["x"]))
+        if d.ca_mode:
+            first = first or (t, distance(system, obs["x"]))
+            turns.add(d.turn)
+            assert not d.critical_mode, t
+    assert first is not None and first[1] > colav.p.d_ca_m and turns == {"starboard"}
+    assert least >= guarded
+
+
 # --- critical mode by the formation's own motion ------------------------------------------------------
 
 def test_critical_mode_sees_the_formation_still_heading_into_the_cone_during_the_entry_turn():
     """Found at d_ca, a fast target crossing at a fine angle: the command is at once the cone's edge, but the
     formation turns on R_c and its own velocity still leads into the cone when the target is within
     d_critical. (5.26) with the command alone never saw it: the target passed at the nominal safety angle
-    with the turn only half made. Judged by the formation's motion too, critical mode takes over there."""
-    colav = logic(t_ca_s=0.0)
+    with the turn only half made. Judged by the formation's motion too, critical mode takes over there.
+    (Found at d_ca: without the early action for a vessel to give way to, which meets it sooner.)"""
+    colav = logic(t_ca_s=0.0, give_way_early=False)
     x = aimed_at((400.0, 0.0), 9.0, -150.0, 80.0)
     crit = None
     for t, system, obs, d in sail(colav, {"x": x}, 120.0):
