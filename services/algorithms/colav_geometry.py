@@ -122,7 +122,9 @@ class Sight:
     p: ColavParameters
 
     def alpha(self, system: Body, obstacle: Body, critical: bool) -> float:
-        if critical:
+        """The cone's safety angle: in critical mode alpha_critical for an obstacle within d_critical (5.26-5.27;
+        a member farther off, met early, had a cone 52.5 deg wide 600 m away), else alpha_o or delta's."""
+        if critical and distance(system, obstacle) <= self.p.d_critical_m:
             return self.p.alpha_critical_rad
         if self.p.min_distance_m > 0.0:
             return min_distance_safety_angle(self.p.min_distance_m, system, obstacle, self.p.min_distance_method)

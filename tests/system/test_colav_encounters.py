@@ -274,8 +274,11 @@ def test_a_crossing_vessel_that_joins_a_port_turn_round_an_overtaken_one_is_not_
 #: turner's cone, and the next free course on that side ran along the slow vessel's critical cone edge and
 #: touched it (-4.8 m); port, free and predicted clear, was not looked at again. 556: three targets, two of
 #: them late turners (one overtaking from the port quarter at 7.4 m/s, one crossing): the critical course held
-#: to port was pushed on between them (-5.0 and -5.4 m); now it goes over to starboard once (41.8 m).
-WIDE_HITS = (80, 213, 376, 556)
+#: to port was pushed on between them (-5.0 and -5.4 m); now it goes over to starboard once (41.8 m). 299: two
+#: late turners; the held critical course went over to port 3.4 s before a vessel overtaking from the starboard
+#: beam turned onto the formation's course, predicted on its old course (-6.7 m); met early, as a vessel to
+#: give way to (rule 16), the other one left more room (58.6 m).
+WIDE_HITS = (80, 213, 299, 376, 556)
 
 
 @pytest.fixture(scope="module")

@@ -212,14 +212,17 @@ def test_obstacle_not_on_collision_course_is_ignored():
 
 def test_stand_on_keeps_course_then_critical_mode_turns_the_nearest_way():
     """(5.23) keep course and speed; the obstacle does not give way, so below d_critical on collision course,
-    the held course still inside the cone: critical mode (5.26), nearest edge (5.27), larger angle."""
+    the held course still inside the cone: critical mode (5.26), nearest edge (5.27), larger angle - within
+    d_critical (rule 17(a)(ii)'s action begins beyond it, with alpha_o)."""
     colav = logic(d_ca_m=345.0, d_critical_m=195.0)
     ob = body(1000.0 / 3.0, -200.0, 90.0, 3.0, 5.0)  # from port, heading east, to meet the formation at (333, 0)
     decisions = run_logic(colav, 0.0, ob, 1200)
     stand = [d for d in decisions if d.ca_mode and not d.critical_mode]
     assert stand and all(d.colregs == "stand-on" and d.avoidance_course == pytest.approx(0.0) for d in stand)
     crit = [d for d in decisions if d.critical_mode]
-    assert crit and crit[0].safety_angle == pytest.approx(52.5 * DEG)
+    within = [d for d in crit if d.distance_m <= colav.p.d_critical_m]
+    assert within and all(d.safety_angle == pytest.approx(52.5 * DEG) for d in within)
+    assert all(d.safety_angle == pytest.approx(22.5 * DEG) for d in crit if d.distance_m > colav.p.d_critical_m)
     assert colav.log[0].critical_mode and colav.log[0].turn in ("port", "starboard")
 
 

@@ -147,6 +147,17 @@ def test_a_vessel_to_give_way_to_is_acted_for_early(dcpa):
     assert least >= guarded
 
 
+def test_in_critical_mode_only_what_is_within_d_critical_gets_the_critical_angle():
+    """(5.26)-(5.27): the critical safety angle is for the obstacle within d_critical. A member farther off (a
+    head-on vessel met early, 600 m away) kept alpha_critical's cone, 52.5 deg wide at any range, and the way
+    out was steered round it into a late turner (wide encounter 574, 6.7 m clear; 24.3 m now)."""
+    sight = logic().sight
+    near, far = moving(150.0, 0.0, 5.0, 180.0), moving(600.0, 0.0, 5.0, 180.0)
+    assert sight.alpha(FORMATION, near, True) == pytest.approx(sight.p.alpha_critical_rad)
+    assert sight.alpha(FORMATION, far, True) == pytest.approx(sight.p.alpha_o_rad)
+    assert sight.alpha(FORMATION, near, False) == pytest.approx(sight.p.alpha_o_rad)
+
+
 # --- critical mode by the formation's own motion ------------------------------------------------------
 
 def test_critical_mode_sees_the_formation_still_heading_into_the_cone_during_the_entry_turn():
