@@ -294,7 +294,11 @@ class Colav:
             clear = self.sight.turn_back_clear(system, obstacles, members, course, a.course, intervals, a.critical)
         else:
             clear = not self.sight.leads_in(system, obstacles, members, course, a.critical, -self.p.exit_margin_rad)
-        far = all(not self.sight.reachable(system, obstacles[n]) for n in members)
+        # out of reach on the route it would take again (a formation running beside a faster vessel it gives
+        # way to has no CPA on its own course; it left, turned back across that vessel's bow and met it 28 m off)
+        u = system.speed
+        back = system._replace(velocity_north=u * math.cos(course), velocity_east=u * math.sin(course))
+        far = all(not self.sight.reachable(back, obstacles[n]) for n in members)
         if t >= a.hold_until and (clear or far):
             for enc in a.encounters.values():
                 enc.t_out = round(t, 6)

@@ -12,7 +12,7 @@ import pytest
 
 from usvcosim.services.algorithms.angles import wrap_pi
 from usvcosim.services.algorithms.caa import Body, bow_to_bow, classify, cpa, encounter_role
-from usvcosim.services.algorithms.colav import Colav
+from usvcosim.services.algorithms.colav import Colav, _Active
 from usvcosim.services.algorithms.colav_geometry import ColavParameters, distance
 
 DEG = math.pi / 180.0
@@ -156,6 +156,21 @@ def test_in_critical_mode_only_what_is_within_d_critical_gets_the_critical_angle
     assert sight.alpha(FORMATION, near, True) == pytest.approx(sight.p.alpha_critical_rad)
     assert sight.alpha(FORMATION, far, True) == pytest.approx(sight.p.alpha_o_rad)
     assert sight.alpha(FORMATION, near, False) == pytest.approx(sight.p.alpha_o_rad)
+
+
+def test_ca_mode_is_not_left_for_a_vessel_out_of_reach_only_on_the_course_held():
+    """Leaving CA mode because every member is out of reach (5.13-5.15's shortcut) judges reach on the route
+    the formation would take again. Gone round to port for a vessel it overtook, it ran west beside a faster
+    vessel crossing from starboard, also heading west: no CPA within reach on that course, so it left, turned
+    back to its route across that vessel's bow and met it 28 m off in critical mode (DNV situation 28, 6.9 m
+    clear; 192.8 m now). On the route the vessel is a give-way target met early (rule 16): CA mode goes on."""
+    colav = logic()
+    system = moving(0.0, 0.0, U, -84.0, radius=25.0)
+    x = moving(387.0 * math.cos(55.0 * DEG), 387.0 * math.sin(55.0 * DEG), 7.0, -89.0)
+    assert not colav.sight.reachable(system, x)  # on the course held
+    colav.active = _Active(["x"], "give-way", 1, -89.0 * DEG, 0.0, False, "x")  # the hold (5.29) has run out
+    d = colav.step(100.0, system, 10.8 * DEG, {"x": x})  # the route, north-north-east
+    assert d.ca_mode and d.avoidance_course == pytest.approx(-89.0 * DEG)
 
 
 # --- critical mode by the formation's own motion ------------------------------------------------------
