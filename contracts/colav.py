@@ -45,8 +45,9 @@ class Colav(Section):
                           "course is less than this away (fast targets); 0: d_ca only, as the thesis")
     give_way_early: bool = Field(True, description="Rule 16 (early action): a vessel the formation gives way to "
                                  "(give-way, head-on) is avoided beyond d_ca once its CPA is nearer than the passing "
-                                 "distance the cone guards at d_ca (d_ca sin alpha_o) and less than t_ca_s plus a "
-                                 "90 deg turn on R_c away; false: d_ca only, as the thesis")
+                                 "distance the cone guards at d_ca (d_ca sin alpha_o) and less than t_ca_s plus the "
+                                 "turn to its cone's edge on R_c (90 deg at most) away; false: d_ca only, as the "
+                                 "thesis")
     cpa_margin_m: float = Field(30.0, ge=0.0, description="On collision course by the CPA: d_CPA below the system "
                                 "radius + obstacle radius + this")
     stand_on_tcpa_s: float = Field(60.0, ge=0.0, description="Stand-on / overtaken: act (critical mode) once the "
