@@ -86,7 +86,7 @@ class Track:
 @dataclass(frozen=True)
 class EncounterScore:
     role: str  # the evaluator's: head-on, give-way, stand-on, overtaking, overtaken, static, none
-    detect_t_s: float | None  # the target first within detect_range_m
+    detect_t_s: float | None  # judged from: the target first within detect_range_m, or COLAV first avoiding it
     manoeuvre_t_s: float | None  # the own ship's first attributed course or speed change
     cpa_t_s: float | None  # least clearance after detection
     clearance_cpa_m: float | None
@@ -277,16 +277,24 @@ def stand_on(own: Track, rng: np.ndarray, spans: list[tuple[int, int]], p: Score
 
 
 def score_encounter(own: Track, target: Track, clearance: np.ndarray, p: Scores, role: str | None = None,
-                    windows: Sequence[tuple[float, float]] | None = None) -> EncounterScore:
+                    windows: Sequence[tuple[float, float]] | None = None,
+                    acted_from_s: float | None = None) -> EncounterScore:
     """Score one own-ship / target encounter; `clearance` is the target's clearance to the formation body at
     the same samples. `role` overrides the classification (a test, a known situation). `windows`: the
     intervals [t_in, t_out] COLAV spent avoiding this target (its encounter log); None where the method
-    logs none (every change after detection is then a manoeuvre for this target)."""
+    logs none (every change after detection is then a manoeuvre for this target). `acted_from_s`: when COLAV
+    began avoiding this target; where that is before the target came within the detection range, the
+    encounter is judged from there (the role, the risk, the delay): a method that acts beyond the scaled
+    detection range (rule 16's early action met a head-on vessel ~580 m off) had already changed the
+    geometry at 350 m, and its head-on targets got no role."""
     rng = np.hypot(target.north - own.north, target.east - own.east)
     inside = np.nonzero(rng <= p.detect_range_m)[0]
-    if len(inside) == 0:
+    first = int(inside[0]) if len(inside) else len(rng)
+    if acted_from_s is not None:
+        first = min(first, int(np.searchsorted(own.t, acted_from_s - 1e-9)))
+    if first >= len(rng):
         return EncounterScore("none", None, None, None, None, None, None, None, None, None, None, None)
-    i0 = int(inside[0])
+    i0 = first
     i_cpa = i0 + int(np.argmin(clearance[i0:]))
     role = role or classify(own, target, i0, p)
     if role != "none" and not risk_of_collision(own, target, clearance, i0, p):

@@ -37,16 +37,19 @@ def run_scores(d: Series, scenario: Scenario, params: Scores,
     `windows`: per obstacle, the intervals COLAV spent avoiding it (the summary's `ca_intervals_s`, from
     its encounter log); the manoeuvres scored for an obstacle are the ones made in them. An obstacle COLAV
     never avoided is scored on every interval COLAV avoided anything in (what it did while that obstacle
-    was near, as the evaluator scores it, less the planned turns). None: a run without an encounter log
-    (every change after detection counts, the evaluator's way)."""
+    was near, as the evaluator scores it, less the planned turns). An obstacle avoided from beyond the
+    detection range is judged from where COLAV began avoiding it (`score_encounter`'s `acted_from_s`).
+    None: a run without an encounter log (every change after detection counts, the evaluator's way)."""
     if not scenario.obstacles or len(d["t_s"]) == 0:
         return {}
     own = own_track(d, scenario)
     out = {}
     for name, (clearance, _) in clearances(d, scenario).items():
         target = target_track(d, name)
+        own_windows = windows.get(name) if windows is not None else None
         score = score_encounter(own, target, clearance, params, windows=None if windows is None else
-                                windows.get(name) or sorted(w for ws in windows.values() for w in ws))
+                                own_windows or sorted(w for ws in windows.values() for w in ws),
+                                acted_from_s=own_windows[0][0] if own_windows else None)
         rng = np.hypot(target.north - own.north, target.east - own.east)
         near = clearance[rng <= params.detect_range_m]
         out[name] = (score, percentile(near, 5))

@@ -114,6 +114,23 @@ def test_an_early_large_starboard_turn_in_a_head_on_scores_full_marks():
     assert s.rule > 0.95
 
 
+def test_a_target_avoided_from_beyond_the_detection_range_is_judged_from_where_avoiding_began():
+    """COLAV met a head-on vessel early (rule 16), 900 m off, beyond the 600 m detection range, and had turned
+    45 deg to starboard by the time it came within it: judged at 600 m the geometry is no longer head-on
+    and the target got no role. Judged from where COLAV began avoiding it, it is head-on, acted for at
+    once (no delay), and the 45 deg starboard turn counts."""
+    own0 = track(0.0, 0.0, [(0.0, 0.0, 5.0)], 200.0)
+    tgt = track(1400.0, 0.0, [(0.0, 180.0, 5.0)], 200.0)
+    t_act = float(own0.t[np.nonzero(np.hypot(tgt.north - own0.north, tgt.east - own0.east) <= 900.0)[0][0]])
+    own = track(0.0, 0.0, [(0.0, 0.0, 5.0), (t_act + DT, 45.0, 5.0), (t_act + 60.0, 0.0, 5.0)], 200.0)
+    at_detection = score_encounter(own, tgt, clearance(own, tgt), P, windows=[(t_act, t_act + 60.0)])
+    assert at_detection.role != "head-on"
+    s = score_encounter(own, tgt, clearance(own, tgt), P, windows=[(t_act, t_act + 60.0)], acted_from_s=t_act)
+    assert s.role == "head-on" and s.detect_t_s == pytest.approx(t_act)
+    assert s.course_change_deg == pytest.approx(45.0) and s.p_delay < 0.01 and s.p_not_starboard == 0.0
+    assert s.rule > 0.95
+
+
 def test_a_small_starboard_turn_in_a_head_on_is_most_of_the_not_starboard_penalty():
     """p_nsb = 1 - (10/20)^4 for a 10 deg turn made at detection."""
     own0 = track(0.0, 0.0, [(0.0, 0.0, 5.0)], 200.0)
