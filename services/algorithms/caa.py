@@ -45,6 +45,11 @@ class Body(NamedTuple):
     def course(self) -> float:
         return math.atan2(self.velocity_east, self.velocity_north)
 
+    def on_course(self, course: float) -> Body:
+        """The same body at the same speed on `course`."""
+        u = self.speed
+        return self._replace(velocity_north=u * math.cos(course), velocity_east=u * math.sin(course))
+
 
 class Cone(NamedTuple):
     """The obstacle-velocity compensated extended vision cone V_c: edges chi_dca^(1), chi_dca^(2)."""
@@ -195,13 +200,17 @@ def classify(system: Body, obstacle: Body, static_speed_mps: float, own_speed: f
 ABAFT_THE_BEAM = math.pi / 2 + math.pi / 8
 
 
+def _bearings(system: Body, obstacle: Body) -> tuple[float, float]:
+    """(the obstacle's bearing from the formation's course, the formation's from the obstacle's course)."""
+    dn, de = obstacle.north_m - system.north_m, obstacle.east_m - system.east_m
+    return wrap_pi(math.atan2(de, dn) - system.course), wrap_pi(math.atan2(-de, -dn) - obstacle.course)
+
+
 def _abaft(system: Body, obstacle: Body) -> tuple[float, bool, bool]:
     """The obstacle's bearing from the formation's course, and rule 13(b) both ways: (bearing, the
     formation comes up from more than 22.5 deg abaft the obstacle's beam, the obstacle from abaft the
     formation's)."""
-    dn, de = obstacle.north_m - system.north_m, obstacle.east_m - system.east_m
-    bearing = wrap_pi(math.atan2(de, dn) - system.course)  # of the obstacle, from the formation's course
-    back = wrap_pi(math.atan2(-de, -dn) - obstacle.course)  # of the formation, from the obstacle's course
+    bearing, back = _bearings(system, obstacle)
     return bearing, abs(back) > ABAFT_THE_BEAM, abs(bearing) > ABAFT_THE_BEAM
 
 
@@ -213,9 +222,7 @@ HEAD_ON_BOW = math.radians(30.0)
 
 def bow_to_bow(system: Body, obstacle: Body) -> bool:
     """Each within HEAD_ON_BOW of the other's bow: the vessels meet nearly end on (rule 14(a))."""
-    dn, de = obstacle.north_m - system.north_m, obstacle.east_m - system.east_m
-    beta = wrap_pi(math.atan2(de, dn) - system.course)  # the obstacle from the formation's course
-    alpha = wrap_pi(math.atan2(-de, -dn) - obstacle.course)  # the formation from the obstacle's course
+    beta, alpha = _bearings(system, obstacle)
     return abs(beta) < HEAD_ON_BOW and abs(alpha) < HEAD_ON_BOW
 
 

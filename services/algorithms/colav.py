@@ -151,8 +151,7 @@ class Colav:
         """The one role applied to all members (ROLE_PRIORITY), and each member's own, judged on `own_course`."""
         speed = self.sight.speed(system)
         if self.intended is not None:
-            u, chi = system.speed, self.intended
-            system = system._replace(velocity_north=u * math.cos(chi), velocity_east=u * math.sin(chi))
+            system = system.on_course(self.intended)
         roles = {n: encounter_role(system, obstacles[n], self.p.static_speed_mps, speed) for n in members}
         dynamic: list[ColregsRole] = [r for r in roles.values() if r != "static"]
         return min(dynamic or ["static"], key=ROLE_PRIORITY.index), roles
@@ -296,8 +295,7 @@ class Colav:
             clear = not self.sight.leads_in(system, obstacles, members, course, a.critical, -self.p.exit_margin_rad)
         # out of reach on the route it would take again (a formation running beside a faster vessel it gives
         # way to has no CPA on its own course; it left, turned back across that vessel's bow and met it 28 m off)
-        u = system.speed
-        back = system._replace(velocity_north=u * math.cos(course), velocity_east=u * math.sin(course))
+        back = system.on_course(course)
         far = all(not self.sight.reachable(back, obstacles[n]) for n in members)
         if t >= a.hold_until and (clear or far):
             for enc in a.encounters.values():

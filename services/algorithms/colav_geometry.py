@@ -151,21 +151,25 @@ class Sight:
         return [n for n, line in zip(names, self.sightlines(system, obstacles, names, critical), strict=True)
                 if line.leads_in(vn, ve, margin)]
 
+    def turn_s(self, angle: float) -> float:
+        """How long the formation takes to turn `angle` on its path's circle R_c at U_d (6.58)."""
+        return angle * self.p.turn_radius_m / max(self.p.speed_mps, 0.5)
+
     @property
     def turn_90_s(self) -> float:
-        """How long the formation takes to turn 90 deg on its path's circle R_c at U_d (6.58)."""
-        return 0.5 * math.pi * self.p.turn_radius_m / max(self.p.speed_mps, 0.5)
+        return self.turn_s(0.5 * math.pi)
 
     def reachable(self, system: Body, o: Body) -> bool:
         """Within d_ca, or (beyond the thesis) its CPA closer than t_ca_s on collision course, or `early`."""
         if distance(system, o) <= self.p.d_ca_m:
             return True
-        t_cpa, d_cpa = cpa(system, o)
+        at_cpa = cpa(system, o)
+        t_cpa, d_cpa = at_cpa
         if 0.0 < t_cpa <= self.p.t_ca_s and d_cpa <= system.radius_m + o.radius_m + self.p.cpa_margin_m:
             return True
-        return self.early(system, o)
+        return self.early(system, o, at_cpa)
 
-    def early(self, system: Body, o: Body) -> bool:
+    def early(self, system: Body, o: Body, at_cpa: tuple[float, float] | None = None) -> bool:
         """Rule 16 (early and substantial action): a vessel to give way to (give-way, head-on) whose CPA is
         nearer than the passing distance the cone of alpha_o guards at d_ca (d_ca sin alpha_o) and less than
         t_ca_s plus the turn to that cone's starboard edge away (on R_c at U_d, 6.58; 90 deg at most): the
@@ -174,10 +178,10 @@ class Sight:
 
         Found at d_ca, a vessel crossing from starboard at a combined 7 m/s left 46 s, the ~84 deg turn to
         its edge ~37 s: the turn to pass astern was predicted unsafe, and the course held crossed ahead of it
-        (rule 15) 43 m off."""
+        (rule 15) 43 m off. `at_cpa`: cpa(system, o) where the caller has it."""
         if not self.p.give_way_early:
             return False
-        t_cpa, d_cpa = cpa(system, o)
+        t_cpa, d_cpa = at_cpa if at_cpa is not None else cpa(system, o)
         if not 0.0 < t_cpa <= self.p.t_ca_s + self.turn_90_s:
             return False
         if d_cpa > self.p.d_ca_m * math.sin(self.p.alpha_o_rad):
@@ -186,7 +190,7 @@ class Sight:
             return False
         edge = vision_cone(system, o, self.p.alpha_o_rad, self.speed(system)).starboard
         turn = min(max(wrap_pi(edge - system.course), 0.0), 0.5 * math.pi)
-        return t_cpa <= self.p.t_ca_s + turn * self.p.turn_radius_m / max(self.p.speed_mps, 0.5)
+        return t_cpa <= self.p.t_ca_s + self.turn_s(turn)
 
     def intervals(self, system: Body, obstacles: dict[str, Body], names: list[str], critical: bool,
                    reference: float) -> list[MergedCone]:
