@@ -47,7 +47,7 @@ class ConstantAvoidanceAngle(ColavMethod):
                             r.leg_course_rad)
         return ColavDecision(ca_mode=d.ca_mode, critical_mode=d.critical_mode, course_rad=d.avoidance_course,
                              obstacle=d.obstacle, colregs=d.colregs, turn=d.turn, safety_angle_rad=d.safety_angle,
-                             distance_m=d.distance_m, t_cpa_s=d.t_cpa_s)
+                             distance_m=d.distance_m, t_cpa_s=d.t_cpa_s, speed_mps=d.speed)
 
     def encounters(self) -> list[Encounter]:
         return self.logic.log

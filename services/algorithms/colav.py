@@ -87,6 +87,7 @@ class Decision:
     safety_angle: float | None = None
     distance_m: float | None = None
     t_cpa_s: float | None = None
+    speed: float | None = None  # the speed to sail at; None: U_d
 
 
 TURNS: dict[int | None, Turn] = {1: "port", 2: "starboard", None: "none"}  # the edge j followed
@@ -105,6 +106,7 @@ class _Active:
     #: per obstacle, since when its course and speed are what they are now (rule 17(a)(ii)): (t, course, speed)
     watch: dict[str, tuple[float, float, float]] = field(default_factory=dict)
     side_changed: bool = False  # a held critical course went over to the other side once already
+    speed: float | None = None  # rule 8(e): the course held at this speed (`Sight.slowed`); None: U_d
 
     @property
     def turn(self) -> Turn:
@@ -208,7 +210,13 @@ class Colav:
                 j = _starboard_for_crossing(3 - j, roles.values())
         t_cpa = max(cpa(system, obstacles[n])[0] for n in members)  # (5.29): hysteresis time
         hold = self.own_course(system) if role == "stand-on" else None  # (5.23): keep course; overtaken: keep on
-        self.active = _Active(members, role, j, None if j is not None else hold, t + t_cpa, False, primary)
+        intervals = self.sight.intervals(system, obstacles, members, False, course)
+        way = self.sight.free(system, obstacles, members, course, 2, False, intervals) if j == 2 else course
+        slow = self._slow_instead(system, obstacles, near, role, j, way)
+        if slow is not None:
+            j, hold = None, system.course
+        self.active = _Active(members, role, j, None if j is not None else hold, t + t_cpa, False, primary,
+                              speed=slow)
         self._join(t, members, roles)
         if min(distance(system, obstacles[n]) for n in members) <= self.p.d_critical_m:
             self._enter_critical(t, system, obstacles, members)  # found late (5.26)
@@ -223,7 +231,8 @@ class Colav:
         # an obstacle that what the formation does now leads into joins; a formation that keeps on
         # (stand-on, overtaken) takes up the role of one it must act for
         doing = a.course if a.course is not None else course
-        joining = [n for n in self.sight.leads_in(system, obstacles, near, doing, a.critical) if n not in a.members]
+        joining = [n for n in self.sight.leads_in(system, obstacles, near, doing, a.critical, speed=a.speed)
+                   if n not in a.members]
         if joining:
             a.members += joining
             role, roles = self._role(system, obstacles, a.members)
@@ -258,6 +267,15 @@ class Colav:
                 self._enter_critical(t, system, obstacles, a.members)
             a.hold_until = max(a.hold_until, t + max(cpa(system, obstacles[n])[0] for n in joining))
         members = a.members
+        if a.speed is not None and (a.j is not None or a.course is None or not self.sight.slowed(
+                system, obstacles, sorted(set(near) | set(members)), a.course, self.p.cpa_margin_m)):
+            # the course held at the slower speed, judged again every step (the vessel manoeuvred, another came
+            # within reach): kept while it keeps the cpa margin from every one, else the starboard turn
+            a.speed = None
+            if a.j is None:
+                a.j, a.course = 2, None
+                for enc in a.encounters.values():
+                    enc.turn = a.turn
         if not a.critical and self._critical_now(t, system, obstacles, members, course):
             self._enter_critical(t, system, obstacles, members)
         intervals = self.sight.intervals(system, obstacles, members, a.critical, course)
@@ -275,6 +293,11 @@ class Colav:
                     # the obstacle's path ahead of it (5.13)-(5.15) - keep to side j
                     target = self.sight.free(system, obstacles, members, a.course, a.j, a.critical, intervals)
                 a.course = target
+                slow = None if a.critical else self._slow_instead(system, obstacles, near, a.role, a.j, target)
+                if slow is not None:
+                    a.j, a.course, a.speed = None, system.course, slow
+                    for enc in a.encounters.values():
+                        enc.turn = a.turn
             elif self.sight.leads_in(system, obstacles, members, a.course, a.critical, self.p.retarget_margin_rad):
                 a.course = self.sight.free(system, obstacles, members, a.course, a.j, a.critical, intervals)
                 if a.critical and not a.side_changed:
@@ -308,7 +331,7 @@ class Colav:
                               self.sight.alpha(system, obstacles[a.primary], a.critical), self.sight.speed(system))
         t_cpa, _ = cpa(system, obstacles[a.primary])
         return Decision(True, a.critical, a.course, a.primary, a.role, a.turn, primary.safety_angle,
-                        primary.distance_m, t_cpa)
+                        primary.distance_m, t_cpa, a.speed)
 
     def _critical_now(self, t: float, system: Body, obstacles: dict[str, Body], members: list[str],
                       route: float) -> bool:
@@ -327,7 +350,7 @@ class Colav:
         assert a is not None
         doing = a.course if a.course is not None else route
         margin = self.p.retarget_margin_rad
-        commanded = self.sight.leads_in(system, obstacles, members, doing, False, margin)
+        commanded = self.sight.leads_in(system, obstacles, members, doing, False, margin, a.speed)
         # what it does, against the cone of alpha_o (or of delta's angle where that is smaller, 5.31): a cone
         # widened for a wanted passing distance has its edge far out, and the formation sails along it
         vn, ve = system.velocity_north, system.velocity_east
@@ -354,6 +377,18 @@ class Colav:
                 if 0.0 < t_cpa <= self.p.stand_on_tcpa_s and on_course and apparent:
                     return True
         return False
+
+    def _slow_instead(self, system: Body, obstacles: dict[str, Body], near: list[str], role: ColregsRole,
+                      j: int | None, way: float) -> float | None:
+        """Rule 8(e): a speed to hold the course at instead of the starboard turn for a vessel to give way to,
+        where that turn is more than 90 deg (a vessel from abaft the beam, faster than the formation: turned
+        120 deg to pass astern of it, the formation turned into its path, 8.6 m off) - `Sight.slowed` over every
+        obstacle within reach; None: turn."""
+        if j != 2 or role != "give-way" or self.p.slow_down_mps <= 0.0:
+            return None
+        if abs(wrap_pi(way - system.course)) <= math.pi / 2:
+            return None
+        return self.p.slow_down_mps if self.sight.slowed(system, obstacles, near, system.course) else None
 
     @property
     def turn_90_s(self) -> float:
@@ -397,7 +432,7 @@ class Colav:
         the tie band), among the ways out that the predicted motion says keep the cpa margin."""
         a = self.active
         assert a is not None
-        a.critical = True
+        a.critical, a.speed = True, None
         intervals = self.sight.intervals(system, obstacles, members, True, system.course)
         chi = system.course
         port = self.sight.free(system, obstacles, members, chi, 1, True, intervals)

@@ -63,6 +63,8 @@ class ColavParameters:
     predict_turn_rad: float  # a course needing a larger turn is checked against the motion
     predict_horizon_s: float
     predict_step_s: float = 1.0  # the prediction's sampling (not a scenario value)
+    slow_down_mps: float = 0.0  # rule 8(e): the lowest speed slowed to for a vessel to give way to; 0: course only
+    slow_down_decel_mps2: float = 0.25  # how fast it slackens (Sight.slowed's prediction)
 
     @classmethod
     def of(cls, c: ColavSection, speed_mps: float, turn_radius_m: float) -> ColavParameters:
@@ -78,7 +80,8 @@ class ColavParameters:
             give_way_change_mps=c.give_way_change_mps,
             exit_margin_rad=math.radians(c.exit_margin_deg), reentry_delay_s=c.reentry_delay_s,
             retarget_margin_rad=math.radians(c.retarget_margin_deg), turn_radius_m=turn_radius_m,
-            predict_turn_rad=math.radians(c.predict_turn_deg), predict_horizon_s=c.predict_horizon_s)
+            predict_turn_rad=math.radians(c.predict_turn_deg), predict_horizon_s=c.predict_horizon_s,
+            slow_down_mps=c.slow_down_mps, slow_down_decel_mps2=c.slow_down_decel_mps2)
 
     @classmethod
     def defaults(cls, **changes: Any) -> ColavParameters:
@@ -169,6 +172,11 @@ class Sight:
             return True
         return self.early(system, o, at_cpa)
 
+    @property
+    def guarded_m(self) -> float:
+        """The passing distance the cone of alpha_o guards at d_ca: d_ca sin alpha_o (132 m by default)."""
+        return self.p.d_ca_m * math.sin(self.p.alpha_o_rad)
+
     def early(self, system: Body, o: Body, at_cpa: tuple[float, float] | None = None) -> bool:
         """Rule 16 (early and substantial action): a vessel to give way to (give-way, head-on) whose CPA is
         nearer than the passing distance the cone of alpha_o guards at d_ca (d_ca sin alpha_o) and less than
@@ -184,7 +192,7 @@ class Sight:
         t_cpa, d_cpa = at_cpa if at_cpa is not None else cpa(system, o)
         if not 0.0 < t_cpa <= self.p.t_ca_s + self.turn_90_s:
             return False
-        if d_cpa > self.p.d_ca_m * math.sin(self.p.alpha_o_rad):
+        if d_cpa > self.guarded_m:
             return False
         if encounter_role(system, o, self.p.static_speed_mps, self.speed(system)) not in ("give-way", "head-on"):
             return False
@@ -261,6 +269,31 @@ class Sight:
         """prediction.predicted_clearance with this COLAV's U_d, R_c and horizon."""
         return predicted_clearance(system, others, courses, self.speed(system), self.p.turn_radius_m,
                                    self.p.predict_horizon_s, self.p.predict_step_s)
+
+    def slowed(self, system: Body, obstacles: dict[str, Body], names: list[str], course: float,
+               wanted: float | None = None) -> bool:
+        """Rule 8(e): whether holding `course` at slow_down_mps passes every obstacle of `names` with a
+        clearance of `wanted` by the predicted motion (slackening at slow_down_decel_mps2); by default the distance
+        the cone of alpha_o guards at d_ca (`guarded_m`, as `early`), centre to centre, or delta from the
+        obstacle's edge where a passing distance is wanted (5.28). Not the cone
+        itself: for a vessel faster than the formation it is wider than the passing distance it guards (a
+        course at 1.5 m/s predicted 153 m off led into it)."""
+        lowest = self.p.slow_down_mps
+        if lowest <= 0.0 or lowest >= self.p.speed_mps or not names:
+            return False
+        others = [obstacles[n] for n in names]
+        if wanted is None:  # centre to centre: delta from the obstacle's edge (5.28) where one is wanted
+            r_o = max(o.radius_m for o in others)
+            centre = self.p.min_distance_m + r_o if self.p.min_distance_m > 0.0 else self.guarded_m
+            wanted = centre - system.radius_m - r_o
+        # slackening at a constant rate from its speed now, the formation is, once at the lower speed, as far
+        # ahead on its course as one at that speed started (u - lowest)^2 / 2a ahead of it
+        ahead = max(system.speed - lowest, 0.0) ** 2 / (2.0 * self.p.slow_down_decel_mps2)
+        start = Body(system.north_m + ahead * math.cos(course), system.east_m + ahead * math.sin(course),
+                     system.velocity_north, system.velocity_east, system.radius_m)
+        clear = predicted_clearance(start, others, [course], lowest, self.p.turn_radius_m,
+                                    self.p.predict_horizon_s, self.p.predict_step_s)
+        return float(clear[0]) >= max(wanted, self.p.cpa_margin_m)
 
     def within(self, system: Body, course: float, j: int) -> bool:
         """`course` is reached from the formation's course by turning to side j at most to its reverse

@@ -35,13 +35,17 @@ def logic(**kw) -> Colav:
     return Colav(ColavParameters.defaults(**kw))
 
 
+DECEL = 0.25  # m/s^2: the plant FMU's jets at idle take 5 -> 2.7 m/s in 10 s
+
+
 def sail(colav: Colav, obstacles: dict[str, Body], seconds: float, h: float = 0.5, route_deg: float = 0.0,
          turns: dict[str, tuple[float, float]] | None = None):
-    """The formation (radius 25 m, from the origin on the route's course) turns towards the commanded
-    course at U / R_c and sails at U; obstacles keep their velocity, except those in `turns` (name: (from t,
-    new course deg)). Yields (t, formation, obstacles, decision) per step."""
-    rate = U / colav.p.turn_radius_m
+    """The formation (radius 25 m, from the origin on the route's course at U) turns towards the commanded
+    course at its speed / R_c and changes speed towards the commanded one (U when none) at DECEL; obstacles
+    keep their velocity, except those in `turns` (name: (from t, new course deg)). Yields (t, formation,
+    obstacles, decision) per step."""
     n = e = 0.0
+    u = U
     course = route = route_deg * DEG
     obs = dict(obstacles)
     for k in range(int(seconds / h)):
@@ -50,14 +54,16 @@ def sail(colav: Colav, obstacles: dict[str, Body], seconds: float, h: float = 0.
             o = obs[name]
             if t >= at:
                 obs[name] = moving(o.north_m, o.east_m, o.speed, to)
-        system = Body(n, e, U * math.cos(course), U * math.sin(course), 25.0)
+        system = Body(n, e, u * math.cos(course), u * math.sin(course), 25.0)
         turning = colav.active is not None and colav.active.course is not None and abs(
             wrap_pi(colav.active.course - course)) > 1e-3
         d = colav.step(t, system, route, obs, turning=turning)
         yield t, system, obs, d
         wanted = d.avoidance_course if d.avoidance_course is not None else route
+        rate = u / colav.p.turn_radius_m
         course = wrap_pi(course + max(-rate * h, min(rate * h, wrap_pi(wanted - course))))
-        n, e = n + h * U * math.cos(course), e + h * U * math.sin(course)
+        u += max(-DECEL * h, min(DECEL * h, (U if d.speed is None else d.speed) - u))
+        n, e = n + h * u * math.cos(course), e + h * u * math.sin(course)
         obs = {name: Body(o.north_m + h * o.velocity_north, o.east_m + h * o.velocity_east, o.velocity_north,
                           o.velocity_east, o.radius_m) for name, o in obs.items()}
 
@@ -145,6 +151,36 @@ def test_a_vessel_to_give_way_to_is_acted_for_early(dcpa):
             assert not d.critical_mode, t
     assert first is not None and first[1] > colav.p.d_ca_m and turns == {"starboard"}
     assert least >= guarded
+
+
+@pytest.mark.parametrize(("speed", "course_deg"), [(8.0, -40.0), (8.0, -50.0)])
+def test_a_faster_vessel_from_abaft_the_starboard_beam_is_let_pass_ahead_by_slackening_speed(speed, course_deg):
+    """Rule 8(e). A vessel 8 m/s from 12 deg abaft the starboard beam (or on it), crossing ahead on collision
+    course: a crossing vessel to give way to (rule 15), whose cone's starboard edge is more than 90 deg off.
+    Turned to it, the formation turned into its path (wide encounter 133: 8.6 m off, critical mode; here 33 and
+    53 m). With slow_down_mps the course is held at that speed, the vessel passes ahead, and the formation
+    passes astern of it at least the distance the cone guards at d_ca, never critical, never to port."""
+    x = aimed_at((60.0 * U, 0.0), speed, course_deg, 60.0)
+    assert 90.0 <= math.degrees(math.atan2(x.east_m, x.north_m)) <= 112.5  # abaft the beam, within 22.5 deg
+
+    def run(colav: Colav) -> tuple[float, set[tuple[str | None, str, bool]], float | None]:
+        least, roles, slowest = math.inf, set(), None
+        for _, system, obs, d in sail(colav, {"x": x}, 200.0):
+            least = min(least, distance(system, obs["x"]))
+            if d.ca_mode:
+                roles.add((d.colregs, d.turn, d.critical_mode))
+                slowest = d.speed if slowest is None or d.speed is None else min(slowest, d.speed)
+        return least, roles, slowest
+
+    course_only = logic(slow_down_mps=0.0)
+    turned = course_only.step(0.0, FORMATION, 0.0, {"x": x}, turning=True)
+    assert turned.colregs == "give-way" and turned.turn == "starboard" and turned.avoidance_course > 0.5 * math.pi
+    colav = logic()
+    guarded = colav.p.d_ca_m * math.sin(colav.p.alpha_o_rad)
+    least_turned, _, _ = run(course_only)
+    least, roles, slowest = run(colav)
+    assert roles == {("give-way", "none", False)} and slowest == colav.p.slow_down_mps
+    assert least >= guarded > least_turned
 
 
 def test_in_critical_mode_only_what_is_within_d_critical_gets_the_critical_angle():

@@ -250,13 +250,18 @@ def test_a_give_way_formation_turns_starboard_however_wide_the_cone(params):
     cone (a large alpha_o, or alpha_o = atan(delta / d_CPA) of (5.31), ~90 deg on a collision course) the
     starboard way out needs more than 90 deg, and the rule-2 preference for the nearer side of a cone
     turned the formation to port, across the crossing vessel's bow (every give-way run with
-    min_distance_method = "cpa" did)."""
+    min_distance_method = "cpa" did). Either the starboard turn, or (rule 8(e), where that turn is more than
+    90 deg and the slower speed keeps the passing distance) the course held at slow_down_mps."""
     colav = logic(**params)
     system = body(0.0, 0.0, 5.0, 0.0, 25.0)
     crossing = body(250.0, 200.0, 0.0, -3.0)  # from starboard, westward, on collision course
     d = colav.step(0.0, system, 0.0, {"x": crossing}, turning=True)
-    assert d.ca_mode and d.colregs == "give-way" and d.turn == "starboard"
-    assert wrap_pi(d.avoidance_course) > 0.0
+    assert d.ca_mode and d.colregs == "give-way" and d.turn != "port"
+    if d.turn == "starboard":
+        assert wrap_pi(d.avoidance_course) > 0.0 and d.speed is None
+    else:
+        assert d.avoidance_course == 0.0 and d.speed == colav.p.slow_down_mps
+    assert logic(**params, slow_down_mps=0.0).step(0.0, system, 0.0, {"x": crossing}, turning=True).turn == "starboard"
 
 
 def test_a_crossing_vessel_joining_a_port_overtaking_turn_makes_it_a_starboard_turn():
