@@ -58,6 +58,10 @@ class Colav(Section):
     stand_on_tcpa_s: float = Field(60.0, ge=0.0, description="Stand-on / overtaken: act (critical mode) once the "
                                    "CPA is less than this away and the other has not given way (rule 17(a)(ii)); "
                                    "0: only at d_critical, as the thesis")
+    stand_on_margin_m: float = Field(50.0, ge=0.0, description="Stand-on / overtaken: the other is on collision "
+                                     "course (rule 17) when its d_CPA is below the system radius + obstacle radius "
+                                     "+ this: one passing closer than the safe range (the score's r_min) is not "
+                                     "taking appropriate action")
     stand_on_watch_s: float = Field(15.0, ge=0.0, description="Stand-on / overtaken: that action only after the "
                                     "other has held its course and speed this long (rule 17(a)(ii): once it is "
                                     "apparent it does not give way)")

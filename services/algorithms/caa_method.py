@@ -1,6 +1,7 @@
 """The thesis's method as a COLAV method (`colav.method = "caa"`, the default): constant avoidance angle with
 COLREGS (ch. 5; the mode machine algorithms.colav, the cones and the way out algorithms.colav_geometry).
-Its parameters are the scenario's `[colav]` section itself; it commands a course, never a speed."""
+Its parameters are the scenario's `[colav]` section itself; it commands a course, and a speed only
+where rule 8(e) slackens it (`slow_down_mps`)."""
 
 from __future__ import annotations
 

@@ -59,6 +59,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import Literal
 
 from usvcosim.contracts.base import ColregsRole, Turn
 from usvcosim.services.algorithms.angles import wrap_pi
@@ -210,9 +211,11 @@ class Colav:
                 j = _starboard_for_crossing(3 - j, roles.values())
         t_cpa = max(cpa(system, obstacles[n])[0] for n in members)  # (5.29): hysteresis time
         hold = self.own_course(system) if role == "stand-on" else None  # (5.23): keep course; overtaken: keep on
-        intervals = self.sight.intervals(system, obstacles, members, False, course)
-        way = self.sight.free(system, obstacles, members, course, 2, False, intervals) if j == 2 else course
-        slow = self._slow_instead(system, obstacles, near, role, j, way)
+        slow = None
+        if self._slows_for(role, j):
+            intervals = self.sight.intervals(system, obstacles, members, False, course)
+            slow = self._slow_instead(system, obstacles, near,
+                                      self.sight.free(system, obstacles, members, course, 2, False, intervals))
         if slow is not None:
             j, hold = None, system.course
         self.active = _Active(members, role, j, None if j is not None else hold, t + t_cpa, False, primary,
@@ -276,8 +279,9 @@ class Colav:
                 a.j, a.course = 2, None
                 for enc in a.encounters.values():
                     enc.turn = a.turn
-        if not a.critical and self._critical_now(t, system, obstacles, members, course):
-            self._enter_critical(t, system, obstacles, members)
+        why = None if a.critical else self._critical_now(t, system, obstacles, members, course)
+        if why is not None:
+            self._enter_critical(t, system, obstacles, members, act=why == "apparent")
         intervals = self.sight.intervals(system, obstacles, members, a.critical, course)
         if a.j is not None:
             # while the entry circle turns (6.60) the course follows the cone: the first free course from
@@ -293,7 +297,8 @@ class Colav:
                     # the obstacle's path ahead of it (5.13)-(5.15) - keep to side j
                     target = self.sight.free(system, obstacles, members, a.course, a.j, a.critical, intervals)
                 a.course = target
-                slow = None if a.critical else self._slow_instead(system, obstacles, near, a.role, a.j, target)
+                slow = self._slow_instead(system, obstacles, near, target) if not a.critical and self._slows_for(
+                    a.role, a.j) else None
                 if slow is not None:
                     a.j, a.course, a.speed = None, system.course, slow
                     for enc in a.encounters.values():
@@ -334,18 +339,19 @@ class Colav:
                         primary.distance_m, t_cpa, a.speed)
 
     def _critical_now(self, t: float, system: Body, obstacles: dict[str, Body], members: list[str],
-                      route: float) -> bool:
+                      route: float) -> Literal["within", "apparent"] | None:
         """(5.26): an obstacle within d_critical that the formation leads into the cone of - by what it is
         commanded to do now (the held course, the stand-on course, the route) or by what it does (its
         velocity: during the entry turn the command is already the cone's edge while the formation still
         heads into the cone, and a target that closes meanwhile was met with the nominal safety angle) -
         and, standing on or being overtaken, on collision course by the CPA too (rule 17(a)(i) keeps course
         and speed for a vessel that would pass clear; turned for one 93 m off, the formation met it as it
-        gave way by the rules); or,
+        gave way by the rules) - closer than stand_on_margin_m, the safe range (one that would pass 35-45 m
+        off was let pass there); or,
         standing on or being overtaken, the other vessel's course and speed unchanged for stand_on_watch_s
         (or the CPA nearer than a 90 deg turn takes) while the formation still leads into its cone and the
         CPA is less than stand_on_tcpa_s away (rule 17(a)(ii): act once it is apparent that the give-way
-        vessel is not taking action)."""
+        vessel is not taking action). Which of the two: "within" (d_critical) or "apparent"; None: neither."""
         a = self.active
         assert a is not None
         doing = a.course if a.course is not None else route
@@ -364,28 +370,30 @@ class Colav:
             within = distance(system, o) <= self.p.d_critical_m
             if a.role not in ("stand-on", "overtaken"):
                 if within:
-                    return True
+                    return "within"
                 continue
             t_cpa, d_cpa = cpa(system, o)
-            on_course = d_cpa <= system.radius_m + o.radius_m + self.p.cpa_margin_m
+            on_course = d_cpa <= system.radius_m + o.radius_m + self.p.stand_on_margin_m
             if within and on_course:
-                return True
+                return "within"
             if n in commanded:
                 # watched long enough - or no longer: the CPA is nearer than a 90 deg turn on R_c takes (6.58),
                 # the last moment the action can still be made in full (a fast vessel found late)
                 apparent = unchanged >= self.p.stand_on_watch_s or t_cpa <= self.turn_90_s
                 if 0.0 < t_cpa <= self.p.stand_on_tcpa_s and on_course and apparent:
-                    return True
-        return False
+                    return "apparent"
+        return None
 
-    def _slow_instead(self, system: Body, obstacles: dict[str, Body], near: list[str], role: ColregsRole,
-                      j: int | None, way: float) -> float | None:
-        """Rule 8(e): a speed to hold the course at instead of the starboard turn for a vessel to give way to,
+    def _slows_for(self, role: ColregsRole, j: int | None) -> bool:
+        """Whether rule 8(e)'s slower speed may stand in for this turn: one to starboard for a vessel to give
+        way to, with slow_down_mps set."""
+        return j == 2 and role == "give-way" and self.p.slow_down_mps > 0.0
+
+    def _slow_instead(self, system: Body, obstacles: dict[str, Body], near: list[str], way: float) -> float | None:
+        """Rule 8(e): a speed to hold the course at instead of the starboard turn to `way` (`_slows_for`),
         where that turn is more than 90 deg (a vessel from abaft the beam, faster than the formation: turned
         120 deg to pass astern of it, the formation turned into its path, 8.6 m off) - `Sight.slowed` over every
         obstacle within reach; None: turn."""
-        if j != 2 or role != "give-way" or self.p.slow_down_mps <= 0.0:
-            return None
         if abs(wrap_pi(way - system.course)) <= math.pi / 2:
             return None
         return self.p.slow_down_mps if self.sight.slowed(system, obstacles, near, system.course) else None
@@ -427,12 +435,18 @@ class Colav:
             for enc in a.encounters.values():
                 enc.turn = a.turn
 
-    def _enter_critical(self, t: float, system: Body, obstacles: dict[str, Body], members: list[str]) -> None:
+    def _enter_critical(self, t: float, system: Body, obstacles: dict[str, Body], members: list[str],
+                        act: bool = False) -> None:
         """(5.27): the nearest way out of the critical cones from the current course (starboard within
-        the tie band), among the ways out that the predicted motion says keep the cpa margin."""
+        the tie band), among the ways out that the predicted motion says keep the cpa margin. `act` (rule
+        17(a)(ii)'s action, before d_critical): only where that way out is an action, a change of course
+        larger than give_way_change_deg (what the formation counts as action by another vessel): a way out on
+        the course sailed changes nothing but locks it as the critical course held (a stand-on formation went
+        critical 294 m from a vessel turning late towards it, held its course as the way out, and turned only
+        12 s before it hit). Within d_critical the locked course is still turned on where it leads in, and a
+        vessel overtaking from the quarter, whose wide cone no course clears, was met that way."""
         a = self.active
         assert a is not None
-        a.critical, a.speed = True, None
         intervals = self.sight.intervals(system, obstacles, members, True, system.course)
         chi = system.course
         port = self.sight.free(system, obstacles, members, chi, 1, True, intervals)
@@ -454,14 +468,17 @@ class Colav:
             # prediction says starboard touches, or port keeps the cpa margin and starboard does not (a crossing
             # vessel found late was met with 5.6 m predicted and hit), and within 90 deg (rule 2, as at a join:
             # a starboard turn round to the reverse course went between two crossing vessels and touched both)
-            a.j = 2
+            side = 2
         elif good[0] != good[1]:
-            a.j = 2 if good[1] else 1
+            side = 2 if good[1] else 1
         elif good[0]:
-            a.j = 2 if to_starboard <= to_port + self.p.tie_band_rad else 1
+            side = 2 if to_starboard <= to_port + self.p.tie_band_rad else 1
         else:
-            a.j = 2 if predicted[1] >= predicted[0] else 1
-        a.course = starboard if a.j == 2 else port
+            side = 2 if predicted[1] >= predicted[0] else 1
+        way = starboard if side == 2 else port
+        if act and abs(wrap_pi(way - chi)) <= self.p.give_way_change_rad:
+            return  # no action: not critical (yet)
+        a.j, a.course, a.critical, a.speed = side, way, True, None
         for enc in a.encounters.values():
             enc.critical_mode = True
             enc.turn = a.turn

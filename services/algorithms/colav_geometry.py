@@ -54,6 +54,7 @@ class ColavParameters:
     cpa_margin_m: float  # d_CPA below R_system + R_obstacle + this: on collision course by the CPA
     stand_on_tcpa_s: float
     stand_on_watch_s: float
+    stand_on_margin_m: float  # standing on: on collision course when d_CPA < radii + this (rule 17)
     give_way_change_rad: float
     give_way_change_mps: float
     exit_margin_rad: float
@@ -76,7 +77,8 @@ class ColavParameters:
             tie_band_rad=math.radians(c.tie_band_deg), static_speed_mps=c.static_speed_mps,
             critical_extra_hysteresis_s=c.critical_extra_hysteresis_s, speed_mps=speed_mps, t_ca_s=c.t_ca_s,
             give_way_early=c.give_way_early, cpa_margin_m=c.cpa_margin_m, stand_on_tcpa_s=c.stand_on_tcpa_s,
-            stand_on_watch_s=c.stand_on_watch_s, give_way_change_rad=math.radians(c.give_way_change_deg),
+            stand_on_watch_s=c.stand_on_watch_s, stand_on_margin_m=c.stand_on_margin_m,
+            give_way_change_rad=math.radians(c.give_way_change_deg),
             give_way_change_mps=c.give_way_change_mps,
             exit_margin_rad=math.radians(c.exit_margin_deg), reentry_delay_s=c.reentry_delay_s,
             retarget_margin_rad=math.radians(c.retarget_margin_deg), turn_radius_m=turn_radius_m,

@@ -277,8 +277,12 @@ def test_a_crossing_vessel_that_joins_a_port_turn_round_an_overtaken_one_is_not_
 #: to port was pushed on between them (-5.0 and -5.4 m); now it goes over to starboard once (41.8 m). 299: two
 #: late turners; the held critical course went over to port 3.4 s before a vessel overtaking from the starboard
 #: beam turned onto the formation's course, predicted on its old course (-6.7 m); met early, as a vessel to
-#: give way to (rule 16), the other one left more room (58.6 m).
-WIDE_HITS = (80, 213, 299, 376, 556)
+#: give way to (rule 16), the other one left more room (58.6 m). 69: two vessels overtaking from either quarter
+#: and a late turner ahead; a stand-on formation that acts inside the safe range went critical 294 m from the
+#: turner, held its own course as the way out, and turned only as it came within 50 m (-5.0 m); critical mode
+#: now waits for a way out that is an action (34.2 m). 133 (not a hit; fixed for rule 8(e)): from rest, a vessel
+#: 17 deg abaft the starboard beam at 6 m/s, given way to by a 120 deg turn into its path (8.6 m, critical).
+WIDE_HITS = (69, 80, 133, 213, 299, 376, 556)
 
 
 @pytest.fixture(scope="module")
@@ -292,3 +296,11 @@ def test_the_wide_generators_hits_that_are_fixed_touch_no_hull_or_sweep(wide_hit
     s = wide_hits[index]
     assert s.collision is False, {n: o.min_clearance_m for n, o in s.obstacles.items()}
     assert all(o.min_clearance_m > 0.0 for o in s.obstacles.values())
+
+
+def test_a_faster_vessel_from_abaft_the_beam_is_let_pass_ahead_at_the_lower_speed(wide_hits):
+    """Wide 133 (rule 8(e)): the course held at slow_down_mps, the vessel given way to passes ahead and clear
+    of the safe range (the score's r_min, 50 m), without critical mode."""
+    t0 = wide_hits[133].obstacles["t0"]
+    assert t0.colregs == "give-way" and t0.turn == "none" and t0.critical_mode is False
+    assert t0.min_clearance_m >= 50.0

@@ -226,19 +226,33 @@ def test_stand_on_keeps_course_then_critical_mode_turns_the_nearest_way():
     assert colav.log[0].critical_mode and colav.log[0].turn in ("port", "starboard")
 
 
-def test_a_stand_on_formation_keeps_course_for_a_vessel_that_passes_clear():
+@pytest.mark.parametrize(("north", "margin"), [(160.0, None), (200.0, 30.0)])
+def test_a_stand_on_formation_keeps_course_for_a_vessel_that_passes_clear(north, margin):
     """Rule 17(a)(i) and (b): the stand-on formation keeps its course and speed while the vessel from port,
-    within d_critical and inside the cone of alpha_o, would pass 69 m off centre to centre (38 m clear of
-    the formation's 25 m circle and its own 5 m): not on collision course by the CPA (the system and
-    obstacle radii and cpa_margin_m, 60 m), so no critical turn. Encounter 80 of the seed-42 thousand turned
-    to starboard in critical mode for a crossing vessel 93 m off, which then gave way by the rules, turning
-    to starboard into the formation's new track (a hit, -4.9 m)."""
-    colav = logic(d_ca_m=345.0, d_critical_m=195.0)
-    ob = body(200.0, -200.0, 90.0, 3.0, 5.0)  # d_CPA 68.6 m at 47 s
+    within d_critical and inside the cone of alpha_o, would pass clear by the CPA: 89 m off centre to
+    centre (59 m clear of the formation's 25 m circle and its own 5 m), beyond the radii and
+    stand_on_margin_m (80 m); or 69 m off (38 m clear) where that margin is set to 30 m. So no critical turn.
+    Encounter 80 of the seed-42 thousand turned to starboard in critical mode for a crossing vessel 93 m
+    off, which then gave way by the rules, turning to starboard into the formation's new track (a hit,
+    -4.9 m)."""
+    colav = logic(d_ca_m=345.0, d_critical_m=195.0, **({} if margin is None else {"stand_on_margin_m": margin}))
+    ob = body(north, -200.0, 90.0, 3.0, 5.0)  # d_CPA 89.2 m at 41 s, or 68.6 m at 47 s
     decisions = run_logic(colav, 0.0, ob, 1200)
     assert any(d.ca_mode and d.colregs == "stand-on" for d in decisions)
     assert not any(d.critical_mode for d in decisions)
     assert all(d.avoidance_course == pytest.approx(0.0) for d in decisions if d.ca_mode)
+
+
+def test_a_stand_on_formation_acts_for_a_vessel_that_would_pass_inside_the_safe_range():
+    """Rule 17(a)(ii): a give-way vessel whose course passes 38 m clear (d_CPA 68.6 m) is not taking the
+    appropriate action by the safe range the score counts from (r_min, 50 m clear): the stand-on formation
+    acts, in critical mode, once its watch has run (a vessel let pass 35-45 m off held the seed-42
+    thousand's p05 below 50 m)."""
+    colav = logic(d_ca_m=345.0, d_critical_m=195.0)
+    assert colav.p.stand_on_margin_m == 50.0
+    decisions = run_logic(colav, 0.0, body(200.0, -200.0, 90.0, 3.0, 5.0), 1200)
+    assert any(d.ca_mode and d.colregs == "stand-on" for d in decisions)
+    assert any(d.critical_mode for d in decisions)
 
 
 def test_overtaken_keeps_on():

@@ -229,6 +229,26 @@ def test_critical_mode_sees_the_formation_still_heading_into_the_cone_during_the
     assert crit[1] <= colav.p.d_critical_m
 
 
+def test_critical_mode_is_an_action_or_it_is_not_entered():
+    """(5.27) as rule 17(a)(ii)'s action: where the nearest way out of the critical cones is the course the
+    formation sails (a cone beside it), going critical changes nothing but locks that course as the one
+    held. Wide encounter 69: a stand-on formation went critical 294 m from a vessel turning late towards it,
+    held its course as the way out, and turned only as the vessel came within 50 m (a hit). As rule
+    17(a)(ii)'s action (`act`: the stand-on formation's, before d_critical), a way out within
+    give_way_change_deg of its course is no action and critical mode waits; within d_critical or found late
+    (no `act`), it is entered as before."""
+    system = FORMATION
+    buoy = {"b": Body(26.0, 147.7, 0.0, 0.0, 5.0)}  # 150 m off at 80 deg: its critical cone spans 16-144 deg
+    for act, critical in ((True, False), (False, True)):
+        colav = logic()
+        colav.active = _Active(["b"], "static", 2, 30.0 * DEG, 0.0, False, "b")
+        colav._enter_critical(0.0, system, buoy, ["b"], act=act)
+        a = colav.active
+        assert a.critical is critical
+        assert a.course == (pytest.approx(0.0, abs=1e-9) if critical else 30.0 * DEG)  # the course sailed, or kept
+        assert a.j == 2
+
+
 def test_a_formation_already_clear_of_the_cone_does_not_go_critical_by_its_motion():
     """The same rule does not fire for a formation whose turn is done: a slow give-way target met at d_ca
     (the thesis's 8.2.2.3) is passed without critical mode."""
