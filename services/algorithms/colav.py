@@ -45,6 +45,12 @@ decides"):
   route that clears only on the far side of the cone is not turned back to (5.13)-(5.15).
 * Not to port for a head-on or crossing vessel (rules 14, 15, 17(c)): a port turn chosen for an
   overtaken or static obstacle becomes a starboard one when such a vessel takes part or joins.
+* Slower instead of a turn of more than 90 deg (rule 8(e)): for a vessel to give way to whose way out to
+  starboard is that far off, the course is held at `slow_down_mps` where the predicted motion passes it
+  at the distance the cone guards at d_ca (`Sight.slowed`); the one speed this method commands.
+* Standing on or overtaken, "on collision course" is a d_CPA inside the safe range
+  (`stand_on_margin_m`), and rule 17(a)(ii)'s critical mode before d_critical needs a way out that is an
+  action (a course change over `give_way_change_deg`).
 
 Several obstacles (5.6): every obstacle within reach gets a cone; overlapping cones, and cones
 whose gap is narrower than the formation, are merged. When the dynamic obstacles of the merged cone
