@@ -119,6 +119,12 @@ class _Active:
     def turn(self) -> Turn:
         return TURNS[self.j]
 
+    def steer(self, j: int | None, course: float | None) -> None:
+        """Follow edge j (None: keep course or to the route) on `course`; each encounter logs the new turn."""
+        self.j, self.course = j, course
+        for enc in self.encounters.values():
+            enc.turn = self.turn
+
 
 #: Roles of vessels for which the formation does not turn to port (COLREG rules 14, 15 and 17(c)):
 #: head-on, one crossing from starboard (give way to starboard, not ahead of it), one crossing from port.
@@ -251,10 +257,8 @@ class Colav:
                 a.role = role
                 edge = turning_edge(role, edges(merged), system.course, self.p.tie_band_rad,
                                     self.p.epsilon_overtake_rad) if merged else None
-                a.j = _starboard_for_crossing(edge, roles.values())
-                a.course = None if a.j is not None else (self.own_course(system) if role == "stand-on" else None)
-                for enc in a.encounters.values():
-                    enc.turn = a.turn
+                j = _starboard_for_crossing(edge, roles.values())
+                a.steer(j, None if j is not None else (self.own_course(system) if role == "stand-on" else None))
             elif a.j == 1 and not a.critical and _starboard_for_crossing(1, [roles[n] for n in joining]) == 2:
                 # a crossing or head-on vessel joined a turn to port: to starboard instead, where that way
                 # out is within 90 deg of the course (rule 2, as at entry: not a sharp turn across the
@@ -267,9 +271,7 @@ class Colav:
                 # on (rule 2: not between a vessel crossing from starboard and the one being overtaken)
                 if abs(wrap_pi(way - system.course)) <= math.pi / 2 and float(turn) >= min(
                         self.p.cpa_margin_m, float(stay)):
-                    a.j, a.course = 2, None
-                    for enc in a.encounters.values():
-                        enc.turn = a.turn
+                    a.steer(2, None)
             elif a.j == 1 and a.critical and _starboard_for_crossing(1, [roles[n] for n in joining]) == 2:
                 # in critical mode too (rules 14, 15, 17(c)): the nearest way out again, now with a crossing or
                 # head-on vessel taking part - to starboard unless the predicted motion says it touches (5.27)
@@ -282,9 +284,7 @@ class Colav:
             # within reach): kept while it keeps the cpa margin from every one, else the starboard turn
             a.speed = None
             if a.j is None:
-                a.j, a.course = 2, None
-                for enc in a.encounters.values():
-                    enc.turn = a.turn
+                a.steer(2, None)
         why = None if a.critical else self._critical_now(t, system, obstacles, members, course)
         if why is not None:
             self._enter_critical(t, system, obstacles, members, act=why == "apparent")
@@ -306,9 +306,8 @@ class Colav:
                 slow = self._slow_instead(system, obstacles, near, target) if not a.critical and self._slows_for(
                     a.role, a.j) else None
                 if slow is not None:
-                    a.j, a.course, a.speed = None, system.course, slow
-                    for enc in a.encounters.values():
-                        enc.turn = a.turn
+                    a.speed = slow
+                    a.steer(None, system.course)
             elif self.sight.leads_in(system, obstacles, members, a.course, a.critical, self.p.retarget_margin_rad):
                 a.course = self.sight.free(system, obstacles, members, a.course, a.j, a.critical, intervals)
                 if a.critical and not a.side_changed:
@@ -437,9 +436,8 @@ class Colav:
         margin = self.p.cpa_margin_m
         clear = not self.sight.leads_in(system, obstacles, around, other, False, 1e-6)
         if float(keep) < margin <= float(over) - float(keep) and clear:
-            a.j, a.course, a.side_changed = 3 - a.j, other, True
-            for enc in a.encounters.values():
-                enc.turn = a.turn
+            a.side_changed = True
+            a.steer(3 - a.j, other)
 
     def _enter_critical(self, t: float, system: Body, obstacles: dict[str, Body], members: list[str],
                         act: bool = False) -> None:
@@ -484,10 +482,10 @@ class Colav:
         way = starboard if side == 2 else port
         if act and abs(wrap_pi(way - chi)) <= self.p.give_way_change_rad:
             return  # no action: not critical (yet)
-        a.j, a.course, a.critical, a.speed = side, way, True, None
+        a.critical, a.speed = True, None
+        a.steer(side, way)
         for enc in a.encounters.values():
             enc.critical_mode = True
-            enc.turn = a.turn
         t_cpa = max(cpa(system, obstacles[n])[0] for n in members)
         a.hold_until = max(a.hold_until, t + t_cpa + self.p.critical_extra_hysteresis_s)
 
