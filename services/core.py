@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import ClassVar, NamedTuple, TypeVar
 
 from usvcosim.contracts.messages import CoreReport, Header, Message
@@ -111,6 +111,12 @@ class Core(ABC):
     def confirm(self, through: int) -> None:  # noqa: B027 (optional hook)
         """The run completed every step up to `through` (a lockstep tick, an in-process run's progress):
         an observer may write what it holds of them (the recorder's rows)."""
+
+    def share(self, earlier: Sequence[Core], direct: Callable[[Core, str], bool]) -> None:  # noqa: B027 (optional hook)
+        """Before step 0 of an in-process run: the cores that step before this one in the same step, and
+        `direct(core, key)`, whether that core is handed the messages on `key` as they were published (no
+        link between): with them a core may do once what two would compute alike from the same messages
+        (the per-vessel controllers' formation guidance)."""
 
     def initial_outputs(self) -> Outputs:
         """Outputs stamped 0 published before step 0 (the plant's initial state)."""

@@ -12,7 +12,7 @@ over [t_k, t_k+1).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 
 from usvcosim.contracts import topics
 from usvcosim.contracts.messages import (
@@ -29,7 +29,13 @@ from usvcosim.contracts.scenario import Scenario, SetPoint
 from usvcosim.contracts.topology import colav_enabled, colav_for, command_key
 from usvcosim.contracts.vessel import ODIN_FRIGG
 from usvcosim.services.algorithms.autopilot import Autopilot, yaw_rate_command
-from usvcosim.services.algorithms.formation import FormationGuidance, FormationTelemetry, Kinematics, default_offsets
+from usvcosim.services.algorithms.formation import (
+    FormationGuidance,
+    FormationTelemetry,
+    Kinematics,
+    Reference,
+    default_offsets,
+)
 from usvcosim.services.core import Core, Need, Outputs
 
 
@@ -81,6 +87,40 @@ def state_kinematics(s: VesselState) -> Kinematics:
     return Kinematics(s.north_m, s.east_m, s.heading_rad, s.surge_mps, s.sway_mps)
 
 
+GuidanceOutput = tuple[list[Reference], FormationTelemetry]
+
+
+class GuidanceStep:
+    """A formation guidance's step k: COLAV's path update (6.3.2), then NSB (ch. 6) from every vessel's
+    state. Per-vessel controllers that step in one process and are handed the same messages (the same
+    objects: no link between them and the plants and COLAV) share one: the first to step k computes it,
+    the others take its result, which is what their own guidance would have computed bit for bit (the
+    same state from the same inputs since step 0). Handed other messages at the same step, it refuses."""
+
+    def __init__(self, guidance: FormationGuidance):
+        self.guidance = guidance
+        self.shared = False
+        self._last: tuple[tuple[int, ...], GuidanceOutput] | None = None
+
+    def __call__(self, k: int, t_s: float, states: list[VesselState], colav: Message | None) -> GuidanceOutput:
+        if self.shared:
+            key = (k, id(colav), *map(id, states))
+            last = self._last
+            if last is not None and last[0][0] == k:
+                if last[0] != key:
+                    raise RuntimeError(f"step {k}: the controllers sharing a formation guidance were handed "
+                                       "different messages")
+                return last[1]
+        kin = [state_kinematics(s) for s in states]
+        if isinstance(colav, ColavStatus):
+            self.guidance.apply_colav(colav.ca_mode, colav.avoidance_course_rad, colav.path_update, kin,
+                                      (colav.obstacle, colav.turn, colav.critical_mode), colav.speed_mps)
+        out = self.guidance.step(t_s, kin)
+        if self.shared:
+            self._last = ((k, id(colav), *map(id, states)), out)
+        return out
+
+
 class ControllerCore(Core):
     kind = "controller"
     messages = (ActuatorCommand, ReferenceCommand, FormationStatus)
@@ -91,7 +131,7 @@ class ControllerCore(Core):
         self.all_vessels = [v.name for v in scenario.vessels]
         self.controlled = [vessel] if vessel else list(self.all_vessels)
         specs = {v.name: v for v in scenario.vessels}
-        self.guidance = make_formation_guidance(scenario) if scenario.mission else None
+        self.guidance = GuidanceStep(make_formation_guidance(scenario)) if scenario.mission else None
         self.plans = {v: Plan(specs[v].plan, specs[v].heading_deg, specs[v].surge_mps) for v in self.controlled}
         # the thesis's autopilot for the vessels whose plant takes both jets' demands; a plant with its own
         # low-level control (plant.interface = reference) takes the guidance's references instead
@@ -105,6 +145,19 @@ class ControllerCore(Core):
         self._colav_key = None
         if self.guidance is not None and colav_enabled(scenario):
             self._colav_key = topics.colav(run_id, colav_for(scenario, vessel))
+
+    def share(self, earlier: Sequence[Core], direct: Callable[[Core, str], bool]) -> None:
+        """One formation guidance for the per-vessel controllers of one process that read the same keys
+        (every vessel's state, the same COLAV) as published: the first's, stepped once a step."""
+        if self.guidance is None or self.vessel is None:
+            return
+        reads = self.subscriptions()
+        for core in earlier:
+            if (isinstance(core, ControllerCore) and core.guidance is not None and core.vessel is not None
+                    and core.subscriptions() == reads and all(direct(c, key) for c in (core, self) for key in reads)):
+                core.guidance.shared = True
+                self.guidance = core.guidance
+                return
 
     @classmethod
     def keys_published(cls, scenario: Scenario, run_id: str, vessel: str | None) -> list[str]:
@@ -130,12 +183,8 @@ class ControllerCore(Core):
         t = k * self.step_s
         status: list[tuple[str, Message]] = []
         if self.guidance is not None:
-            kin = [state_kinematics(states[v]) for v in self.all_vessels]
             colav = inputs.get(self._colav_key) if self._colav_key else None
-            if isinstance(colav, ColavStatus):
-                self.guidance.apply_colav(colav.ca_mode, colav.avoidance_course_rad, colav.path_update, kin,
-                                          (colav.obstacle, colav.turn, colav.critical_mode), colav.speed_mps)
-            refs, tel = self.guidance.step(t, kin)
+            refs, tel = self.guidance(k, t, [states[v] for v in self.all_vessels], colav)
             setpoints = {v: (r.surge_mps, r.heading_rad) for v, r in zip(self.all_vessels, refs, strict=True)}
             status.append((self._formation_key, formation_status(
                 tel, self.header(self._formation_key, self.stamp(k)), self.vessel or topics.NONE)))

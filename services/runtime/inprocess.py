@@ -62,6 +62,14 @@ class InProcessRun:
                 self.finish()
             raise
         self.gates = [gate_for(c, scenario) for c in self.cores]
+        by_core = {id(g.core): g for g in self.gates}
+
+        def direct(core: Core, key: str) -> bool:
+            links = by_core[id(core)].links
+            return links is None or links.channel(key) is None
+
+        for i, core in enumerate(self.cores):
+            core.share(self.cores[:i], direct)
         self._subs = [(g, c.subscriptions()) for g, c in zip(self.gates, self.cores, strict=True)]
         self._receivers: dict[str, list[tuple[str, Callable[[str, Message], None]]]] = {}
 

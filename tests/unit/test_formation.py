@@ -376,3 +376,55 @@ def test_rotation_feedforward_keeps_the_formation_through_turns(tmp_path):
 
     assert spread("true", "ff") < 2.0
     assert spread("false", "thesis") > 5.0  # the thesis's sigma_dot_d = 0 lets the formation shear
+
+
+def _unshared(monkeypatch) -> None:
+    from usvcosim.services.controller.core import ControllerCore
+
+    monkeypatch.setattr(ControllerCore, "share", lambda self, earlier, direct: None)
+
+
+@pytest.mark.parametrize("overrides, shared", [
+    ([], True),
+    (["links.radio.delay_s=0.5"], False),  # each controller reads the other's state late: its own guidance
+])
+def test_per_vessel_controllers_in_one_process_share_one_guidance_only_when_handed_the_same_messages(
+        tmp_path, monkeypatch, overrides, shared):
+    """In-process, the two per-vessel NSB instances of the default scenario (traffic and COLAV too)
+    compute the same references from the same messages: stepped once a step for both, with the bits of
+    two guidances stepped apart. Behind a radio link they read different states and stay apart."""
+    sc = load_scenario(ROOT / "scenarios" / "default.toml", ["simulation.duration_s=120", *overrides])
+    run = InProcessRun(sc, "r", tmp_path / "shared")
+    controllers = [c for c in run.cores if c.kind == "controller"]
+    assert [c.instance for c in controllers] == ["controller@odin", "controller@frigg"]
+    stepped = []
+    for g in {id(c.guidance.guidance): c.guidance.guidance for c in controllers}.values():
+        g.step = (lambda step: lambda *a: stepped.append(1) or step(*a))(g.step)
+    try:
+        run.run(sc.simulation.steps)
+    finally:
+        run.finish()
+    assert (controllers[0].guidance is controllers[1].guidance) is shared
+    assert len(stepped) == sc.simulation.steps * (1 if shared else 2)
+    _unshared(monkeypatch)
+    apart = InProcessRun(sc, "r", tmp_path / "apart")
+    try:
+        apart.run(sc.simulation.steps)
+    finally:
+        apart.finish()
+    assert (tmp_path / "shared" / "timeseries.csv").read_bytes() == (tmp_path / "apart" / "timeseries.csv").read_bytes()
+
+
+def test_a_shared_guidance_handed_other_messages_at_the_same_step_refuses(tmp_path):
+    sc = load_scenario(ROOT / "scenarios" / "formation-route.toml", ['formation.placement="per-vessel"'])
+    run = InProcessRun(sc, "r", tmp_path)
+    try:
+        step = next(c for c in run.cores if c.kind == "controller").guidance
+        assert step.shared
+        states = [c.initial_outputs()[0][1] for c in run.cores if c.kind == "plant"]
+        step(0, 0.0, states, None)
+        assert step(0, 0.0, list(states), None) is step(0, 0.0, states, None)  # the same messages: its result
+        with pytest.raises(RuntimeError, match="step 0: the controllers sharing a formation guidance"):
+            step(0, 0.0, [s.model_copy() for s in states], None)
+    finally:
+        run.finish()
