@@ -44,10 +44,12 @@ decides"):
   with the most predicted clearance if it would pass closer than `cpa_margin_m`. While turning, a
   route that clears only on the far side of the cone is not turned back to (5.13)-(5.15).
 * Not to port for a head-on or crossing vessel (rules 14, 15, 17(c)): a port turn chosen for an
-  overtaken or static obstacle becomes a starboard one when such a vessel takes part or joins.
-* Slower instead of a turn of more than 90 deg (rule 8(e)): for a vessel to give way to whose way out to
-  starboard is that far off, the course is held at `slow_down_mps` where the predicted motion passes it
-  at the distance the cone guards at d_ca (`Sight.slowed`); the one speed this method commands.
+  overtaken or static obstacle becomes a starboard one when such a vessel takes part or joins, or is
+  still out of reach but will be met while the formation goes round (`_crossing_next`, rule 2).
+* Slower instead of a turn (rule 8(e)): for a vessel to give way to whose way out to starboard is more
+  than 90 deg off, or is predicted to pass closer than the distance the cone guards at d_ca by more than
+  the cpa margin, the course is held at `slow_down_mps` where the predicted motion passes it at that
+  distance (`Sight.slowed`); the one speed this method commands.
 * Standing on or overtaken, "on collision course" is a d_CPA inside the safe range
   (`stand_on_margin_m`), and rule 17(a)(ii)'s critical mode before d_critical needs a way out that is an
   action (a course change over `give_way_change_deg`).
@@ -222,6 +224,14 @@ class Colav:
             if way > math.pi / 2 and other < way:  # still not to port for a crossing or head-on vessel
                 j = _starboard_for_crossing(3 - j, roles.values())
         t_cpa = max(cpa(system, obstacles[n])[0] for n in members)  # (5.29): hysteresis time
+        if j == 1 and role in ("overtaking", "static") and self._crossing_next(system, obstacles, members, t_cpa):
+            # rule 2: going round to port, the formation would meet a crossing or head-on vessel it sees but
+            # cannot reach yet while still turned to port (rules 14, 15, 17(c)): round the starboard side,
+            # where that way out is within 90 deg of the course
+            intervals = self.sight.intervals(system, obstacles, members, False, course)
+            if abs(wrap_pi(self.sight.free(system, obstacles, members, course, 2, False, intervals) - course)
+                   ) <= math.pi / 2:
+                j = 2
         hold = self.own_course(system) if role == "stand-on" else None  # (5.23): keep course; overtaken: keep on
         slow = None
         if self._slows_for(role, j):
@@ -389,19 +399,40 @@ class Colav:
                     return "apparent"
         return None
 
+    def _crossing_next(self, system: Body, obstacles: dict[str, Body], members: list[str], t_cpa: float) -> bool:
+        """A crossing or head-on vessel (CROSSING_ROLES) not among `members` whose CPA, within the passing
+        distance the alpha_o cone guards at d_ca (`Sight.guarded_m`), comes before the members' CPA
+        `t_cpa` plus t_ca_s: met while the formation is still going round them."""
+        speed = self.sight.speed(system)
+        for n, o in obstacles.items():
+            if n in members:
+                continue
+            t_o, d_o = cpa(system, o)
+            if (0.0 < t_o <= t_cpa + self.p.t_ca_s and d_o <= self.sight.guarded_m
+                    and encounter_role(system, o, self.p.static_speed_mps, speed) in CROSSING_ROLES):
+                return True
+        return False
+
     def _slows_for(self, role: ColregsRole, j: int | None) -> bool:
         """Whether rule 8(e)'s slower speed may stand in for this turn: one to starboard for a vessel to give
         way to, with slow_down_mps set."""
         return j == 2 and role == "give-way" and self.p.slow_down_mps > 0.0
 
     def _slow_instead(self, system: Body, obstacles: dict[str, Body], near: list[str], way: float) -> float | None:
-        """Rule 8(e): a speed to hold the course at instead of the starboard turn to `way` (`_slows_for`),
-        where that turn is more than 90 deg (a vessel from abaft the beam, faster than the formation: turned
-        120 deg to pass astern of it, the formation turned into its path, 8.6 m off) - `Sight.slowed` over every
-        obstacle within reach; None: turn."""
-        if abs(wrap_pi(way - system.course)) <= math.pi / 2:
+        """Rule 8(e): a speed to hold the course at instead of the starboard turn to `way` (`_slows_for`), where
+        `Sight.slowed` says that passes every obstacle within reach and the turn is more than 90 deg (a vessel
+        from abaft the beam, faster than the formation: turned 120 deg to pass astern of it, the formation
+        turned into its path, 8.6 m off) or is predicted to pass closer than `Sight.passing_wanted` by more
+        than the cpa margin (the prediction's own error: a faster vessel from 70 deg on the bow was passed
+        70 m off centre to centre, in critical mode). None: turn."""
+        if not near or not self.sight.slowed(system, obstacles, near, system.course):
             return None
-        return self.p.slow_down_mps if self.sight.slowed(system, obstacles, near, system.course) else None
+        if abs(wrap_pi(way - system.course)) > math.pi / 2:
+            return self.p.slow_down_mps
+        others = [obstacles[n] for n in near]
+        turned = float(self.sight.predicted_clearance(system, others, [way])[0])
+        short = turned + self.p.cpa_margin_m < self.sight.passing_wanted(system, others)
+        return self.p.slow_down_mps if short else None
 
     @property
     def turn_90_s(self) -> float:

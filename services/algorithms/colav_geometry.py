@@ -272,6 +272,14 @@ class Sight:
         return predicted_clearance(system, others, courses, self.speed(system), self.p.turn_radius_m,
                                    self.p.predict_horizon_s, self.p.predict_step_s)
 
+    def passing_wanted(self, system: Body, others: list[Body]) -> float:
+        """The clearance (edge to edge) a manoeuvre for a vessel to give way to is judged by: the distance
+        the cone of alpha_o guards at d_ca (`guarded_m`) centre to centre, or delta from the obstacle's edge
+        where a passing distance is wanted (5.28)."""
+        r_o = max(o.radius_m for o in others)
+        centre = self.p.min_distance_m + r_o if self.p.min_distance_m > 0.0 else self.guarded_m
+        return centre - system.radius_m - r_o
+
     def slowed(self, system: Body, obstacles: dict[str, Body], names: list[str], course: float,
                wanted: float | None = None) -> bool:
         """Rule 8(e): whether holding `course` at slow_down_mps passes every obstacle of `names` with a
@@ -284,10 +292,8 @@ class Sight:
         if lowest <= 0.0 or lowest >= self.p.speed_mps or not names:
             return False
         others = [obstacles[n] for n in names]
-        if wanted is None:  # centre to centre: delta from the obstacle's edge (5.28) where one is wanted
-            r_o = max(o.radius_m for o in others)
-            centre = self.p.min_distance_m + r_o if self.p.min_distance_m > 0.0 else self.guarded_m
-            wanted = centre - system.radius_m - r_o
+        if wanted is None:
+            wanted = self.passing_wanted(system, others)
         # slackening at a constant rate from its speed now, the formation is, once at the lower speed, as far
         # ahead on its course as one at that speed started (u - lowest)^2 / 2a ahead of it
         ahead = max(system.speed - lowest, 0.0) ** 2 / (2.0 * self.p.slow_down_decel_mps2)

@@ -183,6 +183,36 @@ def test_a_faster_vessel_from_abaft_the_starboard_beam_is_let_pass_ahead_by_slac
     assert least >= guarded > least_turned
 
 
+@pytest.mark.parametrize(("speed", "course_deg", "seconds"), [(6.0, -60.0, 60.0), (7.0, -60.0, 50.0)])
+def test_a_faster_crossing_vessel_a_turn_cannot_pass_astern_of_is_let_pass_ahead_by_slackening_speed(
+        speed, course_deg, seconds):
+    """Rule 8(e), where the turn is within 90 deg but falls short. A vessel crossing from 69-76 deg on the
+    starboard bow, faster than the formation, on collision course 280-380 m off: the starboard turn to its
+    cone's edge, predicted to pass closer than the distance the cone guards at d_ca by more than the cpa
+    margin, passed 70-106 m centre to centre, in critical mode (wide encounters 123, 890: crossed ahead of the
+    vessel in critical mode). Slackening speed on the course held, predicted to keep that distance, lets it
+    pass ahead: never critical, at least that distance off."""
+    x = aimed_at((seconds * U, 0.0), speed, course_deg, seconds)
+    assert encounter_role(FORMATION, x, 0.2, U) == "give-way"
+
+    def run(colav: Colav) -> tuple[float, set[tuple[str | None, bool, bool]]]:
+        least, kinds = math.inf, set()
+        for _, system, obs, d in sail(colav, {"x": x}, 250.0):
+            least = min(least, distance(system, obs["x"]))
+            if d.ca_mode:
+                kinds.add((d.turn, d.critical_mode, d.speed is not None))
+        return least, kinds
+
+    colav = logic()
+    first = logic(slow_down_mps=0.0).step(0.0, FORMATION, 0.0, {"x": x}, turning=True)
+    assert first.turn == "starboard" and 0.0 < first.avoidance_course <= 0.5 * math.pi  # within 90 deg
+    assert logic().step(0.0, FORMATION, 0.0, {"x": x}, turning=True).speed == colav.p.slow_down_mps
+    least_turned, kinds_turned = run(logic(slow_down_mps=0.0))
+    least, kinds = run(colav)
+    assert kinds == {("none", False, True)} and least >= colav.sight.guarded_m
+    assert least_turned < colav.sight.guarded_m and any(critical for _, critical, _ in kinds_turned)
+
+
 def test_in_critical_mode_only_what_is_within_d_critical_gets_the_critical_angle():
     """(5.26)-(5.27): the critical safety angle is for the obstacle within d_critical. A member farther off (a
     head-on vessel met early, 600 m away) kept alpha_critical's cone, 52.5 deg wide at any range, and the way
@@ -356,3 +386,46 @@ def test_during_a_waypoint_turn_the_role_and_the_course_kept_are_the_next_legs()
     assert d.avoidance_course == pytest.approx(math.radians(90.0))
     held = Colav(ColavParameters.defaults()).step(0.0, system, mid, target)  # off a waypoint turn: its own course
     assert held.colregs == "stand-on" and held.avoidance_course == pytest.approx(mid)
+
+
+# --- rule 2: the side an overtaking goes round, with a crossing vessel to come -------------------------
+
+def _overtake(colav: Colav, obstacles: dict[str, Body]) -> tuple[set[str | None], dict[str, float], float | None]:
+    """The turns made, the least distance to each obstacle, and where the formation crossed the track of
+    `x` (if there): metres along x's course from x, negative astern of it."""
+    turns, least, crossed, prev = set(), {n: math.inf for n in obstacles}, None, None
+    for _, system, obs, d in sail(colav, obstacles, 300.0):
+        least = {n: min(v, distance(system, obs[n])) for n, v in least.items()}
+        if d.ca_mode:
+            turns.add(d.turn)
+        if "x" in obs:
+            o = obs["x"]
+            c = math.atan2(o.velocity_east, o.velocity_north)
+            dn, de = system.north_m - o.north_m, system.east_m - o.east_m
+            lateral = -dn * math.sin(c) + de * math.cos(c)
+            if prev is not None and (prev > 0.0) != (lateral > 0.0):
+                crossed = dn * math.cos(c) + de * math.sin(c)
+            prev = lateral
+    return turns, least, crossed
+
+
+def test_an_overtaking_goes_round_to_starboard_when_a_crossing_vessel_it_gives_way_to_is_coming(monkeypatch):
+    """A slow vessel (1.8 m/s) 330 m off on the port bow, on nearly the formation's course: overtaking, and
+    (5.25) goes round to port. A vessel to give way to, crossing from the starboard bow at 3.5 m/s, 711 m off
+    (beyond d_ca, not yet avoided), will meet the formation in 90 s on its course. Going round to port, the formation
+    crossed that vessel's track ahead of it (wide encounters 193, 768: the turn counted to port for a vessel to
+    give way to, rule 15). With the crossing vessel in sight it goes round to starboard and passes astern."""
+    slow = moving(330.0 * math.cos(-15.0 * DEG), 330.0 * math.sin(-15.0 * DEG), 1.8, 7.0)
+    x = aimed_at((90.0 * U, 0.0), 3.5, -136.0, 90.0)
+    colav = logic()
+    assert encounter_role(FORMATION, slow, 0.2, U) == "overtaking"
+    assert encounter_role(FORMATION, x, 0.2, U) in ("give-way", "head-on")  # 136 deg: head-on in doubt, 14(c)
+    assert colav.p.d_ca_m < distance(FORMATION, x) and not colav.sight.reachable(FORMATION, x)
+    alone, _, _ = _overtake(logic(), {"s": slow})
+    assert alone == {"port"}  # (5.25), as the thesis has it
+    turns, least, crossed = _overtake(colav, {"s": slow, "x": x})
+    assert turns == {"starboard"} and crossed is not None and crossed < 0.0
+    assert min(least.values()) >= colav.sight.guarded_m
+    monkeypatch.setattr(Colav, "_crossing_next", lambda *a: False)  # the entry before this rule
+    turns, _, crossed = _overtake(logic(), {"s": slow, "x": x})
+    assert turns == {"port"} and crossed is not None and crossed > 0.0
