@@ -49,8 +49,10 @@ class Colav(Section):
                                  "turn to its cone's edge on R_c (90 deg at most) away; false: d_ca only, as the "
                                  "thesis")
     slow_down_mps: float = Field(1.5, ge=0.0, description="Rule 8(e): for a vessel the formation gives way to "
-                                 "whose way out to starboard is more than 90 deg off its course, hold the course "
-                                 "and slacken speed, no lower than this, until it has passed ahead; 0: course only")
+                                 "whose way out to starboard is more than 90 deg off its course, or whose turn is "
+                                 "predicted to fall short of the distance the cone guards at d_ca by more than "
+                                 "cpa_margin_m, hold the course and slacken speed, no lower than this, until it "
+                                 "has passed ahead; 0: course only")
     slow_down_decel_mps2: float = Field(0.25, gt=0.0, description="How fast the formation slackens speed, for "
                                         "that prediction (the built-in plant's jets at idle: 5 -> 2.7 m/s in 10 s)")
     cpa_margin_m: float = Field(30.0, ge=0.0, description="On collision course by the CPA: d_CPA below the system "
