@@ -425,14 +425,14 @@ class Colav:
         turned into its path, 8.6 m off) or is predicted to pass closer than `Sight.passing_wanted` by more
         than the cpa margin (the prediction's own error: a faster vessel from 70 deg on the bow was passed
         70 m off centre to centre, in critical mode). None: turn."""
-        if not near or not self.sight.slowed(system, obstacles, near, system.course):
+        if not near:
             return None
-        if abs(wrap_pi(way - system.course)) > math.pi / 2:
-            return self.p.slow_down_mps
-        others = [obstacles[n] for n in near]
-        turned = float(self.sight.predicted_clearance(system, others, [way])[0])
-        short = turned + self.p.cpa_margin_m < self.sight.passing_wanted(system, others)
-        return self.p.slow_down_mps if short else None
+        if abs(wrap_pi(way - system.course)) <= math.pi / 2:  # the common case first: a turn that does not fall short
+            others = [obstacles[n] for n in near]
+            turned = float(self.sight.predicted_clearance(system, others, [way])[0])
+            if turned + self.p.cpa_margin_m >= self.sight.passing_wanted(system, others):
+                return None
+        return self.p.slow_down_mps if self.sight.slowed(system, obstacles, near, system.course) else None
 
     @property
     def turn_90_s(self) -> float:
