@@ -217,10 +217,11 @@ class Colav:
         role, roles = self._role(system, obstacles, members)
         j = _starboard_for_crossing(turning_edge(role, edges(merged), system.course, self.p.tie_band_rad,
                                                  self.p.epsilon_overtake_rad), roles.values())
+        free: dict[int, float] = {}  # the way out to each side (1 port, 2 starboard), found once
         if j is not None:  # rule 2 (good seamanship): not round the far side of several cones if the other side is near
             intervals = self.sight.intervals(system, obstacles, members, False, course)
-            way = abs(wrap_pi(self.sight.free(system, obstacles, members, course, j, False, intervals) - course))
-            other = abs(wrap_pi(self.sight.free(system, obstacles, members, course, 3 - j, False, intervals) - course))
+            free = {s: self.sight.free(system, obstacles, members, course, s, False, intervals) for s in (1, 2)}
+            way, other = abs(wrap_pi(free[j] - course)), abs(wrap_pi(free[3 - j] - course))
             if way > math.pi / 2 and other < way:  # still not to port for a crossing or head-on vessel
                 j = _starboard_for_crossing(3 - j, roles.values())
         t_cpa = max(cpa(system, obstacles[n])[0] for n in members)  # (5.29): hysteresis time
@@ -228,16 +229,12 @@ class Colav:
             # rule 2: going round to port, the formation would meet a crossing or head-on vessel it sees but
             # cannot reach yet while still turned to port (rules 14, 15, 17(c)): round the starboard side,
             # where that way out is within 90 deg of the course
-            intervals = self.sight.intervals(system, obstacles, members, False, course)
-            if abs(wrap_pi(self.sight.free(system, obstacles, members, course, 2, False, intervals) - course)
-                   ) <= math.pi / 2:
+            if abs(wrap_pi(free[2] - course)) <= math.pi / 2:
                 j = 2
         hold = self.own_course(system) if role == "stand-on" else None  # (5.23): keep course; overtaken: keep on
         slow = None
         if self._slows_for(role, j):
-            intervals = self.sight.intervals(system, obstacles, members, False, course)
-            slow = self._slow_instead(system, obstacles, near,
-                                      self.sight.free(system, obstacles, members, course, 2, False, intervals))
+            slow = self._slow_instead(system, obstacles, near, free[2])
         if slow is not None:
             j, hold = None, system.course
         self.active = _Active(members, role, j, None if j is not None else hold, t + t_cpa, False, primary,

@@ -103,21 +103,20 @@ class GuidanceStep:
         self._last: tuple[tuple[int, ...], GuidanceOutput] | None = None
 
     def __call__(self, k: int, t_s: float, states: list[VesselState], colav: Message | None) -> GuidanceOutput:
-        if self.shared:
-            key = (k, id(colav), *map(id, states))
-            last = self._last
-            if last is not None and last[0][0] == k:
-                if last[0] != key:
-                    raise RuntimeError(f"step {k}: the controllers sharing a formation guidance were handed "
-                                       "different messages")
-                return last[1]
+        key = (k, id(colav), *map(id, states)) if self.shared else None
+        last = self._last
+        if key is not None and last is not None and last[0][0] == k:
+            if last[0] != key:
+                raise RuntimeError(f"step {k}: the controllers sharing a formation guidance were handed "
+                                   "different messages")
+            return last[1]
         kin = [state_kinematics(s) for s in states]
         if isinstance(colav, ColavStatus):
             self.guidance.apply_colav(colav.ca_mode, colav.avoidance_course_rad, colav.path_update, kin,
                                       (colav.obstacle, colav.turn, colav.critical_mode), colav.speed_mps)
         out = self.guidance.step(t_s, kin)
-        if self.shared:
-            self._last = ((k, id(colav), *map(id, states)), out)
+        if key is not None:
+            self._last = (key, out)
         return out
 
 
